@@ -1,0 +1,3 @@
+from tland.cli import main
+
+raise SystemExit(main())
