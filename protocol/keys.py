@@ -1,0 +1,108 @@
+"""Every Zenoh key expression tland uses, and nothing else builds them.
+
+The table (DESIGN.md, "The pad contract"):
+
+    tland/pad/{pad_id}/info                        queryable: PadInfo
+    tland/pad/{pad_id}/status                      publisher + queryable: PadStatus
+    tland/pad/{pad_id}/session                     queryable: SessionRequest -> SessionReply
+    tland/pad/{pad_id}/session/{session_id}/phase  put: PhaseHint
+    tland/pad/{pad_id}/session/{session_id}/release put: SessionRelease
+    tland/pad/{pad_id}/alive                       liveliness token
+    tland/vehicle/{vehicle_id}/state               publisher: VehicleState
+    tland/registry/pads                            queryable: RegistryQuery (selector params) -> RegistryAnswer
+    tland/registry/pad/{pad_id}                    queryable: one pad's record and history
+
+Ids become key chunks, so anything that would split a chunk (``/``), widen it into a wildcard
+(``*``, ``$``), or confuse selectors and verbatim chunks (``#``, ``?``, ``@``) is refused, as is
+whitespace, the empty id and ids over 64 characters.
+"""
+
+from __future__ import annotations
+
+import re
+
+from protocol.errors import InvalidIdError
+
+ROOT = "tland"
+MAX_ID_LEN = 64
+_FORBIDDEN = set("/*$#?@")
+
+
+def validate_id(value: str, what: str = "id") -> str:
+    """Return ``value`` if it can be one key chunk, else raise :class:`InvalidIdError`."""
+    if not isinstance(value, str):
+        raise InvalidIdError(f"{what} must be a string, got {type(value).__name__}")
+    if not value:
+        raise InvalidIdError(f"{what} must not be empty")
+    if len(value) > MAX_ID_LEN:
+        raise InvalidIdError(f"{what} must be at most {MAX_ID_LEN} characters, got {len(value)}")
+    bad = sorted({c for c in value if c in _FORBIDDEN})
+    if bad:
+        raise InvalidIdError(f"{what} {value!r} contains forbidden character(s) {' '.join(bad)}")
+    if re.search(r"\s", value):
+        raise InvalidIdError(f"{what} {value!r} contains whitespace")
+    if not value.isprintable():
+        raise InvalidIdError(f"{what} {value!r} contains non-printable characters")
+    return value
+
+
+def pad_prefix(pad_id: str) -> str:
+    return f"{ROOT}/pad/{validate_id(pad_id, 'pad id')}"
+
+
+def pad_info(pad_id: str) -> str:
+    return f"{pad_prefix(pad_id)}/info"
+
+
+def pad_status(pad_id: str) -> str:
+    return f"{pad_prefix(pad_id)}/status"
+
+
+def pad_session(pad_id: str) -> str:
+    return f"{pad_prefix(pad_id)}/session"
+
+
+def pad_session_all(pad_id: str, session_id: str = "*") -> str:
+    """``.../session/{session_id}/**``: everything a vehicle puts for a session (``*`` = any)."""
+    sid = session_id if session_id == "*" else validate_id(session_id, "session id")
+    return f"{pad_session(pad_id)}/{sid}/**"
+
+
+def pad_session_phase(pad_id: str, session_id: str) -> str:
+    return f"{pad_session(pad_id)}/{validate_id(session_id, 'session id')}/phase"
+
+
+def pad_session_release(pad_id: str, session_id: str) -> str:
+    return f"{pad_session(pad_id)}/{validate_id(session_id, 'session id')}/release"
+
+
+def pad_alive(pad_id: str) -> str:
+    return f"{pad_prefix(pad_id)}/alive"
+
+
+def vehicle_state(vehicle_id: str) -> str:
+    return f"{ROOT}/vehicle/{validate_id(vehicle_id, 'vehicle id')}/state"
+
+
+# Wildcards for discovery (registry, dashboards).
+ALL_PADS_ALIVE = f"{ROOT}/pad/*/alive"
+ALL_PADS_STATUS = f"{ROOT}/pad/*/status"
+ALL_PADS_INFO = f"{ROOT}/pad/*/info"
+ALL_VEHICLES_STATE = f"{ROOT}/vehicle/*/state"
+REGISTRY_ALL = f"{ROOT}/registry/**"
+REGISTRY_PADS = f"{ROOT}/registry/pads"
+
+
+def registry_pad(pad_id: str) -> str:
+    return f"{ROOT}/registry/pad/{validate_id(pad_id, 'pad id')}"
+
+
+_PAD_KEY = re.compile(rf"^{ROOT}/pad/([^/]+)/(info|status|session|alive)(/.*)?$")
+
+
+def pad_id_from_key(key: str) -> str:
+    """The pad id in a concrete ``tland/pad/{pad_id}/...`` key (e.g. a liveliness token's)."""
+    m = _PAD_KEY.match(str(key))
+    if not m:
+        raise InvalidIdError(f"{key!r} is not a tland pad key")
+    return validate_id(m.group(1), "pad id")
