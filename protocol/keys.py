@@ -91,6 +91,8 @@ ALL_PADS_INFO = f"{ROOT}/pad/*/info"
 ALL_VEHICLES_STATE = f"{ROOT}/vehicle/*/state"
 REGISTRY_ALL = f"{ROOT}/registry/**"
 REGISTRY_PADS = f"{ROOT}/registry/pads"
+REGISTRY_PAD_ANY = f"{ROOT}/registry/pad/*"
+"""Wildcard over every ``tland/registry/pad/{pad_id}`` (what the registry's queryable declares)."""
 
 
 def registry_pad(pad_id: str) -> str:
