@@ -179,6 +179,8 @@ class PadInfo(_Message):
     power_budget_w: Annotated[float, Field(gt=0.0, le=DEFAULT_POWER_BUDGET_W, allow_inf_nan=False)] = DEFAULT_POWER_BUDGET_W
     notes: Annotated[str, Field(max_length=2000)] = ""
     firmware_version: str | None = None
+    dashboard_url: Annotated[str, Field(max_length=500, pattern=r"^https?://")] | None = None
+    """Where the pad's operator dashboard is served (the fleet page links to it), if known."""
 
     @field_validator("pad_id")
     @classmethod
