@@ -535,6 +535,8 @@ class StatusSample(_Part):
     stamp_s: Finite
     state: PadState
     ready: bool
+    online: bool = True
+    """False for the sample the registry writes when the pad's liveliness token goes away."""
 
 
 class RegistryPadRecord(_Part):
