@@ -1,0 +1,45 @@
+"""Radar altimeter: TI IWR1443 / IWR6843 mmWave demo output over the data UART.
+
+    FrameStream().feed(bytes, t_rx_s) -> list[RadarFrame]     sync, resync, decode (never raises)
+    parse_frame(buf) -> RadarFrame                             one complete frame (RadarFormatError)
+    RadarAltimeter(AltimeterConfig()).update(frame, t_s) -> AltimeterReading
+    SerialRadar(port, clock=...).poll() -> list[AltimeterReading]
+    encode_frame(FrameSpec(...)) -> bytes                     the same layout, for tests and the simulator
+
+See ``_tlv`` for the documented byte layout and ``_altimeter`` for the height rules.
+"""
+
+from onboard.radar._altimeter import (
+    AltimeterConfig,
+    AltimeterReading,
+    HeightSource,
+    RadarAltimeter,
+    ReadingStatus,
+    height_from_points,
+    height_from_profile,
+)
+from onboard.radar._serial import DATA_BAUD, SerialRadar
+from onboard.radar._stream import FrameStream, StreamCounters
+from onboard.radar._tlv import (
+    HEADER_LEN_V1,
+    HEADER_LEN_V3,
+    MAGIC,
+    DetectedPoints,
+    EncodePoint,
+    FrameHeader,
+    FrameSpec,
+    RadarFrame,
+    SdkFormat,
+    encode_frame,
+    parse_frame,
+    parse_header,
+)
+from onboard.radar.errors import RadarError, RadarFormatError, RadarLinkError
+
+__all__ = [
+    "AltimeterConfig", "AltimeterReading", "HeightSource", "RadarAltimeter", "ReadingStatus",
+    "height_from_points", "height_from_profile", "DATA_BAUD", "SerialRadar", "FrameStream",
+    "StreamCounters", "HEADER_LEN_V1", "HEADER_LEN_V3", "MAGIC", "DetectedPoints", "EncodePoint",
+    "FrameHeader", "FrameSpec", "RadarFrame", "SdkFormat", "encode_frame", "parse_frame",
+    "parse_header", "RadarError", "RadarFormatError", "RadarLinkError",
+]
