@@ -1,0 +1,602 @@
+"""The registry: discovers pads over Zenoh, keeps their records, answers queries.
+
+Discovery (all keys from :mod:`protocol.keys`)::
+
+    liveliness subscriber tland/pad/*/alive (history=True)
+        PUT    -> pad online; fetch tland/pad/{id}/info (PadInfo) and the latest status
+        DELETE -> pad offline at once (Zenoh drops a token when its session closes or its
+                  link dies: a killed process is seen within milliseconds, a silent one
+                  within the pad's announced transport lease)
+    subscriber tland/pad/*/status  -> last status, last_seen, status history
+
+    queryable tland/registry/pads        ?near=LAT,LON;radius_m=R;ready=true;online=true;limit=N
+                                          -> RegistryAnswer, or reply_err(ErrorReply)
+    queryable tland/registry/pad/{id}    ?since=UNIX_S;limit=N -> RegistryPadHistory
+
+Zenoh delivers samples on its own threads; they only touch the in-memory table (under a lock)
+and queue store writes. One writer thread applies those writes in batches (one transaction per
+burst), one small pool fetches pad info (a blocking ``get`` must not run on a Zenoh callback
+thread), and a maintenance tick retries info that did not come and writes periodic history.
+
+History: a sample is written when a pad's state, ready flag or online flag changes, and at
+least every ``history_interval_s`` while nothing changes.
+
+Clocks: ``wall`` (Unix seconds) stamps first/last seen and history, since those cross process
+boundaries; ``monotonic`` measures status age for readiness.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import zenoh
+
+from protocol import keys
+from protocol.errors import InvalidIdError, MessageValidationError
+from protocol.messages import (
+    REGISTRY_DEFAULT_LIMIT,
+    ErrorReply,
+    PadInfo,
+    PadState,
+    PadStatus,
+    RegistryAnswer,
+    RegistryPadHistory,
+    RegistryPadRecord,
+    RegistryQuery,
+    StatusSample,
+    parse,
+)
+from registry.errors import RegistryConfigError, RegistryLinkError
+from registry.select import DEFAULT_MAX_STATUS_AGE_S, Candidate, is_ready, select_pads
+from registry.store import DEFAULT_HISTORY_LIMIT, RecordStore
+from registry.zenoh_config import ZenohSettings, open_session
+
+log = logging.getLogger("tland.registry")
+
+DEFAULT_HISTORY_INTERVAL_S = 10.0
+DEFAULT_INFO_TIMEOUT_S = 2.0
+DEFAULT_INFO_RETRY_S = 1.0
+DEFAULT_TICK_S = 0.25
+MAX_HISTORY_LIMIT = 10_000
+
+
+@dataclass(frozen=True, kw_only=True)
+class RegistryConfig:
+    zenoh: ZenohSettings = field(default_factory=ZenohSettings)
+    max_status_age_s: float = DEFAULT_MAX_STATUS_AGE_S
+    """A READY status older than this (registry clock) no longer counts as ready."""
+    history_interval_s: float = DEFAULT_HISTORY_INTERVAL_S
+    """Write a history sample at least this often per online pad, even without a change."""
+    info_timeout_s: float = DEFAULT_INFO_TIMEOUT_S
+    info_retry_s: float = DEFAULT_INFO_RETRY_S
+    dashboard_url_template: str | None = None
+    """Fallback link for pads whose info has no dashboard_url, with ``{pad_id}``."""
+
+    def __post_init__(self) -> None:
+        for name in ("max_status_age_s", "history_interval_s", "info_timeout_s", "info_retry_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v > 0 and v < 1e9):
+                raise RegistryConfigError(f"registry config: {name} must be a positive number of seconds, got {v!r}")
+        t = self.dashboard_url_template
+        if t is not None and (not t.startswith(("http://", "https://")) or "{pad_id}" not in t):
+            raise RegistryConfigError(
+                f"registry config: dashboard_url_template must be an http(s) URL containing {{pad_id}}, got {t!r}"
+            )
+
+
+@dataclass
+class _Entry:
+    pad_id: str
+    online: bool = False
+    info: PadInfo | None = None
+    status: PadStatus | None = None
+    status_rx_mono: float | None = None
+    first_seen_s: float | None = None
+    last_seen_s: float = 0.0
+    info_wanted: bool = False
+    info_inflight: bool = False
+    info_next_try_mono: float = 0.0
+    last_sample: tuple[PadState, bool, bool] | None = None
+    last_sample_mono: float = float("-inf")
+    record: RegistryPadRecord | None = None  # cached view, rebuilt on change
+
+    def rebuild(self) -> None:
+        if self.info is None or self.first_seen_s is None:
+            self.record = None
+            return
+        self.record = RegistryPadRecord.model_construct(
+            pad_id=self.pad_id, info=self.info, last_status=self.status, online=self.online,
+            first_seen_s=self.first_seen_s, last_seen_s=self.last_seen_s, distance_m=None,
+        )
+
+
+@dataclass
+class RegistryStats:
+    pads: int = 0
+    online: int = 0
+    ready: int = 0
+    status_received: int = 0
+    status_rejected: int = 0
+    info_fetched: int = 0
+    info_failed: int = 0
+    queries: int = 0
+    bad_queries: int = 0
+    write_queue: int = 0
+
+
+def error_reply(exc: MessageValidationError | InvalidIdError | str, error: str = "bad registry query") -> ErrorReply:
+    if isinstance(exc, MessageValidationError):
+        return ErrorReply(error=error, details=[f"{p or '<root>'}: {r}" for p, r in exc.errors])
+    return ErrorReply(error=error, details=[str(exc)])
+
+
+class Registry:
+    """The fleet landing-site registry. ``start()`` it (or use it as a context manager)."""
+
+    def __init__(
+        self,
+        config: RegistryConfig,
+        store: RecordStore,
+        *,
+        session: zenoh.Session | None = None,
+        wall: Callable[[], float] = time.time,
+        monotonic: Callable[[], float] = time.monotonic,
+    ):
+        self.config = config
+        self.store = store
+        self._wall = wall
+        self._mono = monotonic
+        self._session = session
+        self._own_session = session is None
+        self._lock = threading.RLock()
+        self._entries: dict[str, _Entry] = {}
+        self._writes: queue.Queue[Callable[[RecordStore], None] | None] = queue.Queue()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="registry-info")
+        self._decls: list[object] = []
+        self.stats = RegistryStats()
+        self._started = False
+
+    # -- life cycle -------------------------------------------------------------------------
+
+    def start(self) -> Registry:
+        if self._started:
+            return self
+        self._load()
+        if self._session is None:
+            self._session = open_session(self.config.zenoh)
+        s = self._session
+        try:
+            self._decls.append(s.declare_subscriber(keys.ALL_PADS_STATUS, self._on_status))
+            self._decls.append(s.declare_queryable(keys.REGISTRY_PADS, self._on_pads_query))
+            self._decls.append(s.declare_queryable(keys.REGISTRY_PAD_ANY, self._on_pad_query))
+            # Last: history=True replays the tokens alive now, then delivers every change.
+            self._decls.append(s.liveliness().declare_subscriber(keys.ALL_PADS_ALIVE, self._on_alive, history=True))
+        except zenoh.ZError as exc:
+            self.close()
+            raise RegistryLinkError(f"cannot declare the registry's Zenoh entities: {exc}") from exc
+        for target, name in ((self._writer, "registry-writer"), (self._ticker, "registry-tick")):
+            t = threading.Thread(target=target, name=name, daemon=True)
+            t.start()
+            self._threads.append(t)
+        self._started = True
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        for d in reversed(self._decls):
+            try:
+                d.undeclare()  # type: ignore[attr-defined]
+            except zenoh.ZError:
+                pass
+        self._decls.clear()
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._writes.put(None)
+        for t in self._threads:
+            t.join(timeout=5.0)
+        self._threads.clear()
+        self._drain_writes()
+        if self._own_session and self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def __enter__(self) -> Registry:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def session(self) -> zenoh.Session:
+        if self._session is None:
+            raise RegistryLinkError("registry not started")
+        return self._session
+
+    def _load(self) -> None:
+        """Warm the table from the store; nothing is online until its token says so."""
+        self.store.mark_all_offline()
+        with self._lock:
+            for rec in self.store.records():
+                e = _Entry(pad_id=rec.pad_id, online=False, info=rec.info, status=rec.last_status,
+                           first_seen_s=rec.first_seen_s, last_seen_s=rec.last_seen_s)
+                if rec.last_status is not None:
+                    e.last_sample = (rec.last_status.state, rec.last_status.ready, False)
+                e.rebuild()
+                self._entries[rec.pad_id] = e
+
+    # -- store writes (one thread) -----------------------------------------------------------
+
+    def _write(self, op: Callable[[RecordStore], None]) -> None:
+        self._writes.put(op)
+
+    def _drain_writes(self) -> None:
+        ops: list[Callable[[RecordStore], None]] = []
+        while True:
+            try:
+                op = self._writes.get_nowait()
+            except queue.Empty:
+                break
+            if op is not None:
+                ops.append(op)
+        self._apply(ops)
+
+    def _apply(self, ops: list[Callable[[RecordStore], None]]) -> None:
+        if not ops:
+            return
+        try:
+            with self.store.batch():
+                for op in ops:
+                    op(self.store)
+        except Exception:  # the writer must survive a bad batch; the table in memory stays right
+            log.exception("store write of %d operations failed", len(ops))
+
+    def _writer(self) -> None:
+        while True:
+            op = self._writes.get()
+            if op is None:
+                return
+            ops = [op]
+            while len(ops) < 2000:
+                try:
+                    nxt = self._writes.get_nowait()
+                except queue.Empty:
+                    break
+                if nxt is None:
+                    self._apply(ops)
+                    return
+                ops.append(nxt)
+            self._apply(ops)
+
+    def flush(self, timeout_s: float = 5.0) -> None:
+        """Wait until every queued write reached the store (tests, shutdown)."""
+        done = threading.Event()
+        self._write(lambda _s: done.set())
+        done.wait(timeout_s)
+
+    # -- discovery ---------------------------------------------------------------------------
+
+    def _entry(self, pad_id: str) -> _Entry:
+        e = self._entries.get(pad_id)
+        if e is None:
+            e = self._entries[pad_id] = _Entry(pad_id=pad_id)
+        return e
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        try:
+            pad_id = keys.pad_id_from_key(str(sample.key_expr))
+        except InvalidIdError as exc:
+            log.warning("ignoring liveliness token %s: %s", sample.key_expr, exc)
+            return
+        now = self._wall()
+        if sample.kind == zenoh.SampleKind.PUT:
+            with self._lock:
+                e = self._entry(pad_id)
+                e.online = True
+                e.last_seen_s = max(e.last_seen_s, now)
+                e.info_wanted = True  # a pad that comes back may have new geometry
+                e.info_next_try_mono = 0.0
+                e.rebuild()
+                known = e.info is not None
+            log.info("pad %s online", pad_id)
+            if known:
+                self._write(lambda st: st.set_online(pad_id, True, now))
+            self._fetch_info(pad_id)
+        else:
+            with self._lock:
+                e = self._entries.get(pad_id)
+                if e is None:
+                    return
+                e.online = False
+                e.last_seen_s = max(e.last_seen_s, now)
+                e.rebuild()
+                known = e.info is not None
+                sample_ = self._history_sample(e, now, force=True)
+            log.info("pad %s offline", pad_id)
+            if known:
+                self._write(lambda st: st.set_online(pad_id, False, now))
+                if sample_ is not None:
+                    self._write(lambda st: st.append_history(pad_id, sample_))
+
+    def _fetch_info(self, pad_id: str) -> None:
+        with self._lock:
+            e = self._entry(pad_id)
+            if e.info_inflight or self._stop.is_set():
+                return
+            e.info_inflight = True
+        try:
+            self._pool.submit(self._fetch_info_now, pad_id)
+        except RuntimeError:  # pool shut down: closing
+            with self._lock:
+                e.info_inflight = False
+
+    def _get_one(self, selector: str) -> bytes | None:
+        try:
+            for reply in self.session.get(selector, timeout=self.config.info_timeout_s):
+                if reply.ok is not None:
+                    return reply.ok.payload.to_bytes()
+                log.warning("%s answered with an error: %r", selector, reply.err.payload.to_bytes()[:200])
+        except zenoh.ZError as exc:
+            log.warning("get %s failed: %s", selector, exc)
+        return None
+
+    def _fetch_info_now(self, pad_id: str) -> None:
+        info: PadInfo | None = None
+        status: PadStatus | None = None
+        try:
+            raw = self._get_one(keys.pad_info(pad_id))
+            if raw is not None:
+                try:
+                    info = parse(PadInfo, raw)
+                    if info.pad_id != pad_id:
+                        log.warning("pad %s: info names pad %s; ignored", pad_id, info.pad_id)
+                        info = None
+                except MessageValidationError as exc:
+                    log.warning("pad %s: bad info: %s", pad_id, exc)
+            raw_status = self._get_one(keys.pad_status(pad_id)) if info is not None else None
+            if raw_status is not None:
+                try:
+                    status = parse(PadStatus, raw_status)
+                except MessageValidationError as exc:
+                    log.warning("pad %s: bad status reply: %s", pad_id, exc)
+        finally:
+            with self._lock:
+                e = self._entry(pad_id)
+                e.info_inflight = False
+        if info is None:
+            with self._lock:
+                self.stats.info_failed += 1
+                e.info_next_try_mono = self._mono() + self.config.info_retry_s
+            return
+        self._set_info(info)
+        if status is not None:
+            self._apply_status(status)
+
+    def _set_info(self, info: PadInfo) -> None:
+        now = self._wall()
+        pad_id = info.pad_id
+        with self._lock:
+            self.stats.info_fetched += 1
+            e = self._entry(pad_id)
+            e.info = info
+            e.info_wanted = False
+            if e.first_seen_s is None:
+                e.first_seen_s = now
+            e.last_seen_s = max(e.last_seen_s, now)
+            e.rebuild()
+            online, status, rx = e.online, e.status, e.last_seen_s
+        log.info("pad %s: info %r at %.6f,%.6f", pad_id, info.name, info.site.lat_deg, info.site.lon_deg)
+
+        def op(st: RecordStore) -> None:
+            st.upsert_info(info, now)
+            st.set_online(pad_id, online, now)
+            if status is not None:
+                st.update_status(pad_id, status, rx)
+
+        self._write(op)
+
+    def _on_status(self, sample: zenoh.Sample) -> None:
+        try:
+            pad_id = keys.pad_id_from_key(str(sample.key_expr))
+            status = parse(PadStatus, sample.payload.to_bytes())
+        except (InvalidIdError, MessageValidationError) as exc:
+            with self._lock:
+                self.stats.status_rejected += 1
+            log.warning("ignoring status on %s: %s", sample.key_expr, exc)
+            return
+        if status.pad_id != pad_id:
+            with self._lock:
+                self.stats.status_rejected += 1
+            log.warning("ignoring status on %s: it names pad %s", sample.key_expr, status.pad_id)
+            return
+        self._apply_status(status)
+
+    def _apply_status(self, status: PadStatus) -> None:
+        pad_id = status.pad_id
+        now, mono = self._wall(), self._mono()
+        with self._lock:
+            self.stats.status_received += 1
+            e = self._entry(pad_id)
+            if e.status is not None and status.seq < e.status.seq and status.stamp_s <= e.status.stamp_s:
+                return  # an older status arriving late (e.g. the get racing the publisher)
+            e.status = status
+            e.status_rx_mono = mono
+            e.last_seen_s = max(e.last_seen_s, now)
+            e.rebuild()
+            known = e.info is not None
+            sample_ = self._history_sample(e, now) if known else None
+            if not known:
+                # Status from a pad whose info we lack: the ticker fetches its geometry.
+                e.info_wanted = True
+        if known:
+            self._write(lambda st: st.update_status(pad_id, status, now))
+            if sample_ is not None:
+                self._write(lambda st: st.append_history(pad_id, sample_))
+
+    def _history_sample(self, e: _Entry, now: float, force: bool = False) -> StatusSample | None:
+        """Called under the lock: the sample to append now, if any."""
+        if e.status is None:
+            return None
+        state = e.status.state
+        ready = e.status.ready and e.online
+        key = (state, ready, e.online)
+        mono = self._mono()
+        if not force and key == e.last_sample and mono - e.last_sample_mono < self.config.history_interval_s:
+            return None
+        e.last_sample = key
+        e.last_sample_mono = mono
+        return StatusSample(stamp_s=now, state=state, ready=ready, online=e.online)
+
+    def _ticker(self) -> None:
+        while not self._stop.wait(DEFAULT_TICK_S):
+            mono = self._mono()
+            now = self._wall()
+            retry: list[str] = []
+            periodic: list[tuple[str, StatusSample]] = []
+            with self._lock:
+                for e in self._entries.values():
+                    if e.info_wanted and not e.info_inflight and mono >= e.info_next_try_mono:
+                        retry.append(e.pad_id)
+                    if e.online and e.info is not None and mono - e.last_sample_mono >= self.config.history_interval_s:
+                        s = self._history_sample(e, now, force=True)
+                        if s is not None:
+                            periodic.append((e.pad_id, s))
+            for pad_id in retry:
+                self._fetch_info(pad_id)
+            for pad_id, s in periodic:
+                self._write(lambda st, p=pad_id, s=s: st.append_history(p, s))
+
+    # -- answers -----------------------------------------------------------------------------
+
+    def _candidates(self) -> list[Candidate]:
+        mono = self._mono()
+        with self._lock:
+            return [
+                Candidate(e.record, None if e.status_rx_mono is None else mono - e.status_rx_mono)
+                for e in self._entries.values()
+                if e.record is not None
+            ]
+
+    def query(self, query: RegistryQuery) -> RegistryAnswer:
+        pads = select_pads(self._candidates(), query, max_status_age_s=self.config.max_status_age_s)
+        with self._lock:
+            self.stats.queries += 1
+        return RegistryAnswer.model_construct(query=query, pads=pads, schema_version=1)
+
+    def query_params(self, params: dict[str, str]) -> RegistryAnswer:
+        """Raises MessageValidationError for bad parameters."""
+        return self.query(RegistryQuery.from_params(params))
+
+    def record(self, pad_id: str) -> RegistryPadRecord | None:
+        with self._lock:
+            e = self._entries.get(pad_id)
+            return None if e is None else e.record
+
+    def pad_history(self, pad_id: str, since_s: float | None = None, limit: int = DEFAULT_HISTORY_LIMIT) -> RegistryPadHistory | None:
+        rec = self.record(pad_id)
+        if rec is None:
+            return None
+        self.flush()
+        return RegistryPadHistory(record=rec, history=self.store.history(pad_id, since_s, limit))
+
+    def is_ready(self, pad_id: str) -> bool:
+        mono = self._mono()
+        with self._lock:
+            e = self._entries.get(pad_id)
+            if e is None or e.record is None:
+                return False
+            age = None if e.status_rx_mono is None else mono - e.status_rx_mono
+            return is_ready(Candidate(e.record, age), self.config.max_status_age_s)
+
+    def snapshot_stats(self) -> RegistryStats:
+        mono = self._mono()
+        with self._lock:
+            s = RegistryStats(**vars(self.stats))
+            s.pads = sum(1 for e in self._entries.values() if e.record is not None)
+            s.online = sum(1 for e in self._entries.values() if e.online)
+            s.ready = sum(
+                1 for e in self._entries.values()
+                if e.record is not None and is_ready(
+                    Candidate(e.record, None if e.status_rx_mono is None else mono - e.status_rx_mono),
+                    self.config.max_status_age_s)
+            )
+        s.write_queue = self._writes.qsize()
+        return s
+
+    def dashboard_url(self, rec: RegistryPadRecord) -> str | None:
+        if rec.info.dashboard_url:
+            return rec.info.dashboard_url
+        t = self.config.dashboard_url_template
+        return t.format(pad_id=rec.pad_id) if t else None
+
+    # -- Zenoh queryables ---------------------------------------------------------------------
+
+    def _on_pads_query(self, query: zenoh.Query) -> None:
+        try:
+            params = dict(query.parameters)
+            answer = self.query_params(params)
+        except MessageValidationError as exc:
+            with self._lock:
+                self.stats.bad_queries += 1
+            query.reply_err(error_reply(exc).to_bytes())
+            return
+        query.reply(keys.REGISTRY_PADS, answer.to_bytes())
+
+    def _on_pad_query(self, query: zenoh.Query) -> None:
+        key = str(query.key_expr)
+        pad_id = key.rsplit("/", 1)[-1]
+        try:
+            keys.validate_id(pad_id, "pad id")
+            since_s, limit = parse_history_params(dict(query.parameters))
+        except (InvalidIdError, MessageValidationError) as exc:
+            with self._lock:
+                self.stats.bad_queries += 1
+            query.reply_err(error_reply(exc, "bad registry pad query").to_bytes())
+            return
+        hist = self.pad_history(pad_id, since_s, limit)
+        if hist is None:
+            query.reply_err(ErrorReply(error=f"unknown pad {pad_id!r}", details=["the registry has never seen this pad"]).to_bytes())
+            return
+        query.reply(keys.registry_pad(pad_id), hist.to_bytes())
+
+
+def parse_history_params(params: dict[str, str]) -> tuple[float | None, int]:
+    """``since`` (Unix seconds) and ``limit`` for a pad's history; MessageValidationError if bad."""
+    errors: list[tuple[str, str]] = []
+    known = {"since", "limit"}
+    errors += [(k, f"unknown parameter (known: {', '.join(sorted(known))})") for k in params if k not in known]
+    since: float | None = None
+    limit = DEFAULT_HISTORY_LIMIT
+    if "since" in params:
+        try:
+            since = float(params["since"])
+            if since != since or since in (float("inf"), float("-inf")):
+                raise ValueError
+        except ValueError:
+            errors.append(("since", f"expected Unix seconds, got {params['since']!r}"))
+    if "limit" in params:
+        try:
+            limit = int(params["limit"])
+            if not 1 <= limit <= MAX_HISTORY_LIMIT:
+                errors.append(("limit", f"must be 1..{MAX_HISTORY_LIMIT}, got {limit}"))
+        except ValueError:
+            errors.append(("limit", f"expected an integer, got {params['limit']!r}"))
+    if errors:
+        raise MessageValidationError("history query", errors)
+    return since, limit
+
+
+__all__ = [
+    "REGISTRY_DEFAULT_LIMIT",
+    "Registry",
+    "RegistryConfig",
+    "RegistryStats",
+    "error_reply",
+    "parse_history_params",
+]
