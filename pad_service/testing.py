@@ -1,0 +1,161 @@
+"""Test-fixture helper: run a real ``tland pad --sim`` process on loopback.
+
+    from pad_service.testing import start_sim_pad
+
+    with start_sim_pad(tmp_path, pad_id="pad-a", site=(48.1, 11.6), time_scale=50) as pad:
+        httpx.get(pad.http_url + "/api/status")
+        # Zenoh: connect a session to pad.zenoh_endpoint (multicast scouting off)
+
+The process listens for Zenoh on a free ``tcp/127.0.0.1`` port and serves HTTP on a free port;
+``start_sim_pad`` returns once the service printed its ``tland-pad ready ...`` line (or raises
+:class:`SimPadError` with the process's stderr tail). ``stop()`` sends SIGINT and waits
+(SIGKILL after ``timeout_s``); ``kill()`` kills at once. The sim pad signs sessions with
+:data:`pad_service.config.DEV_FLEET_KEY` unless ``fleet_key_file`` is given, and accepts the
+operator token :data:`pad_service.config.DEV_OPERATOR_TOKEN` unless ``operator_token`` is given.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Sequence
+from pathlib import Path
+
+from pad_service.config import DEV_FLEET_KEY, DEV_OPERATOR_TOKEN
+
+READY_RE = re.compile(r"^tland-pad ready http=(\S+) zenoh=(\S+) pad_id=(\S+)")
+DEFAULT_START_TIMEOUT_S = 60.0
+
+
+class SimPadError(RuntimeError):
+    """The sim pad did not start (or died)."""
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def tland_command() -> list[str]:
+    exe = Path(sys.executable).with_name("tland")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "tland"]
+
+
+class SimPadProcess:
+    """A running ``tland pad --sim``. Use as a context manager, or call :meth:`stop`."""
+
+    def __init__(self, proc: subprocess.Popen[str], *, pad_id: str, data_dir: Path, log_path: Path,
+                 fleet_key: bytes, operator_token: str):
+        self.proc = proc
+        self.pad_id = pad_id
+        self.data_dir = data_dir
+        self.log_path = log_path
+        self.fleet_key = fleet_key
+        self.operator_token = operator_token
+        self.http_url = ""
+        self.zenoh_endpoint = ""
+        self.stdout_lines: deque[str] = deque(maxlen=500)
+        self._ready = threading.Event()
+        self._reader = threading.Thread(target=self._read_stdout, name=f"simpad-{pad_id}-stdout", daemon=True)
+        self._reader.start()
+
+    def _read_stdout(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            line = line.rstrip("\n")
+            self.stdout_lines.append(line)
+            m = READY_RE.match(line)
+            if m and not self._ready.is_set():
+                self.http_url, self.zenoh_endpoint = m.group(1), m.group(2)
+                self._ready.set()
+
+    def wait_ready(self, timeout_s: float = DEFAULT_START_TIMEOUT_S) -> None:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self._ready.wait(0.1):
+                return
+            if self.proc.poll() is not None:
+                raise SimPadError(f"tland pad --sim exited with {self.proc.returncode}:\n{self.stderr_tail()}")
+        self.kill()
+        raise SimPadError(f"tland pad --sim not ready within {timeout_s:g} s:\n{self.stderr_tail()}")
+
+    def stderr_tail(self, lines: int = 40) -> str:
+        try:
+            return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-lines:])
+        except OSError:
+            return "(no log)"
+
+    @property
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout_s: float = 10.0) -> int | None:
+        if self.proc.poll() is None:
+            try:
+                self.proc.send_signal(signal.SIGINT)
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(5)
+
+    def __enter__(self) -> SimPadProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def start_sim_pad(tmp_path: Path | str, pad_id: str = "pad-01", site: tuple[float, float] | None = None,
+                  time_scale: float = 20.0, extra_args: Sequence[str] = (), *, name: str | None = None,
+                  zenoh_port: int | None = None, http_port: int | None = None,
+                  fleet_key_file: Path | str | None = None, operator_token: str | None = None,
+                  ambient_c: float | None = None, start_timeout_s: float = DEFAULT_START_TIMEOUT_S,
+                  env: dict[str, str] | None = None) -> SimPadProcess:
+    """Start ``tland pad --sim`` with its data under ``tmp_path/<pad_id>`` and wait until ready."""
+    base = Path(tmp_path) / pad_id
+    data_dir = base / "data"
+    data_dir.mkdir(parents=True, exist_ok=True)
+    zport = zenoh_port or _free_port()
+    hport = http_port or _free_port()
+    cmd = [*tland_command(), "pad", "--sim", "--pad-id", pad_id, "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
+           "--http", f"127.0.0.1:{hport}", "--data-dir", str(data_dir), "--time-scale", f"{time_scale:g}"]
+    if site is not None:
+        cmd += ["--site", f"{site[0]},{site[1]}"]
+    if name is not None:
+        cmd += ["--name", name]
+    if ambient_c is not None:
+        cmd += ["--ambient-c", f"{ambient_c:g}"]
+    fleet_key = DEV_FLEET_KEY
+    if fleet_key_file is not None:
+        cmd += ["--fleet-key-file", str(fleet_key_file)]
+        fleet_key = Path(fleet_key_file).read_bytes().strip()
+    token = operator_token or DEV_OPERATOR_TOKEN
+    if operator_token is not None:
+        cmd += ["--operator-token", operator_token]
+    cmd += list(extra_args)
+    log_path = base / "pad.log"
+    log = open(log_path, "w")  # noqa: SIM115 - owned by the child
+    full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True, env=full_env, cwd=str(base))
+    log.close()
+    pad = SimPadProcess(proc, pad_id=pad_id, data_dir=data_dir, log_path=log_path, fleet_key=fleet_key, operator_token=token)
+    try:
+        pad.wait_ready(start_timeout_s)
+    except BaseException:
+        pad.kill()
+        raise
+    return pad
