@@ -11,6 +11,7 @@ The table (DESIGN.md, "The pad contract"):
     tland/vehicle/{vehicle_id}/state               publisher: VehicleState
     tland/registry/pads                            queryable: RegistryQuery (selector params) -> RegistryAnswer
     tland/registry/pad/{pad_id}                    queryable: one pad's record and history
+    tland/sim/pad/{pad_id}/plant                   SIMULATION ONLY publisher: PlantState
 
 Ids become key chunks, so anything that would split a chunk (``/``), widen it into a wildcard
 (``*``, ``$``), or confuse selectors and verbatim chunks (``#``, ``?``, ``@``) is refused, as is
@@ -93,6 +94,12 @@ REGISTRY_ALL = f"{ROOT}/registry/**"
 REGISTRY_PADS = f"{ROOT}/registry/pads"
 REGISTRY_PAD_ANY = f"{ROOT}/registry/pad/*"
 """Wildcard over every ``tland/registry/pad/{pad_id}`` (what the registry's queryable declares)."""
+
+
+def sim_pad_plant(pad_id: str) -> str:
+    """SIMULATION ONLY: ``tland/sim/pad/{pad_id}/plant``, where ``tland pad --sim`` publishes the
+    true plant temperatures of padfw-sim (PlantState) for the thermal camera renderer."""
+    return f"{ROOT}/sim/pad/{validate_id(pad_id, 'pad id')}/plant"
 
 
 def registry_pad(pad_id: str) -> str:
