@@ -566,6 +566,28 @@ class ErrorReply(_Message):
     details: list[str] = []
 
 
+class PlantState(_Message):
+    """SIMULATION ONLY: the true state of padfw-sim's plant model, published by ``tland pad --sim``
+    on ``tland/sim/pad/{pad_id}/plant`` (keys.sim_pad_plant) so that the thermal camera renderer
+    draws the markers as they really are (not as the pad's own sensors report them).
+    Temperatures by marker id (not firmware channel)."""
+
+    pad_id: PadId
+    stamp_s: Finite
+    sim_time_s: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+    ambient_c: Finite
+    background_c: Finite
+    face_temp_c: dict[int, Finite]
+    sink_temp_c: dict[int, Finite] = {}
+    power_w: dict[int, Annotated[float, Field(ge=0.0, allow_inf_nan=False)]] = {}
+    time_scale: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 1.0
+
+    @field_validator("pad_id")
+    @classmethod
+    def _pad_id(cls, v: str) -> str:
+        return _check_id(v, "pad id")
+
+
 # --------------------------------------------------------------------------------------------
 # Parsing untrusted input
 # --------------------------------------------------------------------------------------------
