@@ -12,6 +12,7 @@ The table (DESIGN.md, "The pad contract"):
     tland/registry/pads                            queryable: RegistryQuery (selector params) -> RegistryAnswer
     tland/registry/pad/{pad_id}                    queryable: one pad's record and history
     tland/sim/pad/{pad_id}/plant                   SIMULATION ONLY publisher: PlantState
+    tland/sim/vehicle/{vehicle_id}/camera          SIMULATION ONLY publisher: thermal frames (onboard.camera.sources codec)
 
 Ids become key chunks, so anything that would split a chunk (``/``), widen it into a wildcard
 (``*``, ``$``), or confuse selectors and verbatim chunks (``#``, ``?``, ``@``) is refused, as is
@@ -100,6 +101,12 @@ def sim_pad_plant(pad_id: str) -> str:
     """SIMULATION ONLY: ``tland/sim/pad/{pad_id}/plant``, where ``tland pad --sim`` publishes the
     true plant temperatures of padfw-sim (PlantState) for the thermal camera renderer."""
     return f"{ROOT}/sim/pad/{validate_id(pad_id, 'pad id')}/plant"
+
+
+def sim_vehicle_camera(vehicle_id: str) -> str:
+    """SIMULATION ONLY: ``tland/sim/vehicle/{vehicle_id}/camera``, where ``tland sim-fc`` publishes
+    the rendered thermal frames (binary, see onboard.camera.sources) for ``tland onboard``."""
+    return f"{ROOT}/sim/vehicle/{validate_id(vehicle_id, 'vehicle id')}/camera"
 
 
 def registry_pad(pad_id: str) -> str:
