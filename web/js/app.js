@@ -1,0 +1,466 @@
+// The pad operator dashboard: wires the API, the live feed and the panels together.
+//
+// Data flow: on open (and after every reconnect) GET info, status, events, telemetry, session;
+// then the WebSocket /api/live pushes every status and event. The page never claims READY on
+// old data: a status older than STALE_AFTER_S, or a lost connection, shows as STALE.
+
+import { PadApi, LiveFeed } from './api.js';
+import { History, normaliseRow, sampleFromStatus } from './history.js';
+import { TimeChart } from './charts.js';
+import { EventList } from './events.js';
+import { Operator } from './operator.js';
+import { renderPad, renderLegend } from './paddraw.js';
+import {
+  SERIES_COLOURS, SERIES_DASHES, crossCheck, contrastWord, faultWords, fmt, fmtAge, fmtClock, fmtDuration,
+  fmtLatLon, fmtSigned, isNum, markerClass, markerName, stateInfo,
+} from './format.js';
+
+export const STALE_AFTER_S = 5;
+
+const $ = (id) => document.getElementById(id);
+const api = new PadApi('');
+const history = new History();
+const state = {
+  info: null,
+  status: null,
+  statusAt: null, // performance.now() when the last status arrived
+  connected: false,
+  disconnect: null,
+  sessionsFetchedFor: undefined,
+};
+
+const charts = {
+  temp: new TimeChart($('chart-temp'), { unit: '°C', minSpan: 4 }),
+  contrast: new TimeChart($('chart-contrast'), { unit: 'K', minSpan: 4, includeZero: true }),
+  power: new TimeChart($('chart-power'), { unit: 'W', minSpan: 2, includeZero: true }),
+};
+
+const events = new EventList({
+  tbody: $('event-rows'), kindBox: $('kind-filters'), severity: $('severity-filter'), text: $('text-filter'), count: $('event-count'),
+});
+
+const operator = new Operator({
+  api, form: $('login-form'), input: $('token-input'), loginResult: $('login-result'), slot: $('controls-slot'),
+  template: $('controls-template'), result: $('control-result'), dialog: $('confirm-dialog'),
+  getStatus: () => state.status,
+  onAction: () => { refreshEvents(); },
+});
+
+function markerInfo(id) {
+  return state.info?.markers?.find((m) => m.marker_id === id);
+}
+
+function markerLabel(id) {
+  const m = markerInfo(id);
+  return m ? markerName(m) : `Marker ${id}`;
+}
+
+function statusAgeS() {
+  return state.statusAt === null ? null : (performance.now() - state.statusAt) / 1000;
+}
+
+// ---------------------------------------------------------------------------------------------
+// header and readiness
+
+function renderHeader() {
+  const info = state.info;
+  if (!info) return;
+  $('pad-name').textContent = info.name;
+  $('pad-id').textContent = info.pad_id;
+  document.title = `${info.name} (${info.pad_id}) — tland pad`;
+  const s = info.site;
+  $('pad-site').textContent = s
+    ? `${fmtLatLon(s.lat_deg, s.lon_deg)} · ${fmt(s.alt_m, 0, 'm')} · pad north ${fmt(s.heading_deg, 0, '°')} from true north · ${info.size_x_m} × ${info.size_y_m} m`
+    : '';
+  const fw = state.status?.firmware_version ?? info.firmware_version;
+  $('fw-version').textContent = fw ? `firmware ${fw}` : '';
+}
+
+function shownState() {
+  const st = state.status;
+  if (!st) return { state: null, reasons: [] };
+  const age = statusAgeS();
+  if (!state.connected) {
+    return { state: 'STALE', reasons: [`The dashboard lost its connection to the pad service; the last state it reported was ${st.state}.`] };
+  }
+  if (age !== null && age > STALE_AFTER_S) {
+    return { state: 'STALE', reasons: [`No status from the pad for ${fmtDuration(age)}; the last state it reported was ${st.state}.`] };
+  }
+  const reasons = [...(st.reasons ?? [])];
+  for (const f of st.faults ?? []) {
+    const words = `Fault: ${faultWords(f)}.`;
+    if (!reasons.some((r) => r.toLowerCase().includes(String(f).toLowerCase()))) reasons.push(words);
+  }
+  return { state: st.state, reasons };
+}
+
+function renderReadiness() {
+  const { state: s, reasons } = shownState();
+  const box = $('state');
+  if (!s) return;
+  const si = stateInfo(s);
+  box.className = `state ${si.cls}`;
+  box.dataset.state = s;
+  $('state-icon').textContent = si.icon;
+  $('state-word').textContent = s;
+  $('state-answer').textContent = si.answer;
+  const st = state.status;
+  $('state-eta').textContent = s === 'WARMING' && isNum(st?.time_to_ready_s)
+    ? `Estimated time to ready: about ${fmtDuration(st.time_to_ready_s)}.`
+    : s === 'READY' ? `All required markers hold their contrast.` : '';
+  const ul = $('reasons');
+  ul.replaceChildren(...reasons.map((r) => { const li = document.createElement('li'); li.textContent = r; return li; }));
+}
+
+function renderFaultBanner() {
+  const st = state.status;
+  const faults = [...new Set([...(st?.faults ?? []), ...(st?.markers ?? []).flatMap((m) => (m.faults ?? []).map((f) => `${f}@${m.marker_id}`))])];
+  const banner = $('fault-banner');
+  const active = st && (st.state === 'FAULT' || faults.length > 0);
+  banner.hidden = !active;
+  if (!active) return;
+  const global = (st.faults ?? []).map(faultWords);
+  const perMarker = (st.markers ?? []).filter((m) => m.faults?.length).map((m) => `${markerLabel(m.marker_id)}: ${m.faults.map(faultWords).join(', ')}`);
+  const parts = [...new Set([...perMarker, ...global.filter((g) => !perMarker.some((p) => p.includes(g)))])];
+  $('fault-banner-text').textContent = (parts.length ? parts.join('; ') : 'the firmware reports a fault') +
+    (operator.token ? ' — use “Clear latched faults” once the cause is fixed.' : ' — an operator must clear it after fixing the cause.');
+}
+
+function renderConnection() {
+  const tag = $('conn-state');
+  tag.dataset.connected = String(state.connected);
+  tag.className = `tag ${state.connected ? 'ok' : 'bad'}`;
+  tag.textContent = state.connected ? '● live' : '✖ offline';
+  $('conn-banner').hidden = state.connected;
+  if (!state.connected && state.disconnect) {
+    const d = state.disconnect;
+    $('conn-banner-detail').textContent = `Reconnecting automatically (attempt ${d.attempt}, next try in ${(d.delayMs / 1000).toFixed(1)} s).`;
+  }
+}
+
+function renderAge() {
+  const age = statusAgeS();
+  const st = state.status;
+  $('status-age').textContent = st ? `${fmtAge(age)} (pad clock ${fmtClock(st.stamp_s)}, #${st.seq})` : 'no update yet';
+}
+
+// ---------------------------------------------------------------------------------------------
+// markers and power
+
+function renderTiles() {
+  const st = state.status;
+  const wrap = $('marker-tiles');
+  const ids = state.info?.markers?.map((m) => m.marker_id) ?? st?.markers?.map((m) => m.marker_id) ?? [];
+  const byId = new Map((st?.markers ?? []).map((m) => [m.marker_id, m]));
+  const tiles = ids.map((id) => {
+    const ms = byId.get(id);
+    const mi = markerInfo(id);
+    const cls = markerClass(ms);
+    const div = document.createElement('article');
+    div.className = `tile ${cls}`;
+    div.dataset.markerId = id;
+    const h = document.createElement('h3');
+    const name = document.createElement('span');
+    name.textContent = `${markerLabel(id)}`;
+    const tag = document.createElement('span');
+    tag.className = `tag ${cls}`;
+    tag.textContent = contrastWord(ms);
+    h.append(name, tag);
+    const dl = document.createElement('dl');
+    const target = ms?.target_contrast_k;
+    const frac = ms && isNum(ms.contrast_k) && isNum(target) && target !== 0 ? Math.max(0, Math.min(1, ms.contrast_k / target)) : 0;
+    const rows = [
+      ['kind', mi ? `${mi.kind}${mi.kind === 'aruco' ? ` ${mi.aruco_dictionary ?? ''} #${mi.aruco_id ?? ''}` : ''}, ${(mi.size_m * 100).toFixed(0)} cm, ${mi.polarity}` : '–'],
+      ['face', fmt(ms?.face_temp_c, 1, '°C')],
+      ['sink', fmt(ms?.sink_temp_c, 1, '°C')],
+      ['contrast', `${fmtSigned(ms?.contrast_k, 1, 'K')} of ${fmtSigned(target, 1, 'K')}`],
+      ['duty', isNum(ms?.duty_permille) ? `${(ms.duty_permille / 10).toFixed(1)} %` : '–'],
+      ['power', fmt(ms?.power_w, 2, 'W')],
+    ];
+    for (const [k, v] of rows) {
+      const dt = document.createElement('dt'); dt.textContent = k;
+      const dd = document.createElement('dd'); dd.textContent = v;
+      if (k === 'contrast') {
+        const bar = document.createElement('div');
+        bar.className = 'bar';
+        bar.setAttribute('aria-hidden', 'true');
+        const fill = document.createElement('span');
+        fill.style.width = `${(frac * 100).toFixed(0)}%`;
+        bar.append(fill);
+        dd.append(bar);
+      }
+      dl.append(dt, dd);
+    }
+    div.append(h, dl);
+    if (ms?.faults?.length) {
+      const p = document.createElement('p');
+      p.className = 'faults';
+      p.textContent = `✖ ${ms.faults.map(faultWords).join('; ')}`;
+      div.append(p);
+    }
+    if (ms && !ms.enabled) {
+      const p = document.createElement('p');
+      p.className = 'small muted';
+      p.textContent = 'channel disabled';
+      div.append(p);
+    }
+    return div;
+  });
+  wrap.replaceChildren(...tiles);
+}
+
+function renderPower() {
+  const st = state.status;
+  if (!st) return;
+  const budget = isNum(st.budget_w) ? st.budget_w : state.info?.power_budget_w ?? 10;
+  const total = st.total_power_w;
+  const el = $('power-total');
+  el.textContent = fmt(total, 2, 'W');
+  el.dataset.totalW = String(total);
+  el.dataset.budgetW = String(budget);
+  $('power-budget').textContent = fmt(budget, 1, 'W');
+  const scaleMax = Math.max(budget, 10);
+  $('gauge-max').textContent = fmt(scaleMax, 0, 'W');
+  const gauge = $('power-gauge');
+  gauge.setAttribute('aria-valuemax', String(scaleMax));
+  gauge.setAttribute('aria-valuenow', String(total));
+  gauge.setAttribute('aria-valuetext', `${fmt(total, 2, 'W')} of ${fmt(budget, 1, 'W')} budget`);
+  gauge.querySelector('.gauge-budget').style.left = `calc(${(budget / scaleMax) * 100}% - 2px)`;
+  gauge.querySelector('.gauge-budget').style.right = 'auto';
+  const segs = (st.markers ?? []).map((m, i) => {
+    const d = document.createElement('div');
+    d.style.width = `${Math.max(0, (m.power_w / scaleMax) * 100)}%`;
+    d.style.background = SERIES_COLOURS[i % SERIES_COLOURS.length];
+    d.title = `${markerLabel(m.marker_id)}: ${fmt(m.power_w, 2, 'W')}`;
+    return d;
+  });
+  $('power-segments').replaceChildren(...segs);
+  const rows = (st.markers ?? []).map((m, i) => {
+    const tr = document.createElement('tr');
+    const share = isNum(total) && total > 0 ? (m.power_w / total) * 100 : 0;
+    const cells = [markerLabel(m.marker_id), fmt(m.power_w, 2, 'W'), `${share.toFixed(0)} %`, isNum(m.duty_permille) ? `${(m.duty_permille / 10).toFixed(0)} %` : '–'];
+    cells.forEach((c, k) => {
+      const td = document.createElement('td');
+      if (k === 0) {
+        const sw = document.createElement('span');
+        sw.className = 'swatch';
+        sw.style.background = SERIES_COLOURS[i % SERIES_COLOURS.length];
+        td.append(sw);
+      }
+      td.append(c);
+      tr.append(td);
+    });
+    return tr;
+  });
+  $('power-rows').replaceChildren(...rows);
+  const cc = crossCheck(total, st.supply_power_w);
+  const p = $('ina226');
+  p.className = `crosscheck small ${cc.ok === true ? 'ok' : cc.ok === false ? 'warn' : ''}`;
+  p.textContent = cc.text;
+  p.dataset.ok = String(cc.ok);
+}
+
+// ---------------------------------------------------------------------------------------------
+// charts
+
+function drawCharts() {
+  const ids = history.markerIds();
+  const now = state.status?.stamp_s != null && state.statusAt !== null
+    ? state.status.stamp_s + statusAgeS()
+    : history.lastT;
+  const byMarker = (field) => ids.map((id, i) => ({
+    label: markerLabel(id).replace('ArUco plate', 'ArUco').replace('Blob ', 'B'),
+    colour: SERIES_COLOURS[i % SERIES_COLOURS.length],
+    dash: SERIES_DASHES[i % SERIES_DASHES.length],
+    points: history.series((s) => s.markers.get(id)?.[field] ?? null),
+  }));
+  const temps = byMarker('face_temp_c').map((s) => ({ ...s, label: `${s.label} face` }));
+  temps.push({ label: 'background', colour: '#a9b4c0', dash: [2, 2], width: 1.5, points: history.series((s) => s.background_c) });
+  temps.push({ label: 'sinks (thin)', colour: '#6d7a88', dash: [], width: 1, points: [] });
+  for (const [i, id] of ids.entries()) {
+    temps.push({ label: '', colour: SERIES_COLOURS[i % SERIES_COLOURS.length], dash: [1, 3], width: 1, points: history.series((s) => s.markers.get(id)?.sink_temp_c ?? null), noLegend: true });
+  }
+  charts.temp.draw(temps.filter((s) => !s.noLegend).concat(temps.filter((s) => s.noLegend).map((s) => ({ ...s, label: '' }))).filter((s) => s.label || s.points.length), now);
+
+  const contrast = byMarker('contrast_k');
+  const target = history.series((s) => {
+    for (const m of s.markers.values()) if (isNum(m.target_contrast_k)) return m.target_contrast_k;
+    return null;
+  });
+  const fallbackTarget = state.status?.markers?.[0]?.target_contrast_k ?? state.info?.contrast_target_k;
+  contrast.push({
+    label: 'target', colour: '#e8edf2', dash: [8, 5], width: 1.5,
+    points: target.some(([, v]) => isNum(v)) ? target : (isNum(fallbackTarget) && now ? [[now - 600, fallbackTarget], [now, fallbackTarget]] : []),
+  });
+  charts.contrast.draw(contrast, now);
+
+  const budget = state.status?.budget_w ?? state.info?.power_budget_w ?? 10;
+  charts.power.draw([
+    { label: 'markers total', colour: '#7cc4ff', dash: [], width: 2.5, points: history.series((s) => s.total_w) },
+    { label: 'INA226 supply', colour: '#ffb640', dash: [6, 3], width: 2, points: history.series((s) => s.supply_w) },
+    { label: `budget ${fmt(budget, 0, 'W')}`, colour: '#ff5d5d', dash: [2, 3], width: 1.5, points: now ? [[now - 700, budget], [now + 10, budget]] : [] },
+  ], now);
+}
+
+// ---------------------------------------------------------------------------------------------
+// session
+
+function sessionRows(sess) {
+  const rows = [
+    ['vehicle', sess.vehicle_id],
+    ['intent', sess.intent],
+    ['phase', sess.phase ?? 'no hint yet'],
+    ['height', isNum(sess.height_m) ? fmt(sess.height_m, 1, 'm') : '–'],
+    ['session', sess.session_id],
+  ];
+  if (isNum(sess.expires_s)) {
+    const left = sess.expires_s - (state.status?.stamp_s ?? Date.now() / 1000);
+    rows.push(['expires', `${fmtClock(sess.expires_s)} (${left >= 0 ? 'in ' + fmtDuration(left) : 'expired'})`]);
+  }
+  return rows;
+}
+
+function renderSession() {
+  const cur = state.status?.session;
+  const box = $('session-current');
+  if (!cur) {
+    const p = document.createElement('p');
+    p.className = 'muted';
+    p.textContent = 'No vehicle holds the pad.';
+    box.replaceChildren(p);
+    box.dataset.sessionId = '';
+  } else {
+    const card = document.createElement('div');
+    card.className = 'session-card';
+    const head = document.createElement('p');
+    head.innerHTML = '<span class="tag warn">◆ held</span> ';
+    head.append(`Vehicle ${cur.vehicle_id} holds the pad for ${cur.intent}.`);
+    const dl = document.createElement('dl');
+    for (const [k, v] of sessionRows(cur)) {
+      const dt = document.createElement('dt'); dt.textContent = k;
+      const dd = document.createElement('dd'); dd.textContent = v ?? '–';
+      dl.append(dt, dd);
+    }
+    card.append(head, dl);
+    box.replaceChildren(card);
+    box.dataset.sessionId = cur.session_id;
+  }
+  const sid = cur?.session_id ?? null;
+  if (sid !== state.sessionsFetchedFor) {
+    state.sessionsFetchedFor = sid;
+    refreshSessions();
+  }
+}
+
+function sessionList(body) {
+  if (!body) return [];
+  if (Array.isArray(body)) return body;
+  return body.recent ?? body.sessions ?? body.history ?? [];
+}
+
+async function refreshSessions() {
+  let body;
+  try { body = await api.get('/api/session'); } catch { return; }
+  const list = sessionList(body).slice().sort((a, b) => (b.started_s ?? b.granted_s ?? b.expires_s ?? 0) - (a.started_s ?? a.granted_s ?? a.expires_s ?? 0));
+  const tbody = $('session-recent');
+  if (!list.length) {
+    tbody.innerHTML = '<tr><td colspan="4" class="muted">none</td></tr>';
+    return;
+  }
+  tbody.replaceChildren(...list.slice(0, 10).map((s) => {
+    const tr = document.createElement('tr');
+    const end = s.ended_s ?? s.released_s ?? s.expires_s;
+    const why = s.end_reason ?? s.reason ?? s.outcome ?? s.state ?? '';
+    const cells = [s.vehicle_id ?? '–', s.intent ?? '–', s.phase ?? s.last_phase ?? '–', `${isNum(end) ? fmtClock(end) : '–'}${why ? ' · ' + why : ''}`];
+    for (const c of cells) { const td = document.createElement('td'); td.textContent = c; tr.append(td); }
+    return tr;
+  }));
+}
+
+// ---------------------------------------------------------------------------------------------
+// data in
+
+function eventList(body) {
+  if (Array.isArray(body)) return body;
+  return body?.events ?? [];
+}
+
+async function refreshEvents() {
+  try {
+    const since = events.lastId;
+    events.add(eventList(await api.get('/api/events', { since: since || undefined, limit: 500 })));
+  } catch { /* the live feed's banner already tells */ }
+}
+
+function telemetryRows(body) {
+  if (Array.isArray(body)) return body;
+  return body?.rows ?? body?.telemetry ?? body?.samples ?? [];
+}
+
+async function loadHistory() {
+  const since = history.lastT ?? Date.now() / 1000 - 600;
+  try {
+    const rows = telemetryRows(await api.get('/api/telemetry', { since }));
+    for (const r of rows) history.add(normaliseRow(r));
+  } catch { /* charts fill from live data */ }
+}
+
+function onStatus(st) {
+  state.status = st;
+  state.statusAt = performance.now();
+  history.add(sampleFromStatus(st));
+  renderAll();
+}
+
+function onEvent(ev) {
+  events.add([ev]);
+  if (String(ev.kind).startsWith('session')) refreshSessions();
+}
+
+function renderAll() {
+  renderHeader();
+  renderReadiness();
+  renderFaultBanner();
+  renderConnection();
+  renderAge();
+  renderTiles();
+  renderPower();
+  renderSession();
+  const span = renderPad($('pad-svg'), state.info, state.status);
+  renderLegend($('pad-legend'), span);
+}
+
+async function loadAll() {
+  try {
+    state.info = await api.get('/api/info');
+  } catch { /* retried on the next connection */ }
+  try {
+    const st = await api.get('/api/status');
+    if (!state.status || st.seq !== state.status.seq || st.stamp_s > state.status.stamp_s) onStatus(st);
+  } catch { /* idem */ }
+  renderAll();
+  await Promise.all([refreshEvents(), loadHistory(), refreshSessions()]);
+  drawCharts();
+}
+
+const live = new LiveFeed({
+  url: `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/live`,
+  onStatus,
+  onEvent,
+  onConnection: (up, detail) => {
+    const was = state.connected;
+    state.connected = up;
+    state.disconnect = detail;
+    renderConnection();
+    renderReadiness();
+    if (up && !was) loadAll();
+  },
+});
+
+renderAll();
+live.start();
+setInterval(() => { renderAge(); renderReadiness(); drawCharts(); }, 1000);
+setInterval(refreshSessions, 15000);
+window.addEventListener('resize', drawCharts);
+// for tests and the curious: the page's model
+window.tlandDashboard = { state, history, events, operator };

@@ -1,0 +1,137 @@
+// Top-down drawing of the pad to scale, in SVG user units of metres.
+//
+// Pad frame P (DESIGN.md): x along the reference edge ("pad north", drawn up), y to its right
+// (drawn right), origin at the landing point. Each marker face is drawn at its true size
+// (margin included), filled with its face temperature on a thermal ramp, outlined by how it
+// stands against its target contrast, and labelled with a symbol and the number.
+
+import { contrastWord, fmt, fmtSigned, isNum, markerClass, markerName, thermalColour, thermalSpan, ironbow } from './format.js';
+
+const NS = 'http://www.w3.org/2000/svg';
+const OUTLINE = { ok: '#3ecf6e', warn: '#ffb640', bad: '#ff5d5d', off: '#9aa7b4' };
+const DASH = { ok: '', warn: '0.02 0.012', bad: '', off: '0.008 0.008' };
+
+function el(name, attrs = {}, text) {
+  const e = document.createElementNS(NS, name);
+  for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, String(v));
+  if (text !== undefined) e.textContent = text;
+  return e;
+}
+
+export function padGeometry(info) {
+  const sx = info.size_x_m, sy = info.size_y_m;
+  const margin = 0.16 * Math.max(sx, sy);
+  const width = sy + 2 * margin, height = sx + 2 * margin;
+  // P (x north, y right) -> SVG (u right, v down)
+  const toSvg = (x, y) => [margin + sy / 2 + y, margin + sx / 2 - x];
+  return { sx, sy, margin, width, height, toSvg, font: 0.046 * Math.max(sx, sy) };
+}
+
+export function renderPad(svg, info, status) {
+  if (!info) return;
+  const g = padGeometry(info);
+  svg.setAttribute('viewBox', `0 0 ${g.width.toFixed(3)} ${g.height.toFixed(3)}`);
+  const title = svg.querySelector('title');
+  svg.replaceChildren();
+  if (title) svg.append(title);
+  const byId = new Map((status?.markers ?? []).map((m) => [m.marker_id, m]));
+  const targetK = Math.max(...(status?.markers ?? []).map((m) => Math.abs(m.target_contrast_k ?? 0)), info.contrast_target_k ?? 8);
+  const span = thermalSpan(status?.background_temp_c, targetK, info.markers.some((m) => m.polarity === 'cold'));
+
+  // the pad plate, drawn at the colour of the background temperature
+  const [u0, v0] = g.toSvg(g.sx / 2, -g.sy / 2);
+  svg.append(el('rect', {
+    x: u0, y: v0, width: g.sy, height: g.sx, stroke: '#8895a3',
+    fill: isNum(status?.background_temp_c) ? thermalColour(status.background_temp_c, span) : '#2a2f36',
+    'stroke-width': g.font * 0.12,
+  }));
+
+  // landing point
+  const [cu, cv] = g.toSvg(0, 0);
+  const r = g.font * 0.9;
+  svg.append(el('path', { d: `M${cu - r},${cv} H${cu + r} M${cu},${cv - r} V${cv + r}`, stroke: '#e8edf2', 'stroke-width': g.font * 0.08 }));
+  svg.append(el('circle', { cx: cu, cy: cv, r: r * 0.6, fill: 'none', stroke: '#e8edf2', 'stroke-width': g.font * 0.06 }));
+
+  // axes, in the margins: x = pad north (up), y = right
+  const [tu, tv] = g.toSvg(g.sx / 2, 0);
+  svg.append(el('text', { x: tu, y: tv - g.font * 0.6, 'font-size': g.font * 0.85, 'text-anchor': 'middle', class: 'sub' }, '↑ x, pad north'));
+  const [ru, rv] = g.toSvg(0, g.sy / 2);
+  svg.append(el('text', { x: ru + g.font * 0.4, y: rv + g.font * 0.3, 'font-size': g.font * 0.85, class: 'sub' }, 'y →'));
+
+  // true north, from the site's heading (pad x is heading_deg clockwise from true north)
+  const heading = info.site?.heading_deg ?? 0;
+  const [nu, nv] = [g.width - g.margin * 0.5, g.margin * 0.5];
+  const na = (-heading * Math.PI) / 180;
+  const nl = g.margin * 0.32;
+  const tip = [nu + nl * Math.sin(na), nv - nl * Math.cos(na)];
+  const tail = [nu - nl * Math.sin(na), nv + nl * Math.cos(na)];
+  svg.append(el('line', { x1: tail[0], y1: tail[1], x2: tip[0], y2: tip[1], stroke: '#a9b4c0', 'stroke-width': g.font * 0.1 }));
+  svg.append(el('circle', { cx: tip[0], cy: tip[1], r: g.font * 0.15, fill: '#a9b4c0' }));
+  svg.append(el('text', { x: nu - g.margin * 0.1, y: nv + nl + g.font * 1.1, 'font-size': g.font * 0.8, 'text-anchor': 'middle' }, `N ${Math.round(heading)}°`));
+
+  // scale bar
+  const bar = g.sx >= 2 ? 0.5 : 0.25;
+  const [bu, bv] = [g.width - g.margin * 0.3 - bar, g.height - g.margin * 0.35];
+  svg.append(el('path', { d: `M${bu},${bv - g.font * 0.3} V${bv} H${bu + bar} V${bv - g.font * 0.3}`, stroke: '#a9b4c0', fill: 'none', 'stroke-width': g.font * 0.08 }));
+  svg.append(el('text', { x: bu + bar / 2, y: bv - g.font * 0.5, 'font-size': g.font * 0.8, 'text-anchor': 'middle' }, `${Math.round(bar * 100)} cm`));
+
+  // markers
+  const described = [];
+  for (const m of info.markers) {
+    const ms = byId.get(m.marker_id);
+    const cls = markerClass(ms);
+    const outer = m.size_m + 2 * (m.margin_m ?? 0);
+    const [mu, mv] = g.toSvg(m.x_m, m.y_m);
+    const grp = el('g', { 'data-marker-id': m.marker_id, 'data-class': cls, class: `pad-marker ${cls}` });
+    grp.append(el('title', {}, `${markerName(m)}: ${contrastWord(ms)}`));
+    grp.append(el('rect', {
+      x: mu - outer / 2, y: mv - outer / 2, width: outer, height: outer,
+      fill: thermalColour(ms?.face_temp_c, span),
+      stroke: OUTLINE[cls], 'stroke-width': Math.max(outer * 0.08, g.font * 0.14), 'stroke-dasharray': DASH[cls],
+    }));
+    if (m.kind === 'aruco') {
+      // the printed pattern's outline inside the heated margin
+      grp.append(el('rect', {
+        x: mu - m.size_m / 2, y: mv - m.size_m / 2, width: m.size_m, height: m.size_m,
+        fill: 'none', stroke: '#000', 'stroke-opacity': 0.55, 'stroke-width': m.size_m * 0.06,
+      }));
+    }
+    // label towards the pad's centre so it stays on the drawing
+    const right = m.y_m <= 0;
+    const lu = mu + (right ? 1 : -1) * (outer / 2 + g.font * 0.35);
+    const symbol = { ok: '✔', warn: '◔', bad: '✖', off: '○' }[cls];
+    const contrast = ms ? fmtSigned(ms.contrast_k, 1, 'K') : '–';
+    const label = `${symbol} ${m.kind === 'aruco' ? 'A' : 'B'}${m.marker_id} ${contrast}`;
+    const txt = el('text', { x: lu, y: mv - g.font * 0.1, 'font-size': g.font, 'text-anchor': right ? 'start' : 'end', 'font-weight': 700 }, label);
+    const sub = el('text', { x: lu, y: mv + g.font * 0.95, 'font-size': g.font * 0.8, 'text-anchor': right ? 'start' : 'end', class: 'sub' },
+      ms ? `${fmt(ms.face_temp_c, 1, '°C')} · target ${fmtSigned(ms.target_contrast_k, 1, 'K')}` : 'no data');
+    grp.append(txt, sub);
+    svg.append(grp);
+    described.push(`${markerName(m)} ${contrastWord(ms)} ${contrast}`);
+  }
+  if (title) title.textContent = `Pad ${info.pad_id}, ${g.sx} by ${g.sy} m, seen from above. ` + described.join('; ');
+  return span;
+}
+
+export function renderLegend(div, span) {
+  if (!span) return;
+  const stops = Array.from({ length: 11 }, (_, i) => `${ironbow(i / 10)} ${i * 10}%`).join(', ');
+  div.innerHTML = '';
+  const ramp = document.createElement('span');
+  ramp.className = 'legend-ramp';
+  ramp.style.background = `linear-gradient(90deg, ${stops})`;
+  const lo = document.createElement('span');
+  lo.className = 'num';
+  lo.textContent = fmt(span.lo, 0, '°C');
+  const hi = document.createElement('span');
+  hi.className = 'num';
+  hi.textContent = fmt(span.hi, 0, '°C');
+  const ramps = document.createElement('span');
+  ramps.append(lo, ' ', ramp, ' ', hi);
+  ramps.style.display = 'inline-flex';
+  ramps.style.alignItems = 'center';
+  ramps.style.gap = '4px';
+  const key = document.createElement('span');
+  key.textContent = 'fill = face temperature · ✔ solid = at contrast · ◔ dashed = short of target · ✖ = fault · ○ = off';
+  div.append(ramps, key);
+}
