@@ -1,0 +1,145 @@
+"""Divert support: ask the fleet registry which pads are ready near the vehicle.
+
+    nearest_ready_pads(session_or_config, lat_deg, lon_deg, radius_m, limit=5)
+        -> list[RegistryPadRecord], nearest first, each with distance_m
+
+One Zenoh query to ``tland/registry/pads?near=LAT,LON;radius_m=R;ready=true;online=true;limit=N``
+(:data:`protocol.keys.REGISTRY_PADS`). The registry counts a pad as ready only when it is online
+and its last READY status is fresh. By default pads held by another vehicle's session are left
+out too (``vehicle_id`` = ours is kept: we may already hold the pad we divert to), and
+``exclude`` drops pads by id (the pad that just refused us). Guidance calls this when its pad is
+not ready or is reserved by someone else; it must never block the control loop, so call it from
+the link thread with a short ``timeout_s`` and treat :class:`RegistryUnavailable` as "no divert
+target, keep holding".
+
+Errors::
+
+    DivertError               base (a RuntimeError)
+    ├── RegistryUnavailable   no registry answered within timeout_s
+    └── RegistryRefused       the registry answered with an ErrorReply (bad parameters)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import zenoh
+
+from protocol import keys
+from protocol.errors import MessageValidationError
+from protocol.messages import REGISTRY_MAX_LIMIT, ErrorReply, RegistryAnswer, RegistryPadRecord, parse
+
+DEFAULT_LIMIT = 5
+DEFAULT_TIMEOUT_S = 2.0
+
+
+class DivertError(RuntimeError):
+    """The divert query failed."""
+
+
+class RegistryUnavailable(DivertError):
+    """No registry answered."""
+
+
+class RegistryRefused(DivertError):
+    """The registry refused the query; ``reply`` is its ErrorReply (or None if unparsable)."""
+
+    def __init__(self, message: str, reply: ErrorReply | None):
+        super().__init__(message)
+        self.reply = reply
+
+
+def registry_selector(lat_deg: float, lon_deg: float, radius_m: float, limit: int) -> str:
+    """The selector of the query (parameters as RegistryQuery.from_params reads them)."""
+    for name, v in (("lat_deg", lat_deg), ("lon_deg", lon_deg), ("radius_m", radius_m)):
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {v!r}")
+    if not radius_m > 0:
+        raise ValueError(f"radius_m must be > 0, got {radius_m!r}")
+    if not 1 <= limit <= REGISTRY_MAX_LIMIT:
+        raise ValueError(f"limit must be 1..{REGISTRY_MAX_LIMIT}, got {limit!r}")
+    return (f"{keys.REGISTRY_PADS}?near={lat_deg:.7f},{lon_deg:.7f};radius_m={radius_m:.1f};"
+            f"ready=true;online=true;limit={limit}")
+
+
+def _query(session: zenoh.Session, selector: str, timeout_s: float) -> RegistryAnswer:
+    refusal: RegistryRefused | None = None
+    try:
+        replies = session.get(selector, timeout=timeout_s)
+        for reply in replies:
+            if reply.ok is not None:
+                try:
+                    return parse(RegistryAnswer, reply.ok.payload.to_bytes())
+                except MessageValidationError as exc:
+                    refusal = RegistryRefused(f"registry answer does not parse: {exc}", None)
+                    continue
+            raw = reply.err.payload.to_bytes()
+            try:
+                err = parse(ErrorReply, raw)
+                refusal = RegistryRefused(f"registry refused {selector!r}: {err.error}: {'; '.join(err.details)}", err)
+            except MessageValidationError:
+                refusal = RegistryRefused(f"registry refused {selector!r}: {raw[:200]!r}", None)
+    except zenoh.ZError as exc:
+        raise RegistryUnavailable(f"query {selector!r} failed: {exc}") from exc
+    if refusal is not None:
+        raise refusal
+    raise RegistryUnavailable(f"no registry answered {keys.REGISTRY_PADS} within {timeout_s:g} s")
+
+
+def nearest_ready_pads(
+    session_or_config: zenoh.Session | zenoh.Config,
+    lat_deg: float,
+    lon_deg: float,
+    radius_m: float,
+    limit: int = DEFAULT_LIMIT,
+    *,
+    vehicle_id: str | None = None,
+    exclude: Iterable[str] = (),
+    include_reserved: bool = False,
+    timeout_s: float = DEFAULT_TIMEOUT_S,
+) -> list[RegistryPadRecord]:
+    """Ready pads within ``radius_m`` of (lat, lon), nearest first, at most ``limit``.
+
+    ``session_or_config``: an open Zenoh session (the onboard link's), or a Config to open a
+    short-lived session for this one query. Pads reserved by a vehicle other than
+    ``vehicle_id`` are dropped unless ``include_reserved``; pads in ``exclude`` are dropped.
+    Raises ValueError for bad arguments, RegistryUnavailable, RegistryRefused.
+    """
+    if not 1 <= limit <= REGISTRY_MAX_LIMIT:
+        raise ValueError(f"limit must be 1..{REGISTRY_MAX_LIMIT}, got {limit!r}")
+    skip = set(exclude)
+    # Ask for more than needed, since reserved / excluded pads are dropped here.
+    ask = limit if include_reserved and not skip else min(REGISTRY_MAX_LIMIT, max(4 * limit, limit + len(skip) + 16))
+    selector = registry_selector(lat_deg, lon_deg, radius_m, ask)
+    if isinstance(session_or_config, zenoh.Config):
+        try:
+            session = zenoh.open(session_or_config)
+        except zenoh.ZError as exc:
+            raise RegistryUnavailable(f"cannot open Zenoh: {exc}") from exc
+        try:
+            answer = _query(session, selector, timeout_s)
+        finally:
+            session.close()
+    else:
+        answer = _query(session_or_config, selector, timeout_s)
+    out: list[RegistryPadRecord] = []
+    for rec in answer.pads:
+        if rec.pad_id in skip:
+            continue
+        st = rec.last_status
+        if not include_reserved and st is not None and st.session is not None and st.session.vehicle_id != vehicle_id:
+            continue
+        out.append(rec)
+        if len(out) == limit:
+            break
+    return out
+
+
+__all__ = [
+    "DivertError",
+    "RegistryRefused",
+    "RegistryUnavailable",
+    "nearest_ready_pads",
+    "registry_selector",
+]
