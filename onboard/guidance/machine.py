@@ -1,0 +1,408 @@
+"""Takeoff and landing guidance: an explicit state machine over the EKF estimate (paper 4.5).
+
+Phases (:class:`GuidancePhase`, each maps to :class:`protocol.messages.VehiclePhase`)::
+
+    IDLE --start_takeoff--> TAKEOFF --height reached--> HANDOVER
+    any  --start_landing--> ACQUIRE --estimate healthy, pad ready, session--> APPROACH
+    APPROACH --height < refine_height_m--> REFINE
+    REFINE --|e_xy| < 5 cm and |v_xy| < 0.1 m/s for 1 s--> TOUCHDOWN --land detected--> LANDED
+    TOUCHDOWN --|e_xy| > touchdown_abort_m--> REFINE (climb back to the refine height)
+    landing phases --pad not ready / session lost--> HOLD at max(height, hold_height_m)
+    landing/takeoff phases --target lost (blind > target_lost_after_s)--> HOLD
+    HOLD(target lost) --hold_before_climb_s--> CLIMB (re-acquire, bounded retries) --> FAILSAFE
+    HOLD(pad) --pad_wait_timeout_s--> FAILSAFE;   HOLD / CLIMB --cause cleared--> ACQUIRE
+    estimate unhealthy (large covariance): the current phase stops descending
+
+Every transition is logged (:attr:`Guidance.transitions`) with its time and reason.
+
+Output (:class:`GuidanceOutput`): a velocity setpoint in the vehicle's local NED frame L (what
+SET_POSITION_TARGET_LOCAL_NED takes) and a yaw setpoint in L. The guidance computes in the pad
+frame P and rotates with the heading offset ``yaw_local - yaw_pad`` from the autopilot's yaw and
+the EKF's vision yaw, so the (unknown) rotation between L and P never needs to be configured.
+
+Horizontal law: ``v_xy = clip(kp_xy * (target_xy - p_xy), max_speed)`` (the autopilot's velocity
+loop closes the inner loop). Vertical: climb/descend at <= 1 m/s, slowing near the target
+heights; the approach descends only inside a cone ``|e_xy| < cone_base_m + cone_slope * h``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from onboard.estimate.ekf import EkfOutput
+from onboard.estimate.ekf_math import rot_2d, wrap_pi
+from protocol.messages import VehiclePhase
+
+
+class GuidanceConfigError(ValueError):
+    """A guidance limit is invalid (the message names the field)."""
+
+
+class GuidancePhase(enum.Enum):
+    IDLE = "idle"
+    TAKEOFF = "takeoff"
+    HANDOVER = "handover"
+    ACQUIRE = "acquire"
+    APPROACH = "approach"
+    REFINE = "refine"
+    TOUCHDOWN = "touchdown"
+    LANDED = "landed"
+    HOLD = "hold"
+    CLIMB = "climb"
+    FAILSAFE = "failsafe"
+
+    @property
+    def vehicle_phase(self) -> VehiclePhase:
+        return VehiclePhase(self.value)
+
+
+LANDING_PHASES = frozenset({GuidancePhase.ACQUIRE, GuidancePhase.APPROACH, GuidancePhase.REFINE,
+                            GuidancePhase.TOUCHDOWN})
+
+
+class HoldCause(enum.Enum):
+    TARGET_LOST = "target lost"
+    PAD_NOT_READY = "pad not ready"
+    SESSION_LOST = "session lost"
+    COMMANDED = "commanded"
+
+
+class FailsafeAction(enum.Enum):
+    HOVER = "hover"
+    """Hold the current height, zero velocity (the pilot or the mission takes over)."""
+    CLIMB = "climb"
+    """Climb to ``failsafe_height_m`` and hover there."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class GuidanceConfig:
+    max_climb_mps: float = 1.0
+    max_descent_mps: float = 1.0
+    max_speed_xy_mps: float = 1.5
+    max_speed_xy_low_mps: float = 0.4
+    """Horizontal speed limit below the refine height."""
+    kp_xy_per_s: float = 1.0
+    kp_z_per_s: float = 1.0
+    takeoff_height_m: float = 15.0
+    height_tolerance_m: float = 0.15
+    refine_height_m: float = 1.0
+    refine_hover_height_m: float = 0.8
+    refine_pos_tol_m: float = 0.05
+    refine_speed_tol_mps: float = 0.1
+    refine_settle_s: float = 1.0
+    refine_timeout_s: float = 30.0
+    touchdown_speed_mps: float = 0.3
+    touchdown_abort_m: float = 0.12
+    touchdown_blind_max_s: float = 3.0
+    """Below the refine height the camera may lose the plate: the EKF bridges this long."""
+    land_detect_height_m: float = 0.08
+    land_detect_speed_mps: float = 0.15
+    land_detect_s: float = 0.5
+    cone_base_m: float = 0.3
+    cone_slope: float = 0.1
+    acquire_timeout_s: float = 10.0
+    target_lost_after_s: float = 1.0
+    hold_before_climb_s: float = 2.0
+    reacquire_climb_mps: float = 0.5
+    reacquire_climb_m: float = 3.0
+    reacquire_max_height_m: float = 25.0
+    max_reacquire_retries: int = 3
+    hold_height_m: float = 5.0
+    """Never below this height while the pad is not ready or the session is lost."""
+    pad_wait_timeout_s: float = 60.0
+    failsafe_action: FailsafeAction = FailsafeAction.CLIMB
+    failsafe_height_m: float = 15.0
+    landing_yaw_pad_rad: float | None = None
+    """Yaw to land with, relative to the pad's x axis; None keeps the yaw the landing began with."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, (enum.Enum, bool)) or v is None:
+                continue
+            if not (math.isfinite(v) and v >= 0):
+                raise GuidanceConfigError(f"GuidanceConfig.{f.name} must be a finite number >= 0, got {v!r}")
+        for name in ("max_climb_mps", "max_descent_mps", "max_speed_xy_mps", "kp_xy_per_s", "touchdown_speed_mps"):
+            if getattr(self, name) <= 0:
+                raise GuidanceConfigError(f"GuidanceConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.max_climb_mps > 1.0 + 1e-9 or self.max_descent_mps > 1.0 + 1e-9:
+            raise GuidanceConfigError("GuidanceConfig.max_climb_mps / max_descent_mps must be <= 1 m/s (paper 4.5)")
+        if not self.refine_hover_height_m < self.refine_height_m:
+            raise GuidanceConfigError(
+                f"GuidanceConfig.refine_hover_height_m ({self.refine_hover_height_m}) must be below refine_height_m "
+                f"({self.refine_height_m})")
+        if self.hold_height_m < self.refine_height_m:
+            raise GuidanceConfigError("GuidanceConfig.hold_height_m must be >= refine_height_m")
+
+    def replace(self, **changes: object) -> GuidanceConfig:
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Transition:
+    t_s: float
+    from_phase: GuidancePhase
+    to_phase: GuidancePhase
+    reason: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class GuidanceOutput:
+    t_s: float
+    velocity_sp_local_ned_mps: np.ndarray
+    yaw_sp_rad: float | None
+    """Yaw setpoint in the local frame L (None: hold whatever yaw the autopilot has)."""
+    yaw_rate_sp_rps: float | None
+    phase: GuidancePhase
+    reason: str
+    velocity_sp_pad_mps: np.ndarray
+    disarm: bool = False
+
+    @property
+    def vehicle_phase(self) -> VehiclePhase:
+        return self.phase.vehicle_phase
+
+
+class Guidance:
+    """The state machine; call :meth:`step` at >= 10 Hz with the newest estimate."""
+
+    def __init__(self, config: GuidanceConfig | None = None, t0_s: float = 0.0) -> None:
+        self.config = config or GuidanceConfig()
+        self.phase = GuidancePhase.IDLE
+        self.reason = "initial"
+        self.transitions: list[Transition] = []
+        self._t = t0_s
+        self._t_phase = t0_s
+        self._hold_cause: HoldCause | None = None
+        self._hold_height_m: float | None = None
+        self._climb_target_m = 0.0
+        self._retries = 0
+        self._settle_since: float | None = None
+        self._land_since: float | None = None
+        self._target_height_m = self.config.takeoff_height_m
+        self._yaw_pad_target: float | None = None
+        self._pending: tuple[GuidancePhase, str, HoldCause | None] | None = None
+        self.failsafe_reason: str | None = None
+        self._airborne = False
+
+    # -- commands ------------------------------------------------------------------------------
+    def start_takeoff(self, target_height_m: float | None = None) -> None:
+        """Climb centred over the pad to ``target_height_m`` (default: the configured height)."""
+        self._target_height_m = self.config.takeoff_height_m if target_height_m is None else float(target_height_m)
+        self._retries = 0
+        self._airborne = self._airborne and self.phase is not GuidancePhase.LANDED and self.phase is not GuidancePhase.IDLE
+        self._pending = (GuidancePhase.TAKEOFF, f"takeoff to {self._target_height_m:.1f} m commanded", None)
+
+    def start_landing(self) -> None:
+        self._retries = 0
+        self._pending = (GuidancePhase.ACQUIRE, "landing commanded", None)
+
+    def hold_at(self, height_m: float) -> None:
+        """Hover centred over the pad at ``height_m`` (used by experiments and by an operator)."""
+        self._hold_height_m = float(height_m)
+        self._pending = (GuidancePhase.HOLD, f"hold at {height_m:.2f} m commanded", HoldCause.COMMANDED)
+
+    # -- internals -----------------------------------------------------------------------------
+    def _go(self, phase: GuidancePhase, reason: str, t_s: float) -> None:
+        if phase is self.phase and reason == self.reason:
+            return
+        self.transitions.append(Transition(t_s=t_s, from_phase=self.phase, to_phase=phase, reason=reason))
+        self.phase, self.reason, self._t_phase = phase, reason, t_s
+        self._settle_since = None
+        self._land_since = None
+
+    def _hold(self, cause: HoldCause, height_m: float, t_s: float, reason: str) -> None:
+        self._hold_cause = cause
+        if cause in (HoldCause.PAD_NOT_READY, HoldCause.SESSION_LOST):
+            self._hold_height_m = max(height_m, self.config.hold_height_m)
+        elif cause is HoldCause.TARGET_LOST:
+            self._hold_height_m = height_m
+        self._go(GuidancePhase.HOLD, reason, t_s)
+
+    def _failsafe(self, reason: str, height_m: float, t_s: float) -> None:
+        self.failsafe_reason = reason
+        c = self.config
+        self._hold_height_m = max(height_m, c.failsafe_height_m) if c.failsafe_action is FailsafeAction.CLIMB else height_m
+        self._go(GuidancePhase.FAILSAFE, f"failsafe ({c.failsafe_action.value}): {reason}", t_s)
+
+    def _vz_to(self, height_now_m: float, target_m: float) -> float:
+        """Down velocity that moves towards a target height within the climb/descent limits."""
+        c = self.config
+        v_up = c.kp_z_per_s * (target_m - height_now_m)
+        return -min(max(v_up, -c.max_descent_mps), c.max_climb_mps)
+
+    def _centre_xy(self, est: EkfOutput, low: bool) -> np.ndarray:
+        c = self.config
+        if not est.initialised or est.blind_s > c.touchdown_blind_max_s:
+            return np.zeros(2)
+        v = -c.kp_xy_per_s * est.position_m[:2]
+        vmax = c.max_speed_xy_low_mps if low else c.max_speed_xy_mps
+        n = float(np.hypot(v[0], v[1]))
+        return v * (vmax / n) if n > vmax else v
+
+    # -- the step ------------------------------------------------------------------------------
+    def step(self, t_s: float, est: EkfOutput, height_m: float | None, pad_ready: bool, session_ok: bool,
+             yaw_local_rad: float | None = None) -> GuidanceOutput:
+        """One guidance cycle.
+
+        ``height_m``: the radar's tilt-corrected height (None when it has no return); the EKF
+        height is used when the filter is initialised. ``yaw_local_rad``: the autopilot's yaw in
+        its local frame, needed to rotate pad-frame velocities into L (without it L = P).
+        """
+        c = self.config
+        self._t = t_s
+        if self._pending is not None:
+            phase, why, cause = self._pending
+            self._pending = None
+            if cause is not None:
+                self._hold_cause = cause
+            if phase is GuidancePhase.ACQUIRE or (phase is GuidancePhase.TAKEOFF and self._yaw_pad_target is None):
+                self._yaw_pad_target = c.landing_yaw_pad_rad if c.landing_yaw_pad_rad is not None else (
+                    est.yaw_rad if est.initialised else None)
+            self._go(phase, why, t_s)
+        h = est.height_m if est.initialised else (height_m if height_m is not None else 0.0)
+        lost = (not est.initialised) or est.blind_s > c.target_lost_after_s
+        fresh = est.initialised and est.healthy and est.blind_s < 0.5 * c.target_lost_after_s
+        pad_ok = pad_ready and session_ok
+        e_xy = float(np.hypot(*est.position_m[:2])) if est.initialised else math.inf
+        v_xy = float(np.hypot(*est.velocity_mps[:2])) if est.initialised else math.inf
+        vz = 0.0
+        vxy = np.zeros(2)
+        note = ""
+
+        # -- transitions that any landing phase obeys, in priority order
+        if self.phase in LANDING_PHASES:
+            if not session_ok:
+                self._hold(HoldCause.SESSION_LOST, h, t_s, "session lost: hold at a safe height")
+            elif not pad_ready:
+                self._hold(HoldCause.PAD_NOT_READY, h, t_s, "pad not ready: hold at a safe height")
+            elif self.phase is GuidancePhase.TOUCHDOWN and est.initialised and est.blind_s <= c.touchdown_blind_max_s:
+                pass  # the EKF bridges the last decimetres
+            elif lost and self.phase is not GuidancePhase.ACQUIRE:
+                self._hold(HoldCause.TARGET_LOST, h, t_s,
+                           f"target lost: blind for {est.blind_s:.1f} s" if est.initialised else "target lost: no estimate")
+        elif (self.phase is GuidancePhase.TAKEOFF and self._airborne and est.initialised and lost
+              and h >= c.refine_height_m):
+            # below the refine height the footprint is small: climbing on is how to re-acquire
+            self._hold(HoldCause.TARGET_LOST, h, t_s, f"target lost during takeoff: blind for {est.blind_s:.1f} s")
+
+        ph = self.phase
+        if ph is GuidancePhase.IDLE or ph is GuidancePhase.LANDED:
+            pass
+        elif ph is GuidancePhase.TAKEOFF:
+            if not self._airborne and not (est.initialised and est.healthy):
+                note = "waiting for a healthy estimate before lifting off"
+            else:
+                self._airborne = True
+                vxy = self._centre_xy(est, low=h < c.refine_height_m)
+                vz = self._vz_to(h, self._target_height_m)
+                if vz < 0.0:
+                    vz = -min(c.max_climb_mps, -vz)
+                if abs(h - self._target_height_m) < c.height_tolerance_m:
+                    self._go(GuidancePhase.HANDOVER, f"reached {self._target_height_m:.1f} m", t_s)
+        elif ph is GuidancePhase.HANDOVER:
+            vxy = self._centre_xy(est, low=False)
+            vz = self._vz_to(h, self._target_height_m)
+        elif ph is GuidancePhase.ACQUIRE:
+            if fresh:
+                self._go(GuidancePhase.APPROACH, "pad acquired: estimate healthy, pad ready, session held", t_s)
+            elif t_s - self._t_phase > c.acquire_timeout_s:
+                self._hold(HoldCause.TARGET_LOST, h, t_s, f"pad not acquired within {c.acquire_timeout_s:.0f} s")
+            vxy = self._centre_xy(est, low=False) if est.initialised and not lost else np.zeros(2)
+        elif ph is GuidancePhase.APPROACH:
+            vxy = self._centre_xy(est, low=False)
+            cone = c.cone_base_m + c.cone_slope * h
+            target = c.refine_hover_height_m
+            vz = self._vz_to(h, target) if e_xy < cone else 0.0
+            if e_xy >= cone:
+                note = f"outside the descent cone ({e_xy:.2f} m > {cone:.2f} m)"
+            if h < c.refine_height_m:
+                self._go(GuidancePhase.REFINE, f"below {c.refine_height_m:.1f} m", t_s)
+        elif ph is GuidancePhase.REFINE:
+            vxy = self._centre_xy(est, low=True)
+            vz = self._vz_to(h, c.refine_hover_height_m)
+            if e_xy < c.refine_pos_tol_m and v_xy < c.refine_speed_tol_mps and abs(h - c.refine_hover_height_m) < 0.1:
+                if self._settle_since is None:
+                    self._settle_since = t_s
+                elif t_s - self._settle_since >= c.refine_settle_s:
+                    self._go(GuidancePhase.TOUCHDOWN,
+                             f"centred: {100 * e_xy:.1f} cm, {v_xy:.2f} m/s for {c.refine_settle_s:.1f} s", t_s)
+            else:
+                self._settle_since = None
+            if self.phase is GuidancePhase.REFINE and t_s - self._t_phase > c.refine_timeout_s:
+                self._failsafe(f"refine did not converge within {c.refine_timeout_s:.0f} s", h, t_s)
+        elif ph is GuidancePhase.TOUCHDOWN:
+            vxy = self._centre_xy(est, low=True)
+            vz = c.touchdown_speed_mps
+            if e_xy > c.touchdown_abort_m and h > 0.15:
+                self._go(GuidancePhase.REFINE, f"touchdown aborted: {100 * e_xy:.1f} cm off centre", t_s)
+            elif h < c.land_detect_height_m and abs(est.velocity_mps[2]) < c.land_detect_speed_mps:
+                if self._land_since is None:
+                    self._land_since = t_s
+                elif t_s - self._land_since >= c.land_detect_s:
+                    self._go(GuidancePhase.LANDED, f"land detected: height {h:.2f} m, still for {c.land_detect_s:.1f} s", t_s)
+            else:
+                self._land_since = None
+        elif ph is GuidancePhase.HOLD:
+            cause = self._hold_cause or HoldCause.COMMANDED
+            target = self._hold_height_m if self._hold_height_m is not None else h
+            vz = self._vz_to(h, target)
+            vxy = self._centre_xy(est, low=h < c.refine_height_m) if not lost else np.zeros(2)
+            if cause in (HoldCause.PAD_NOT_READY, HoldCause.SESSION_LOST):
+                if pad_ok:
+                    self._go(GuidancePhase.ACQUIRE, f"{cause.value} cleared: re-acquire", t_s)
+                elif t_s - self._t_phase > c.pad_wait_timeout_s:
+                    self._failsafe(f"{cause.value} for {c.pad_wait_timeout_s:.0f} s", h, t_s)
+            elif cause is HoldCause.TARGET_LOST:
+                if fresh:
+                    self._go(GuidancePhase.ACQUIRE, "target re-acquired", t_s)
+                elif t_s - self._t_phase > c.hold_before_climb_s:
+                    if self._retries >= c.max_reacquire_retries:
+                        self._failsafe(f"target not re-acquired after {self._retries} climbs", h, t_s)
+                    else:
+                        self._retries += 1
+                        self._climb_target_m = min(h + c.reacquire_climb_m, c.reacquire_max_height_m)
+                        self._go(GuidancePhase.CLIMB, f"re-acquire attempt {self._retries}: climb to "
+                                                      f"{self._climb_target_m:.1f} m", t_s)
+        elif ph is GuidancePhase.CLIMB:
+            vz = -c.reacquire_climb_mps if h < self._climb_target_m - c.height_tolerance_m else self._vz_to(h, self._climb_target_m)
+            if fresh:
+                self._go(GuidancePhase.ACQUIRE, "target re-acquired during climb", t_s)
+            elif h >= self._climb_target_m - c.height_tolerance_m:
+                self._hold(HoldCause.TARGET_LOST, h, t_s, f"climbed to {h:.1f} m without the target")
+        elif ph is GuidancePhase.FAILSAFE:
+            target = self._hold_height_m if self._hold_height_m is not None else h
+            vz = self._vz_to(h, target)
+            vxy = self._centre_xy(est, low=False) if not lost else np.zeros(2)
+
+        # never below the hold height without a ready pad (whatever the phase decided)
+        if self.phase in LANDING_PHASES | {GuidancePhase.HOLD} and not pad_ok and h <= c.hold_height_m + 1e-6:
+            vz = min(vz, 0.0)
+        # unhealthy estimate: stop descending
+        if est.initialised and not est.healthy and vz > 0.0 and self.phase is not GuidancePhase.TOUCHDOWN:
+            vz = 0.0
+            note = "estimate unhealthy: descent stopped"
+        if self.phase in (GuidancePhase.LANDED, GuidancePhase.IDLE):
+            vxy = np.zeros(2)
+            vz = 0.0 if self.phase is GuidancePhase.IDLE else c.touchdown_speed_mps  # keep pressed until disarmed
+
+        # pad frame -> local frame via the heading offset (autopilot yaw minus vision yaw)
+        v_pad = np.array([vxy[0], vxy[1], vz])
+        yaw_sp = None
+        if est.initialised and yaw_local_rad is not None:
+            offset = wrap_pi(yaw_local_rad - est.yaw_rad)
+            v_loc = np.concatenate([rot_2d(offset) @ v_pad[:2], [vz]])
+            if self._yaw_pad_target is not None:
+                yaw_sp = wrap_pi(self._yaw_pad_target + offset)
+        else:
+            v_loc = v_pad.copy()
+        return GuidanceOutput(
+            t_s=t_s, velocity_sp_local_ned_mps=v_loc, yaw_sp_rad=yaw_sp, yaw_rate_sp_rps=None,
+            phase=self.phase, reason=note or self.reason, velocity_sp_pad_mps=v_pad,
+            disarm=self.phase is GuidancePhase.LANDED,
+        )
