@@ -10,7 +10,8 @@
         -> {"pads": [{"record": ..., "ready": bool, "dashboard_url": str|null}], "now_s": ...}
            (what the fleet page draws)
     GET /api/health -> {"ok": true, "pads": N, "online": N, "ready": N, ...counters}
-    GET /          -> the fleet page (web/fleet/: static HTML/CSS/JS, no build step)
+    GET /          -> the fleet page (web/fleet/: static HTML/CSS/JS, no build step), with
+                      /common.css = web/common.css, the style shared with the pad dashboard
 
 Bad parameters answer 400 and an unknown pad 404, both with an ``ErrorReply`` body
 (``{"error": ..., "details": [...]}``). The parameters are those of the Zenoh queryable
@@ -24,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
 from protocol.errors import InvalidIdError, MessageValidationError
@@ -103,7 +104,15 @@ def create_app(registry: Registry, web_dir: Path | None = WEB_DIR) -> FastAPI:
         return {"ok": True, **vars(s)}
 
     if web_dir is not None and web_dir.is_dir():
-        # Mounted last, so every /api route above wins; index.html answers "/".
+        common = web_dir.parent / "common.css"  # the style shared with the pad dashboard
+
+        @app.get("/common.css", include_in_schema=False)
+        def common_css() -> Response:
+            if not common.is_file():
+                return Response(status_code=404)
+            return FileResponse(common, media_type="text/css")
+
+        # Mounted last, so every route above wins; index.html answers "/".
         app.mount("/", StaticFiles(directory=str(web_dir), html=True), name="fleet")
 
     return app

@@ -2,6 +2,11 @@
 "use strict";
 
 const POLL_MS = 2000;
+// Tag tone and a symbol per state, so colour is never the only signal (web/common.css).
+const TONES = {
+  READY: ["ok", "✓"], WARMING: ["warn", "…"], DEGRADED: ["warn", "!"], FAULT: ["bad", "✗"],
+  OFF: ["off", "○"], STALE: ["off", "?"], UNKNOWN: ["off", "?"], OFFLINE: ["bad", "✗"],
+};
 const $ = (id) => document.getElementById(id);
 let selected = null;  // pad id whose history is shown
 
@@ -57,8 +62,11 @@ function draw(data) {
     cell(tr, info.name);
     const state = !rec.online ? "OFFLINE" : (st ? st.state : "UNKNOWN");
     const badge = document.createElement("span");
-    badge.className = `state ${state}`;
-    badge.textContent = state === "READY" && !p.ready ? "READY (stale)" : state;
+    const [tone, mark] = TONES[state] || ["off", "·"];
+    const stale = state === "READY" && !p.ready;
+    badge.className = `tag ${stale ? "warn" : tone} state`;
+    badge.dataset.state = state;
+    badge.textContent = `${stale ? "!" : mark} ${stale ? "READY (stale)" : state}`;
     badge.title = st && st.reasons.length ? st.reasons.join("; ") : "";
     const tdState = document.createElement("td");
     tdState.appendChild(badge);
@@ -85,6 +93,11 @@ function draw(data) {
   $("summary").textContent = `${data.pads.length} pads · ${online} online · ${ready} ready`;
 }
 
+function setConn(ok) {
+  $("conn").className = `tag ${ok ? "ok" : "bad"}`;
+  $("conn").textContent = ok ? "registry: connected" : "registry: unreachable";
+}
+
 async function refresh() {
   try {
     const res = await fetch(`api/fleet?${params()}`);
@@ -92,15 +105,15 @@ async function refresh() {
     if (!res.ok) {
       $("error").hidden = false;
       $("error").textContent = `${body.error}: ${(body.details || []).join("; ")}`;
-      $("conn").className = "conn bad";
+      setConn(true);
       return;
     }
     $("error").hidden = true;
-    $("conn").className = "conn ok";
+    setConn(true);
     draw(body);
     if (selected) showDetail(selected);
   } catch (err) {
-    $("conn").className = "conn bad";
+    setConn(false);
     $("summary").textContent = `registry unreachable (${err})`;
   }
 }

@@ -1,0 +1,79 @@
+"""Fixtures of the registry tests: Zenoh on loopback only (multicast scouting off, explicit
+tcp/127.0.0.1 endpoints on free ports), real processes through registry.testing."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+
+from registry.service import Registry, RegistryConfig
+from registry.simpad import SimPadFleet, fleet_infos
+from registry.store import SqliteStore
+from registry.testing import free_endpoint
+from registry.zenoh_config import ZenohSettings, open_session
+
+HOME = (48.0803, 11.6380)
+
+
+def wait_until(pred: Callable[[], object], timeout_s: float = 10.0, what: str = "condition") -> float:
+    """Poll ``pred`` until truthy; returns the seconds it took, fails the test on timeout."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        if pred():
+            return time.monotonic() - t0
+        time.sleep(0.01)
+    pytest.fail(f"timed out after {timeout_s} s waiting for {what}")
+
+
+@pytest.fixture
+def endpoint() -> str:
+    return free_endpoint()
+
+
+@pytest.fixture
+def registry_factory(tmp_path) -> Iterator[Callable[..., Registry]]:
+    """Registry in this process, listening on an endpoint; closes what it made."""
+    made: list[tuple[Registry, SqliteStore]] = []
+
+    def make(listen: str, db_name: str = "reg.db", **config: object) -> Registry:
+        store = SqliteStore(tmp_path / db_name)
+        reg = Registry(RegistryConfig(zenoh=ZenohSettings(listen=(listen,)), **config), store).start()  # type: ignore[arg-type]
+        made.append((reg, store))
+        return reg
+
+    yield make
+    for reg, store in reversed(made):
+        reg.close()
+        store.close()
+
+
+@pytest.fixture
+def fleet_factory() -> Iterator[Callable[..., SimPadFleet]]:
+    made: list[SimPadFleet] = []
+
+    def make(connect: str, count: int = 5, seed: int = 1, prefix: str = "sim", period_s: float = 0.5,
+             center: tuple[float, float] = HOME, spread_m: float = 20_000.0) -> SimPadFleet:
+        f = SimPadFleet(fleet_infos(count, center=center, spread_m=spread_m, seed=seed, prefix=prefix),
+                        settings=ZenohSettings(connect=(connect,)), period_s=period_s).start()
+        made.append(f)
+        return f
+
+    yield make
+    for f in reversed(made):
+        f.close()
+
+
+@pytest.fixture
+def client_factory():
+    made = []
+
+    def make(connect: str):
+        s = open_session(ZenohSettings(connect=(connect,)))
+        made.append(s)
+        return s
+
+    yield make
+    for s in reversed(made):
+        s.close()
