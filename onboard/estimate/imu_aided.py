@@ -1,0 +1,108 @@
+"""IMU/radar-aided position and yaw (paper eq. 5-10).
+
+Input: the detector's associated points, projected into the stabilized frame S with the radar
+height and the autopilot's roll and pitch (eq. 1-4): ``a_i = p_s,i`` (ground point relative to
+the body origin, level axes) and their pad-frame positions ``w_i``.
+
+Yaw (eq. 5-8). The paper averages, over the outer blobs, the difference between the angle of
+the vector centre -> blob in P and in S. Taken as a plain mean of angles it breaks at +-180 deg;
+as a circular mean weighted by the length of the vectors it becomes the 2-D Kabsch solution,
+which is what is computed here over all points, centred at their centroids:
+
+    psi = atan2( sum_i (a'_i x w'_i),  sum_i (a'_i . w'_i) ),   a' = a - mean(a), w' = w - mean(w)
+
+(x = 2-D cross product). It is exact with any number of points >= 2 (the 4 ArUco corners alone
+give a yaw) and continuous across +-pi.
+
+Position (eq. 9-10): each point gives the body origin as ``w_i - C_p_s(psi) a_i``; the mean
+over all points is the fix. z is ``-height`` (radar).
+
+Covariance, first order: each point's ground error from pixel noise is ``J_i J_i^T sigma_px^2``
+(J_i = d p_s / d pixel from the projection); yaw variance ``sum t_i^T S_i t_i / (sum |a'_i|^2)^2``
+with t_i the perpendicular of a'_i; the position adds the mean point error, the yaw error times
+the lever of the mean point, a common shift ``h * sigma_att`` from attitude error and the radar
+scale error along the mean point.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from typing import TYPE_CHECKING
+
+from onboard.camera.model import CameraModel
+from onboard.estimate.covariance import EstimatorNoise, symmetrize
+from onboard.estimate.measurement import EstimateMethod, PoseMeasurement
+if TYPE_CHECKING:
+    from onboard.detect.detector import Detection
+from onboard.estimate.projection import ground_jacobian_px, wrap_pi
+
+
+def yaw_from_points(a_s: np.ndarray, w_p: np.ndarray) -> float:
+    """Yaw of S relative to P from matched 2-D points (circular mean of eq. 8, Kabsch form)."""
+    a = a_s - a_s.mean(axis=0)
+    w = w_p - w_p.mean(axis=0)
+    s = float(np.sum(a[:, 0] * w[:, 1] - a[:, 1] * w[:, 0]))
+    c = float(np.sum(a[:, 0] * w[:, 0] + a[:, 1] * w[:, 1]))
+    return math.atan2(s, c)
+
+
+def position_from_points(a_s: np.ndarray, w_p: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """Eq. (9-10): mean of w_i - R(psi) a_i, (2,)."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    R = np.array([[c, -s], [s, c]])
+    return np.mean(w_p - a_s @ R.T, axis=0)
+
+
+def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: EstimatorNoise | None = None,
+                       frame_index: int = -1, t_exposure_s: float | None = None) -> PoseMeasurement | None:
+    """Position and yaw of the body in P from an OK detection, or None (fewer than 2 points)."""
+    if not detection.ok or detection.n_points < 2:
+        return None
+    noise = noise or EstimatorNoise()
+    a = detection.points_s_m[:, :2]
+    w = detection.world_points_m[:, :2]
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
+        return None
+    spread = float(np.sum((a - a.mean(0)) ** 2))
+    if spread < 1e-8:
+        return None
+    psi = yaw_from_points(a, w)
+    xy = position_from_points(a, w, psi)
+    h = detection.height_m
+    n = len(a)
+
+    # covariance
+    J = ground_jacobian_px(camera, detection.image_points_px, h, detection.roll_rad, detection.pitch_rad)
+    S = np.einsum("nij,nkj->nik", J, J) * noise.sigma_px ** 2          # (n, 2, 2) per-point ground cov
+    ac = a - a.mean(axis=0)
+    t = np.column_stack([-ac[:, 1], ac[:, 0]])
+    var_psi = float(np.einsum("ni,nij,nj->", t, S, t)) / spread ** 2
+    c, s = math.cos(psi), math.sin(psi)
+    R = np.array([[c, -s], [s, c]])
+    dR = np.array([[-s, -c], [c, -s]])
+    abar = a.mean(axis=0)
+    lever = dR @ abar                                                   # d p / d psi = -dR abar
+    P_xy = R @ (S.sum(axis=0) / n ** 2) @ R.T + np.outer(lever, lever) * var_psi
+    P_xy += np.eye(2) * (h * noise.sigma_att_rad) ** 2
+    sh = noise.sigma_height_at(h)
+    g = R @ abar / max(h, 1e-3)
+    P_xy += np.outer(g, g) * sh ** 2
+    cov = np.zeros((4, 4))
+    cov[:2, :2] = P_xy
+    cov[2, 2] = sh ** 2
+    cov[3, 3] = var_psi
+    cov[:2, 3] = cov[3, :2] = -lever * var_psi
+    return PoseMeasurement(
+        t_exposure_s=detection.t_s if t_exposure_s is None else t_exposure_s,
+        position_m=np.array([xy[0], xy[1], -h]),
+        yaw_rad=float(wrap_pi(psi)),
+        cov=symmetrize(cov),
+        method=EstimateMethod.IMU,
+        n_points=n,
+        frame_index=frame_index,
+        roll_rad=None,
+        pitch_rad=None,
+        extra={"sigma_yaw_rad": math.sqrt(var_psi)},
+    )

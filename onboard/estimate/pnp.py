@@ -1,0 +1,116 @@
+"""Perspective-n-Point pose (paper section 4.4, the PnP alternative), 6-DoF.
+
+The pad is planar (all world points at z = 0), so the solver is IPPE (infinitesimal plane-based
+pose, ``cv2.SOLVEPNP_IPPE``), which returns both solutions of the planar ambiguity; the one with
+the smaller reprojection error is kept and polished with Levenberg-Marquardt
+(``cv2.solvePnPRefineLM``). With exactly 3 points SQPnP is used. Camera pose in P from
+``X_c = R X_p + t``: ``C_p_c = R^T``, camera at ``-R^T t``; the body follows from the mounting
+(``C_p_b = C_p_c C_b_c^T``, body origin = camera - C_p_b r_b_c).
+
+Covariance: ``Sigma_theta = sigma_px^2 (J^T J)^-1`` over (rvec, tvec) with J the projection
+Jacobian, mapped to [x, y, z, yaw] of the body by a numerical Jacobian.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from typing import TYPE_CHECKING
+
+from onboard.camera.model import CameraModel
+from onboard.estimate.covariance import EstimatorNoise, symmetrize
+from onboard.estimate.measurement import EstimateMethod, PoseMeasurement
+if TYPE_CHECKING:
+    from onboard.detect.detector import Detection
+from onboard.estimate.projection import euler_from_C_n_b, wrap_pi
+
+
+def _body_pose(camera: CameraModel, rvec: np.ndarray, tvec: np.ndarray) -> tuple[np.ndarray, float, float, float]:
+    R, _ = cv2.Rodrigues(rvec)
+    C_pc = R.T
+    cam = -R.T @ tvec.reshape(3)
+    C_pb = C_pc @ camera.C_b_c.T
+    body = cam - C_pb @ camera.r_b_c_m
+    roll, pitch, yaw = euler_from_C_n_b(C_pb)
+    return body, roll, pitch, yaw
+
+
+def solve_pnp(camera: CameraModel, world_m: np.ndarray, image_px: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(rvec, tvec) of the pad in the camera frame, or None."""
+    obj = np.ascontiguousarray(world_m, dtype=np.float64).reshape(-1, 1, 3)
+    img = np.ascontiguousarray(image_px, dtype=np.float64).reshape(-1, 1, 2)
+    n = len(obj)
+    if n < 3:
+        return None
+    try:
+        if n == 3:
+            ok, rvec, tvec = cv2.solvePnP(obj, img, camera.K, camera.dist, flags=cv2.SOLVEPNP_SQPNP)
+            if not ok:
+                return None
+        else:
+            count, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, camera.K, camera.dist, flags=cv2.SOLVEPNP_IPPE)
+            if count == 0:
+                return None
+            k = int(np.argmin(np.asarray(errs).ravel()))
+            rvec, tvec = rvecs[k], tvecs[k]
+        rvec, tvec = cv2.solvePnPRefineLM(obj, img, camera.K, camera.dist, rvec, tvec)
+    except cv2.error:
+        return None
+    if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))) or float(tvec.reshape(3)[2]) <= 0:
+        return None
+    return rvec.reshape(3), tvec.reshape(3)
+
+
+def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNoise | None = None,
+                 frame_index: int = -1, t_exposure_s: float | None = None) -> PoseMeasurement | None:
+    """6-DoF body pose in P by PnP from an OK detection (>= 3 points), or None."""
+    if not detection.ok or detection.n_points < 3:
+        return None
+    noise = noise or EstimatorNoise()
+    world = detection.world_points_m
+    img = detection.image_points_px
+    sol = solve_pnp(camera, world, img)
+    if sol is None:
+        return None
+    rvec, tvec = sol
+    body, roll, pitch, yaw = _body_pose(camera, rvec, tvec)
+
+    # covariance: projection Jacobian -> (rvec, tvec) -> (x, y, z, yaw)
+    _, Jp = cv2.projectPoints(world.reshape(-1, 1, 3), rvec, tvec, camera.K, camera.dist)
+    Jt = Jp[:, :6]
+    try:
+        S_theta = noise.sigma_px ** 2 * np.linalg.inv(Jt.T @ Jt + 1e-12 * np.eye(6))
+    except np.linalg.LinAlgError:
+        return None
+    theta0 = np.concatenate([rvec, tvec])
+
+    def g(theta: np.ndarray) -> np.ndarray:
+        b, _, _, y = _body_pose(camera, theta[:3], theta[3:])
+        return np.array([b[0], b[1], b[2], y])
+
+    g0 = g(theta0)
+    G = np.zeros((4, 6))
+    for k in range(6):
+        d = np.zeros(6)
+        d[k] = 1e-6
+        diff = g(theta0 + d) - g(theta0 - d)
+        diff[3] = wrap_pi(diff[3])
+        G[:, k] = diff / 2e-6
+    cov = G @ S_theta @ G.T
+    if not np.all(np.isfinite(cov)):
+        return None
+    return PoseMeasurement(
+        t_exposure_s=detection.t_s if t_exposure_s is None else t_exposure_s,
+        position_m=g0[:3].copy(),
+        yaw_rad=float(wrap_pi(yaw)),
+        cov=symmetrize(cov),
+        method=EstimateMethod.PNP,
+        n_points=detection.n_points,
+        frame_index=frame_index,
+        roll_rad=roll,
+        pitch_rad=pitch,
+        extra={"reproj_px": float(np.sqrt(np.mean(np.sum((cv2.projectPoints(world.reshape(-1, 1, 3), rvec, tvec, camera.K,
+                                                                                       camera.dist)[0].reshape(-1, 2) - img) ** 2, axis=1))))},
+    )

@@ -1,0 +1,114 @@
+"""The onboard perception pipeline: frame -> detection -> pose measurement for the EKF.
+
+    perception = Perception(camera, pad_info, method=EstimateMethod.IMU)
+    result = perception.process(frame, t_exposure_s, height_m, roll_rad, pitch_rad)
+    result.measurement   # PoseMeasurement (position of the body origin in P, yaw, 4x4 cov) or None
+    result.detection     # the Detection (mode, points, reason, stage timings)
+    result.reason        # why there is no measurement, or "" when there is one
+    result.timings_s     # {"detect": s, "estimate": s, "total": s} + the detector's stages
+
+``height_m`` is the radar altimeter reading: the height of the body origin above the pad plane.
+``roll_rad``/``pitch_rad`` come from the autopilot's attitude at the exposure time.
+
+Repeated frames: a thermal camera freezes its output during flat-field correction (FFC, about
+0.5 s on a Boson) and a stalled driver may hand out the last frame again. A frame identical to
+the previous one gives no measurement (reason "repeated frame ...") and ``repeated=True``, so the
+EKF does not count the same exposure twice. (A perfectly noise-free synthetic camera at rest
+would also be flagged; a real sensor always has temporal noise.)
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from onboard.camera.model import CameraModel
+from onboard.detect.detector import Detection, DetectionMode, DetectorConfig, DetectStatus, PadDetector
+from onboard.estimate.covariance import EstimatorNoise
+from onboard.estimate.imu_aided import estimate_imu_aided
+from onboard.estimate.measurement import EstimateMethod, PoseMeasurement
+from onboard.estimate.pnp import estimate_pnp
+from protocol.messages import PadInfo
+
+
+@dataclass
+class PerceptionResult:
+    measurement: PoseMeasurement | None
+    detection: Detection
+    timings_s: dict[str, float] = field(default_factory=dict)
+    reason: str = ""
+    repeated: bool = False
+    frame_index: int = -1
+
+
+def frames_identical(a: np.ndarray | None, b: np.ndarray) -> bool:
+    """Exactly the same pixels (cheap subsample check first)."""
+    if a is None or a.shape != b.shape or a.dtype != b.dtype:
+        return False
+    if not np.array_equal(a[::17, ::13], b[::17, ::13]):
+        return False
+    return bool(np.array_equal(a, b))
+
+
+class Perception:
+    """Detector + estimator with frozen-frame detection; one instance per camera stream."""
+
+    def __init__(self, camera: CameraModel, pad_info: PadInfo, method: EstimateMethod = EstimateMethod.IMU, *,
+                 detector_config: DetectorConfig | None = None, noise: EstimatorNoise | None = None) -> None:
+        self.camera = camera
+        self.pad_info = pad_info
+        self.method = method
+        self.noise = noise or EstimatorNoise()
+        self.detector = PadDetector(camera, pad_info, detector_config)
+        self._last: np.ndarray | None = None
+        self._frames = 0
+        self.repeated_count = 0
+
+    def reset(self) -> None:
+        self.detector.reset()
+        self._last = None
+
+    def process(self, frame: np.ndarray, t_exposure_s: float, height_m: float, roll_rad: float, pitch_rad: float,
+                frame_index: int = -1) -> PerceptionResult:
+        t0 = time.perf_counter()
+        idx = self._frames if frame_index < 0 else frame_index
+        self._frames += 1
+        if isinstance(frame, np.ndarray) and frames_identical(self._last, frame):
+            self.repeated_count += 1
+            det = Detection(t_s=t_exposure_s, mode=self.detector.mode, status=DetectStatus.BAD_INPUT,
+                            reason="repeated frame (camera frozen, e.g. flat-field correction)",
+                            height_m=float(height_m) if _isnum(height_m) else float("nan"),
+                            roll_rad=float(roll_rad) if _isnum(roll_rad) else float("nan"),
+                            pitch_rad=float(pitch_rad) if _isnum(pitch_rad) else float("nan"))
+            return PerceptionResult(None, det, {"total": time.perf_counter() - t0}, det.reason, True, idx)
+        self._last = frame.copy() if isinstance(frame, np.ndarray) else None
+        det = self.detector.detect(frame, height_m, roll_rad, pitch_rad, t_exposure_s)
+        t1 = time.perf_counter()
+        meas: PoseMeasurement | None = None
+        reason = ""
+        if det.ok:
+            if self.method is EstimateMethod.PNP:
+                meas = estimate_pnp(det, self.camera, self.noise, idx, t_exposure_s)
+            else:
+                meas = estimate_imu_aided(det, self.camera, self.noise, idx, t_exposure_s)
+            if meas is None:
+                reason = f"{self.method.value} estimator: no solution from {det.n_points} point(s)"
+        else:
+            reason = det.reason
+        t2 = time.perf_counter()
+        timings = {f"detect.{k}": v for k, v in det.timings_s.items()}
+        timings.update({"detect": t1 - t0, "estimate": t2 - t1, "total": t2 - t0})
+        return PerceptionResult(meas, det, timings, reason, False, idx)
+
+
+def _isnum(v: object) -> bool:
+    try:
+        float(v)  # type: ignore[arg-type]
+        return True
+    except (TypeError, ValueError):
+        return False
+
+
+__all__ = ["DetectionMode", "EstimateMethod", "Perception", "PerceptionResult", "frames_identical"]
