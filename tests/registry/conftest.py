@@ -54,9 +54,9 @@ def fleet_factory() -> Iterator[Callable[..., SimPadFleet]]:
     made: list[SimPadFleet] = []
 
     def make(connect: str, count: int = 5, seed: int = 1, prefix: str = "sim", period_s: float = 0.5,
-             center: tuple[float, float] = HOME, spread_m: float = 20_000.0) -> SimPadFleet:
+             center: tuple[float, float] = HOME, spread_m: float = 20_000.0, mode: str = "peer") -> SimPadFleet:
         f = SimPadFleet(fleet_infos(count, center=center, spread_m=spread_m, seed=seed, prefix=prefix),
-                        settings=ZenohSettings(connect=(connect,)), period_s=period_s).start()
+                        settings=ZenohSettings(mode=mode, connect=(connect,)), period_s=period_s).start()
         made.append(f)
         return f
 
