@@ -1,0 +1,121 @@
+"""MAVLink messages tland sends, as pure functions (field meanings from common.xml).
+
+SET_POSITION_TARGET_LOCAL_NED (velocity control, own guidance):
+    coordinate_frame = MAV_FRAME_LOCAL_NED; vx, vy, vz in m/s (north, east, down of the
+    autopilot's local frame); yaw in rad or yaw_rate in rad/s; type_mask ignores position and
+    acceleration (and whichever of yaw / yaw rate is unused). PX4 and ArduPilot both accept it.
+
+LANDING_TARGET (the autopilot's own precision landing), in the form each autopilot reads:
+    ArduPilot (AC_PrecLand_Companion): frame = MAV_FRAME_BODY_FRD, position_valid = 1, x, y, z =
+        target position relative to the vehicle in body FRD metres, distance = |(x, y, z)| > 0;
+        angle_x = atan2(y, z), angle_y = atan2(-x, z) (rad; ArduPilot reads the line of sight as
+        (-tan angle_y, tan angle_x, 1)) filled as well for older firmware.
+    PX4 (landing_target_estimator): frame = MAV_FRAME_LOCAL_NED, position_valid = 1, x, y, z =
+        absolute target position in the local NED frame, metres.
+    time_usec is the autopilot's clock (after TIMESYNC) at the frame's exposure.
+
+VISION_POSITION_ESTIMATE (optional): usec, x, y, z (m) and roll, pitch, yaw (rad) in the
+    vision frame, covariance of the 6x6 upper triangle (NaN first element = unknown).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from onboard.link._mav import mavlink
+from onboard.link.modes import Autopilot
+
+_ENC = mavlink.MAVLink(None)
+
+TYPEMASK_POSITION = (mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                     | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+TYPEMASK_VELOCITY = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                     | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
+TYPEMASK_ACCEL = (mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+                  | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
+
+
+def velocity_setpoint(*, time_boot_ms: int, target_system: int, target_component: int,
+                      velocity_ned_mps: Sequence[float], yaw_rad: float | None = None,
+                      yaw_rate_rps: float | None = None) -> mavlink.MAVLink_set_position_target_local_ned_message:
+    """A velocity setpoint in the local NED frame with either a yaw or a yaw-rate target (or neither)."""
+    vx, vy, vz = (float(v) for v in velocity_ned_mps)
+    if not all(math.isfinite(v) for v in (vx, vy, vz)):
+        raise ValueError(f"velocity setpoint must be finite, got {(vx, vy, vz)}")
+    mask = TYPEMASK_POSITION | TYPEMASK_ACCEL
+    if yaw_rad is None:
+        mask |= mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+    if yaw_rate_rps is None:
+        mask |= mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+    return _ENC.set_position_target_local_ned_encode(
+        int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, mavlink.MAV_FRAME_LOCAL_NED, mask,
+        0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0,
+        float(yaw_rad or 0.0), float(yaw_rate_rps or 0.0))
+
+
+def landing_target(autopilot: Autopilot, *, time_usec: int, target_rel_body_frd_m: Sequence[float] | None = None,
+                   target_local_ned_m: Sequence[float] | None = None, vehicle_local_ned_m: Sequence[float] | None = None,
+                   size_rad: tuple[float, float] = (0.0, 0.0)) -> mavlink.MAVLink_landing_target_message:
+    """LANDING_TARGET for ``autopilot``.
+
+    ArduPilot needs ``target_rel_body_frd_m``; PX4 needs ``target_local_ned_m`` (and uses
+    ``vehicle_local_ned_m`` only to fill ``distance``).
+    """
+    q = [1.0, 0.0, 0.0, 0.0]
+    ttype = mavlink.LANDING_TARGET_TYPE_VISION_FIDUCIAL
+    if autopilot is Autopilot.ARDUPILOT:
+        if target_rel_body_frd_m is None:
+            raise ValueError("ArduPilot's LANDING_TARGET needs the target relative to the body (FRD)")
+        x, y, z = (float(v) for v in target_rel_body_frd_m)
+        dist = math.sqrt(x * x + y * y + z * z)
+        if not dist > 0.0:
+            raise ValueError("ArduPilot ignores LANDING_TARGET with distance <= 0")
+        zc = max(z, 1e-6)
+        return _ENC.landing_target_encode(int(time_usec), 0, mavlink.MAV_FRAME_BODY_FRD,
+                                          math.atan2(y, zc), math.atan2(-x, zc), dist, size_rad[0], size_rad[1],
+                                          x, y, z, q, ttype, 1)
+    if target_local_ned_m is None:
+        raise ValueError("PX4's LANDING_TARGET needs the absolute target position in local NED")
+    x, y, z = (float(v) for v in target_local_ned_m)
+    dist = 0.0
+    if vehicle_local_ned_m is not None:
+        dist = float(np.linalg.norm(np.subtract((x, y, z), vehicle_local_ned_m)))
+    return _ENC.landing_target_encode(int(time_usec), 0, mavlink.MAV_FRAME_LOCAL_NED, 0.0, 0.0, dist,
+                                      size_rad[0], size_rad[1], x, y, z, q, ttype, 1)
+
+
+def vision_position_estimate(*, usec: int, position_m: Sequence[float], roll_rad: float, pitch_rad: float,
+                             yaw_rad: float, cov6: np.ndarray | None = None,
+                             reset_counter: int = 0) -> mavlink.MAVLink_vision_position_estimate_message:
+    cov = [float("nan")] + [0.0] * 20
+    if cov6 is not None:
+        c = np.asarray(cov6, dtype=float)
+        cov = [float(c[i, j]) for i in range(6) for j in range(i, 6)]
+    x, y, z = (float(v) for v in position_m)
+    return _ENC.vision_position_estimate_encode(int(usec), x, y, z, float(roll_rad), float(pitch_rad), float(yaw_rad),
+                                                cov, reset_counter & 0xFF)
+
+
+def companion_heartbeat() -> mavlink.MAVLink_heartbeat_message:
+    """What a companion computer sends: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID."""
+    return _ENC.heartbeat_encode(mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+                                 mavlink.MAV_STATE_ACTIVE)
+
+
+def command_long(*, target_system: int, target_component: int, command: int, params: Sequence[float],
+                 confirmation: int = 0) -> mavlink.MAVLink_command_long_message:
+    p = [float(v) for v in params] + [0.0] * (7 - len(params))
+    return _ENC.command_long_encode(target_system, target_component, command, confirmation, *p[:7])
+
+
+def command_name(command: int) -> str:
+    e = mavlink.enums["MAV_CMD"].get(command)
+    return e.name if e is not None else f"MAV_CMD {command}"
+
+
+def result_name(result: int) -> str:
+    e = mavlink.enums["MAV_RESULT"].get(result)
+    return e.name if e is not None else f"MAV_RESULT {result}"
