@@ -167,8 +167,7 @@ class RenderedVision:
         w2 = time.perf_counter()
         self.render_wall_s += w1 - w0
         self.perception_wall_s += w2 - w1
-        reason = "ok" if res.measurement is not None else str(getattr(res, "reason", None)
-                                                                 or getattr(res.detection, "reason", "no fix"))
+        reason = "ok" if res.measurement is not None else _short_reason(res.reason or "no fix")
         return VisionResult(measurement=res.measurement, reason=reason, wall_s=w2 - w0)
 
 
@@ -412,6 +411,11 @@ class ClosedLoop:
             render_wall_s=rv.render_wall_s if rv else 0.0,
             perception_wall_s=rv.perception_wall_s if rv else 0.0,
         )
+
+
+def _short_reason(reason: str) -> str:
+    """Group perception reasons (which carry numbers) into counters."""
+    return reason.split(":")[0].split("(")[0].strip()[:60]
 
 
 def truth_on_ground(vehicle: Multicopter) -> bool:

@@ -75,7 +75,7 @@ class EkfConfigError(ValueError):
 
 @dataclass(frozen=True, kw_only=True)
 class EkfConfig:
-    accel_noise_mps2_per_sqrt_hz: float = 0.25
+    accel_noise_mps2_per_sqrt_hz: float = 0.06
     """Process noise on the velocity: accelerometer noise plus roll/pitch noise times g."""
     yaw_rate_noise_rps_per_sqrt_hz: float = 0.01
     accel_bias_walk_mps2_per_sqrt_s: float = 0.004

@@ -86,7 +86,7 @@ class GuidanceConfig:
     max_speed_xy_mps: float = 1.5
     max_speed_xy_low_mps: float = 0.4
     """Horizontal speed limit below the refine height."""
-    kp_xy_per_s: float = 1.0
+    kp_xy_per_s: float = 2.0
     kp_z_per_s: float = 1.0
     takeoff_height_m: float = 15.0
     height_tolerance_m: float = 0.15
@@ -100,7 +100,10 @@ class GuidanceConfig:
     touchdown_abort_m: float = 0.12
     touchdown_blind_max_s: float = 3.0
     """Below the refine height the camera may lose the plate: the EKF bridges this long."""
-    land_detect_height_m: float = 0.08
+    ground_height_m: float = 0.15
+    """Height of the body origin above the ground when the vehicle stands (landing gear)."""
+    land_detect_margin_m: float = 0.08
+    """Land detected below ``ground_height_m + land_detect_margin_m`` and still."""
     land_detect_speed_mps: float = 0.15
     land_detect_s: float = 0.5
     cone_base_m: float = 0.3
@@ -339,9 +342,9 @@ class Guidance:
         elif ph is GuidancePhase.TOUCHDOWN:
             vxy = self._centre_xy(est, low=True)
             vz = c.touchdown_speed_mps
-            if e_xy > c.touchdown_abort_m and h > 0.15:
+            if e_xy > c.touchdown_abort_m and h > c.ground_height_m + 0.1:
                 self._go(GuidancePhase.REFINE, f"touchdown aborted: {100 * e_xy:.1f} cm off centre", t_s)
-            elif h < c.land_detect_height_m and abs(est.velocity_mps[2]) < c.land_detect_speed_mps:
+            elif h < c.ground_height_m + c.land_detect_margin_m and abs(est.velocity_mps[2]) < c.land_detect_speed_mps:
                 if self._land_since is None:
                     self._land_since = t_s
                 elif t_s - self._land_since >= c.land_detect_s:

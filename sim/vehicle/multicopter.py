@@ -13,8 +13,10 @@ Model (per step ``dt``, semi-implicit Euler)::
     a      = f + g e_z - k_lin (v - w) - k_quad |v - w| (v - w)    (+ ground reaction)
     roll, pitch from the thrust direction and the yaw; yaw follows a rate-limited first order
 
-Ground contact: at z >= 0 the vehicle cannot move down; while on the ground its horizontal
-velocity is zero (skid friction), and it lifts off when the net force points up. The first
+Ground contact: the body origin stands ``gear_height_m`` above the ground (z = -gear when
+standing on the pad); it cannot move further down; while on the ground its horizontal velocity is
+zero (skid friction), the motors idle unless a climb is commanded (a real autopilot's ground
+idle), and it lifts off when the net force points up. The first
 contact after flight stores the touchdown position and vertical speed.
 
 Wind: mean vector plus first-order Gauss-Markov gusts per axis (``gust_std_mps``, correlation
@@ -83,8 +85,8 @@ class WindConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class ControllerParams:
-    kp_vel_xy_per_s: float = 4.0
-    ki_vel_xy_per_s2: float = 2.0
+    kp_vel_xy_per_s: float = 5.0
+    ki_vel_xy_per_s2: float = 3.0
     kp_vel_z_per_s: float = 4.0
     ki_vel_z_per_s2: float = 1.5
     kp_pos_per_s: float = 1.0
@@ -116,6 +118,8 @@ class MulticopterParams:
     drag_quad_per_m: float = 0.03
     yaw_rate_max_rps: float = math.radians(90.0)
     tau_yaw_s: float = 0.15
+    gear_height_m: float = 0.15
+    """Height of the body origin (IMU, radar, camera plane) above the ground when standing."""
     local_heading_offset_rad: float = 0.0
     """Yaw of the pad's x axis in the autopilot's local NED frame (``C_L_P = Rz(offset)``)."""
     controller: ControllerParams = field(default_factory=ControllerParams)
@@ -209,9 +213,10 @@ class Multicopter:
         self._roll = 0.0
         self._pitch = 0.0
         self._rates_b = np.zeros(3)
-        self._on_ground = self._p[2] >= 0.0
+        self._z_ground = -self.params.gear_height_m
+        self._on_ground = self._p[2] >= self._z_ground - 1e-9
         if self._on_ground:
-            self._p[2] = 0.0
+            self._p[2] = self._z_ground
         self._wind_now = self._wind.mean_mps
         self._vel_int = np.zeros(3)
         self._vel_bias = np.zeros(3)
@@ -307,12 +312,15 @@ class Multicopter:
             raise VehicleConfigError(f"dt_s must be > 0, got {dt_s!r}")
         roll0, pitch0, yaw0 = self._roll, self._pitch, self._yaw
         self._wind_now = self._wind.step(dt_s) * p.wind.shear_factor(-self._p[2])
+        v_sp_arr = np.asarray(velocity_sp_local_ned_mps, dtype=float)
+        if self._on_ground and v_sp_arr[2] > -0.05:
+            motors_off = True  # ground idle: no climb commanded, stay on the skids
         if motors_off:
             f_cmd = np.zeros(3)
+            self._vel_int[:] = 0.0
             self._f = np.zeros(3)
         else:
-            f_cmd = self._limit_thrust(self._control(dt_s, np.asarray(velocity_sp_local_ned_mps, dtype=float),
-                                                     position_sp_local_ned_m))
+            f_cmd = self._limit_thrust(self._control(dt_s, v_sp_arr, position_sp_local_ned_m))
             alpha = 1.0 - math.exp(-dt_s / p.tau_thrust_s)
             self._f = self._f + alpha * (f_cmd - self._f)
         # yaw: rate command from the local-frame setpoint, first-order rate response
@@ -342,17 +350,17 @@ class Multicopter:
                 self._on_ground = False
         v_new = self._v + a * dt_s
         p_new = self._p + v_new * dt_s
-        if p_new[2] >= 0.0 and not self._on_ground:
+        if p_new[2] >= self._z_ground and not self._on_ground:
             if self._was_airborne and self.touchdown_position_m is None:
                 self.touchdown_position_m = p_new.copy()
-                self.touchdown_position_m[2] = 0.0
+                self.touchdown_position_m[2] = self._z_ground
                 self.touchdown_speed_mps = float(v_new[2])
                 self.touchdown_t_s = self._t + dt_s
-            p_new[2] = 0.0
+            p_new[2] = self._z_ground
             a = (np.zeros(3) - self._v) / dt_s  # the contact stops the vehicle in this step
             v_new = np.zeros(3)
             self._on_ground = True
-        if not self._on_ground and -p_new[2] > 0.05:
+        if not self._on_ground and p_new[2] < self._z_ground - 0.05:
             self._was_airborne = True
         self._a, self._v, self._p = a, v_new, p_new
 

@@ -128,7 +128,7 @@ class RadarAltimeter:
         noise = self._rng.standard_normal()
         if drop or self.forced_dropout:
             return None
-        tilt = math.cos(truth.roll_rad) * math.cos(truth.pitch_rad)
+        tilt = math.cos(truth.roll_rad) * math.cos(truth.pitch_rad)  # the pad and the ground are one plane
         true_range = truth.height_m / max(tilt, 0.2)
         if not c.min_range_m <= true_range <= c.max_range_m:
             return None
