@@ -1,0 +1,69 @@
+"""The command line: help texts, option errors, the ready line, clean shutdown, the benchmark."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+
+import httpx
+import pytest
+
+from protocol.messages import default_pad_info
+from registry.store import SqliteStore
+from registry.testing import TLAND, start_registry
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["registry", "--help"], ["liveliness", "--db", "--dsn", "near=LAT,LON", "router", "simpads"]),
+    (["registry", "router", "--help"], ["router mode", "--listen", "--connect"]),
+    (["registry", "simpads", "--help"], ["--count", "--period-s"]),
+    (["bench", "registry", "--help"], ["p50", "--json", "--pads"]),
+])
+def test_help_explains_itself(argv, words):
+    out = subprocess.run([TLAND, *argv], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0
+    for w in words:
+        assert w in out.stdout, w
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--http", "nohost"], "HOST:PORT"),
+    (["--zenoh-connect", "127.0.0.1:7447"], "is not a Zenoh endpoint"),
+    (["--dsn", "postgresql://u:pw@h/db"], "PostgreSQL backend is not implemented"),
+    (["--max-status-age-s", "-1"], "max_status_age_s"),
+    (["--dashboard-url", "http://x/"], "{pad_id}"),
+])
+def test_bad_options_exit_2_with_the_reason(tmp_path, args, message):
+    out = subprocess.run([TLAND, "registry", "--db", str(tmp_path / "x.db"), *args] if "--dsn" not in args
+                         else [TLAND, "registry", *args], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2
+    assert message in out.stderr
+
+
+def test_sigterm_flushes_and_the_next_start_lists_the_stored_pads(tmp_path):
+    db = tmp_path / "reg.db"
+    with SqliteStore(db) as st:
+        st.upsert_info(default_pad_info("stored-pad"), 1000.0)
+    reg = start_registry(tmp_path, db_path=db)
+    try:
+        assert reg.ready_line.endswith("pads=1")
+        body = httpx.get(f"{reg.http_url}/api/pads/stored-pad", timeout=5).json()
+        assert body["record"]["online"] is False and body["record"]["first_seen_s"] == 1000.0
+    finally:
+        reg.proc.send_signal(signal.SIGTERM)
+        assert reg.proc.wait(10) == 0
+        reg.stop()
+
+
+def test_benchmark_prints_figures_and_json(tmp_path):
+    out = subprocess.run([TLAND, "bench", "registry", "--pads", "20", "--window-s", "1.5", "--queries", "40", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["pads"] == 20
+    assert result["status_rate_hz"] > 0 and result["status_rejected"] == 0
+    for kind in ("zenoh_nearest", "zenoh_list_all", "zenoh_pad", "http_nearest"):
+        lat = result["latency"][kind]
+        assert lat["n"] == 10 and 0 < lat["p50_ms"] <= lat["p99_ms"] <= lat["max_ms"]
+    assert "p50 ms" in out.stdout
