@@ -15,7 +15,15 @@ which is what is computed here over all points, centred at their centroids:
 give a yaw) and continuous across +-pi.
 
 Position (eq. 9-10): each point gives the body origin as ``w_i - C_p_s(psi) a_i``; the mean
-over all points is the fix. z is ``-height`` (radar).
+over all points is the fix.
+
+Height (an addition to the paper): the pattern's size in S is proportional to the height used
+for the projection, so the least-squares scale ``k`` of the pad pattern (``w' ~ k R a'``) is a
+second height measurement from pixels, ``h_v = r_z + k (h - r_z)``, with variance from pixel noise
+and the pattern's spread. It is fused with the radar reading by inverse variance (close to the pad
+the pattern is far better than the radar's 2 cm + 1 %, far away the radar wins), and the points
+are re-projected with the fused height. z = ``-h``. ``fuse_pattern_scale=False`` gives the
+paper's radar-only z.
 
 Covariance, first order: each point's ground error from pixel noise is ``J_i J_i^T sigma_px^2``
 (J_i = d p_s / d pixel from the projection); yaw variance ``sum t_i^T S_i t_i / (sum |a'_i|^2)^2``
@@ -36,7 +44,12 @@ from onboard.estimate.covariance import EstimatorNoise, symmetrize
 from onboard.estimate.measurement import EstimateMethod, PoseMeasurement
 if TYPE_CHECKING:
     from onboard.detect.detector import Detection
-from onboard.estimate.projection import ground_jacobian_px, wrap_pi
+from onboard.estimate.projection import C_s_b, ground_jacobian_px, wrap_pi
+
+
+# The pattern-scale height assumes only pixel noise; model errors (centroid bias of the plate, blur)
+# are covered by inflating its sigma.
+VISION_HEIGHT_INFLATION = 2.0
 
 
 def yaw_from_points(a_s: np.ndarray, w_p: np.ndarray) -> float:
@@ -56,7 +69,8 @@ def position_from_points(a_s: np.ndarray, w_p: np.ndarray, yaw_rad: float) -> np
 
 
 def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: EstimatorNoise | None = None,
-                       frame_index: int = -1, t_exposure_s: float | None = None) -> PoseMeasurement | None:
+                       frame_index: int = -1, t_exposure_s: float | None = None,
+                       fuse_pattern_scale: bool = True) -> PoseMeasurement | None:
     """Position and yaw of the body in P from an OK detection, or None (fewer than 2 points)."""
     if not detection.ok or detection.n_points < 2:
         return None
@@ -69,9 +83,34 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
     if spread < 1e-8:
         return None
     psi = yaw_from_points(a, w)
-    xy = position_from_points(a, w, psi)
-    h = detection.height_m
+    h_radar = detection.height_m
+    h = h_radar
     n = len(a)
+    sh_radar = noise.sigma_height_at(h_radar)
+    sh = sh_radar
+    h_vision = math.nan
+    if fuse_pattern_scale and n >= 2:
+        # The pattern's size in S scales with the height used for the projection: a second, independent
+        # height from pixels (least-squares scale k of the pad pattern, w' ~ k R a'), fused with the radar.
+        c0, s0 = math.cos(psi), math.sin(psi)
+        R0 = np.array([[c0, -s0], [s0, c0]])
+        ac0 = a - a.mean(axis=0)
+        wc0 = w - w.mean(axis=0)
+        k = float(np.sum(wc0 * (ac0 @ R0.T))) / spread
+        r_s = C_s_b(detection.roll_rad, detection.pitch_rad) @ camera.r_b_c_m   # camera in S
+        r_z = float(r_s[2])
+        if 0.5 < k < 2.0 and h_radar - r_z > 0.05:
+            h_vision = r_z + k * (h_radar - r_z)
+            sigma_ground_m = noise.sigma_px * (h_radar - r_z) / camera.focal_px
+            sv = VISION_HEIGHT_INFLATION * (h_radar - r_z) * sigma_ground_m / math.sqrt(spread) + 1e-6
+            wr, wv = 1.0 / sh_radar ** 2, 1.0 / sv ** 2
+            h = (wr * h_radar + wv * h_vision) / (wr + wv)
+            sh = math.sqrt(1.0 / (wr + wv))
+            # p_s,xy - r_s,xy is proportional to (h - r_z): re-project with the fused height
+            scale = (h - r_z) / (h_radar - r_z)
+            a = r_s[:2] + (a - r_s[:2]) * scale
+            spread = float(np.sum((a - a.mean(0)) ** 2))
+    xy = position_from_points(a, w, psi)
 
     # covariance
     J = ground_jacobian_px(camera, detection.image_points_px, h, detection.roll_rad, detection.pitch_rad)
@@ -86,7 +125,6 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
     lever = dR @ abar                                                   # d p / d psi = -dR abar
     P_xy = R @ (S.sum(axis=0) / n ** 2) @ R.T + np.outer(lever, lever) * var_psi
     P_xy += np.eye(2) * (h * noise.sigma_att_rad) ** 2
-    sh = noise.sigma_height_at(h)
     g = R @ abar / max(h, 1e-3)
     P_xy += np.outer(g, g) * sh ** 2
     cov = np.zeros((4, 4))
@@ -104,5 +142,5 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
         frame_index=frame_index,
         roll_rad=None,
         pitch_rad=None,
-        extra={"sigma_yaw_rad": math.sqrt(var_psi)},
+        extra={"sigma_yaw_rad": math.sqrt(var_psi), "height_radar_m": h_radar, "height_vision_m": h_vision},
     )
