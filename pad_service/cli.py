@@ -1,0 +1,198 @@
+"""``tland pad``: run the pad service.
+
+    tland pad --sim                      padfw-sim on a pseudo-terminal + simulated I2C, no set-up
+    tland pad --config pad.toml          real hardware (serial port, I2C bus) as configured
+
+On start it prints one line to stdout, for scripts and test fixtures:
+
+    tland-pad ready http=http://127.0.0.1:8080 zenoh=tcp/127.0.0.1:7447 pad_id=pad-01
+
+and logs to stderr. Ctrl-C (SIGINT) or SIGTERM stops it cleanly (heaters off first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import sys
+from pathlib import Path
+
+from pad_service.config import (
+    DEFAULT_HTTP,
+    DEFAULT_ZENOH_LISTEN,
+    DEV_FLEET_KEY,
+    DEV_OPERATOR_TOKEN,
+    REPO_WEB_DIR,
+    ServiceConfig,
+    SimConfig,
+    ZenohMode,
+    load_config,
+    pad_info_from_file,
+    parse_host_port,
+    read_key_file,
+)
+from pad_service.errors import ConfigError, PadServiceError
+from protocol.errors import InvalidIdError
+from protocol.keys import validate_id
+from protocol.messages import Site
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="tland pad",
+        description="Run the landing pad service: Modbus master to the pad firmware, I2C sensors (INA226 supply "
+                    "power, MLX90614 background), power budget, thermal readiness, landing sessions over Zenoh, "
+                    "a persistent event log and the HTTP API + dashboard.",
+        epilog="With --sim the service starts padfw-sim (the firmware on a plant model) on a pseudo-terminal and "
+               f"simulated I2C chips; the fleet key defaults to the development key {DEV_FLEET_KEY.decode()!r} and the "
+               f"operator token to {DEV_OPERATOR_TOKEN!r} (never use them on a field pad).",
+    )
+    src = p.add_argument_group("what to run")
+    src.add_argument("--sim", action="store_true", help="simulated hardware: padfw-sim on a pty + simulated I2C")
+    src.add_argument("--config", type=Path, help="pad.toml (see pad_service/examples/pad.toml); --sim may use one too")
+    src.add_argument("--pad", type=Path, metavar="FILE", help="PadInfo JSON with the geometry (overrides the config's)")
+    ident = p.add_argument_group("identity")
+    ident.add_argument("--pad-id", metavar="ID")
+    ident.add_argument("--name")
+    ident.add_argument("--site", metavar="LAT,LON", help="site in degrees, optionally LAT,LON,ALT_M,HEADING_DEG")
+    net = p.add_argument_group("network")
+    net.add_argument("--zenoh-listen", metavar="ENDPOINT", action="append",
+                     help=f"zenoh listen endpoint (repeatable; default {DEFAULT_ZENOH_LISTEN})")
+    net.add_argument("--zenoh-connect", metavar="ENDPOINT", action="append", help="zenoh endpoint to connect to (repeatable)")
+    net.add_argument("--zenoh-mode", choices=[m.value for m in ZenohMode])
+    net.add_argument("--zenoh-config", type=Path, metavar="FILE", help="zenoh JSON5 config (TLS/mTLS, access control)")
+    net.add_argument("--http", metavar="HOST:PORT", help=f"HTTP bind (default {DEFAULT_HTTP}; port 0 picks a free one)")
+    net.add_argument("--no-http", action="store_true", help="do not serve HTTP")
+    net.add_argument("--web-dir", type=Path, help=f"dashboard directory served at / (default {REPO_WEB_DIR})")
+    hw = p.add_argument_group("hardware")
+    hw.add_argument("--firmware-port", metavar="DEV", help="serial port of the firmware (with --sim: attach to this "
+                                                              "port, e.g. a running padfw-sim, instead of starting one)")
+    hw.add_argument("--baud", type=int, help="serial baud rate")
+    data = p.add_argument_group("data and security")
+    data.add_argument("--data-dir", type=Path, help="where the SQLite log lives (default ./pad-data)")
+    data.add_argument("--operator-token", metavar="TOKEN", help="bearer token for the HTTP controls")
+    data.add_argument("--fleet-key-file", type=Path, metavar="FILE", help="file with the fleet HMAC key for session requests")
+    sim = p.add_argument_group("simulation (--sim)")
+    sim.add_argument("--time-scale", type=float, metavar="N", help="padfw-sim runs N simulated seconds per second")
+    sim.add_argument("--ambient-c", type=float, metavar="T", help="air temperature of the plant model")
+    sim.add_argument("--background-c", type=float, metavar="T", help="ground temperature (default: the ambient)")
+    p.add_argument("--print-config", action="store_true", help="print the resulting configuration and exit")
+    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    return p
+
+
+def _site(text: str, base: Site) -> Site:
+    parts = [x.strip() for x in text.split(",")]
+    if len(parts) not in (2, 3, 4):
+        raise ConfigError("command line", "--site", f"must be LAT,LON[,ALT_M[,HEADING_DEG]], got {text!r}")
+    try:
+        nums = [float(x) for x in parts]
+    except ValueError:
+        raise ConfigError("command line", "--site", f"must be numbers, got {text!r}") from None
+    try:
+        return Site(lat_deg=nums[0], lon_deg=nums[1], alt_m=nums[2] if len(nums) > 2 else base.alt_m,
+                    heading_deg=nums[3] if len(nums) > 3 else base.heading_deg)
+    except ValueError as exc:
+        raise ConfigError("command line", "--site", str(exc).splitlines()[-1].strip()) from None
+
+
+def config_from_args(args: argparse.Namespace) -> ServiceConfig:
+    cfg = load_config(args.config, sim=args.sim)
+    if not args.sim and args.config is None:
+        raise ConfigError("command line", "", "give --config pad.toml (real hardware) or --sim")
+    pad = pad_info_from_file(args.pad) if args.pad else cfg.pad
+    upd: dict = {}
+    if args.pad_id:
+        try:
+            upd["pad_id"] = validate_id(args.pad_id, "pad id")
+        except InvalidIdError as exc:
+            raise ConfigError("command line", "--pad-id", str(exc)) from None
+    if args.name:
+        upd["name"] = args.name
+    if args.site:
+        upd["site"] = _site(args.site, pad.site)
+    if upd:
+        pad = pad.model_copy(update=upd)
+    zen = cfg.zenoh
+    if args.zenoh_listen:
+        zen = dataclasses.replace(zen, listen=tuple(args.zenoh_listen))
+    if args.zenoh_connect:
+        zen = dataclasses.replace(zen, connect=tuple(args.zenoh_connect))
+    if args.zenoh_mode:
+        zen = dataclasses.replace(zen, mode=ZenohMode(args.zenoh_mode))
+        if zen.mode is ZenohMode.CLIENT:
+            zen = dataclasses.replace(zen, listen=tuple(args.zenoh_listen or ()))
+    if args.zenoh_config:
+        if not args.zenoh_config.is_file():
+            raise ConfigError("command line", "--zenoh-config", f"does not exist: {args.zenoh_config}")
+        zen = dataclasses.replace(zen, config_file=args.zenoh_config)
+    if zen.mode is ZenohMode.CLIENT and not zen.connect:
+        raise ConfigError("command line", "--zenoh-connect", "is needed in client mode")
+    http = cfg.http
+    if args.http:
+        host, port = parse_host_port(args.http)
+        http = dataclasses.replace(http, host=host, port=port)
+    if args.no_http:
+        http = dataclasses.replace(http, enabled=False)
+    if args.operator_token:
+        if len(args.operator_token) < 8:
+            raise ConfigError("command line", "--operator-token", "must be at least 8 characters")
+        http = dataclasses.replace(http, operator_token=args.operator_token)
+    http = dataclasses.replace(http, web_dir=args.web_dir or http.web_dir or REPO_WEB_DIR)
+    fw = cfg.firmware
+    if args.firmware_port:
+        fw = dataclasses.replace(fw, port=args.firmware_port)
+    if args.baud:
+        from pad_service.config import BAUD_RATES
+        if args.baud not in BAUD_RATES:
+            raise ConfigError("command line", "--baud", f"must be one of {', '.join(map(str, BAUD_RATES))}")
+        fw = dataclasses.replace(fw, baudrate=args.baud)
+    store = cfg.store
+    if args.data_dir:
+        store = dataclasses.replace(store, data_dir=args.data_dir)
+    key = cfg.fleet_key
+    if args.fleet_key_file:
+        key = read_key_file(args.fleet_key_file, "command line", "--fleet-key-file")
+    simcfg = cfg.sim
+    if args.sim:
+        simcfg = simcfg or SimConfig()
+        if args.time_scale is not None:
+            if not 0.1 <= args.time_scale <= 1000:
+                raise ConfigError("command line", "--time-scale", f"must be in 0.1..1000, got {args.time_scale:g}")
+            simcfg = dataclasses.replace(simcfg, time_scale=args.time_scale)
+        if args.ambient_c is not None:
+            if not -40 <= args.ambient_c <= 60:
+                raise ConfigError("command line", "--ambient-c", f"must be in -40..60 C, got {args.ambient_c:g}")
+            simcfg = dataclasses.replace(simcfg, ambient_c=args.ambient_c)
+        if args.background_c is not None:
+            if not -40 <= args.background_c <= 80:
+                raise ConfigError("command line", "--background-c", f"must be in -40..80 C, got {args.background_c:g}")
+            simcfg = dataclasses.replace(simcfg, background_c=args.background_c)
+    elif any(v is not None for v in (args.time_scale, args.ambient_c, args.background_c)):
+        raise ConfigError("command line", "--time-scale/--ambient-c/--background-c", "only apply with --sim")
+    return dataclasses.replace(cfg, pad=pad, zenoh=zen, http=http, firmware=fw, store=store, fleet_key=key, sim=simcfg)
+
+
+def main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    for noisy in ("pymodbus", "uvicorn.access", "zenoh"):
+        logging.getLogger(noisy).setLevel(logging.WARNING if not args.verbose else logging.INFO)
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    try:
+        cfg = config_from_args(args)
+    except ConfigError as exc:
+        print(f"tland pad: {exc}", file=sys.stderr)
+        return 2
+    if args.print_config:
+        from pad_service.config import to_json
+        print(to_json(cfg))
+        return 0
+    from pad_service.runner import run
+    try:
+        return run(cfg, sim=args.sim, attach_port=args.firmware_port is not None)
+    except PadServiceError as exc:
+        print(f"tland pad: {exc}", file=sys.stderr)
+        return 1

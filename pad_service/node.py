@@ -1,0 +1,214 @@
+"""The pad's Zenoh node (eclipse-zenoh 1.x). Every key comes from :mod:`protocol.keys`.
+
+    tland/pad/{pad_id}/info                 queryable  -> PadInfo (current polarity, firmware version)
+    tland/pad/{pad_id}/status               publisher (>= 2 Hz and on change) + queryable (latest)
+    tland/pad/{pad_id}/session              queryable  SessionRequest -> SessionReply, or reply_err(ErrorReply)
+    tland/pad/{pad_id}/session/*/phase      subscriber PhaseHint (from the session holder)
+    tland/pad/{pad_id}/session/*/release    subscriber SessionRelease
+    tland/pad/{pad_id}/alive                liveliness token
+    tland/sim/pad/{pad_id}/plant            publisher PlantState (``--sim`` only)
+
+Replies always use the concrete key (never the query's wildcard). A query that is malformed
+(a payload where none belongs, an invalid, unsigned, replayed or expired SessionRequest) gets
+``reply_err`` with an :class:`~protocol.messages.ErrorReply` and changes nothing; the node keeps
+serving whatever arrives.
+
+Security. Zenoh's own TLS with mutual authentication and its access control are configured in a
+zenoh JSON5 file given as ``[zenoh] config_file`` (``--zenoh-config FILE``); the mode and the
+endpoints from pad.toml / the command line are applied on top. Example
+(``pad_service/examples/zenoh-mtls.json5``)::
+
+    {
+      listen: { endpoints: ["tls/127.0.0.1:7447"] },
+      transport: { link: { tls: {
+          root_ca_certificate: "ca.pem",            // the fleet CA: clients must present a cert it signed
+          listen_private_key: "pad-key.pem",
+          listen_certificate: "pad-cert.pem",
+          enable_mtls: true,
+      } } },
+      access_control: {
+        enabled: true,
+        default_permission: "deny",
+        rules: [{ id: "fleet", messages: ["query", "reply", "put", "declare_subscriber", "declare_queryable",
+                                          "liveliness_token", "liveliness_query", "declare_liveliness_subscriber"],
+                  flows: ["ingress", "egress"], permission: "allow", key_exprs: ["tland/**"] }],
+        subjects: [{ id: "fleet-vehicles", cert_common_names: ["vehicle-01", "registry"] }],
+        policies: [{ rules: ["fleet"], subjects: ["fleet-vehicles"] }],
+      },
+    }
+
+A client without a certificate signed by that CA cannot open a session to the pad at all, so
+its queries get no replies (tests/pad_service/test_zenoh_tls.py).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+
+import zenoh
+
+from pad_service.errors import ConfigError, SessionRefused
+from pad_service.service import PadService
+from pad_service.store import Severity
+from protocol import keys
+from protocol.errors import MessageValidationError
+from protocol.messages import ErrorReply, PadStatus, PhaseHint, PlantState, SessionRelease, parse
+
+log = logging.getLogger("tland.pad.zenoh")
+
+
+def zenoh_config(*, mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = (),
+                 config_file: Path | None = None, multicast: bool = False) -> zenoh.Config:
+    """A zenoh config: the optional file first, then mode, endpoints and scouting on top."""
+    try:
+        cfg = zenoh.Config.from_file(str(config_file)) if config_file else zenoh.Config()
+    except Exception as exc:  # zenoh raises ZError; its type is not public in every build
+        raise ConfigError(str(config_file), "", f"is not a valid zenoh config: {exc}") from exc
+    cfg.insert_json5("mode", json.dumps(mode))
+    if listen:
+        cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    if connect:
+        cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    cfg.insert_json5("scouting/multicast/enabled", "true" if multicast else "false")
+    return cfg
+
+
+def _err(query: zenoh.Query, error: str, details: list[str] | None = None) -> None:
+    try:
+        query.reply_err(ErrorReply(error=error, details=details or []).to_bytes())
+    except Exception:
+        log.exception("reply_err failed")
+
+
+def _payload(query: zenoh.Query) -> bytes | None:
+    p = query.payload
+    return None if p is None else p.to_bytes()
+
+
+class PadNode:
+    def __init__(self, service: PadService, *, zcfg: zenoh.Config):
+        self.service = service
+        self.pad_id = service.pad_id
+        self._zcfg = zcfg
+        self.session: zenoh.Session | None = None
+        self._decls: list[object] = []
+        self._status_pub = None
+        self._plant_pub = None
+
+    def open(self) -> None:
+        try:
+            self.session = zenoh.open(self._zcfg)
+        except Exception as exc:
+            raise ConfigError("zenoh", "", f"cannot open the zenoh session: {exc}") from exc
+        s = self.session
+        pid = self.pad_id
+        self._decls.append(s.declare_queryable(keys.pad_info(pid), self._on_info))
+        self._decls.append(s.declare_queryable(keys.pad_status(pid), self._on_status_query))
+        self._decls.append(s.declare_queryable(keys.pad_session(pid), self._on_session))
+        self._decls.append(s.declare_subscriber(keys.pad_session_all(pid), self._on_session_put))
+        self._status_pub = s.declare_publisher(keys.pad_status(pid))
+        self._plant_pub = s.declare_publisher(keys.sim_pad_plant(pid)) if self.service.sim else None
+        self._decls.append(s.liveliness().declare_token(keys.pad_alive(pid)))
+        self.service.status_listeners.append(self.publish_status)
+        if self._plant_pub is not None:
+            self.service.plant_listeners.append(self.publish_plant)
+
+    def close(self) -> None:
+        if self.publish_status in self.service.status_listeners:
+            self.service.status_listeners.remove(self.publish_status)
+        if self.publish_plant in self.service.plant_listeners:
+            self.service.plant_listeners.remove(self.publish_plant)
+        for d in reversed(self._decls):
+            try:
+                d.undeclare()  # type: ignore[attr-defined]
+            except Exception:
+                pass
+        self._decls.clear()
+        if self.session is not None:
+            try:
+                self.session.close()
+            except Exception:
+                pass
+            self.session = None
+
+    # ---- publishers ---------------------------------------------------------------------------
+    def publish_status(self, status: PadStatus) -> None:
+        if self._status_pub is not None:
+            self._status_pub.put(status.to_bytes())
+
+    def publish_plant(self, plant: PlantState) -> None:
+        if self._plant_pub is not None:
+            self._plant_pub.put(plant.to_bytes())
+
+    # ---- queryables (zenoh threads) -------------------------------------------------------------
+    def _on_info(self, query: zenoh.Query) -> None:
+        try:
+            if _payload(query):
+                _err(query, "the info query takes no payload")
+                return
+            query.reply(keys.pad_info(self.pad_id), self.service.current_info().to_bytes())
+        except Exception as exc:
+            log.exception("info query failed")
+            _err(query, f"internal error: {type(exc).__name__}")
+
+    def _on_status_query(self, query: zenoh.Query) -> None:
+        try:
+            if _payload(query):
+                _err(query, "the status query takes no payload")
+                return
+            query.reply(keys.pad_status(self.pad_id), self.service.latest_status().to_bytes())
+        except Exception as exc:
+            log.exception("status query failed")
+            _err(query, f"internal error: {type(exc).__name__}")
+
+    def _on_session(self, query: zenoh.Query) -> None:
+        try:
+            if self.service.controls.standby:
+                # Authenticity is still checked first, so a forged request learns nothing.
+                pass
+            reply = self.service.sessions.handle_bytes(_payload(query)) if not self.service.controls.standby \
+                else self._standby_reply(query)
+            if reply is None:
+                return
+            query.reply(keys.pad_session(self.pad_id), reply.to_bytes())
+        except SessionRefused as exc:
+            _err(query, str(exc))
+        except Exception as exc:
+            log.exception("session query failed")
+            _err(query, f"internal error: {type(exc).__name__}")
+
+    def _standby_reply(self, query: zenoh.Query):
+        from protocol.messages import SessionAction, SessionReply, SessionRequest
+        raw = _payload(query)
+        try:
+            req = parse(SessionRequest, raw or b"")
+        except MessageValidationError as exc:
+            raise SessionRefused(f"malformed request: {exc}") from None
+        if not req.signature_valid(self.service.config.fleet_key) or req.pad_id != self.pad_id:
+            raise SessionRefused("bad or missing signature (HMAC-SHA256 with the fleet key)")
+        if req.action is not SessionAction.RESERVE:
+            return self.service.sessions.handle(req)
+        return SessionReply(pad_id=self.pad_id, vehicle_id=req.vehicle_id, nonce=req.nonce, action=req.action,
+                            granted=False, reason="pad is in standby (operator)")
+
+    def _on_session_put(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        raw = sample.payload.to_bytes()
+        try:
+            if key.endswith("/phase"):
+                hint = parse(PhaseHint, raw)
+                if not self.service.phase_hint(hint):
+                    log.info("phase hint for a session that is not live: %s", key)
+            elif key.endswith("/release"):
+                rel = parse(SessionRelease, raw)
+                if rel.pad_id == self.pad_id:
+                    self.service.sessions.release_put(session_id=rel.session_id, vehicle_id=rel.vehicle_id)
+            else:
+                log.info("ignored put on %s", key)
+        except MessageValidationError as exc:
+            self.service.event("session", f"malformed put on {key} ignored: {str(exc).splitlines()[0]}", Severity.WARNING)
+        except Exception:
+            log.exception("session put on %s failed", key)

@@ -1,0 +1,173 @@
+"""Assembles and runs the whole service in one asyncio loop (see :mod:`pad_service.cli`)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import logging
+import signal
+import socket
+import sys
+from collections.abc import Generator
+
+import uvicorn
+
+from pad_service.app import LiveHub, create_app
+from pad_service.budget import BudgetPlan
+from pad_service.clock import SystemClock
+from pad_service.config import ServiceConfig, ZenohMode, to_json
+from pad_service.errors import ConfigError, PadLinkError, PadServiceError
+from pad_service.modbus import FirmwareLink
+from pad_service.node import PadNode, zenoh_config
+from pad_service.service import PadService
+from pad_service.simrun import SIM_QUIESCENT_W, PadfwSupervisor, make_sim_bus
+from pad_service.store import Severity, Store
+
+log = logging.getLogger("tland.pad")
+
+
+class _Server(uvicorn.Server):
+    """uvicorn without its own signal handling: the service owns SIGINT/SIGTERM."""
+
+    @contextlib.contextmanager
+    def capture_signals(self) -> Generator[None, None, None]:
+        yield
+
+
+def run(cfg: ServiceConfig, *, sim: bool, attach_port: bool = False) -> int:
+    return asyncio.run(_main(cfg, sim=sim, attach_port=attach_port))
+
+
+def _open_bus(cfg: ServiceConfig):
+    try:
+        import smbus2
+        return smbus2.SMBus(cfg.i2c.bus)
+    except (OSError, ImportError) as exc:
+        log.error("I2C bus %d cannot be opened (%s): running without supply and background sensors", cfg.i2c.bus, exc)
+        return None
+
+
+async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
+    clock = SystemClock()
+    store = Store(cfg.store.data_dir, retention_s=cfg.store.retention_s)
+    supervisor: PadfwSupervisor | None = None
+    if sim and not attach_port:
+        s = cfg.sim
+        assert s is not None
+        supervisor = PadfwSupervisor(cfg.store.data_dir, time_scale=s.time_scale, ambient_c=s.ambient_c)
+        port = await asyncio.to_thread(supervisor.start)
+        cfg = dataclasses.replace(cfg, firmware=dataclasses.replace(cfg.firmware, port=str(port)))
+    if sim:
+        cfg = dataclasses.replace(cfg, i2c=dataclasses.replace(cfg.i2c, quiescent_w=max(cfg.i2c.quiescent_w, SIM_QUIESCENT_W)))
+    link = FirmwareLink(port=cfg.firmware.port, baudrate=cfg.firmware.baudrate, device_id=cfg.firmware.device_id,
+                        timeout_s=cfg.firmware.timeout_s)
+    holder: dict[str, PadService] = {}
+    if sim:
+        bus, _, _ = make_sim_bus(lambda: holder["s"].plant if "s" in holder else None,
+                                 lambda: holder["s"].fw_status.supply_v if "s" in holder and holder["s"].fw_status else 12.0,
+                                 ina_address=cfg.i2c.ina226_address, mlx_address=cfg.i2c.mlx90614_address,
+                                 shunt_ohm=cfg.i2c.shunt_ohm, ambient_c=cfg.sim.ambient_c if cfg.sim else 20.0)
+    else:
+        bus = _open_bus(cfg) if cfg.i2c.enabled else None
+    service = PadService(cfg, link=link, bus=bus, clock=clock, store=store, sim=sim)
+    holder["s"] = service
+    service.event("config", f"pad service starting ({'simulation' if sim else 'hardware'}) from {cfg.source}",
+                  data={"config": to_json(cfg)})
+
+    zen = cfg.zenoh
+    node = PadNode(service, zcfg=zenoh_config(mode=zen.mode.value, listen=zen.listen, connect=zen.connect,
+                                              config_file=zen.config_file))
+    try:
+        node.open()
+    except ConfigError:
+        if supervisor:
+            supervisor.stop()
+        raise
+
+    hub = LiveHub()
+    hub.bind(asyncio.get_running_loop())
+    service.status_listeners.append(hub.on_status)
+    service.event_listeners.append(hub.on_event)
+    server = None
+    http_url = "-"
+    if cfg.http.enabled:
+        sock = socket.socket(socket.AF_INET6 if ":" in cfg.http.host else socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((cfg.http.host, cfg.http.port))
+        except OSError as exc:
+            node.close()
+            if supervisor:
+                supervisor.stop()
+            raise ConfigError("command line", "--http", f"cannot bind {cfg.http.host}:{cfg.http.port}: {exc.strerror}") from None
+        sock.listen(64)
+        sock.setblocking(False)
+        port = sock.getsockname()[1]
+        app = create_app(service, hub=hub, web_dir=cfg.http.web_dir, operator_token=cfg.http.operator_token,
+                         sim_controls=service if sim else None)
+        uconf = uvicorn.Config(app, log_level="warning", lifespan="off", access_log=False, ws="websockets-sansio")
+        server = _Server(uconf)
+        uconf.load()
+        server.lifespan = uconf.lifespan_class(uconf)
+        await server.startup(sockets=[sock])
+        host = cfg.http.host if ":" not in cfg.http.host else f"[{cfg.http.host}]"
+        http_url = f"http://{host}:{port}"
+
+    endpoint = (zen.listen[0] if zen.listen else None) if zen.mode is ZenohMode.PEER or zen.listen else None
+    endpoint = endpoint or (zen.connect[0] if zen.connect else "-")
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+
+    tasks = [asyncio.create_task(service.status_loop(), name="status"),
+             asyncio.create_task(service.firmware_loop(), name="firmware"),
+             asyncio.create_task(service.sensor_loop(), name="sensors")]
+    if supervisor is not None:
+        tasks.append(asyncio.create_task(
+            supervisor.supervise(lambda m: service.event("sim", m, Severity.WARNING)), name="padfw-sim"))
+    print(f"tland-pad ready http={http_url} zenoh={endpoint} pad_id={service.pad_id}", flush=True)
+    service.event("service", f"pad {service.pad_id} serving: http {http_url}, zenoh {endpoint}")
+
+    done_task = asyncio.create_task(stop.wait())
+    done, _ = await asyncio.wait([done_task, *tasks], return_when=asyncio.FIRST_COMPLETED)
+    rc = 0
+    for t in done:
+        if t is not done_task and t.exception() is not None:
+            log.error("task %s failed: %r", t.get_name(), t.exception())
+            rc = 1
+    # ---- shutdown: heaters off first, then the network
+    service.stop()
+    for t in tasks:
+        t.cancel()
+    await asyncio.gather(*tasks, return_exceptions=True)
+    await _heaters_off(service)
+    service.event("service", "pad service stopped")
+    node.close()
+    if server is not None:
+        server.should_exit = True
+        server.force_exit = True
+        with contextlib.suppress(Exception):
+            await asyncio.wait_for(server.shutdown(), timeout=3.0)
+    if supervisor is not None:
+        supervisor.stop()
+    store.close()
+    sys.stdout.flush()
+    return rc
+
+
+async def _heaters_off(service: PadService) -> None:
+    plan = service.plan
+    if plan is None:
+        return
+    off = BudgetPlan(power_limit_w=0.0, channels=tuple(dataclasses.replace(c, enabled=False) for c in plan.channels),
+                     heating_on=False, band=None, polarity=plan.polarity, reason="service stopping", estimated_power_w={})
+    try:
+        if not service.link.connected:
+            await asyncio.wait_for(service.link.connect(), 2.0)
+        await asyncio.wait_for(service.link.write_plan(off, reference_temp_c=None), 2.0)
+    except (PadLinkError, PadServiceError, asyncio.TimeoutError, OSError) as exc:
+        log.warning("could not switch the heaters off on the way out: %s (the firmware watchdog will)", exc)
+    finally:
+        service.link.close()

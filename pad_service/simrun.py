@@ -1,0 +1,135 @@
+"""``tland pad --sim`` plumbing: padfw-sim under supervision, and the simulated I2C chips.
+
+:class:`PadfwSupervisor` starts padfw-sim (built on demand by :mod:`sim.padfw`) on a fresh
+pseudo-terminal, points the stable symlink ``<data_dir>/padfw.tty`` at it, writes its pid to
+``<data_dir>/padfw-sim.pid``, and starts it again (after ``restart_delay_s``) whenever it exits
+(killed by a test, crashed): the service keeps opening the symlink and so recovers on its own.
+
+:func:`make_sim_bus` wires a :class:`~pad_service.simbus.SimSMBus` whose INA226 measures the
+plant's true electrical power (plus ``quiescent_w`` of electronics) at the supply voltage, and
+whose MLX90614 sees the plant's true ground temperature, both with seeded sensor noise.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import random
+import signal
+import subprocess
+from collections.abc import Callable
+from pathlib import Path
+
+from pad_service.errors import PadServiceError
+from pad_service.modbus import SimPlant
+from pad_service.simbus import SimINA226, SimMLX90614, SimSMBus
+
+log = logging.getLogger("tland.pad.sim")
+
+SIM_QUIESCENT_W = 0.35  # controller, fans and the INA226 itself
+MLX_NOISE_K = 0.05
+INA_NOISE_A = 0.002
+
+
+class PadfwSupervisor:
+    def __init__(self, data_dir: Path, *, time_scale: float, ambient_c: float, restart_delay_s: float = 0.5):
+        self.data_dir = Path(data_dir)
+        self.time_scale = time_scale
+        self.ambient_c = ambient_c
+        self.restart_delay_s = restart_delay_s
+        self.link_path = self.data_dir / "padfw.tty"
+        self.pid_path = self.data_dir / "padfw-sim.pid"
+        self.proc: subprocess.Popen[str] | None = None
+        self.starts = 0
+        self._stopping = False
+        self._exe: Path | None = None
+
+    def _command(self) -> list[str]:
+        if self._exe is None:
+            try:
+                from sim.padfw import build_padfw
+            except ImportError as exc:
+                raise PadServiceError(f"padfw-sim is not available in this build: {exc}") from exc
+            self._exe = Path(build_padfw())
+        return [str(self._exe), "--time-scale", f"{self.time_scale:g}", "--ambient-c", f"{self.ambient_c:g}"]
+
+    def start(self) -> Path:
+        """Start padfw-sim and return the stable symlink to its pty."""
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        cmd = self._command()
+        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                                text=True, start_new_session=True)
+        assert proc.stdout is not None
+        first = proc.stdout.readline().strip()
+        pty = first.split()[-1] if first else ""
+        if not pty.startswith("/dev/"):
+            proc.kill()
+            proc.wait(5)
+            raise PadServiceError(f"padfw-sim did not print its pty path (got {first!r})")
+        tmp = self.link_path.with_suffix(".tmp")
+        if tmp.is_symlink() or tmp.exists():
+            tmp.unlink()
+        os.symlink(pty, tmp)
+        os.replace(tmp, self.link_path)
+        self.pid_path.write_text(f"{proc.pid}\n")
+        self.proc = proc
+        self.starts += 1
+        log.info("padfw-sim pid %d on %s (-> %s), time scale %g", proc.pid, pty, self.link_path, self.time_scale)
+        return self.link_path
+
+    async def supervise(self, on_restart: Callable[[str], None] | None = None) -> None:
+        while not self._stopping:
+            proc = self.proc
+            if proc is not None and proc.poll() is not None:
+                msg = f"padfw-sim (pid {proc.pid}) exited with {proc.returncode}; restarting in {self.restart_delay_s:g} s"
+                log.warning(msg)
+                if on_restart:
+                    on_restart(msg)
+                await asyncio.sleep(self.restart_delay_s)
+                if self._stopping:
+                    break
+                try:
+                    await asyncio.to_thread(self.start)
+                except PadServiceError as exc:
+                    log.error("padfw-sim restart failed: %s", exc)
+                    await asyncio.sleep(2.0)
+                continue
+            await asyncio.sleep(0.1)
+
+    def stop(self) -> None:
+        self._stopping = True
+        proc = self.proc
+        if proc is not None and proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(3)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(3)
+        for p in (self.pid_path,):
+            try:
+                p.unlink()
+            except OSError:
+                pass
+
+
+def make_sim_bus(plant: Callable[[], SimPlant | None], supply_v: Callable[[], float], *, ina_address: int = 0x40,
+                 mlx_address: int = 0x5A, shunt_ohm: float = 0.01, ambient_c: float = 20.0, seed: int = 0) -> tuple[SimSMBus, SimINA226, SimMLX90614]:
+    rng = random.Random(seed)
+
+    def supply() -> tuple[float, float]:
+        p = plant()
+        v = supply_v() or 12.0
+        watts = (p.total_power_w if p is not None else 0.0) + SIM_QUIESCENT_W
+        return v, watts / v + rng.gauss(0.0, INA_NOISE_A)
+
+    def ir() -> tuple[float, float]:
+        p = plant()
+        if p is None:
+            return ambient_c, ambient_c
+        return p.background_c + rng.gauss(0.0, MLX_NOISE_K), p.ambient_c + rng.gauss(0.0, MLX_NOISE_K)
+
+    ina = SimINA226(supply, address=ina_address, shunt_ohm=shunt_ohm)
+    mlx = SimMLX90614(ir, address=mlx_address)
+    return SimSMBus([ina, mlx]), ina, mlx

@@ -1,0 +1,71 @@
+"""pad.toml validation: bad values are rejected with the file, field and reason."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pad_service.config import DEV_FLEET_KEY, load_config
+from pad_service.errors import ConfigError
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "pad_service" / "examples" / "pad.toml"
+
+
+def write(tmp_path, text, name="pad.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    (tmp_path / "fleet.key").write_text("0123456789abcdef0123456789abcdef\n")
+    return p
+
+
+def test_the_example_config_loads(tmp_path):
+    cfg = load_config(EXAMPLE)
+    assert cfg.pad_id == "pad-01" and cfg.firmware.baudrate == 115200
+    assert cfg.fleet_key != DEV_FLEET_KEY
+    assert len(cfg.pad.markers) == 4
+
+
+@pytest.mark.parametrize("text,field,reason", [
+    ("[firmware]\nbaudrate = 1234\n", "firmware.baudrate", "must be one of"),
+    ("[firmware]\npoll_hz = 2\n", "firmware.poll_hz", ">= 5"),
+    ("[firmware]\ndevice_id = 0\n", "firmware.device_id", "1..247"),
+    ("[pad]\npad_id = 'a/b'\n", "pad.pad_id", "forbidden"),
+    ("[pad]\n[[pad.markers]]\nmarker_id = 0\nkind = 'blob'\nx_m = 0.0\ny_m = 0.0\nsize_m = -0.04\n", "pad.markers[0].size_m", "greater than 0"),
+    ("[pad.site]\nlat_deg = 123.0\nlon_deg = 0.0\n", "pad.site", "90"),
+    ("[budget]\ntotal_w = 12.0\n", "budget.total_w", "<= 10"),
+    ("[budget]\nidle = 'sometimes'\n", "budget.idle", "off, keep-warm, ready"),
+    ("[readiness]\ncontrast_target_k = 'eight'\n", "readiness.contrast_target_k", "must be float"),
+    ("[zenoh]\nmode = 'router'\n", "zenoh.mode", "peer or client"),
+    ("[zenoh]\nlisten = ['127.0.0.1:7447']\n", "zenoh.listen[0]", "endpoint"),
+    ("[zenoh]\nmode = 'client'\n", "zenoh.connect", "router"),
+    ("[http]\nbind = 'localhost'\n", "http.bind", "HOST:PORT"),
+    ("[i2c]\nina226_address = 0x10\n", "i2c.ina226_address", "64..79"),
+    ("[sessions]\nfleet_key_file = 'missing.key'\n", "sessions.fleet_key_file", "cannot be read"),
+    ("[firmware]\nparity = 'E'\n", "firmware.parity", "not a known setting"),
+])
+def test_bad_values_name_file_field_and_reason(tmp_path, text, field, reason):
+    if "fleet_key_file" not in text:
+        text = "[sessions]\nfleet_key_file = 'fleet.key'\n" + text
+    path = write(tmp_path, text)
+    with pytest.raises(ConfigError) as info:
+        load_config(path)
+    err = info.value
+    assert err.source == str(path)
+    assert err.field == field, str(err)
+    assert reason in err.reason, str(err)
+    assert str(err).startswith(f"{path}: {field} ")
+
+
+def test_hardware_mode_requires_a_fleet_key(tmp_path):
+    path = write(tmp_path, "[pad]\nname = 'x'\n")
+    with pytest.raises(ConfigError, match="fleet_key_file"):
+        load_config(path)
+    assert load_config(path, sim=True).fleet_key == DEV_FLEET_KEY
+
+
+def test_toml_syntax_error_names_the_file(tmp_path):
+    path = write(tmp_path, "[pad\n")
+    with pytest.raises(ConfigError, match="not valid TOML") as info:
+        load_config(path)
+    assert info.value.source == str(path)

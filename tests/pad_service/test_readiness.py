@@ -1,0 +1,120 @@
+"""Readiness never claims READY on a marker below contrast, a latched fault or stale data."""
+
+from __future__ import annotations
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pad_service.readiness import MarkerSample, ReadinessConfig, ReadinessInputs, ReadinessMemory, ReadinessTracker, assess
+from protocol.messages import PadState, Polarity
+
+CFG = ReadinessConfig(contrast_target_k=8.0, tolerance_k=1.0, hold_s=3.0, stale_after_s=1.0)
+BG_C = 15.0
+DT_S = 0.5
+
+
+def snap(t_s, faces, *, age_s=0.1, bg=BG_C, faults=(), marker_faults=None, heating=True, polarity=Polarity.HOT,
+         supply_w=None, fw_w=None):
+    marker_faults = marker_faults or {}
+    return ReadinessInputs(
+        t_s=t_s, data_age_s=age_s, heating_on=heating, background_temp_c=bg, faults=tuple(faults),
+        markers=tuple(MarkerSample(marker_id=i, polarity=polarity, face_temp_c=f, faults=tuple(marker_faults.get(i, ())))
+                      for i, f in enumerate(faces)),
+        supply_power_w=supply_w, firmware_power_w=fw_w)
+
+
+def run(trace):
+    tr = ReadinessTracker(CFG)
+    return [tr.update(s) for s in trace]
+
+
+def test_warm_markers_become_ready_only_after_the_hold_time():
+    out = run([snap(i * DT_S, [BG_C + 8.2] * 4) for i in range(10)])
+    states = [r.state for r in out]
+    first_ready = states.index(PadState.READY)
+    assert first_ready * DT_S >= CFG.hold_s
+    assert all(s is PadState.WARMING for s in states[:first_ready])
+    assert out[0].time_to_ready_s == CFG.hold_s
+
+
+def test_warming_estimates_time_to_ready_from_the_contrast_rate():
+    rate_k_per_s = 0.1
+    out = run([snap(i * DT_S, [BG_C + 1.0 + rate_k_per_s * i * DT_S] * 4) for i in range(20)])
+    last = out[-1]
+    assert last.state is PadState.WARMING
+    contrast = 1.0 + rate_k_per_s * 19 * DT_S
+    expected = (CFG.contrast_target_k - CFG.tolerance_k - contrast) / rate_k_per_s + CFG.hold_s
+    assert abs(last.time_to_ready_s - expected) < 0.5
+
+
+def test_cold_polarity_counts_contrast_below_the_background():
+    out = run([snap(i * DT_S, [BG_C - 8.0] * 4, polarity=Polarity.COLD) for i in range(10)])
+    assert out[-1].state is PadState.READY
+    out = run([snap(i * DT_S, [BG_C + 8.0] * 4, polarity=Polarity.COLD) for i in range(10)])
+    assert out[-1].state is PadState.WARMING
+
+
+def test_losing_contrast_after_ready_is_degraded():
+    warm = [snap(i * DT_S, [BG_C + 8.0] * 4) for i in range(10)]
+    out = run(warm + [snap(5.0 + DT_S, [BG_C + 8.0, BG_C + 3.0, BG_C + 8.0, BG_C + 8.0])])
+    assert out[-2].state is PadState.READY
+    assert out[-1].state is PadState.DEGRADED
+    assert any("marker 1" in r for r in out[-1].reasons)
+
+
+def test_power_disagreement_is_degraded_with_the_reason():
+    out = run([snap(i * DT_S, [BG_C + 8.0] * 4, supply_w=7.5, fw_w=5.0) for i in range(10)])
+    assert out[-1].state is PadState.DEGRADED
+    assert any("INA226" in r and "2.50 W" in r for r in out[-1].reasons)
+
+
+def test_stale_data_and_faults_override_everything():
+    warm = [snap(i * DT_S, [BG_C + 8.0] * 4) for i in range(10)]
+    assert run(warm + [snap(5.5, [BG_C + 8.0] * 4, age_s=1.5)])[-1].state is PadState.STALE
+    assert run(warm + [snap(5.5, [BG_C + 8.0] * 4, faults=("watchdog",))])[-1].state is PadState.FAULT
+    assert run(warm + [snap(5.5, [BG_C + 8.0] * 4, marker_faults={2: ("thermistor_open",)})])[-1].state is PadState.FAULT
+    assert run(warm + [snap(5.5, [BG_C + 8.0] * 4, bg=None)])[-1].state is PadState.DEGRADED
+    assert run(warm + [snap(5.5, [BG_C + 8.0] * 4, heating=False)])[-1].state is PadState.OFF
+
+
+# ---- property: over arbitrary simulated traces ---------------------------------------------
+
+step = st.fixed_dictionaries({
+    "faces": st.lists(st.one_of(st.none(), st.floats(-20, 80, allow_nan=False)), min_size=4, max_size=4),
+    "age_s": st.one_of(st.none(), st.floats(0, 3)),
+    "bg": st.one_of(st.none(), st.floats(-10, 40)),
+    "fault": st.sampled_from([(), (), (), ("watchdog",), ("supply_undervoltage",)]),
+    "marker_fault": st.sampled_from([{}, {}, {}, {1: ("thermistor_open",)}, {3: ("peltier_open",)}]),
+    "dt_s": st.floats(0.05, 2.0),
+    "hold": st.booleans(),
+})
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(st.lists(step, min_size=1, max_size=40))
+def test_never_ready_below_contrast_with_a_fault_or_stale(trace):
+    memory = ReadinessMemory()
+    t = 0.0
+    at_since: dict[int, float | None] = {i: None for i in range(4)}
+    for s in trace:
+        t += s["dt_s"]
+        faces = s["faces"]
+        if s["hold"] and s["bg"] is not None:  # exercise the READY path too: markers right at contrast
+            faces = [s["bg"] + 8.0] * 4
+        inputs = snap(t, faces, age_s=s["age_s"], bg=s["bg"], faults=s["fault"], marker_faults=s["marker_fault"])
+        r, memory = assess(inputs, memory, CFG)
+        fresh = s["age_s"] is not None and s["age_s"] <= CFG.stale_after_s
+        for i, f in enumerate(faces):
+            ok = fresh and f is not None and s["bg"] is not None and not s["marker_fault"].get(i) and \
+                CFG.contrast_target_k - CFG.tolerance_k <= f - s["bg"] <= CFG.contrast_target_k + CFG.max_excess_k
+            at_since[i] = (at_since[i] if at_since[i] is not None else t) if ok else None
+        if r.state is PadState.READY:
+            assert fresh, "READY on stale data"
+            assert not s["fault"] and not s["marker_fault"], "READY with a latched fault"
+            assert s["bg"] is not None
+            for i, f in enumerate(faces):
+                assert f is not None and f - s["bg"] >= CFG.contrast_target_k - CFG.tolerance_k, "READY below contrast"
+                assert t - at_since[i] >= CFG.hold_s - 1e-9, "READY before the hold time"
+            assert not r.reasons
+        else:
+            assert r.reasons, f"{r.state} without a reason"
