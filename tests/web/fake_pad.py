@@ -47,7 +47,7 @@ def make_app(token: str, time_scale: float) -> FastAPI:
             face = sim["face"][m.marker_id]
             contrast = face - bg
             err = sim["target"] - contrast
-            want = max(0.0, min(1.0, err / 2.0)) if on else 0.0
+            want = (max(0.0, min(1.0, err / 2.0)) * 0.8 + 0.2 * max(0.0, min(1.0, contrast / sim["target"]))) if on else 0.0
             power = want * (4.0 if m.marker_id == 0 else 2.0)
             markers.append({"marker_id": m.marker_id, "enabled": on, "polarity": "hot", "face_temp_c": face,
                             "sink_temp_c": bg + 1.0 + power, "contrast_k": contrast,
@@ -87,10 +87,11 @@ def make_app(token: str, time_scale: float) -> FastAPI:
         while True:
             with lock:
                 st = status()
+                on = sim["heating"] and not sim["standby"] and not sim["faults"]
                 for ms in st["markers"]:
                     mid = ms["marker_id"]
-                    gain = ms["power_w"] * 0.15 * time_scale * 0.5
-                    sim["face"][mid] += gain - (sim["face"][mid] - bg) * 0.02 * time_scale * 0.5
+                    goal = bg + sim["target"] if on else bg
+                    sim["face"][mid] += (goal - sim["face"][mid]) * min(1.0, 0.01 * time_scale)
                 sim["telemetry"].append({"stamp_s": st["stamp_s"], "total_power_w": st["total_power_w"],
                                          "supply_power_w": st["supply_power_w"], "background_temp_c": bg,
                                          "markers": [{k: ms[k] for k in ("marker_id", "face_temp_c", "sink_temp_c",

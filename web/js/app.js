@@ -80,11 +80,12 @@ function shownState() {
   const st = state.status;
   if (!st) return { state: null, reasons: [] };
   const age = statusAgeS();
+  const lost = 'Unknown — the dashboard has no live data from the pad. Do not rely on this pad until it is back.';
   if (!state.connected) {
-    return { state: 'STALE', reasons: [`The dashboard lost its connection to the pad service; the last state it reported was ${st.state}.`] };
+    return { state: 'STALE', answer: lost, reasons: [`The dashboard lost its connection to the pad service; the last state it reported was ${st.state}.`] };
   }
   if (age !== null && age > STALE_AFTER_S) {
-    return { state: 'STALE', reasons: [`No status from the pad for ${fmtDuration(age)}; the last state it reported was ${st.state}.`] };
+    return { state: 'STALE', answer: lost, reasons: [`No status from the pad for ${fmtDuration(age)}; the last state it reported was ${st.state}.`] };
   }
   const reasons = [...(st.reasons ?? [])];
   for (const f of st.faults ?? []) {
@@ -95,7 +96,7 @@ function shownState() {
 }
 
 function renderReadiness() {
-  const { state: s, reasons } = shownState();
+  const { state: s, reasons, answer } = shownState();
   const box = $('state');
   if (!s) return;
   const si = stateInfo(s);
@@ -103,7 +104,8 @@ function renderReadiness() {
   box.dataset.state = s;
   $('state-icon').textContent = si.icon;
   $('state-word').textContent = s;
-  $('state-answer').textContent = si.answer;
+  $('state-answer').textContent = answer ?? si.answer;
+  document.body.classList.toggle('data-stale', s === 'STALE' && answer !== undefined);
   const st = state.status;
   $('state-eta').textContent = s === 'WARMING' && isNum(st?.time_to_ready_s)
     ? `Estimated time to ready: about ${fmtDuration(st.time_to_ready_s)}.`

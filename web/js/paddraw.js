@@ -104,7 +104,7 @@ export function renderPad(svg, info, status) {
     const label = `${symbol} ${m.kind === 'aruco' ? 'A' : 'B'}${m.marker_id} ${contrast}`;
     const txt = el('text', { x: lu, y: mv - g.font * 0.1, 'font-size': g.font, 'text-anchor': right ? 'start' : 'end', 'font-weight': 700 }, label);
     const sub = el('text', { x: lu, y: mv + g.font * 0.95, 'font-size': g.font * 0.8, 'text-anchor': right ? 'start' : 'end', class: 'sub' },
-      ms ? `${fmt(ms.face_temp_c, 1, '°C')} · target ${fmtSigned(ms.target_contrast_k, 1, 'K')}` : 'no data');
+      ms ? `${fmt(ms.face_temp_c, 1, '°C')} / ${fmtSigned(ms.target_contrast_k, 0, 'K')}` : 'no data');
     grp.append(txt, sub);
     svg.append(grp);
     described.push(`${markerName(m)} ${contrastWord(ms)} ${contrast}`);

@@ -1,0 +1,224 @@
+"""The dashboard in a real Chromium against a real ``tland pad --sim`` (padfw-sim underneath).
+
+The tests of this module share one sim pad and run in order: the first one watches the pad
+warm up from cold, the later ones start from READY and leave it READY. Every test saves
+screenshots of what it checked under artifacts/screenshots/.
+"""
+
+from __future__ import annotations
+
+import time
+
+import httpx
+import pytest
+
+from dashkit import OPERATOR_TOKEN, PHONE, start_pad, wait_until
+
+pytestmark = pytest.mark.browser
+
+WARM_TIMEOUT_S = 90.0
+FAULT_BANNER_MAX_S = 2.0
+
+# Records every value the page ever shows in the readiness box and the power total, so a
+# momentary wrong value between two polls of the test cannot slip through.
+RECORDER = """
+window.__seen = { states: [], power: [] };
+document.addEventListener('DOMContentLoaded', () => {
+  const st = document.getElementById('state');
+  const pw = document.getElementById('power-total');
+  new MutationObserver(() => {
+    const s = st.dataset.state;
+    const a = window.__seen.states;
+    if (s && a[a.length - 1] !== s) a.push(s);
+  }).observe(st, { attributes: true, attributeFilter: ['data-state'] });
+  new MutationObserver(() => {
+    window.__seen.power.push([pw.textContent, pw.dataset.totalW, pw.dataset.budgetW]);
+  }).observe(pw, { attributes: true, childList: true, characterData: true, subtree: true });
+});
+"""
+
+
+def shown_state(page) -> str:
+    return page.get_attribute("#state", "data-state") or ""
+
+
+def open_dashboard(page, pad) -> None:
+    page.goto(pad.http_url + "/")
+    page.wait_for_function("document.getElementById('state').dataset.state !== ''", timeout=15_000)
+
+
+def login(page, token: str = OPERATOR_TOKEN) -> None:
+    page.fill("#token-input", token)
+    page.press("#token-input", "Enter")
+
+
+def confirm_action(page, button: str) -> None:
+    page.click(button)
+    page.wait_for_selector("#confirm-dialog[open]")
+    page.click("#confirm-ok")
+    page.wait_for_function("!document.getElementById('confirm-dialog').open")
+
+
+def sim_inject(pad, marker_id: int, faults: list[str]) -> None:
+    r = httpx.post(pad.http_url + "/api/sim/inject-fault", json={"marker_id": marker_id, "faults": faults}, timeout=5)
+    assert r.status_code == 200, r.text
+
+
+def api_status(pad) -> dict:
+    return httpx.get(pad.http_url + "/api/status", timeout=5).json()
+
+
+def test_page_shows_warming_then_ready_and_never_power_above_budget(sim_pad, page, screenshot_dir):
+    page.add_init_script(RECORDER)
+    open_dashboard(page, sim_pad)
+    assert page.inner_text("#pad-id") == sim_pad.pad_id
+    wait_until(lambda: shown_state(page) == "WARMING", 20, "WARMING on the page")
+    page.wait_for_function("document.querySelectorAll('#marker-tiles .tile').length > 0")
+    page.wait_for_timeout(1500)  # let a few statuses and a chart redraw arrive
+    page.screenshot(path=str(screenshot_dir / "01-warming.png"), full_page=True)
+    reasons = page.inner_text("#reasons")
+    assert reasons.strip(), "a WARMING pad must say why it is not ready"
+
+    wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY on the page", period_s=0.25)
+    assert page.inner_text("#reasons").strip() == ""
+    assert "Yes" in page.inner_text("#state-answer")
+    page.wait_for_timeout(1200)
+    page.screenshot(path=str(screenshot_dir / "02-ready.png"), full_page=True)
+
+    seen = page.evaluate("window.__seen")
+    states = seen["states"]
+    assert "WARMING" in states and states.index("WARMING") < states.index("READY"), states
+    assert "FAULT" not in states
+    totals = [(float(t), float(b)) for _, t, b in seen["power"] if t not in (None, "", "undefined")]
+    assert len(totals) > 10, "the power total was hardly ever updated"
+    assert max(t for t, _ in totals) > 0.5, "the pad never showed any heating power while warming"
+    over = [(t, b) for t, b in totals if t > b + 1e-9]
+    assert not over, f"the page showed total power above the budget: {over[:5]}"
+    shown_text = [txt for txt, _, _ in seen["power"]]
+    assert all(txt.endswith(" W") for txt in shown_text)
+
+
+def test_ready_page_is_readable_on_a_phone(sim_pad, browser, screenshot_dir):
+    ctx = browser.new_context(viewport=PHONE, is_mobile=True, has_touch=True, device_scale_factor=2)
+    try:
+        pg = ctx.new_page()
+        open_dashboard(pg, sim_pad)
+        wait_until(lambda: shown_state(pg) == "READY", 20, "READY on the phone page")
+        # one column, nothing wider than the screen
+        scroll_w = pg.evaluate("document.documentElement.scrollWidth")
+        assert scroll_w <= PHONE["width"] + 1, f"page is {scroll_w} px wide on a {PHONE['width']} px phone"
+        box = pg.locator("#state").bounding_box()
+        assert box and box["width"] <= PHONE["width"]
+        pg.wait_for_timeout(800)
+        pg.screenshot(path=str(screenshot_dir / "03-phone-ready.png"), full_page=True)
+    finally:
+        ctx.close()
+
+
+def test_controls_are_absent_before_login_and_a_wrong_token_is_refused(sim_pad, page, screenshot_dir):
+    open_dashboard(page, sim_pad)
+    for sel in ("#heating-off", "#heating-on", "#standby-on", "#contrast-input", "#clear-faults"):
+        assert page.locator(sel).count() == 0, f"{sel} is on the page before login"
+    login(page, "not-the-operator-token")
+    page.wait_for_function("document.getElementById('login-result').textContent.includes('refused')")
+    assert "not the operator token" in page.inner_text("#login-result")
+    assert page.locator("#heating-off").count() == 0
+    assert page.is_visible("#token-input")
+    page.screenshot(path=str(screenshot_dir / "04-wrong-token-refused.png"), full_page=False)
+
+
+def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
+    open_dashboard(page, sim_pad)
+    wait_until(lambda: shown_state(page) == "READY", 30, "READY before the control test")
+    login(page)
+    page.wait_for_selector("#heating-off")
+    assert "Logged in" in page.inner_text("#login-result")
+    assert not page.is_visible("#token-input")
+
+    # cancelling a confirmation sends nothing
+    page.click("#heating-off")
+    page.wait_for_selector("#confirm-dialog[open]")
+    assert "OFF" in page.inner_text("#confirm-text")
+    page.screenshot(path=str(screenshot_dir / "05-confirm-heating-off.png"), full_page=False)
+    page.click("#confirm-cancel")
+    assert "Cancelled" in page.inner_text("#control-result")
+    time.sleep(0.8)
+    assert api_status(sim_pad)["state"] == "READY"
+
+    confirm_action(page, "#heating-off")
+    page.wait_for_function("document.getElementById('control-result').textContent.startsWith('✔')")
+    wait_until(lambda: shown_state(page) == "OFF", 10, "OFF after heating off")
+    assert api_status(sim_pad)["state"] == "OFF"
+    page.wait_for_timeout(500)
+    page.screenshot(path=str(screenshot_dir / "06-heating-off.png"), full_page=True)
+
+    confirm_action(page, "#heating-on")
+    wait_until(lambda: shown_state(page) in ("WARMING", "READY"), 10, "heating back on")
+
+    # a new contrast target reaches the firmware and comes back in every marker tile
+    page.fill("#contrast-input", "6")
+    confirm_action(page, "#contrast-apply")
+    page.wait_for_function("document.getElementById('control-result').textContent.startsWith('✔')")
+    wait_until(lambda: all(abs(abs(m["target_contrast_k"]) - 6.0) < 1e-6 for m in api_status(sim_pad)["markers"]),
+               10, "contrast target 6 K in the status")
+    wait_until(lambda: "of +6.0 K" in page.inner_text("#marker-tiles"), 10, "6 K target in the tiles")
+    wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY again after the controls")
+    page.screenshot(path=str(screenshot_dir / "07-logged-in-controls.png"), full_page=True)
+
+    # every action shows up in the event list, filterable by kind
+    page.fill("#text-filter", "heating")
+    wait_until(lambda: "heating" in page.inner_text("#event-rows").lower(), 5, "heating events in the list")
+
+
+def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, page, screenshot_dir):
+    open_dashboard(page, sim_pad)
+    wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY before the fault test")
+    login(page)
+    page.wait_for_selector("#clear-faults")
+    assert page.is_hidden("#fault-banner")
+
+    t0 = time.monotonic()
+    sim_inject(sim_pad, 1, ["face_sensor_open"])
+    page.wait_for_selector("#fault-banner", state="visible", timeout=5_000)
+    dt = time.monotonic() - t0
+    assert dt <= FAULT_BANNER_MAX_S, f"fault banner after {dt:.2f} s"
+    assert "disconnected" in page.inner_text("#fault-banner-text") or "sensor" in page.inner_text("#fault-banner-text")
+    wait_until(lambda: shown_state(page) == "FAULT", 5, "FAULT state")
+    assert "✖" in page.inner_text("#marker-tiles")
+    page.wait_for_timeout(600)
+    page.screenshot(path=str(screenshot_dir / "08-fault.png"), full_page=True)
+
+    sim_inject(sim_pad, 1, [])  # the wire is mended; the fault stays latched until cleared
+    time.sleep(1.0)
+    assert page.is_visible("#fault-banner"), "a latched fault must stay until cleared"
+    confirm_action(page, "#clear-faults")
+    page.wait_for_selector("#fault-banner", state="hidden", timeout=10_000)
+    assert page.inner_text("#control-result").startswith("✔")
+    wait_until(lambda: shown_state(page) in ("WARMING", "READY"), 10, "not FAULT after clearing")
+    page.fill("#text-filter", "")
+    page.check("#kind-fault") if page.locator("#kind-fault").count() else None
+    page.screenshot(path=str(screenshot_dir / "09-fault-cleared.png"), full_page=True)
+    wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY after the fault")
+
+
+def test_disconnected_banner_when_the_service_dies_and_cleared_after_restart(tmp_path, page, screenshot_dir):
+    pad = start_pad(tmp_path)
+    try:
+        open_dashboard(page, pad)
+        assert page.is_hidden("#conn-banner")
+        port = int(pad.http_url.rsplit(":", 1)[1])
+        zport = int(pad.zenoh_endpoint.rsplit(":", 1)[1])
+        pad.kill()
+        page.wait_for_selector("#conn-banner", state="visible", timeout=5_000)
+        assert shown_state(page) == "STALE"
+        assert "offline" in page.inner_text("#conn-state")
+        page.wait_for_timeout(1500)
+        page.screenshot(path=str(screenshot_dir / "10-disconnected.png"), full_page=False)
+
+        pad = start_pad(tmp_path, http_port=port, zenoh_port=zport)
+        page.wait_for_selector("#conn-banner", state="hidden", timeout=15_000)
+        wait_until(lambda: shown_state(page) != "STALE", 10, "a fresh state after reconnecting")
+        assert "live" in page.inner_text("#conn-state")
+        page.screenshot(path=str(screenshot_dir / "11-reconnected.png"), full_page=False)
+    finally:
+        pad.stop()

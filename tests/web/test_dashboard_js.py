@@ -1,0 +1,142 @@
+"""The dashboard's pure JavaScript modules (web/js/format.js, history.js, charts.js), run in the
+real Chromium. The page's files are served as they are on a pad, by a static file server."""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+WEB = Path(__file__).resolve().parents[2] / "web"
+
+
+class _Quiet(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, *args: object) -> None:
+        pass
+
+
+@pytest.fixture(scope="module")
+def web_url() -> Iterator[str]:
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_Quiet, directory=str(WEB)))
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}"
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+@pytest.fixture
+def js(browser, web_url):
+    ctx = browser.new_context()
+    pg = ctx.new_page()
+    pg.goto(web_url + "/common.css")  # any same-origin document, so module imports resolve
+
+    def run(body: str, arg=None):
+        return pg.evaluate(
+            "async ([body, arg]) => { const fmt = await import('/js/format.js');"
+            " const hist = await import('/js/history.js'); const charts = await import('/js/charts.js');"
+            " return (new Function('fmt', 'hist', 'charts', 'arg', body))(fmt, hist, charts, arg); }",
+            [body, arg],
+        )
+
+    try:
+        yield run
+    finally:
+        ctx.close()
+
+
+def test_cross_check_agrees_within_tolerance_and_flags_a_disagreement(js):
+    ok = js("return fmt.crossCheck(6.0, 6.6)")
+    assert ok["ok"] is True and abs(ok["diffW"] - 0.6) < 1e-9
+    assert "agrees" in ok["text"]
+    bad = js("return fmt.crossCheck(4.0, 7.5)")
+    assert bad["ok"] is False
+    assert "disagree by 3.50 W" in bad["text"]
+    missing = js("return fmt.crossCheck(4.0, null)")
+    assert missing["ok"] is None and "not available" in missing["text"]
+
+
+def test_fault_codes_become_plain_words(js):
+    assert js("return fmt.faultWords('thermistor_open')") == "temperature sensor disconnected (open circuit)"
+    assert js("return fmt.faultWords('ch2.overcurrent')") == "Peltier current above its limit"
+    assert js("return fmt.faultWords('something_new')") == "something new"
+
+
+def test_every_pad_state_has_a_symbol_and_an_answer(js):
+    for state in ("READY", "WARMING", "DEGRADED", "FAULT", "STALE", "OFF"):
+        info = js("return fmt.stateInfo(arg)", state)
+        assert info["icon"] and info["answer"], state
+    assert js("return fmt.stateInfo('READY').answer").startswith("Yes")
+    assert all(js("return fmt.stateInfo(arg).answer", s).split(" ")[0] in ("No", "Not", "Unknown") for s in ("WARMING", "FAULT", "OFF", "STALE", "DEGRADED"))
+
+
+def test_thermal_span_reaches_below_the_background_only_for_cold_markers(js):
+    hot = js("return fmt.thermalSpan(10, 8, false)")
+    cold = js("return fmt.thermalSpan(10, 8, true)")
+    assert hot["hi"] == pytest.approx(22.0) and cold["hi"] == pytest.approx(22.0)
+    assert hot["lo"] == pytest.approx(8.0)
+    assert cold["lo"] == pytest.approx(-2.0)
+    # a face at the background is darker than one at the target
+    dark, bright = js("const s = fmt.thermalSpan(10, 8); return [fmt.thermalColour(10, s), fmt.thermalColour(18, s)]")
+    lum = lambda c: sum(int(v) for v in c[4:-1].split(","))  # noqa: E731
+    assert lum(dark) < lum(bright)
+
+
+def test_marker_class_and_word_never_rely_on_colour_alone(js):
+    cases = [
+        ({"enabled": True, "at_contrast": True, "faults": []}, "ok", "✔"),
+        ({"enabled": True, "at_contrast": False, "faults": []}, "warn", "◔"),
+        ({"enabled": True, "at_contrast": True, "faults": ["overcurrent"]}, "bad", "✖"),
+        ({"enabled": False, "at_contrast": False, "faults": []}, "off", "○"),
+    ]
+    for ms, cls, symbol in cases:
+        assert js("return fmt.markerClass(arg)", ms) == cls
+        assert js("return fmt.contrastWord(arg)", ms).startswith(symbol)
+
+
+def test_telemetry_rows_in_each_shape_normalise_to_the_same_sample(js):
+    rows = [
+        {"stamp_s": 100.0, "total_power_w": 5.0, "supply_power_w": 5.4, "background_temp_c": 11.0,
+         "markers": [{"marker_id": 2, "face_temp_c": 19.0, "contrast_k": 8.0, "power_w": 1.5}]},
+        {"stamp_s": 100.0, "total_power_w": 5.0, "supply_power_w": 5.4, "background_temp_c": 11.0,
+         "markers": {"2": {"face_temp_c": 19.0, "contrast_k": 8.0, "power_w": 1.5}}},
+        {"stamp_s": 100.0, "total_power_w": 5.0, "supply_power_w": 5.4, "background_temp_c": 11.0,
+         "m2_face_temp_c": 19.0, "m2_contrast_k": 8.0, "m2_power_w": 1.5},
+        {"stamp_s": 100.0, "total_power_w": 5.0, "supply_power_w": 5.4, "background_temp_c": 11.0,
+         "face_temp_c_2": 19.0, "contrast_k_2": 8.0, "power_w_2": 1.5},
+    ]
+    body = ("const s = hist.normaliseRow(arg); const m = s.markers.get(2);"
+            " return [s.t, s.total_w, s.supply_w, s.background_c, [...s.markers.keys()], m.face_temp_c, m.contrast_k, m.power_w];")
+    results = [js(body, r) for r in rows]
+    assert results[0] == [100.0, 5.0, 5.4, 11.0, [2], 19.0, 8.0, 1.5]
+    assert all(r == results[0] for r in results), results
+    assert js("return hist.normaliseRow({total_power_w: 3})") is None
+
+
+def test_history_keeps_order_and_only_the_last_minutes(js):
+    out = js("""
+      const h = new hist.History();
+      for (let t = 0; t <= 1000; t += 10) h.add({t, total_w: t, markers: new Map()});
+      h.add({t: 905, total_w: -1, markers: new Map()});   // late history row: goes in place
+      h.add({t: 1000, total_w: -2, markers: new Map()});  // duplicate stamp: ignored
+      const ts = h.samples.map((s) => s.t);
+      return {first: ts[0], last: ts[ts.length - 1], sorted: ts.every((t, i) => i === 0 || ts[i - 1] < t),
+              has905: ts.includes(905), lastTotal: h.samples[h.samples.length - 1].total_w, keep: hist.KEEP_S};
+    """)
+    assert out["sorted"] and out["has905"]
+    assert out["last"] == 1000 and out["lastTotal"] == 1000
+    assert out["first"] >= 1000 - out["keep"] and out["first"] - 10 < 1000 - out["keep"]
+
+
+def test_chart_ticks_are_round_and_cover_the_range(js):
+    ticks = js("return charts.niceTicks(11.3, 23.9, 5)")
+    assert ticks[0] >= 11.3 and ticks[-1] <= 23.9
+    steps = {round(b - a, 9) for a, b in zip(ticks, ticks[1:])}
+    assert len(steps) == 1 and steps.pop() in (1, 2, 2.5, 5)
+    assert js("return charts.niceTicks(0, 10, 5)") == [0, 2, 4, 6, 8, 10]
