@@ -72,6 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     data = p.add_argument_group("data and security")
     data.add_argument("--data-dir", type=Path, help="where the SQLite log lives (default ./pad-data)")
     data.add_argument("--operator-token", metavar="TOKEN", help="bearer token for the HTTP controls")
+    data.add_argument("--lease-s", type=float, metavar="S", help="session lease (default 15 s)")
     data.add_argument("--fleet-key-file", type=Path, metavar="FILE", help="file with the fleet HMAC key for session requests")
     sim = p.add_argument_group("simulation (--sim)")
     sim.add_argument("--time-scale", type=float, metavar="N", help="padfw-sim runs N simulated seconds per second")
@@ -154,6 +155,12 @@ def config_from_args(args: argparse.Namespace) -> ServiceConfig:
     key = cfg.fleet_key
     if args.fleet_key_file:
         key = read_key_file(args.fleet_key_file, "command line", "--fleet-key-file")
+    sessions = cfg.sessions
+    if args.lease_s is not None:
+        try:
+            sessions = dataclasses.replace(sessions, lease_s=args.lease_s)
+        except ValueError as exc:
+            raise ConfigError("command line", "--lease-s", str(exc)) from None
     simcfg = cfg.sim
     if args.sim:
         simcfg = simcfg or SimConfig()
@@ -171,7 +178,8 @@ def config_from_args(args: argparse.Namespace) -> ServiceConfig:
             simcfg = dataclasses.replace(simcfg, background_c=args.background_c)
     elif any(v is not None for v in (args.time_scale, args.ambient_c, args.background_c)):
         raise ConfigError("command line", "--time-scale/--ambient-c/--background-c", "only apply with --sim")
-    return dataclasses.replace(cfg, pad=pad, zenoh=zen, http=http, firmware=fw, store=store, fleet_key=key, sim=simcfg)
+    return dataclasses.replace(cfg, pad=pad, zenoh=zen, http=http, firmware=fw, store=store, fleet_key=key, sim=simcfg,
+                               sessions=sessions)
 
 
 def main(argv: list[str]) -> int:

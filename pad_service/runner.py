@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import json
 import contextlib
 import dataclasses
 import logging
@@ -73,7 +74,7 @@ async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
     service = PadService(cfg, link=link, bus=bus, clock=clock, store=store, sim=sim)
     holder["s"] = service
     service.event("config", f"pad service starting ({'simulation' if sim else 'hardware'}) from {cfg.source}",
-                  data={"config": to_json(cfg)})
+                  data={"config": json.loads(to_json(cfg))})
 
     zen = cfg.zenoh
     node = PadNode(service, zcfg=zenoh_config(mode=zen.mode.value, listen=zen.listen, connect=zen.connect,

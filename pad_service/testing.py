@@ -131,8 +131,13 @@ def start_sim_pad(tmp_path: Path | str, pad_id: str = "pad-01", site: tuple[floa
     data_dir.mkdir(parents=True, exist_ok=True)
     zport = zenoh_port or _free_port()
     hport = http_port or _free_port()
-    cmd = [*tland_command(), "pad", "--sim", "--pad-id", pad_id, "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
-           "--http", f"127.0.0.1:{hport}", "--data-dir", str(data_dir), "--time-scale", f"{time_scale:g}"]
+    extra = list(extra_args)
+    cmd = [*tland_command(), "pad", "--sim", "--pad-id", pad_id, "--data-dir", str(data_dir), "--time-scale", f"{time_scale:g}"]
+    # extra_args may bring their own endpoints (e.g. a tls/ listener); then the defaults stay out
+    if "--zenoh-listen" not in extra and "--zenoh-mode" not in extra:
+        cmd += ["--zenoh-listen", f"tcp/127.0.0.1:{zport}"]
+    if "--http" not in extra:
+        cmd += ["--http", f"127.0.0.1:{hport}"]
     if site is not None:
         cmd += ["--site", f"{site[0]},{site[1]}"]
     if name is not None:
@@ -146,7 +151,7 @@ def start_sim_pad(tmp_path: Path | str, pad_id: str = "pad-01", site: tuple[floa
     token = operator_token or DEV_OPERATOR_TOKEN
     if operator_token is not None:
         cmd += ["--operator-token", operator_token]
-    cmd += list(extra_args)
+    cmd += extra
     log_path = base / "pad.log"
     log = open(log_path, "w")  # noqa: SIM115 - owned by the child
     full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}

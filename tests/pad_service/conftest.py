@@ -1,0 +1,72 @@
+"""Fixtures of the pad-service tests: real ``tland pad --sim`` processes (padfw-sim on a pty
+underneath) and Zenoh client sessions on loopback with multicast scouting off."""
+
+from __future__ import annotations
+
+import json
+import time
+import uuid
+from collections.abc import Callable, Iterator
+
+import pytest
+import zenoh
+
+from pad_service.testing import SimPadProcess, start_sim_pad
+from protocol import keys
+from protocol.messages import Intent, SessionAction, SessionRequest
+
+# padfw-sim runs the plant this many times faster than real time, so a cold start takes seconds.
+TIME_SCALE = 50.0
+
+
+def zenoh_client(endpoint: str, mode: str = "client") -> zenoh.Session:
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(mode))
+    cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(cfg)
+
+
+def query(session: zenoh.Session, key: str, payload: bytes | None = None, timeout_s: float = 5.0) -> list[zenoh.Reply]:
+    kw = {"payload": payload} if payload is not None else {}
+    return list(session.get(key, timeout=timeout_s, **kw))
+
+
+def signed_request(pad: SimPadProcess, vehicle_id: str, action: SessionAction = SessionAction.RESERVE,
+                   session_id: str | None = None, stamp_s: float | None = None, key: bytes | None = None) -> SessionRequest:
+    req = SessionRequest(pad_id=pad.pad_id, vehicle_id=vehicle_id, intent=Intent.LANDING, action=action,
+                         session_id=session_id, nonce=uuid.uuid4().hex, stamp_s=time.time() if stamp_s is None else stamp_s)
+    return req.signed(key or pad.fleet_key)
+
+
+def wait_for(pred: Callable[[], object], timeout_s: float, what: str, period_s: float = 0.05) -> object:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        v = pred()
+        if v:
+            return v
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        time.sleep(period_s)
+
+
+@pytest.fixture(scope="module")
+def sim_pad(tmp_path_factory) -> Iterator[SimPadProcess]:
+    """One sim pad per test module."""
+    pad = start_sim_pad(tmp_path_factory.mktemp("pad"), pad_id=f"pad-{uuid.uuid4().hex[:6]}", time_scale=TIME_SCALE)
+    try:
+        yield pad
+    finally:
+        pad.stop()
+
+
+@pytest.fixture(scope="module")
+def zsession(sim_pad) -> Iterator[zenoh.Session]:
+    s = zenoh_client(sim_pad.zenoh_endpoint)
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+__all__ = ["TIME_SCALE", "keys", "query", "signed_request", "wait_for", "zenoh_client"]
