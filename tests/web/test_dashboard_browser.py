@@ -196,7 +196,6 @@ def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, 
     assert page.inner_text("#control-result").startswith("✔")
     wait_until(lambda: shown_state(page) in ("WARMING", "READY"), 10, "not FAULT after clearing")
     page.fill("#text-filter", "")
-    page.check("#kind-fault") if page.locator("#kind-fault").count() else None
     page.screenshot(path=str(screenshot_dir / "09-fault-cleared.png"), full_page=True)
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY after the fault")
 

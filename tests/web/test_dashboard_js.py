@@ -110,6 +110,10 @@ def test_telemetry_rows_in_each_shape_normalise_to_the_same_sample(js):
          "m2_face_temp_c": 19.0, "m2_contrast_k": 8.0, "m2_power_w": 1.5},
         {"stamp_s": 100.0, "total_power_w": 5.0, "supply_power_w": 5.4, "background_temp_c": 11.0,
          "face_temp_c_2": 19.0, "contrast_k_2": 8.0, "power_w_2": 1.5},
+        # pad_service's own rows (pad_service/app.py): short names
+        {"stamp_s": 100.0, "state": "WARMING", "total_power_w": 5.0, "supply_power_w": 5.4, "budget_w": 10.0,
+         "background_c": 11.0, "markers": [{"marker_id": 2, "face_c": 19.0, "sink_c": 14.0, "contrast_k": 8.0,
+                                            "duty_permille": 300, "power_w": 1.5}]},
     ]
     body = ("const s = hist.normaliseRow(arg); const m = s.markers.get(2);"
             " return [s.t, s.total_w, s.supply_w, s.background_c, [...s.markers.keys()], m.face_temp_c, m.contrast_k, m.power_w];")

@@ -372,7 +372,7 @@ async function refreshSessions() {
   tbody.replaceChildren(...list.slice(0, 10).map((s) => {
     const tr = document.createElement('tr');
     const end = s.ended_s ?? s.released_s ?? s.expires_s;
-    const why = s.end_reason ?? s.reason ?? s.outcome ?? s.state ?? '';
+    const why = s.end ?? s.end_reason ?? s.reason ?? s.outcome ?? (isNum(s.ended_s) ? '' : 'active');
     const cells = [s.vehicle_id ?? '–', s.intent ?? '–', s.phase ?? s.last_phase ?? '–', `${isNum(end) ? fmtClock(end) : '–'}${why ? ' · ' + why : ''}`];
     for (const c of cells) { const td = document.createElement('td'); td.textContent = c; tr.append(td); }
     return tr;

@@ -5,7 +5,9 @@ import { fmtDateTime } from './format.js';
 
 const SEVERITY_RANK = { debug: 0, info: 1, notice: 1, warning: 2, warn: 2, error: 3, critical: 4, fault: 3 };
 const SEVERITY_MARK = { warning: '⚠', warn: '⚠', error: '✖', critical: '✖', fault: '✖' };
-const KNOWN_KINDS = ['fault', 'state', 'session', 'operator'];
+// The kinds pad_service logs (pad_service/service.py); others appear as they arrive.
+const KNOWN_KINDS = ['fault', 'faults', 'state', 'session', 'control'];
+const KIND_LABELS = { fault: 'faults', faults: 'fault clears', state: 'state changes', session: 'sessions', control: 'operator actions' };
 const MAX_EVENTS = 1000;
 
 export function severityRank(sev) {
@@ -41,7 +43,7 @@ export class EventList {
     box.value = kind;
     box.id = `kind-${kind.replace(/[^\w-]/g, '_')}`;
     box.addEventListener('change', () => this.render());
-    label.append(box, ` ${kind}`);
+    label.append(box, ` ${KIND_LABELS[kind] ?? kind}`);
     this.kindBox.append(label);
     this.kinds.set(kind, box);
   }
@@ -79,7 +81,7 @@ export class EventList {
       const sev = String(ev.severity ?? 'info').toLowerCase();
       tr.className = `sev-${sev}`;
       tr.dataset.kind = ev.kind ?? '';
-      const cells = [fmtDateTime(ev.stamp_s), ev.kind ?? '', `${SEVERITY_MARK[sev] ?? ''} ${sev}`.trim(), ev.message ?? ''];
+      const cells = [fmtDateTime(ev.stamp_s), KIND_LABELS[ev.kind] ?? ev.kind ?? '', `${SEVERITY_MARK[sev] ?? ''} ${sev}`.trim(), ev.message ?? ''];
       for (const c of cells) {
         const td = document.createElement('td');
         td.textContent = c;

@@ -5,6 +5,9 @@ import { isNum } from './format.js';
 
 export const KEEP_S = 660;
 const FIELDS = ['face_temp_c', 'sink_temp_c', 'contrast_k', 'target_contrast_k', 'duty_permille', 'power_w'];
+// pad_service's telemetry rows use the short names (pad_service/app.py docstring)
+const ALIASES = { face_c: 'face_temp_c', sink_c: 'sink_temp_c', background_c: 'background_temp_c' };
+const canon = (f) => ALIASES[f] ?? f;
 
 function num(x) {
   const v = typeof x === 'string' ? Number(x) : x;
@@ -27,21 +30,23 @@ export function normaliseRow(row) {
   };
   const ms = row.markers ?? row.channels;
   if (Array.isArray(ms)) {
-    ms.forEach((m, i) => { for (const f of FIELDS) if (f in m) put(m.marker_id ?? m.channel ?? i, f, m[f]); });
+    ms.forEach((m, i) => {
+      for (const [f, v] of Object.entries(m ?? {})) if (FIELDS.includes(canon(f))) put(m.marker_id ?? m.channel ?? i, canon(f), v);
+    });
   } else if (ms && typeof ms === 'object') {
-    for (const [id, m] of Object.entries(ms)) for (const f of FIELDS) if (m && f in m) put(id, f, m[f]);
+    for (const [id, m] of Object.entries(ms)) for (const [f, v] of Object.entries(m ?? {})) if (FIELDS.includes(canon(f))) put(id, canon(f), v);
   }
   for (const [k, v] of Object.entries(row)) {
     let m = /^(?:m|ch|marker)_?(\d+)[._](\w+)$/.exec(k);
-    if (m && FIELDS.includes(m[2])) { put(m[1], m[2], v); continue; }
+    if (m && FIELDS.includes(canon(m[2]))) { put(m[1], canon(m[2]), v); continue; }
     m = /^(\w+?)[._](\d+)$/.exec(k);
-    if (m && FIELDS.includes(m[1])) put(m[2], m[1], v);
+    if (m && FIELDS.includes(canon(m[1]))) put(m[2], canon(m[1]), v);
   }
   return {
     t,
     total_w: num(row.total_power_w),
     supply_w: num(row.supply_power_w),
-    background_c: num(row.background_temp_c),
+    background_c: num(row.background_temp_c ?? row.background_c),
     markers,
   };
 }
