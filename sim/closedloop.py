@@ -135,13 +135,18 @@ class RenderedVision:
     """Renderer + the onboard perception pipeline (imported lazily: they pull in OpenCV)."""
 
     def __init__(self, camera: Any, pad_info: PadInfo, method: EstimateMethod, seed: int,
-                 marker_temps: Callable[[float], tuple[dict[int, float], float]]) -> None:
+                 marker_temps: Callable[[float], tuple[dict[int, float], float]],
+                 shadow_method: EstimateMethod | None = None) -> None:
         from onboard.perception import Perception
         from sim.render import ThermalRenderer, VehiclePose
 
         self._pose_cls = VehiclePose
         self._renderer = ThermalRenderer(camera, pad_info, seed=seed)
         self._perception = Perception(camera, pad_info, method=method)
+        self.shadow = Perception(camera, pad_info, method=shadow_method) if shadow_method is not None else None
+        """A second estimator on the same frames, logged only (e.g. PnP beside the IMU method)."""
+        self.last_shadow: PoseMeasurement | None = None
+        self.repeated_frames = 0
         self._temps = marker_temps
         self._last_frame: np.ndarray | None = None
         self.render_wall_s = 0.0
@@ -165,6 +170,11 @@ class RenderedVision:
         h = height_m if height_m is not None else max(truth.height_m, 0.0)
         res = self._perception.process(frame, t_exposure_s, h, attitude.roll_rad, attitude.pitch_rad)
         w2 = time.perf_counter()
+        if res.repeated:
+            self.repeated_frames += 1
+        if self.shadow is not None:
+            self.last_shadow = self.shadow.process(frame, t_exposure_s, h, attitude.roll_rad,
+                                                   attitude.pitch_rad).measurement
         self.render_wall_s += w1 - w0
         self.perception_wall_s += w2 - w1
         reason = "ok" if res.measurement is not None else _short_reason(res.reason or "no fix")
@@ -187,6 +197,8 @@ class Trace:
     blind_s: list[float] = field(default_factory=list)
     phase: list[str] = field(default_factory=list)
     pad_ready: list[bool] = field(default_factory=list)
+    sp_pad: list[np.ndarray] = field(default_factory=list)
+    """The velocity setpoint in the pad frame (what the guidance asked for)."""
     # vision fixes: exposure time, fix, truth at exposure
     meas_t_s: list[float] = field(default_factory=list)
     meas_p: list[np.ndarray] = field(default_factory=list)
@@ -194,6 +206,12 @@ class Trace:
     meas_truth_p: list[np.ndarray] = field(default_factory=list)
     meas_truth_yaw: list[float] = field(default_factory=list)
     meas_outlier: list[bool] = field(default_factory=list)
+    # the shadow estimator (RenderedVision.shadow), same frames
+    shadow_t_s: list[float] = field(default_factory=list)
+    shadow_p: list[np.ndarray] = field(default_factory=list)
+    shadow_yaw: list[float] = field(default_factory=list)
+    shadow_truth_p: list[np.ndarray] = field(default_factory=list)
+    shadow_truth_yaw: list[float] = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in dataclasses.asdict(self).items()}
@@ -247,6 +265,7 @@ class ClosedLoop:
         start_yaw_rad: float = 0.0,
         marker_temps: Callable[[float], tuple[dict[int, float], float]] | None = None,
         t0_s: float = 0.0,
+        shadow_method: EstimateMethod | None = None,
     ) -> None:
         self.config = c = config or SimConfig()
         self.seed = seed
@@ -261,13 +280,18 @@ class ClosedLoop:
         self._fault_rng = np.random.default_rng(s_faults)
         self.marker_temps = marker_temps or constant_marker_temps(self.pad_info, c.background_temp_c, c.marker_contrast_k)
         if c.vision is VisionKind.GEOMETRIC:
-            self.vision: VisionSource = GeometricVisionSource(c.geometric, np.random.default_rng(s_vision))
+            geo = dataclasses.replace(c.geometric, marker_xy_m=tuple((m.x_m, m.y_m) for m in self.pad_info.markers))
+            if camera is not None:
+                half = 0.5 * math.radians(min(camera.hfov_deg, camera.hfov_deg * camera.height_px / camera.width_px))
+                geo = dataclasses.replace(geo, half_fov_rad=half,
+                                          camera_lever_arm_m=tuple(float(v) for v in camera.r_b_c_m))
+            self.vision: VisionSource = GeometricVisionSource(geo, np.random.default_rng(s_vision))
         else:
             if camera is None:
                 from onboard.camera import boson640
                 camera = boson640()
             self.vision = RenderedVision(camera, self.pad_info, c.estimate_method,
-                                         int(s_render.generate_state(1)[0]), self.marker_temps)
+                                         int(s_render.generate_state(1)[0]), self.marker_temps, shadow_method)
         self.camera = camera
         self.ekf = Ekf(c.ekf, t0_s)
         self.guidance = Guidance(c.guidance, t0_s)
@@ -287,6 +311,8 @@ class ClosedLoop:
         self.truth: VehicleTruth = self.vehicle.truth()
         self.last_output: EkfOutput = self.ekf.output(t0_s)
         self.vision_reasons: dict[str, int] = {}
+        self.setpoint_override: Callable[[ClosedLoop, EkfOutput, AttitudeSample], GuidanceOutput] | None = None
+        """When set, called at the guidance rate instead of the guidance (scripted flights)."""
         self._wall_s = 0.0
 
     # -- one step -----------------------------------------------------------------------------
@@ -322,8 +348,11 @@ class ClosedLoop:
         if self._k % self._guid_every == 0 or self._setpoint is None:
             est = self.ekf.output(t)
             self.last_output = est
-            self._setpoint = self.guidance.step(t, est, self.radar_height_m, self.pad_ready, self.session_ok,
-                                                att.yaw_local_rad)
+            if self.setpoint_override is not None:
+                self._setpoint = self.setpoint_override(self, est, att)
+            else:
+                self._setpoint = self.guidance.step(t, est, self.radar_height_m, self.pad_ready, self.session_ok,
+                                                    att.yaw_local_rad)
         self._record(truth)
         self._wall_s += time.perf_counter() - w0
 
@@ -334,6 +363,15 @@ class ClosedLoop:
             return
         res = self.vision.process(t, truth, att, self.radar_height_m, f.camera_frozen)
         self.vision_reasons[res.reason] = self.vision_reasons.get(res.reason, 0) + 1
+        sh = getattr(self.vision, "last_shadow", None)
+        if sh is not None:
+            tr = self.trace
+            tr.shadow_t_s.append(sh.t_exposure_s)
+            tr.shadow_p.append(np.array(sh.position_m, dtype=float))
+            tr.shadow_yaw.append(float(sh.yaw_rad))
+            tr.shadow_truth_p.append(truth.position_m)
+            tr.shadow_truth_yaw.append(truth.yaw_rad)
+            self.vision.last_shadow = None  # type: ignore[attr-defined]
         m = res.measurement
         if m is None:
             return
@@ -369,6 +407,7 @@ class ClosedLoop:
         tr.blind_s.append(min(o.blind_s, 1e6))
         tr.phase.append(self.guidance.phase.value)
         tr.pad_ready.append(self.pad_ready)
+        tr.sp_pad.append(self._setpoint.velocity_sp_pad_mps if self._setpoint is not None else np.zeros(3))
 
     # -- running ------------------------------------------------------------------------------
     def run(self, max_duration_s: float, *, until: Callable[[ClosedLoop], bool] | None = None,

@@ -75,7 +75,7 @@ class EkfConfigError(ValueError):
 
 @dataclass(frozen=True, kw_only=True)
 class EkfConfig:
-    accel_noise_mps2_per_sqrt_hz: float = 0.06
+    accel_noise_mps2_per_sqrt_hz: float = 0.03
     """Process noise on the velocity: accelerometer noise plus roll/pitch noise times g."""
     yaw_rate_noise_rps_per_sqrt_hz: float = 0.01
     accel_bias_walk_mps2_per_sqrt_s: float = 0.004
@@ -86,7 +86,7 @@ class EkfConfig:
     initial_yaw_rate_bias_std_rps: float = 0.01
     vision_gate_chi2: float = CHI2_4DOF_999
     radar_gate_chi2: float = CHI2_1DOF_999
-    vision_pos_std_floor_m: float = 0.003
+    vision_pos_std_floor_m: float = 0.002
     vision_yaw_std_floor_rad: float = math.radians(0.1)
     radar_noise_m: float = 0.02
     radar_noise_fraction: float = 0.01
