@@ -74,14 +74,19 @@ def _add_zenoh(p: argparse.ArgumentParser, default_mode: str) -> None:
                    help="endpoint to listen on, e.g. tcp/127.0.0.1:7460 (repeatable)")
     g.add_argument("--zenoh-connect", action="append", default=[], metavar="EP",
                    help="endpoint to connect to: a pad, a site router (repeatable)")
+    g.add_argument("--zenoh-config", metavar="FILE", default=None,
+                   help="zenoh JSON5 file for TLS/mTLS and access control (as the pad service's); "
+                        "mode and endpoints given here apply on top")
 
 
 def _settings(args: argparse.Namespace, default_connect: tuple[str, ...] = ()) -> ZenohSettings:
     connect = tuple(args.zenoh_connect)
     if not connect and not args.zenoh_listen:
         connect = default_connect
+    if args.zenoh_config and not args.zenoh_connect:
+        connect = ()  # the file says where to connect
     return ZenohSettings(mode=args.zenoh_mode, listen=tuple(args.zenoh_listen), connect=connect,
-                         where="--zenoh-*")
+                         config_file=args.zenoh_config, where="--zenoh-*")
 
 
 def _logging(level: str) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 from dataclasses import dataclass
 
 import zenoh
@@ -26,6 +27,9 @@ class ZenohSettings:
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
+    config_file: str | None = None
+    """A zenoh JSON5 file (TLS / mTLS certificates, access control); mode and endpoints above are
+    applied on top of it. The pad service reads the same format (pad_service/node.py)."""
     where: str = "zenoh"
     """Prefix for error messages (the option or file the values came from)."""
 
@@ -38,11 +42,16 @@ class ZenohSettings:
                     raise RegistryConfigError(
                         f"{self.where}: {name}[{i}] {ep!r} is not a Zenoh endpoint (like tcp/127.0.0.1:7447)"
                     )
-        if self.mode == "client" and not self.connect:
+        if self.config_file is not None and not Path(self.config_file).is_file():
+            raise RegistryConfigError(f"{self.where}: config file {self.config_file!r} does not exist")
+        if self.mode == "client" and not self.connect and self.config_file is None:
             raise RegistryConfigError(f"{self.where}: client mode needs at least one connect endpoint")
 
     def to_config(self) -> zenoh.Config:
-        cfg = zenoh.Config()
+        try:
+            cfg = zenoh.Config.from_file(self.config_file) if self.config_file else zenoh.Config()
+        except (zenoh.ZError, OSError, ValueError) as exc:
+            raise RegistryConfigError(f"{self.config_file}: not a valid zenoh config: {exc}") from exc
         try:
             cfg.insert_json5("mode", json.dumps(self.mode))
             cfg.insert_json5("scouting/multicast/enabled", json.dumps(self.multicast_scouting))

@@ -67,3 +67,26 @@ def test_benchmark_prints_figures_and_json(tmp_path):
         lat = result["latency"][kind]
         assert lat["n"] == 10 and 0 < lat["p50_ms"] <= lat["p99_ms"] <= lat["max_ms"]
     assert "p50 ms" in out.stdout
+
+
+def test_zenoh_config_file_supplies_the_endpoints(tmp_path, fleet_factory):
+    from registry.testing import RegistryProcess, free_endpoint
+
+    ep = free_endpoint()
+    cfg = tmp_path / "zenoh.json5"
+    cfg.write_text('{ // what a TLS deployment would extend with transport/link/tls\n'
+                   f'  listen: {{ endpoints: ["{ep}"] }},\n}}\n')
+    argv = [TLAND, "registry", "--db", str(tmp_path / "r.db"), "--http", "127.0.0.1:0", "--zenoh-config", str(cfg)]
+    with RegistryProcess(argv, tmp_path / "reg.log", tmp_path / "r.db", ep) as reg:
+        fleet = fleet_factory(ep, count=2)
+        from .conftest import wait_until
+
+        wait_until(lambda: httpx.get(f"{reg.http_url}/api/health", timeout=5).json()["online"] == 2,
+                   what="pads connected through the endpoint from the file")
+        assert len(fleet.pad_ids) == 2
+
+
+def test_missing_zenoh_config_file_is_exit_2(tmp_path):
+    out = subprocess.run([TLAND, "registry", "--db", str(tmp_path / "x.db"), "--zenoh-config", str(tmp_path / "nope.json5")],
+                         capture_output=True, text=True, timeout=30)
+    assert out.returncode == 2 and "does not exist" in out.stderr
