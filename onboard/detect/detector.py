@@ -424,6 +424,8 @@ class PadDetector:
         out: list[_Blob] = []
         for k in order:
             bx, by, bw, bh, _area = (int(v) for v in st[k])
+            if bx == 0 or by == 0 or bx + bw >= ww or by + bh >= hh:
+                continue  # cut by the frame or window edge: its centroid would be biased
             ex0, ey0 = max(0, bx - 2), max(0, by - 2)
             ex1, ey1 = min(ww, bx + bw + 2), min(hh, by + bh + 2)
             patch = sig[ey0:ey1, ex0:ex1]
