@@ -171,7 +171,7 @@ class FcServer:
         if self._zenoh is None:
             from onboard.pad.zsession import open_session
 
-            self._zenoh = open_session(mode="peer", connect=self.cfg.zenoh_connect)
+            self._zenoh = open_session(mode="peer", connect=self.cfg.zenoh_connect, listen=("tcp/127.0.0.1:0",))
 
     def _setup_camera(self) -> None:
         if not self.cfg.camera:
@@ -344,8 +344,9 @@ class FcServer:
             self._was_airborne = True
         if self._was_airborne and self.truth.on_ground and self.touchdown is None:
             p = self.truth.position_m
+            spd = self.vehicle.touchdown_speed_mps
             self.touchdown = {"t_s": round(t, 3), "x_m": float(p[0]), "y_m": float(p[1]),
-                              "error_m": float(math.hypot(p[0], p[1])), "speed_mps": self.vehicle.touchdown_speed_mps}
+                              "error_m": float(math.hypot(p[0], p[1])), "speed_mps": None if spd is None else float(spd)}
             self.emit("touchdown", **self.touchdown)
         self._link_drop_update(t)
 
@@ -392,10 +393,11 @@ class FcServer:
         if r["log"].due(t) and self._truth_file:
             p = tr.position_m
             self._truth_file.write(json.dumps({
-                "t_s": round(t, 3), "x_m": p[0], "y_m": p[1], "z_m": p[2], "vx_mps": tr.velocity_mps[0],
-                "vy_mps": tr.velocity_mps[1], "vz_mps": tr.velocity_mps[2], "roll_rad": tr.roll_rad,
-                "pitch_rad": tr.pitch_rad, "yaw_rad": tr.yaw_rad, "mode": mode_name(self.flavour, self.logic.mode),
-                "armed": self.logic.armed, "on_ground": tr.on_ground,
+                "t_s": round(t, 3), "x_m": float(p[0]), "y_m": float(p[1]), "z_m": float(p[2]),
+                "vx_mps": float(tr.velocity_mps[0]), "vy_mps": float(tr.velocity_mps[1]), "vz_mps": float(tr.velocity_mps[2]),
+                "roll_rad": float(tr.roll_rad), "pitch_rad": float(tr.pitch_rad), "yaw_rad": float(tr.yaw_rad),
+                "mode": mode_name(self.flavour, self.logic.mode), "armed": bool(self.logic.armed),
+                "on_ground": bool(tr.on_ground),
                 "link": self._link_dropped_until is None}) + "\n")
         if self._renderer is not None and r["cam"].due(t):
             self._render(t)
