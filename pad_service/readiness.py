@@ -7,7 +7,8 @@ is the thin stateful wrapper the service uses.
 
 For marker i with polarity s_i (+1 hot, -1 cold), face temperature T_i and background T_bg
 (the MLX90614 looking at the ground), the signed contrast is c_i = T_i - T_bg and the effective
-contrast e_i = s_i * c_i. A marker is *at contrast* when c_target - tolerance <= e_i <= c_target + max_excess_k, and
+contrast e_i = s_i * c_i. A marker is *at contrast* when c_target - tolerance <= e_i <= c_target + max_excess_k (entering the band
+takes ``hysteresis_k`` more than the lower edge), and
 *held* when it has been at contrast without a break for ``hold_s``.
 
 State, first match wins (a later state is never claimed while an earlier one applies):
@@ -46,6 +47,9 @@ class ReadinessConfig:
     stale_after_s: float = 1.0
     power_mismatch_w: float = 1.0
     converge_timeout_s: float = 120.0
+    hysteresis_k: float = 0.3
+    """A marker enters the band only ``hysteresis_k`` inside its lower edge and leaves it at the
+    edge, so sensor noise at the boundary does not flap the state."""
     max_excess_k: float = 6.0
     """How far above the target a contrast may be and still count (a hot channel over a cold
     background, or a cold one over a warm background, sits passively beyond its target)."""
@@ -54,6 +58,8 @@ class ReadinessConfig:
         for name in ("contrast_target_k", "tolerance_k", "stale_after_s", "power_mismatch_w", "converge_timeout_s", "max_excess_k"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 <= self.hysteresis_k < self.tolerance_k:
+            raise ValueError(f"hysteresis_k must be in [0, tolerance_k), got {self.hysteresis_k}")
         if self.hold_s < 0:
             raise ValueError(f"hold_s must be >= 0, got {self.hold_s}")
         if self.tolerance_k >= self.contrast_target_k:
@@ -161,7 +167,9 @@ def assess(inputs: ReadinessInputs, memory: ReadinessMemory, config: ReadinessCo
                 etas.append(None)
             continue
         low, high = target - tol, target + max(tol, config.max_excess_k)
-        at = low <= eff <= high
+        was_at = old.held_since_s is not None
+        enter_low = low if was_at else min(low + config.hysteresis_k, target)
+        at = enter_low <= eff <= high
         held_since = (old.held_since_s if old.held_since_s is not None else t) if at else None
         held = at and (t - held_since) >= config.hold_s  # type: ignore[operator]
         rate = old.rate_k_per_s
@@ -179,13 +187,14 @@ def assess(inputs: ReadinessInputs, memory: ReadinessMemory, config: ReadinessCo
             if not held:
                 short.append(f"marker {m.marker_id} at contrast, holding ({t - held_since:.1f}/{config.hold_s:g} s)")  # type: ignore[operator]
             continue
-        gap = low - eff if eff < low else eff - high  # > 0: distance to the band
-        toward = (rate if eff < low else -rate) if rate is not None else None
+        below = eff < enter_low
+        gap = max(0.0, enter_low - eff if below else eff - high)  # distance to the band
+        toward = (rate if below else -rate) if rate is not None else None
         if toward is not None and toward > MIN_RATE_K_PER_S:
             etas.append(gap / toward + config.hold_s)
         else:
             etas.append(None)
-        where = "below" if eff < low else "above"
+        where = "below" if below else "above"
         short.append(f"marker {m.marker_id} contrast {eff:.1f} K {where} target {target:g} K (band {low:g}..{high:g} K)")
         converging = toward is not None and toward > MIN_RATE_K_PER_S
         if not converging and short_since is not None and t - short_since >= config.converge_timeout_s:

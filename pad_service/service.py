@@ -329,7 +329,10 @@ class PadService:
                         self.plan, last_plan, last_plan_mono = plan, key, now
                     self._evaluate(fresh=True)
                     await self._sleep(max(0.0, period - (self.clock.monotonic_s() - t0)))
-            except PadLinkError as exc:
+            except (PadLinkError, Exception) as exc:  # the loop must outlive any single failure
+                if not isinstance(exc, PadLinkError):
+                    log.exception("firmware loop: unexpected error")
+                    exc = PadLinkError(f"internal error in the firmware loop: {type(exc).__name__}: {exc}")
                 self._link_errors += 1
                 was = self._link_connected
                 self._link_connected = False
@@ -396,7 +399,10 @@ class PadService:
         period = 1.0 / self.config.i2c.poll_hz
         while not self._stopping:
             # smbus2 blocks; a simulated bus is instant, a real one takes a few ms per transfer.
-            await asyncio.to_thread(self.read_sensors) if not self.sim else self.read_sensors()
+            try:
+                await asyncio.to_thread(self.read_sensors) if not self.sim else self.read_sensors()
+            except Exception:
+                log.exception("sensor loop: unexpected error")
             await self._sleep(period)
 
     def read_sensors(self) -> None:
@@ -440,8 +446,11 @@ class PadService:
             except asyncio.TimeoutError:
                 pass
             self._wake.clear()
-            self.sessions.expire()
-            self._evaluate(fresh=False)
+            try:
+                self.sessions.expire()
+                self._evaluate(fresh=False)
+            except Exception:  # a bad status must not end the loop that reports staleness
+                log.exception("status loop: evaluation failed")
 
     def _thermal_time_s(self) -> float:
         if self.sim and self.plant is not None:
@@ -550,7 +559,7 @@ class PadService:
             total_power_w=max(0.0, fw_power) if fw_power is not None and age is not None else 0.0,
             budget_w=min(plan.power_limit_w, 10.0) if plan is not None else self.config.budget.total_w,
             supply_power_w=supply, background_temp_c=bg, reasons=[] if ready else reasons,
-            time_to_ready_s=r.time_to_ready_s, faults=[] if ready else sorted(set(fw.faults)) if fw else [],
+            time_to_ready_s=None if r.time_to_ready_s is None else max(0.0, r.time_to_ready_s), faults=[] if ready else sorted(set(fw.faults)) if fw else [],
             session=session.summary() if session else None,
             firmware_version=self.fw_info.version if self.fw_info else None,
         )

@@ -4,6 +4,7 @@
 pseudo-terminal, points the stable symlink ``<data_dir>/padfw.tty`` at it, writes its pid to
 ``<data_dir>/padfw-sim.pid``, and starts it again (after ``restart_delay_s``) whenever it exits
 (killed by a test, crashed): the service keeps opening the symlink and so recovers on its own.
+``TLAND_PADFW_SIM=/path/to/padfw-sim`` uses a prebuilt executable instead of building one.
 
 :func:`make_sim_bus` wires a :class:`~pad_service.simbus.SimSMBus` whose INA226 measures the
 plant's true electrical power (plus ``quiescent_w`` of electronics) at the supply voltage, and
@@ -27,6 +28,7 @@ from pad_service.simbus import SimINA226, SimMLX90614, SimSMBus
 
 log = logging.getLogger("tland.pad.sim")
 
+PADFW_ENV = "TLAND_PADFW_SIM"  # path of a prebuilt padfw-sim executable (skips the build)
 SIM_QUIESCENT_W = 0.35  # controller, fans and the INA226 itself
 MLX_NOISE_K = 0.05
 INA_NOISE_A = 0.002
@@ -46,6 +48,9 @@ class PadfwSupervisor:
         self._exe: Path | None = None
 
     def _command(self) -> list[str]:
+        override = os.environ.get(PADFW_ENV)
+        if override:
+            self._exe = Path(override)
         if self._exe is None:
             try:
                 from sim.padfw import build_padfw

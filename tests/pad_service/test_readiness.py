@@ -43,7 +43,7 @@ def test_warming_estimates_time_to_ready_from_the_contrast_rate():
     last = out[-1]
     assert last.state is PadState.WARMING
     contrast = 1.0 + rate_k_per_s * 19 * DT_S
-    expected = (CFG.contrast_target_k - CFG.tolerance_k - contrast) / rate_k_per_s + CFG.hold_s
+    expected = (CFG.contrast_target_k - CFG.tolerance_k + CFG.hysteresis_k - contrast) / rate_k_per_s + CFG.hold_s
     assert abs(last.time_to_ready_s - expected) < 0.5
 
 
@@ -118,3 +118,16 @@ def test_never_ready_below_contrast_with_a_fault_or_stale(trace):
             assert not r.reasons
         else:
             assert r.reasons, f"{r.state} without a reason"
+
+
+def test_hysteresis_keeps_a_marker_at_the_edge_from_flapping():
+    low_k = CFG.contrast_target_k - CFG.tolerance_k
+    # hovering just above the lower edge never enters the band ...
+    out = run([snap(i * DT_S, [BG_C + low_k + 0.1] * 4) for i in range(12)])
+    assert all(r.state is PadState.WARMING for r in out)
+    # ... but once inside, it stays inside down to the edge itself
+    inside = [snap(i * DT_S, [BG_C + low_k + 0.5] * 4) for i in range(2)]
+    wobble = [snap((i + 2) * DT_S, [BG_C + low_k + (0.05 if i % 2 else 0.4)] * 4) for i in range(10)]
+    out = run(inside + wobble)
+    assert out[-1].state is PadState.READY
+    assert all(r.state in (PadState.WARMING, PadState.READY) for r in out)
