@@ -6,6 +6,7 @@ Phases (:class:`GuidancePhase`, each maps to :class:`protocol.messages.VehiclePh
     any  --start_landing--> ACQUIRE --estimate healthy, pad ready, session--> APPROACH
     APPROACH --height < refine_height_m--> REFINE
     REFINE --|e_xy| < 5 cm and |v_xy| < 0.1 m/s for 1 s--> TOUCHDOWN --land detected--> LANDED
+    TOUCHDOWN pauses its descent while |e_xy| > touchdown_pause_m (until the last few cm)
     TOUCHDOWN --|e_xy| > touchdown_abort_m--> REFINE (climb back to the refine height)
     landing phases --pad not ready / session lost--> HOLD at max(height, hold_height_m)
     landing/takeoff phases --target lost (blind > target_lost_after_s)--> HOLD
@@ -96,7 +97,11 @@ class GuidanceConfig:
     refine_speed_tol_mps: float = 0.1
     refine_settle_s: float = 1.0
     refine_timeout_s: float = 30.0
-    touchdown_speed_mps: float = 0.3
+    touchdown_speed_mps: float = 0.4
+    touchdown_pause_m: float = 0.02
+    """During touchdown, hover (stop descending) while the estimate is further than this off centre."""
+    touchdown_commit_m: float = 0.05
+    """Below ``ground_height_m`` + this the touchdown no longer pauses: it is committed."""
     touchdown_abort_m: float = 0.12
     touchdown_blind_max_s: float = 3.0
     """Below the refine height the camera may lose the plate: the EKF bridges this long."""
@@ -342,6 +347,9 @@ class Guidance:
         elif ph is GuidancePhase.TOUCHDOWN:
             vxy = self._centre_xy(est, low=True)
             vz = c.touchdown_speed_mps
+            if e_xy > c.touchdown_pause_m and h > c.ground_height_m + c.touchdown_commit_m:
+                vz = 0.0
+                note = f"touchdown paused: {100 * e_xy:.1f} cm off centre"
             if e_xy > c.touchdown_abort_m and h > c.ground_height_m + 0.1:
                 self._go(GuidancePhase.REFINE, f"touchdown aborted: {100 * e_xy:.1f} cm off centre", t_s)
             elif h < c.ground_height_m + c.land_detect_margin_m and abs(est.velocity_mps[2]) < c.land_detect_speed_mps:
