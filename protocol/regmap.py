@@ -575,8 +575,11 @@ def _c_ident(name: str) -> str:
     return name.upper().replace(".", "_")
 
 
-def _c_int(value: int) -> str:
-    return f"({value})" if value < 0 else f"{value}u"
+def _c_int(value: int, signed: bool = False) -> str:
+    """Unsigned registers' constants carry a u suffix; signed (i16) ones are plain ints."""
+    if value < 0:
+        return f"({value})"
+    return str(value) if signed else f"{value}u"
 
 
 def _num(value: float) -> str:
@@ -656,12 +659,13 @@ def generate_header(rm: RegisterMap) -> str:
                 out.append(
                     f"#define {ident}(ch) (0x{block.channel_base:04X}u + {block.channel_stride}u * (unsigned)(ch) + {reg.offset}u)"
                 )
-            out.append(f"#define {ident}_RAW_MIN {_c_int(reg.raw_min)}")
-            out.append(f"#define {ident}_RAW_MAX {_c_int(reg.raw_max)}")
+            signed = reg.type is RegType.I16
+            out.append(f"#define {ident}_RAW_MIN {_c_int(reg.raw_min, signed)}")
+            out.append(f"#define {ident}_RAW_MAX {_c_int(reg.raw_max, signed)}")
             if reg.default is not None:
-                out.append(f"#define {ident}_DEFAULT {_c_int(reg.to_raw(reg.default))}")
+                out.append(f"#define {ident}_DEFAULT {_c_int(reg.to_raw(reg.default), signed)}")
             if reg.invalid_raw is not None:
-                out.append(f"#define {ident}_INVALID {_c_int(reg.invalid_raw)}")
+                out.append(f"#define {ident}_INVALID {_c_int(reg.invalid_raw, signed)}")
 
     for tname, prefix in (("faults", "PAD_FAULT"), ("sim_faults", "PAD_SIM_FAULT")):
         out += ["", f"/* ---- bits of [{tname}] ---- */"]

@@ -92,35 +92,35 @@
 #define REGMAP_IN_CH_FACE_TEMP_C_OFF 0u
 #define REGMAP_IN_CH_FACE_TEMP_C(ch) (0x0010u + 16u * (unsigned)(ch) + 0u)
 #define REGMAP_IN_CH_FACE_TEMP_C_RAW_MIN (-5500)
-#define REGMAP_IN_CH_FACE_TEMP_C_RAW_MAX 15000u
-#define REGMAP_IN_CH_FACE_TEMP_C_INVALID 32767u
+#define REGMAP_IN_CH_FACE_TEMP_C_RAW_MAX 15000
+#define REGMAP_IN_CH_FACE_TEMP_C_INVALID 32767
 /* sink_temp_c: i16, scale 0.01 degC, range [-55, 150]. heat-sink temperature (NTC); invalid
  * when its thermistor is open or short */
 #define REGMAP_IN_CH_SINK_TEMP_C_OFF 1u
 #define REGMAP_IN_CH_SINK_TEMP_C(ch) (0x0010u + 16u * (unsigned)(ch) + 1u)
 #define REGMAP_IN_CH_SINK_TEMP_C_RAW_MIN (-5500)
-#define REGMAP_IN_CH_SINK_TEMP_C_RAW_MAX 15000u
-#define REGMAP_IN_CH_SINK_TEMP_C_INVALID 32767u
+#define REGMAP_IN_CH_SINK_TEMP_C_RAW_MAX 15000
+#define REGMAP_IN_CH_SINK_TEMP_C_INVALID 32767
 /* target_temp_c: i16, scale 0.01 degC, range [-55, 150]. face temperature target in force (from
  * mode, setpoint or reference + contrast); invalid when the channel is off */
 #define REGMAP_IN_CH_TARGET_TEMP_C_OFF 2u
 #define REGMAP_IN_CH_TARGET_TEMP_C(ch) (0x0010u + 16u * (unsigned)(ch) + 2u)
 #define REGMAP_IN_CH_TARGET_TEMP_C_RAW_MIN (-5500)
-#define REGMAP_IN_CH_TARGET_TEMP_C_RAW_MAX 15000u
-#define REGMAP_IN_CH_TARGET_TEMP_C_INVALID 32767u
+#define REGMAP_IN_CH_TARGET_TEMP_C_RAW_MAX 15000
+#define REGMAP_IN_CH_TARGET_TEMP_C_INVALID 32767
 /* contrast_k: i16, scale 0.01 K, range [-200, 200]. face_temp_c - reference_temp_c (signed);
  * invalid when the face reading is */
 #define REGMAP_IN_CH_CONTRAST_K_OFF 3u
 #define REGMAP_IN_CH_CONTRAST_K(ch) (0x0010u + 16u * (unsigned)(ch) + 3u)
 #define REGMAP_IN_CH_CONTRAST_K_RAW_MIN (-20000)
-#define REGMAP_IN_CH_CONTRAST_K_RAW_MAX 20000u
-#define REGMAP_IN_CH_CONTRAST_K_INVALID 32767u
+#define REGMAP_IN_CH_CONTRAST_K_RAW_MAX 20000
+#define REGMAP_IN_CH_CONTRAST_K_INVALID 32767
 /* duty_permille: i16, scale 1 permille, range [-1000, 1000]. H-bridge duty: > 0 heats the face,
  * < 0 cools it */
 #define REGMAP_IN_CH_DUTY_PERMILLE_OFF 4u
 #define REGMAP_IN_CH_DUTY_PERMILLE(ch) (0x0010u + 16u * (unsigned)(ch) + 4u)
 #define REGMAP_IN_CH_DUTY_PERMILLE_RAW_MIN (-1000)
-#define REGMAP_IN_CH_DUTY_PERMILLE_RAW_MAX 1000u
+#define REGMAP_IN_CH_DUTY_PERMILLE_RAW_MAX 1000
 /* current_a: u16, scale 0.001 A, range [0, 65.535]. measured module current (magnitude) */
 #define REGMAP_IN_CH_CURRENT_A_OFF 5u
 #define REGMAP_IN_CH_CURRENT_A(ch) (0x0010u + 16u * (unsigned)(ch) + 5u)
@@ -131,7 +131,7 @@
 #define REGMAP_IN_CH_VOLTAGE_V_OFF 6u
 #define REGMAP_IN_CH_VOLTAGE_V(ch) (0x0010u + 16u * (unsigned)(ch) + 6u)
 #define REGMAP_IN_CH_VOLTAGE_V_RAW_MIN (-30000)
-#define REGMAP_IN_CH_VOLTAGE_V_RAW_MAX 30000u
+#define REGMAP_IN_CH_VOLTAGE_V_RAW_MAX 30000
 /* power_w: u16, scale 0.001 W, range [0, 65.535]. measured electrical power |voltage x current| */
 #define REGMAP_IN_CH_POWER_W_OFF 7u
 #define REGMAP_IN_CH_POWER_W(ch) (0x0010u + 16u * (unsigned)(ch) + 7u)
@@ -225,12 +225,12 @@
  * temperature of the plant model */
 #define REGMAP_IN_SIM_TRUE_AMBIENT_C 0x1002u
 #define REGMAP_IN_SIM_TRUE_AMBIENT_C_RAW_MIN (-5500)
-#define REGMAP_IN_SIM_TRUE_AMBIENT_C_RAW_MAX 15000u
+#define REGMAP_IN_SIM_TRUE_AMBIENT_C_RAW_MAX 15000
 /* sim_true_background_c: i16, scale 0.01 degC, range [-55, 150], SIM ONLY. SIMULATION ONLY:
  * ground (background) surface temperature the camera sees */
 #define REGMAP_IN_SIM_TRUE_BACKGROUND_C 0x1003u
 #define REGMAP_IN_SIM_TRUE_BACKGROUND_C_RAW_MIN (-5500)
-#define REGMAP_IN_SIM_TRUE_BACKGROUND_C_RAW_MAX 15000u
+#define REGMAP_IN_SIM_TRUE_BACKGROUND_C_RAW_MAX 15000
 /* sim_time_scale_active: u16, scale 0.1 x, range [0.1, 1000], SIM ONLY. SIMULATION ONLY:
  * simulated seconds per real second */
 #define REGMAP_IN_SIM_TIME_SCALE_ACTIVE 0x1004u
@@ -241,19 +241,19 @@
 #define REGMAP_IN_CH_SIM_TRUE_FACE_TEMP_C_OFF 0u
 #define REGMAP_IN_CH_SIM_TRUE_FACE_TEMP_C(ch) (0x1010u + 8u * (unsigned)(ch) + 0u)
 #define REGMAP_IN_CH_SIM_TRUE_FACE_TEMP_C_RAW_MIN (-5500)
-#define REGMAP_IN_CH_SIM_TRUE_FACE_TEMP_C_RAW_MAX 15000u
+#define REGMAP_IN_CH_SIM_TRUE_FACE_TEMP_C_RAW_MAX 15000
 /* sim_true_sink_temp_c: i16, scale 0.01 degC, range [-55, 150], SIM ONLY. SIMULATION ONLY: true
  * heat-sink temperature */
 #define REGMAP_IN_CH_SIM_TRUE_SINK_TEMP_C_OFF 1u
 #define REGMAP_IN_CH_SIM_TRUE_SINK_TEMP_C(ch) (0x1010u + 8u * (unsigned)(ch) + 1u)
 #define REGMAP_IN_CH_SIM_TRUE_SINK_TEMP_C_RAW_MIN (-5500)
-#define REGMAP_IN_CH_SIM_TRUE_SINK_TEMP_C_RAW_MAX 15000u
+#define REGMAP_IN_CH_SIM_TRUE_SINK_TEMP_C_RAW_MAX 15000
 /* sim_true_current_a: i16, scale 0.001 A, range [-30, 30], SIM ONLY. SIMULATION ONLY: true
  * module current, > 0 heats the face */
 #define REGMAP_IN_CH_SIM_TRUE_CURRENT_A_OFF 2u
 #define REGMAP_IN_CH_SIM_TRUE_CURRENT_A(ch) (0x1010u + 8u * (unsigned)(ch) + 2u)
 #define REGMAP_IN_CH_SIM_TRUE_CURRENT_A_RAW_MIN (-30000)
-#define REGMAP_IN_CH_SIM_TRUE_CURRENT_A_RAW_MAX 30000u
+#define REGMAP_IN_CH_SIM_TRUE_CURRENT_A_RAW_MAX 30000
 /* sim_true_power_w: u16, scale 0.001 W, range [0, 65.535], SIM ONLY. SIMULATION ONLY: true
  * electrical power into the module */
 #define REGMAP_IN_CH_SIM_TRUE_POWER_W_OFF 3u
@@ -278,8 +278,8 @@
  * written by the service; the reference of contrast mode */
 #define REGMAP_HR_REFERENCE_TEMP_C 0x0002u
 #define REGMAP_HR_REFERENCE_TEMP_C_RAW_MIN (-4000)
-#define REGMAP_HR_REFERENCE_TEMP_C_RAW_MAX 8500u
-#define REGMAP_HR_REFERENCE_TEMP_C_DEFAULT 2000u
+#define REGMAP_HR_REFERENCE_TEMP_C_RAW_MAX 8500
+#define REGMAP_HR_REFERENCE_TEMP_C_DEFAULT 2000
 /* watchdog_timeout_s: u16, scale 0.001 s, range [0.1, 60]. heartbeat watchdog timeout; armed
  * while any channel is enabled. It runs on the bus clock (real time on padfw-sim, whatever the
  * time scale) */
@@ -317,15 +317,15 @@
 #define REGMAP_HR_CH_SETPOINT_C_OFF 2u
 #define REGMAP_HR_CH_SETPOINT_C(ch) (0x0010u + 16u * (unsigned)(ch) + 2u)
 #define REGMAP_HR_CH_SETPOINT_C_RAW_MIN (-2000)
-#define REGMAP_HR_CH_SETPOINT_C_RAW_MAX 6500u
-#define REGMAP_HR_CH_SETPOINT_C_DEFAULT 3000u
+#define REGMAP_HR_CH_SETPOINT_C_RAW_MAX 6500
+#define REGMAP_HR_CH_SETPOINT_C_DEFAULT 3000
 /* contrast_target_k: i16, scale 0.01 K, range [0, 30]. contrast magnitude vs reference_temp_c
  * (mode = contrast); polarity gives the sign */
 #define REGMAP_HR_CH_CONTRAST_TARGET_K_OFF 3u
 #define REGMAP_HR_CH_CONTRAST_TARGET_K(ch) (0x0010u + 16u * (unsigned)(ch) + 3u)
-#define REGMAP_HR_CH_CONTRAST_TARGET_K_RAW_MIN 0u
-#define REGMAP_HR_CH_CONTRAST_TARGET_K_RAW_MAX 3000u
-#define REGMAP_HR_CH_CONTRAST_TARGET_K_DEFAULT 1000u
+#define REGMAP_HR_CH_CONTRAST_TARGET_K_RAW_MIN 0
+#define REGMAP_HR_CH_CONTRAST_TARGET_K_RAW_MAX 3000
+#define REGMAP_HR_CH_CONTRAST_TARGET_K_DEFAULT 1000
 /* polarity: u16, scale 1 enum, range [0, 1]. drive direction (enums.polarity): hot only heats
  * the face, cold only cools it */
 #define REGMAP_HR_CH_POLARITY_OFF 4u
@@ -350,14 +350,14 @@
  * temperature */
 #define REGMAP_HR_SIM_AMBIENT_C 0x1001u
 #define REGMAP_HR_SIM_AMBIENT_C_RAW_MIN (-4000)
-#define REGMAP_HR_SIM_AMBIENT_C_RAW_MAX 6000u
-#define REGMAP_HR_SIM_AMBIENT_C_DEFAULT 2000u
+#define REGMAP_HR_SIM_AMBIENT_C_RAW_MAX 6000
+#define REGMAP_HR_SIM_AMBIENT_C_DEFAULT 2000
 /* sim_background_c: i16, scale 0.01 degC, range [-40, 80], SIM ONLY. SIMULATION ONLY: ground
  * surface temperature (the camera's background); the service reads it through its own sensors */
 #define REGMAP_HR_SIM_BACKGROUND_C 0x1002u
 #define REGMAP_HR_SIM_BACKGROUND_C_RAW_MIN (-4000)
-#define REGMAP_HR_SIM_BACKGROUND_C_RAW_MAX 8000u
-#define REGMAP_HR_SIM_BACKGROUND_C_DEFAULT 2000u
+#define REGMAP_HR_SIM_BACKGROUND_C_RAW_MAX 8000
+#define REGMAP_HR_SIM_BACKGROUND_C_DEFAULT 2000
 /* sim_supply_v: u16, scale 0.001 V, range [0, 30], SIM ONLY. SIMULATION ONLY: supply voltage
  * (inject supply faults) */
 #define REGMAP_HR_SIM_SUPPLY_V 0x1003u
