@@ -37,3 +37,61 @@ def start_pad(tmp: Path, **kw) -> SimPadProcess:
     kw.setdefault("time_scale", TIME_SCALE)
     kw.setdefault("operator_token", OPERATOR_TOKEN)
     return start_sim_pad(tmp, **kw)
+
+
+class TestVehicle:
+    """A vehicle on Zenoh, as far as the dashboard's session panel needs one: reserve a session
+    (signed with the fleet key), send phase hints, release. Scouting off, connects to the pad."""
+
+    __test__ = False  # not a pytest class
+
+    def __init__(self, pad: SimPadProcess, vehicle_id: str = "uav-test-7"):
+        import zenoh
+
+        from pad_service.node import zenoh_config
+
+        self.pad = pad
+        self.vehicle_id = vehicle_id
+        self.session_id: str | None = None
+        self._z = zenoh.open(zenoh_config(mode="client", connect=[pad.zenoh_endpoint]))
+
+    def _ask(self, action, intent, session_id=None):
+        import secrets
+
+        from protocol import keys
+        from protocol.messages import SessionReply, SessionRequest, parse
+
+        req = SessionRequest(pad_id=self.pad.pad_id, vehicle_id=self.vehicle_id, intent=intent, action=action,
+                             session_id=session_id, nonce=secrets.token_urlsafe(12), stamp_s=time.time()).signed(self.pad.fleet_key)
+        for reply in self._z.get(keys.pad_session(self.pad.pad_id), payload=req.to_bytes(), timeout=5.0):
+            if reply.ok is None:
+                raise AssertionError(f"session query refused: {reply.err.payload.to_bytes()!r}")
+            return parse(SessionReply, reply.ok.payload.to_bytes())
+        raise AssertionError("no answer to the session query")
+
+    def reserve(self, intent_value: str = "landing"):
+        from protocol.messages import Intent, SessionAction
+
+        rep = self._ask(SessionAction.RESERVE, Intent(intent_value))
+        assert rep.granted, rep.reason
+        self.session_id = rep.session_id
+        self.intent = Intent(intent_value)
+        return rep
+
+    def phase(self, phase_value: str, height_m: float | None) -> None:
+        from protocol import keys
+        from protocol.messages import PhaseHint, VehiclePhase
+
+        hint = PhaseHint(pad_id=self.pad.pad_id, session_id=self.session_id, vehicle_id=self.vehicle_id,
+                         phase=VehiclePhase(phase_value), height_m=height_m, stamp_s=time.time())
+        self._z.put(keys.pad_session_phase(self.pad.pad_id, self.session_id), hint.to_bytes())
+
+    def release(self):
+        from protocol.messages import SessionAction
+
+        rep = self._ask(SessionAction.RELEASE, self.intent, self.session_id)
+        self.session_id = None
+        return rep
+
+    def close(self) -> None:
+        self._z.close()

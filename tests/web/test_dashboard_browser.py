@@ -12,7 +12,7 @@ import time
 import httpx
 import pytest
 
-from dashkit import OPERATOR_TOKEN, PHONE, start_pad, wait_until
+from dashkit import OPERATOR_TOKEN, PHONE, TestVehicle, start_pad, wait_until
 
 pytestmark = pytest.mark.browser
 
@@ -103,7 +103,7 @@ def test_ready_page_is_readable_on_a_phone(sim_pad, browser, screenshot_dir):
     try:
         pg = ctx.new_page()
         open_dashboard(pg, sim_pad)
-        wait_until(lambda: shown_state(pg) == "READY", 20, "READY on the phone page")
+        wait_until(lambda: shown_state(pg) == "READY", WARM_TIMEOUT_S, "READY on the phone page")
         # one column, nothing wider than the screen
         scroll_w = pg.evaluate("document.documentElement.scrollWidth")
         assert scroll_w <= PHONE["width"] + 1, f"page is {scroll_w} px wide on a {PHONE['width']} px phone"
@@ -129,19 +129,27 @@ def test_controls_are_absent_before_login_and_a_wrong_token_is_refused(sim_pad, 
 
 def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
     open_dashboard(page, sim_pad)
-    wait_until(lambda: shown_state(page) == "READY", 30, "READY before the control test")
+    wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY before the control test")
     login(page)
     page.wait_for_selector("#heating-off")
     assert "Logged in" in page.inner_text("#login-result")
     assert not page.is_visible("#token-input")
 
-    # cancelling a confirmation sends nothing
-    page.click("#heating-off")
+    # by keyboard alone: Tab reaches "Heating off", Enter asks, the dialog opens on Cancel, Escape cancels
+    # and a cancelled confirmation sends nothing
+    for _ in range(40):
+        if page.evaluate("document.activeElement && document.activeElement.id") == "heating-off":
+            break
+        page.keyboard.press("Tab")
+    assert page.evaluate("document.activeElement.id") == "heating-off", "Tab never reached the heating-off button"
+    page.keyboard.press("Enter")
     page.wait_for_selector("#confirm-dialog[open]")
+    assert page.evaluate("document.activeElement.id") == "confirm-cancel", "the dialog must open on Cancel"
     assert "OFF" in page.inner_text("#confirm-text")
     page.screenshot(path=str(screenshot_dir / "05-confirm-heating-off.png"), full_page=False)
-    page.click("#confirm-cancel")
-    assert "Cancelled" in page.inner_text("#control-result")
+    page.keyboard.press("Escape")
+    page.wait_for_function("!document.getElementById('confirm-dialog').open")
+    page.wait_for_function("document.getElementById('control-result').textContent.includes('Cancelled')")
     time.sleep(0.8)
     assert api_status(sim_pad)["state"] == "READY"
 
@@ -200,6 +208,28 @@ def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, 
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY after the fault")
 
 
+def test_session_panel_follows_a_vehicle_from_reserve_to_release(sim_pad, page, screenshot_dir):
+    open_dashboard(page, sim_pad)
+    wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY before the session test")
+    assert "No vehicle holds the pad" in page.inner_text("#session-current")
+    vehicle = TestVehicle(sim_pad, "uav-dash-7")
+    try:
+        grant = vehicle.reserve("landing")
+        vehicle.phase("approach", 6.5)
+        page.wait_for_function(f"document.getElementById('session-current').dataset.sessionId === {grant.session_id!r}", timeout=5_000)
+        wait_until(lambda: "approach" in page.inner_text("#session-current"), 5, "the phase hint on the page")
+        panel = page.inner_text("#session-current")
+        assert "uav-dash-7" in panel and "landing" in panel and "6.5 m" in panel and "expires" in panel
+        page.screenshot(path=str(screenshot_dir / "10-session.png"), full_page=True)
+        vehicle.release()
+        wait_until(lambda: "No vehicle holds the pad" in page.inner_text("#session-current"), 5, "the session to end")
+        wait_until(lambda: "uav-dash-7" in page.inner_text("#session-recent"), 20, "the session in the recent list")
+        page.fill("#text-filter", "uav-dash-7")
+        wait_until(lambda: "session" in page.inner_text("#event-rows"), 5, "session events in the list")
+    finally:
+        vehicle.close()
+
+
 def test_disconnected_banner_when_the_service_dies_and_cleared_after_restart(tmp_path, page, screenshot_dir):
     pad = start_pad(tmp_path)
     try:
@@ -212,12 +242,12 @@ def test_disconnected_banner_when_the_service_dies_and_cleared_after_restart(tmp
         assert shown_state(page) == "STALE"
         assert "offline" in page.inner_text("#conn-state")
         page.wait_for_timeout(1500)
-        page.screenshot(path=str(screenshot_dir / "10-disconnected.png"), full_page=False)
+        page.screenshot(path=str(screenshot_dir / "11-disconnected.png"), full_page=False)
 
         pad = start_pad(tmp_path, http_port=port, zenoh_port=zport)
         page.wait_for_selector("#conn-banner", state="hidden", timeout=15_000)
         wait_until(lambda: shown_state(page) != "STALE", 10, "a fresh state after reconnecting")
         assert "live" in page.inner_text("#conn-state")
-        page.screenshot(path=str(screenshot_dir / "11-reconnected.png"), full_page=False)
+        page.screenshot(path=str(screenshot_dir / "12-reconnected.png"), full_page=False)
     finally:
         pad.stop()
