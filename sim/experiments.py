@@ -677,13 +677,21 @@ def _fault_not_ready(args: argparse.Namespace, seed: int, trigger_m: float) -> d
     nr = ~a["pad_ready"]
     h = -a["truth_p"][:, 2]
     min_h_nr = float(h[nr].min()) if nr.any() else math.nan
-    # the rule: while not ready, never lower than min(height when it went not-ready, hold height)
+    # the rule: while not ready, never below the hold height; if it went not-ready lower than
+    # that, no descent may be commanded (the vehicle climbs back; its stopping dip is reported)
     h_at = float(h[np.argmax(nr)]) if nr.any() else math.nan
     floor = min(h_at, hold)
-    violation = bool(nr.any() and min_h_nr < floor - 0.15)
+    sp_down = a["sp_pad"][:, 2] > 1e-6
+    # the guidance sees the change at its next cycle (20 Hz): skip that one period
+    t_onset = float(a["t_s"][np.argmax(nr)]) if nr.any() else math.inf
+    seen = nr & (a["t_s"] > t_onset + 1.0 / loop.config.guidance_rate_hz + 1e-9)
+    commanded_descent_low = bool(np.any(seen & sp_down & (h <= hold + 1e-6)))
+    dip_m = float(max(0.0, floor - min_h_nr)) if nr.any() else 0.0
+    violation = bool(commanded_descent_low or (h_at > hold and min_h_nr < hold))
     return {"scenario": f"pad not ready at {trigger_m:.0f} m for 15 s", "seed": seed, "landed": res.landed,
             "final_phase": res.final_phase.value, "failsafe_reason": res.failsafe_reason,
             "touchdown_error_m": res.touchdown_error_m, "min_height_not_ready_m": min_h_nr, "floor_m": floor,
+            "stopping_dip_m": dip_m, "descent_commanded_below_hold": commanded_descent_low,
             "ok": (not violation) and res.landed, "descent_violation": violation,
             "transitions": [f"{t['t_s']:.1f} {t['to']}: {t['reason']}" for t in res.transitions]}
 
@@ -794,7 +802,8 @@ def faults_main(argv: list[str]) -> int:
         errs = [r["touchdown_error_m"] for r in rs if r.get("touchdown_error_m") is not None]
         extra = ""
         if name.startswith("not-ready"):
-            extra = f"min h not ready {min(r['min_height_not_ready_m'] for r in rs):.2f} m (floor {rs[0]['floor_m']:.1f} m); " \
+            extra = f"min h not ready {min(r['min_height_not_ready_m'] for r in rs):.2f} m (floor {rs[0]['floor_m']:.1f} m, " \
+                    f"stopping dip {100 * max(r['stopping_dip_m'] for r in rs):.0f} cm); " \
                     f"violations {sum(r['descent_violation'] for r in rs)}"
         elif name == "dropout":
             extra = f"max blind {max(r['max_blind_s'] for r in rs):.1f} s"

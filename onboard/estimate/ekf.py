@@ -37,6 +37,8 @@ has been blind to vision (``blind_s``) and whether it is healthy (initialised, b
 than ``blind_max_s``, horizontal position std below ``pos_std_max_m``). After
 ``reset_after_rejections`` consecutive gated fixes the filter re-initialises from the newest
 one (counted in ``counters["resets"]``), so a wrong state cannot lock the camera out forever.
+Both the first initialisation and a reset need ``confirm_fixes`` recent fixes that agree with
+each other (position and yaw), so a single outlier never becomes the state.
 
 Never raises inside the loop: each update returns an :class:`Innovation` with its status.
 
@@ -97,6 +99,13 @@ class EkfConfig:
     blind_max_s: float = 1.0
     pos_std_max_m: float = 0.3
     reset_after_rejections: int = 10
+    confirm_fixes: int = 3
+    """Initialisation and reset need this many recent fixes that agree with each other, so a
+    single outlier can never become the state."""
+    confirm_window_s: float = 1.5
+    confirm_agree_m: float = 0.3
+    """Agreement: positions within this plus ``confirm_speed_mps`` x their time apart, yaw within 10 deg."""
+    confirm_speed_mps: float = 1.5
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -110,6 +119,8 @@ class EkfConfig:
                 f"EkfConfig.history_s must exceed camera_delay_s ({self.camera_delay_s} s), got {self.history_s}")
         if self.reset_after_rejections < 1:
             raise EkfConfigError("EkfConfig.reset_after_rejections must be >= 1")
+        if self.confirm_fixes < 1:
+            raise EkfConfigError("EkfConfig.confirm_fixes must be >= 1")
 
     def replace(self, **changes: object) -> EkfConfig:
         return dataclasses.replace(self, **changes)
@@ -249,6 +260,7 @@ class Ekf:
         self._last_vision_exposure_s = -math.inf
         self._last_frame_index: int | None = None
         self._consecutive_rejections = 0
+        self._candidates: deque[tuple[float, np.ndarray]] = deque(maxlen=16)
         self._innovations: dict[str, Innovation] = {}
         self.counters: dict[str, int] = {
             "imu": 0, "vision_accepted": 0, "vision_rejected_gate": 0, "vision_rejected_stale": 0,
@@ -334,8 +346,11 @@ class Ekf:
                                            gate=c.vision_gate_chi2, status=InnovationStatus.REJECTED_STALE))
         slot = self._hist[idx]
         if not self._initialised:
-            self._reinitialise(idx, z, R)
-            status = InnovationStatus.INITIALISED
+            if self._confirmed(t_m, z):
+                self._reinitialise(idx, z, R)
+                status = InnovationStatus.INITIALISED
+            else:
+                status = InnovationStatus.NOT_INITIALISED
             inn = Innovation(sensor="vision", t_s=t_m, residual=np.zeros(4), nis=0.0, gate=c.vision_gate_chi2,
                              status=status)
         else:
@@ -348,7 +363,7 @@ class Ekf:
                 self._repropagate(idx)
             else:
                 self._consecutive_rejections += 1
-                if self._consecutive_rejections >= c.reset_after_rejections:
+                if self._consecutive_rejections >= c.reset_after_rejections and self._confirmed(t_m, z):
                     self._reinitialise(idx, z, R)
                     self.counters["resets"] += 1
                     inn = dataclasses.replace(inn, status=InnovationStatus.RESET)
@@ -356,6 +371,19 @@ class Ekf:
             self._last_vision_exposure_s = t_m
             self._last_frame_index = meas.frame_index if meas.frame_index >= 0 else None
         return self._record(inn)
+
+    def _confirmed(self, t_m: float, z: np.ndarray) -> bool:
+        """Record a candidate fix; True when enough recent candidates agree with this one."""
+        c = self.config
+        while self._candidates and self._candidates[0][0] < t_m - c.confirm_window_s:
+            self._candidates.popleft()
+        agree = 0
+        for t_o, z_o in self._candidates:
+            tol = c.confirm_agree_m + c.confirm_speed_mps * abs(t_m - t_o)
+            if np.linalg.norm(z[0:3] - z_o[0:3]) < tol and abs(wrap_pi(z[3] - z_o[3])) < math.radians(10.0):
+                agree += 1
+        self._candidates.append((t_m, z.copy()))
+        return agree + 1 >= c.confirm_fixes
 
     def _reinitialise(self, idx: int, z: np.ndarray, R: np.ndarray) -> None:
         slot = self._hist[idx]
@@ -371,6 +399,7 @@ class Ekf:
         slot.x, slot.P = x, P
         self._initialised = True
         self._consecutive_rejections = 0
+        self._candidates.clear()
         self._repropagate(idx)
 
     def update_radar(self, t_s: float, height_m: float) -> Innovation:

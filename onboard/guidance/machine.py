@@ -122,6 +122,8 @@ class GuidanceConfig:
     max_reacquire_retries: int = 3
     hold_height_m: float = 5.0
     """Never below this height while the pad is not ready or the session is lost."""
+    hold_margin_m: float = 0.3
+    """No descent at all is commanded below hold_height_m + this without a ready pad (estimate margin)."""
     pad_wait_timeout_s: float = 60.0
     failsafe_action: FailsafeAction = FailsafeAction.CLIMB
     failsafe_height_m: float = 15.0
@@ -392,7 +394,7 @@ class Guidance:
             vxy = self._centre_xy(est, low=False) if not lost else np.zeros(2)
 
         # never below the hold height without a ready pad (whatever the phase decided)
-        if self.phase in LANDING_PHASES | {GuidancePhase.HOLD} and not pad_ok and h <= c.hold_height_m + 1e-6:
+        if self.phase in LANDING_PHASES | {GuidancePhase.HOLD} and not pad_ok and h <= c.hold_height_m + c.hold_margin_m:
             vz = min(vz, 0.0)
         # unhealthy estimate: stop descending
         if est.initialised and not est.healthy and vz > 0.0 and self.phase is not GuidancePhase.TOUCHDOWN:
