@@ -1,0 +1,82 @@
+"""``tland sim-fc`` as a process, driven by onboard.link.MavLink over real UDP."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from onboard.link import Autopilot, CommandRejectedError, FlightMode, LinkState, MavLink, ScaledClock
+
+SPEED = 4.0
+
+
+def wait_until(pred, timeout_s: float) -> bool:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def stream(link, clock, seconds, v=(0.0, 0.0, 0.0)):
+    t_end = clock() + seconds
+    while clock() < t_end:
+        link.send_velocity_ned(v, yaw_rad=0.0)
+        clock.sleep(0.05)
+
+
+@pytest.fixture
+def px4(start_sim_fc):
+    fc = start_sim_fc("--autopilot", "px4", "--speed", str(SPEED), "--no-camera", "--loss-action", "hold")
+    clock = ScaledClock(SPEED)
+    link = MavLink(fc.url, clock=clock).start()
+    link.wait_heartbeat(10 * SPEED)
+    yield fc, link, clock
+    link.close()
+
+
+def test_px4_like_offboard_takeoff_and_failsafe_hold_on_stream_loss(px4):
+    fc, link, clock = px4
+    assert link.autopilot is Autopilot.PX4
+    with pytest.raises(CommandRejectedError, match="TEMPORARILY_REJECTED"):
+        link.set_mode(FlightMode.OFFBOARD)
+    stream(link, clock, 1.0)
+    link.set_mode(FlightMode.OFFBOARD)
+    link.arm()
+    stream(link, clock, 4.0, v=(0.0, 0.0, -1.0))
+    tel = link.telemetry()
+    assert tel.mode is FlightMode.OFFBOARD and tel.armed
+    h = -tel.local_position.position_ned_m[2]
+    assert 2.0 < h < 5.0
+    assert tel.distance is not None and tel.distance.distance_m == pytest.approx(h + 0.15, abs=0.3)
+    # stop streaming: PX4 falls back to hold after COM_OF_LOSS_T, says so, and holds the height
+    assert wait_until(lambda: link.telemetry().mode is FlightMode.HOLD, 3.0 / SPEED * 4)
+    h_hold = -link.telemetry().local_position.position_ned_m[2]
+    assert h_hold < h + 1.6  # the last setpoint flew on for at most COM_OF_LOSS_T plus a heartbeat
+    clock.sleep(3.0)
+    h2 = -link.telemetry().local_position.position_ned_m[2]
+    assert abs(h2 - h_hold) < 0.5  # holding, neither climbing on nor descending
+    assert any(e.get("message", "").startswith("Failsafe: offboard lost") for e in fc.events)
+    assert link.state is LinkState.OK
+
+
+def test_ardupilot_like_guided_takeoff_then_velocity_control_and_land(start_sim_fc):
+    fc = start_sim_fc("--autopilot", "ardupilot", "--speed", str(SPEED), "--no-camera")
+    clock = ScaledClock(SPEED)
+    with MavLink(fc.url, clock=clock) as link:
+        link.wait_heartbeat(10 * SPEED)
+        assert link.autopilot is Autopilot.ARDUPILOT
+        link.set_mode(FlightMode.OFFBOARD)  # GUIDED: no stream needed
+        link.arm()
+        link.takeoff(2.0)
+        assert wait_until(lambda: link.telemetry().local_position is not None
+                          and -link.telemetry().local_position.position_ned_m[2] > 1.9, 8.0)
+        stream(link, clock, 2.0, v=(0.5, 0.0, 0.0))
+        assert link.telemetry().local_position.velocity_ned_mps[0] > 0.3
+        link.land()
+        assert wait_until(lambda: not link.telemetry().armed, 15.0)
+        assert link.telemetry().landed.name == "ON_GROUND"
+    td = [e for e in fc.events if e["event"] == "touchdown"]
+    assert td and td[0]["error_m"] < 3.0
