@@ -14,7 +14,8 @@ Repeated frames: a thermal camera freezes its output during flat-field correctio
 0.5 s on a Boson) and a stalled driver may hand out the last frame again. A frame identical to
 the previous one gives no measurement (reason "repeated frame ...") and ``repeated=True``, so the
 EKF does not count the same exposure twice. (A perfectly noise-free synthetic camera at rest
-would also be flagged; a real sensor always has temporal noise.)
+would also be flagged; a real sensor always has temporal noise.) The comparison uses every third
+pixel of every third row, so it costs far less than a frame copy.
 """
 
 from __future__ import annotations
@@ -43,13 +44,17 @@ class PerceptionResult:
     frame_index: int = -1
 
 
+def frame_signature(frame: np.ndarray) -> np.ndarray:
+    """A strided sample of about 1/9 of the pixels: with temporal noise, two exposures never share it."""
+    return np.ascontiguousarray(frame[1::3, 1::3])
+
+
 def frames_identical(a: np.ndarray | None, b: np.ndarray) -> bool:
-    """Exactly the same pixels (cheap subsample check first)."""
-    if a is None or a.shape != b.shape or a.dtype != b.dtype:
+    """Same signature (see :func:`frame_signature`); ``a`` is a previous signature."""
+    if a is None or not isinstance(b, np.ndarray) or b.ndim != 2 or a.dtype != b.dtype:
         return False
-    if not np.array_equal(a[::17, ::13], b[::17, ::13]):
-        return False
-    return bool(np.array_equal(a, b))
+    sb = b[1::3, 1::3]
+    return a.shape == sb.shape and bool(np.array_equal(a, sb))
 
 
 class Perception:
@@ -83,7 +88,7 @@ class Perception:
                             roll_rad=float(roll_rad) if _isnum(roll_rad) else float("nan"),
                             pitch_rad=float(pitch_rad) if _isnum(pitch_rad) else float("nan"))
             return PerceptionResult(None, det, {"total": time.perf_counter() - t0}, det.reason, True, idx)
-        self._last = frame.copy() if isinstance(frame, np.ndarray) else None
+        self._last = frame_signature(frame) if isinstance(frame, np.ndarray) and frame.ndim == 2 else None
         det = self.detector.detect(frame, height_m, roll_rad, pitch_rad, t_exposure_s)
         t1 = time.perf_counter()
         meas: PoseMeasurement | None = None

@@ -95,6 +95,8 @@ class DetectorConfig:
     aruco_crop_scale: float = 1.8
     aruco_min_crop_px: int = 72
     """Small crops are upscaled to at least this edge before ArUco runs on them."""
+    aruco_max_crop_px: int = 128
+    """Large crops (a plate close to the camera) are downscaled to this edge for the ArUco search."""
     aruco_full_frame_fallback: bool = True
     max_saturated_fraction: float = 0.5
     mask_fraction: float = 0.1
@@ -241,9 +243,7 @@ class PadDetector:
         except Exception as exc:  # the detector never raises on bad input
             problem = f"unusable input: {type(exc).__name__}: {exc}"
         if problem is None:
-            img = np.asarray(frame)
-            if img.dtype != np.float32:
-                img = img.astype(np.float32)
+            img = np.asarray(frame)  # converted to float32 per search window, not here
             sat_level = 255.0 if frame.dtype == np.uint8 else (65535.0 if frame.dtype == np.uint16 else math.inf)
             flat, sat_frac = self._flatness(img, sat_level)
             if flat:
@@ -295,10 +295,10 @@ class PadDetector:
 
     @staticmethod
     def _flatness(img: np.ndarray, sat_level: float) -> tuple[bool, float]:
-        sub = img[::8, ::8]
+        sub = img[::8, ::8].astype(np.float32)
         lo, hi = float(sub.min()), float(sub.max())
         if hi - lo <= 0.0:
-            mn, mx = cv2.minMaxLoc(img)[:2]
+            mn, mx = float(np.min(img)), float(np.max(img))
             if mx - mn <= 0.0:
                 return True, 1.0 if mx >= sat_level else 0.0
         sat = float(np.count_nonzero(sub >= sat_level)) / sub.size if math.isfinite(sat_level) else 0.0
@@ -314,6 +314,20 @@ class PadDetector:
             windows.append(self._lock_box)
         windows.append((0, 0, W, H))
         last: Detection | None = None
+        if mode is DetectionMode.ARUCO and self._lock_box is not None and self._aruco is not None:
+            # locked in ArUco mode: the marker is where it was, go straight to ArUco on that crop
+            ts = time.perf_counter()
+            bx0, by0, bx1, by1 = self._lock_box
+            corners = self._aruco_in(img[by0:by1, bx0:bx1].astype(np.float32), bx0, by0)
+            timings["aruco"] = time.perf_counter() - ts
+            if corners is not None:
+                base = dict(t_s=t_s, mode=mode, height_m=h, roll_rad=roll, pitch_rad=pitch, timings_s=timings,
+                            used_roi=True, n_candidates=0)
+                det = self._assemble_with_aruco(corners, [], [], np.zeros((0, 3)), np.zeros(0, bool), h, base)
+                if det.ok:
+                    self._update_lock(det)
+                    det.timings_s["total"] = time.perf_counter() - t0
+                    return det
         for wi, win in enumerate(windows):
             det = self._detect_in(img, h, roll, pitch, t_s, mode, timings, win, used_roi=(wi == 0 and len(windows) == 2))
             if det.ok:
@@ -330,9 +344,10 @@ class PadDetector:
         pts = det.image_points_px
         W, H = self.camera.width_px, self.camera.height_px
         span = float(np.max(np.ptp(pts, axis=0))) if len(pts) > 1 else 0.0
-        # the whole pad, not only the points seen: it may come into view
+        # room for motion between frames, and, when markers are missing, for the rest of the pad
         pad_px = max(self.pad_info.size_x_m, self.pad_info.size_y_m) * self.camera.focal_px / max(det.height_m, 0.1)
-        m = int(self.config.roi_margin_px + 0.25 * span + (0.6 * pad_px if det.mode is not DetectionMode.ARUCO else 0))
+        missing = len(set(det.marker_ids.tolist())) < len(self.pad_info.markers)
+        m = int(self.config.roi_margin_px + 0.1 * span + (0.5 * pad_px if missing and det.mode is not DetectionMode.ARUCO else 0))
         x0 = max(0, int(pts[:, 0].min()) - m)
         y0 = max(0, int(pts[:, 1].min()) - m)
         x1 = min(W, int(pts[:, 0].max()) + m + 1)
@@ -349,18 +364,21 @@ class PadDetector:
         base = dict(t_s=t_s, mode=mode, height_m=h, roll_rad=roll, pitch_rad=pitch, timings_s=timings, used_roi=used_roi)
         # 3. signal image in the window
         x0, y0, x1, y1 = win
-        sub = img[y0:y1, x0:x1]
+        sub = img[y0:y1, x0:x1].astype(np.float32)
         sig, sigma = self._signal(sub, local=mode is not DetectionMode.ARUCO)
         thr = max(c.threshold_sigma * sigma, c.min_threshold)
         timings["background"] = timings.get("background", 0.0) + time.perf_counter() - ts
-        # 4. blobs
+        # 4. blobs (size gate from the height prior before any per-component work)
         ts = time.perf_counter()
-        blobs = self._components(sig, thr, max(c.weight_sigma * sigma, 0.5 * c.min_threshold), x0, y0)
-        timings["blobs"] = timings.get("blobs", 0.0) + time.perf_counter() - ts
         f = self.camera.focal_px
         tol_size = c.size_tolerance
         blob_edge = (self._blobs[0].outer_size_m if self._blobs else 0.04) * f / h
         plate_edge = (self._plate.outer_size_m if self._plate is not None else 0.12) * f / h
+        max_edge = max(blob_edge, plate_edge) * tol_size + 3
+        blobs = self._components(sig, thr, max(c.weight_sigma * sigma, 0.5 * c.min_threshold), x0, y0,
+                                 max_edge_px=None if mode is DetectionMode.ARUCO else max_edge,
+                                 centroids=mode is not DetectionMode.ARUCO)
+        timings["blobs"] = timings.get("blobs", 0.0) + time.perf_counter() - ts
         is_plate = [plate_edge / tol_size - 2 <= b.edge_px <= plate_edge * tol_size + 3 for b in blobs]
         is_blob = [b.edge_px <= blob_edge * tol_size + 3 for b in blobs]
         cand_px = np.array([[b.u, b.v] for b in blobs]).reshape(-1, 2)
@@ -399,53 +417,64 @@ class PadDetector:
             if min(small.shape) >= 3:
                 small = cv2.medianBlur(small, 5 if min(small.shape) >= 5 else 3)
             bg = cv2.resize(small, (ww, hh), interpolation=cv2.INTER_LINEAR)
-            diff = cv2.subtract(sub, bg)
+            diff = cv2.subtract(sub, bg) if self._sign > 0 else cv2.subtract(bg, sub)
         else:
-            step = max(1, int(math.sqrt(hh * ww / 4000)))
+            step = max(1, int(math.sqrt(hh * ww / 2000)))
             med = float(np.median(sub[::step, ::step]))
-            diff = sub - np.float32(med)
-        if self._sign < 0:
-            diff = -diff
-        step = max(1, int(math.sqrt(hh * ww / 6000)))
-        s = diff[::step, ::step]
+            diff = cv2.subtract(sub, (med, 0.0, 0.0, 0.0)) if self._sign > 0 else cv2.subtract((med, 0.0, 0.0, 0.0), sub)
+        # noise: MAD of about 1500 pixels (hot markers are a small share of them)
+        step = max(1, int(math.sqrt(hh * ww / 1500)))
+        s = diff[1::step, 1::step].ravel()
         med = float(np.median(s))
         sigma = 1.4826 * float(np.median(np.abs(s - med)))
         return diff, max(sigma, 0.3)
 
     # ---- 4. components ---------------------------------------------------------------------
-    def _components(self, sig: np.ndarray, thr: float, wthr: float, x0: int, y0: int) -> list[_Blob]:
-        binary = (sig > thr).view(np.uint8)
-        n, _, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8, ltype=cv2.CV_32S)
-        if n <= 1:
+    def _components(self, sig: np.ndarray, thr: float, wthr: float, x0: int, y0: int, max_edge_px: float | None,
+                    centroids: bool = True) -> list[_Blob]:
+        binary = cv2.compare(sig, (float(thr), 0.0, 0.0, 0.0), cv2.CMP_GT)
+        # outer contours only: a connected blob's box, and the plate's inner cells (inside its heated
+        # margin ring) are not separate candidates; much cheaper than a full labelling
+        contours, _ = cv2.findContours(binary, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
             return []
-        st = stats[1:]
-        order = np.argsort(-st[:, cv2.CC_STAT_AREA])[: self.config.max_components]
+        st = np.array([cv2.boundingRect(cn) for cn in contours], dtype=np.int64).reshape(-1, 4)
         hh, ww = sig.shape
+        bx, by, bw, bh = st[:, 0], st[:, 1], st[:, 2], st[:, 3]
+        edge = np.maximum(bw, bh)
+        # cut by the frame or window edge: the centroid would be biased
+        keep = (bx > 0) & (by > 0) & (bx + bw < ww) & (by + bh < hh) if centroids else np.ones(len(st), bool)
+        if max_edge_px is not None:
+            keep &= edge <= max_edge_px
+        idx = np.flatnonzero(keep)
+        if len(idx) == 0:
+            return []
+        idx = idx[np.argsort(-edge[idx], kind="stable")][: self.config.max_components]
         out: list[_Blob] = []
-        for k in order:
-            bx, by, bw, bh, _area = (int(v) for v in st[k])
-            if bx == 0 or by == 0 or bx + bw >= ww or by + bh >= hh:
-                continue  # cut by the frame or window edge: its centroid would be biased
-            ex0, ey0 = max(0, bx - 2), max(0, by - 2)
-            ex1, ey1 = min(ww, bx + bw + 2), min(hh, by + bh + 2)
+        boxes: list[tuple[int, int, int, int, int]] = []
+        for k in idx:
+            x, y, w, h = int(bx[k]), int(by[k]), int(bw[k]), int(bh[k])
+            e = max(w, h)
+            cx, cy = x + 0.5 * w, y + 0.5 * h
+            # small components inside a much larger one's box are the plate's inner cells
+            if any(be > 2 * e and bx0 <= cx <= bx1 and by0 <= cy <= by1 for bx0, by0, bx1, by1, be in boxes):
+                continue
+            boxes.append((x, y, x + w, y + h, e))
+            if not centroids:
+                out.append(_Blob(cx + x0 - 0.5, cy + y0 - 0.5, (x + x0, y + y0, x + w + x0, y + h + y0), e, float(w * h)))
+                continue
+            ex0, ey0 = max(0, x - 2), max(0, y - 2)
+            ex1, ey1 = min(ww, x + w + 2), min(hh, y + h + 2)
             patch = sig[ey0:ey1, ex0:ex1]
-            w = np.where(patch > wthr, patch, 0.0)
-            m = float(w.sum())
+            wgt = np.where(patch > wthr, patch, np.float32(0.0))
+            sx = wgt.sum(axis=0)
+            m = float(sx.sum())
             if m <= 0:
                 continue
-            ys = np.arange(ey0, ey1, dtype=np.float64)
-            xs = np.arange(ex0, ex1, dtype=np.float64)
-            u = float(w.sum(axis=0) @ xs) / m
-            v = float(w.sum(axis=1) @ ys) / m
-            out.append(_Blob(u + x0, v + y0, (bx + x0, by + y0, bx + bw + x0, by + bh + y0), max(bw, bh), m))
-        # drop small components inside a larger one's box (the plate's inner cells)
-        out.sort(key=lambda b: -b.edge_px)
-        kept: list[_Blob] = []
-        for b in out:
-            if any(k.edge_px > 2 * b.edge_px and k.box[0] <= b.u <= k.box[2] and k.box[1] <= b.v <= k.box[3] for k in kept):
-                continue
-            kept.append(b)
-        return kept
+            u = float(sx @ np.arange(ex0, ex1, dtype=np.float32)) / m
+            v = float(wgt.sum(axis=1) @ np.arange(ey0, ey1, dtype=np.float32)) / m
+            out.append(_Blob(u + x0, v + y0, (x + x0, y + y0, x + w + x0, y + h + y0), e, m))
+        return out
 
     # ---- 5. ArUco --------------------------------------------------------------------------
     def _find_aruco(self, img: np.ndarray, sub: np.ndarray, sig: np.ndarray, blobs: list[_Blob], is_plate: list[bool],
@@ -464,34 +493,49 @@ class PadDetector:
         if not boxes and mode is DetectionMode.ARUCO and c.aruco_full_frame_fallback:
             boxes.append((0, 0, W, H))
         for (bx0, by0, bx1, by1) in boxes:
-            crop = img[by0:by1, bx0:bx1]
+            crop = img[by0:by1, bx0:bx1].astype(np.float32)
             corners = self._aruco_in(crop, bx0, by0)
             if corners is not None:
                 return corners
         return None
 
     def _aruco_in(self, crop: np.ndarray, ox: int, oy: int) -> np.ndarray | None:
+        """ArUco on one crop: small crops are upscaled, large ones downscaled (speed), and the
+        corners are then refined on the full-resolution crop."""
         assert self._aruco is not None and self._plate is not None
+        c = self.config
         if crop.size == 0:
             return None
         lo, hi = float(crop.min()), float(crop.max())
         if hi - lo <= 0:
             return None
-        u8 = cv2.convertScaleAbs(crop - np.float32(lo), alpha=255.0 / (hi - lo))
+        u8 = cv2.convertScaleAbs(crop, alpha=255.0 / (hi - lo), beta=-lo * 255.0 / (hi - lo))
         edge = max(crop.shape)
         scale = 1.0
-        if edge < self.config.aruco_min_crop_px:
-            scale = float(math.ceil(self.config.aruco_min_crop_px / edge))
-            u8 = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
-        corners, ids, _ = self._aruco.detectMarkers(u8)
+        if edge < c.aruco_min_crop_px:
+            scale = float(math.ceil(c.aruco_min_crop_px / edge))
+            img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+        elif edge > c.aruco_max_crop_px:
+            scale = c.aruco_max_crop_px / edge
+            img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        else:
+            img = u8
+        corners, ids, _ = self._aruco.detectMarkers(img)
         if ids is None:
             return None
         for cs, i in zip(corners, ids.ravel()):
-            if int(i) == self._plate.aruco_id:
-                pts = cs.reshape(4, 2).astype(np.float64)
-                # pixel centres: a scaled pixel k covers source [k/s - 0.5/s ...]
-                pts = (pts + 0.5) / scale - 0.5
-                return pts + np.array([ox, oy])
+            if int(i) != self._plate.aruco_id:
+                continue
+            pts = cs.reshape(4, 2).astype(np.float64)
+            pts = (pts + 0.5) / scale - 0.5  # back to crop pixel centres
+            if scale < 1.0:
+                side = float(np.min(np.hypot(*(pts - np.roll(pts, 1, axis=0)).T)))
+                win = int(max(2, min(8, side / 12)))
+                p32 = pts.astype(np.float32).reshape(-1, 1, 2)
+                cv2.cornerSubPix(u8, p32, (win, win), (-1, -1),
+                                 (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+                pts = p32.reshape(4, 2).astype(np.float64)
+            return pts + np.array([ox, oy])
         return None
 
     # ---- 7. association --------------------------------------------------------------------

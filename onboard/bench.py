@@ -1,0 +1,226 @@
+"""``tland bench perception``: per-frame time of detector + estimator vs a naive baseline, replay RSS.
+
+Frames (640 x 512, Boson 640 with the 8.7 mm lens) are rendered first, outside the timing, for
+three heights, one per detector mode, with the vehicle moving a little so the lock/ROI path is
+exercised as in flight. Each frame is then timed single-threaded (``cv2.setNumThreads(1)``):
+
+* tland: ``Perception.process`` (IMU method): detection (all stages) + estimation;
+* naive baseline, on the same frames in the same run: OpenCV ``SimpleBlobDetector`` on the full
+  frame and ``ArucoDetector.detectMarkers`` on the full frame, every frame, on 8-bit video made two
+  ways: "naive-lin" converts the 16-bit frame with a percentile stretch (timed with the baseline);
+  "naive-cam" takes the camera's own 8-bit AGC video (plateau histogram equalization, the Boson's
+  default AGC family; made before the timing). Both are printed; the second is what a naive
+  integration of the camera's video stream would see.
+
+Then a 300-frame recording is written to a temporary directory and ``tland replay`` is run on
+it as a child process; its peak resident set size (``ru_maxrss`` of the child) is reported.
+
+Targets (issue 5): blobs p50 <= 2 ms, mixed p50 <= 4 ms, >= 5x faster than the baseline,
+replay peak RSS <= 250 MB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from onboard.camera.model import boson640
+from onboard.estimate.measurement import EstimateMethod
+from onboard.perception import Perception
+from protocol.messages import default_pad_info
+from sim.render.renderer import RenderConfig, ThermalRenderer, VehiclePose, agc_8bit
+from sim.scenarios import BACKGROUND_C, make_scenario, marker_temps, write_recording
+
+MODES = (("aruco", 0.6), ("mixed", 2.5), ("blobs", 10.0))
+
+
+def _frames(height_m: float, n: int, seed: int) -> list[tuple[np.ndarray, float, float, float]]:
+    cam = boson640()
+    pad = default_pad_info()
+    r = ThermalRenderer(cam, pad, RenderConfig(), seed=seed)
+    temps = marker_temps(pad)
+    out = []
+    for k in range(n):
+        t = 0.1 * k
+        roll = math.radians(2.0) * math.sin(1.3 * t)
+        pitch = math.radians(1.5) * math.cos(0.9 * t)
+        drift = 0.04 * height_m
+        pose = VehiclePose(x_m=drift * math.sin(0.7 * t), y_m=drift * math.cos(0.5 * t), z_m=-height_m, roll_rad=roll,
+                           pitch_rad=pitch, yaw_rad=0.5 * math.sin(0.2 * t))
+        out.append((r.render(pose, temps, BACKGROUND_C), height_m, roll, pitch))
+    return out
+
+
+def camera_agc_8bit(frame: np.ndarray, bins: int = 1024, plateau: float = 0.01) -> np.ndarray:
+    """8-bit video as a thermal core delivers it: plateau histogram equalization (the Boson's
+    default AGC family). The histogram is clipped at ``plateau`` x pixels per bin, then equalized."""
+    f = frame.astype(np.float32)
+    lo, hi = float(f.min()), float(f.max())
+    if hi <= lo:
+        return np.zeros(frame.shape, np.uint8)
+    idx = ((f - lo) * ((bins - 1) / (hi - lo))).astype(np.int32)
+    hist = np.bincount(idx.ravel(), minlength=bins).astype(np.float64)
+    hist = np.minimum(hist, plateau * f.size)
+    cdf = np.cumsum(hist)
+    lut = np.round(255.0 * cdf / cdf[-1]).astype(np.uint8)
+    return lut[idx]
+
+
+class NaiveBaseline:
+    """What one writes first: SimpleBlobDetector and ArUco over the whole 8-bit frame, every frame.
+
+    ``agc="linear"`` converts the 16-bit frame itself (a percentile stretch, timed as part of the
+    baseline); ``agc="camera"`` takes the camera's own 8-bit video (plateau equalization, made
+    before the timing since the camera does it)."""
+
+    def __init__(self) -> None:
+        p = cv2.SimpleBlobDetector_Params()
+        p.filterByColor = True
+        p.blobColor = 255
+        p.filterByArea = True
+        p.minArea = 1.0
+        p.maxArea = 5000.0
+        p.filterByCircularity = False
+        p.filterByConvexity = False
+        p.filterByInertia = False
+        p.minThreshold = 50
+        p.maxThreshold = 250
+        p.thresholdStep = 10
+        self.blobs = cv2.SimpleBlobDetector_create(p)
+        d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+        self.aruco = cv2.aruco.ArucoDetector(d, cv2.aruco.DetectorParameters())
+
+    def process(self, frame: np.ndarray) -> tuple[int, int]:
+        u8 = agc_8bit(frame) if frame.dtype != np.uint8 else frame
+        kps = self.blobs.detect(u8)
+        _, ids, _ = self.aruco.detectMarkers(u8)
+        return len(kps), 0 if ids is None else len(ids)
+
+
+def _pct(v: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(v) * 1e3, q))
+
+
+def bench_modes(n: int, seed: int) -> dict[str, Any]:
+    cam = boson640()
+    pad = default_pad_info()
+    base = NaiveBaseline()
+    res: dict[str, Any] = {}
+    for mode, h in MODES:
+        fr = _frames(h, n, seed)
+        perc = Perception(cam, pad, EstimateMethod.IMU)
+        # warm-up (allocations, first ArUco call) outside the timing
+        for img, hh, r, p in fr[:3]:
+            perc.process(img, 0.0, hh, r, p)
+            base.process(img)
+        perc.reset()
+        ours, naive, ok, modes = [], [], 0, set()
+        for k, (img, hh, r, p) in enumerate(fr):
+            t0 = time.perf_counter()
+            out = perc.process(img, 0.1 * k, hh, r, p)
+            t1 = time.perf_counter()
+            ours.append(t1 - t0)
+            ok += out.measurement is not None
+            modes.add(out.detection.mode.value)
+        for img, *_ in fr:
+            t0 = time.perf_counter()
+            base.process(img)
+            naive.append(time.perf_counter() - t0)
+        cam8 = [camera_agc_8bit(img) for img, *_ in fr]
+        naive_cam = []
+        for u8 in cam8:
+            t0 = time.perf_counter()
+            base.process(u8)
+            naive_cam.append(time.perf_counter() - t0)
+        res[mode] = {"height_m": h, "frames": n, "detected": ok, "modes_seen": sorted(modes),
+                     "p50_ms": _pct(ours, 50), "p99_ms": _pct(ours, 99),
+                     "baseline_p50_ms": _pct(naive, 50), "baseline_p99_ms": _pct(naive, 99),
+                     "speedup_p50": _pct(naive, 50) / max(_pct(ours, 50), 1e-9),
+                     "baseline_camera_agc_p50_ms": _pct(naive_cam, 50), "baseline_camera_agc_p99_ms": _pct(naive_cam, 99),
+                     "speedup_camera_agc_p50": _pct(naive_cam, 50) / max(_pct(ours, 50), 1e-9)}
+        res[mode]["_ours"] = ours
+        res[mode]["_naive"] = naive
+        res[mode]["_naive_cam"] = naive_cam
+    return res
+
+
+def bench_replay_rss(n_frames: int, seed: int) -> dict[str, Any]:
+    cam = boson640()
+    with tempfile.TemporaryDirectory(prefix="tland-bench-") as tmp:
+        rec = Path(tmp) / "rec"
+        scn = make_scenario("range", seed)
+        t0 = time.perf_counter()
+        n = write_recording(scn, rec, cam, seed, max_frames=n_frames)
+        t_write = time.perf_counter() - t0
+        cmd = [sys.executable, "-m", "tland", "replay", str(rec), "--out", str(Path(tmp) / "est.csv"), "--json"]
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _, status, rusage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        out = proc.stdout.read() if proc.stdout else ""
+        err = proc.stderr.read() if proc.stderr else ""
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            raise RuntimeError(f"tland replay failed ({proc.returncode}): {err.strip()[-500:]}")
+        stats = json.loads(out.strip().splitlines()[-1])
+    return {"frames": n, "peak_rss_mb": rusage.ru_maxrss / 1024.0, "replay_wall_s": wall, "write_s": t_write,
+            "replay_measurements": stats.get("measurements")}
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="tland bench perception", description=__doc__.split("\n\n")[0] + " "
+                                 "Targets: blobs p50 <= 2 ms, mixed p50 <= 4 ms, >= 5x the naive baseline, replay RSS <= 250 MB.")
+    ap.add_argument("--frames", type=int, default=100, help="frames per mode (default 100)")
+    ap.add_argument("--replay-frames", type=int, default=300, help="frames in the replay RSS recording (0 = skip)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: single thread)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    args = ap.parse_args(argv)
+    cv2.setNumThreads(args.threads)
+    modes = bench_modes(args.frames, args.seed)
+    print(f"perception per frame (detector + IMU estimator), 640x512, {args.frames} frames per mode, "
+          f"{args.threads} OpenCV thread(s), {os.cpu_count()} CPUs")
+    print(f"{'mode':8s}{'height':>8s}{'detected':>10s}{'p50 ms':>9s}{'p99 ms':>9s}"
+          f"{'naive-lin p50':>15s}{'p99':>7s}{'speedup':>9s}{'naive-cam p50':>15s}{'p99':>7s}{'speedup':>9s}")
+    for m, r in modes.items():
+        print(f"{m:8s}{r['height_m']:7.1f}m{r['detected']:6d}/{r['frames']:<3d}{r['p50_ms']:9.2f}{r['p99_ms']:9.2f}"
+              f"{r['baseline_p50_ms']:15.2f}{r['baseline_p99_ms']:7.2f}{r['speedup_p50']:8.1f}x"
+              f"{r['baseline_camera_agc_p50_ms']:15.2f}{r['baseline_camera_agc_p99_ms']:7.2f}{r['speedup_camera_agc_p50']:8.1f}x")
+    all_ours = sum((r.pop("_ours") for r in modes.values()), [])
+    all_lin = sum((r.pop("_naive") for r in modes.values()), [])
+    all_cam = sum((r.pop("_naive_cam") for r in modes.values()), [])
+    overall = {"p50_ms": _pct(all_ours, 50), "mean_ms": 1e3 * float(np.mean(all_ours)),
+               "baseline_linear_mean_ms": 1e3 * float(np.mean(all_lin)),
+               "baseline_camera_agc_mean_ms": 1e3 * float(np.mean(all_cam))}
+    overall["speedup_linear_mean"] = overall["baseline_linear_mean_ms"] / overall["mean_ms"]
+    overall["speedup_camera_agc_mean"] = overall["baseline_camera_agc_mean_ms"] / overall["mean_ms"]
+    print(f"all modes: tland mean {overall['mean_ms']:.2f} ms; naive mean {overall['baseline_linear_mean_ms']:.2f} ms "
+          f"(linear AGC, {overall['speedup_linear_mean']:.1f}x), {overall['baseline_camera_agc_mean_ms']:.2f} ms "
+          f"(camera AGC, {overall['speedup_camera_agc_mean']:.1f}x)")
+    result: dict[str, Any] = {"modes": modes, "overall": overall}
+    if args.replay_frames > 0:
+        rss = bench_replay_rss(args.replay_frames, args.seed)
+        result["replay"] = rss
+        print(f"tland replay on {rss['frames']} frames: peak RSS {rss['peak_rss_mb']:.0f} MB, {rss['replay_wall_s']:.1f} s wall "
+              f"({rss['replay_measurements']} measurements)")
+    t = {"blobs_p50_le_2ms": modes["blobs"]["p50_ms"] <= 2.0, "mixed_p50_le_4ms": modes["mixed"]["p50_ms"] <= 4.0,
+         "speedup_ge_5x_linear_agc_every_mode": all(r["speedup_p50"] >= 5.0 for r in modes.values()),
+         "speedup_ge_5x_camera_agc_every_mode": all(r["speedup_camera_agc_p50"] >= 5.0 for r in modes.values())}
+    if "replay" in result:
+        t["replay_rss_le_250mb"] = result["replay"]["peak_rss_mb"] <= 250.0
+    result["targets"] = t
+    print("targets: " + ", ".join(f"{k} {'PASS' if v else 'FAIL'}" for k, v in t.items()))
+    if args.json:
+        print(json.dumps(result))
+    return 0
