@@ -66,6 +66,9 @@ def test_fault_codes_become_plain_words(js):
     assert js("return fmt.faultWords('thermistor_open')") == "temperature sensor disconnected (open circuit)"
     assert js("return fmt.faultWords('ch2.overcurrent')") == "Peltier current above its limit"
     assert js("return fmt.faultWords('something_new')") == "something new"
+    assert js("return fmt.plainReason('fault marker 1: thermistor_open')") == \
+        "fault marker 1: temperature sensor disconnected (open circuit)"
+    assert js("return fmt.plainReason('heating is off')") == "heating is off"
 
 
 def test_every_pad_state_has_a_symbol_and_an_answer(js):

@@ -12,7 +12,7 @@ import { Operator } from './operator.js';
 import { renderPad, renderLegend } from './paddraw.js';
 import {
   SERIES_COLOURS, SERIES_DASHES, crossCheck, contrastWord, faultWords, fmt, fmtAge, fmtClock, fmtDuration,
-  fmtLatLon, fmtSigned, isNum, markerClass, markerName, stateInfo,
+  fmtLatLon, fmtSigned, isNum, markerClass, markerName, plainReason, stateInfo,
 } from './format.js';
 
 export const STALE_AFTER_S = 5;
@@ -87,10 +87,10 @@ function shownState() {
   if (age !== null && age > STALE_AFTER_S) {
     return { state: 'STALE', answer: lost, reasons: [`No status from the pad for ${fmtDuration(age)}; the last state it reported was ${st.state}.`] };
   }
-  const reasons = [...(st.reasons ?? [])];
+  const raw = st.reasons ?? [];
+  const reasons = raw.map(plainReason);
   for (const f of st.faults ?? []) {
-    const words = `Fault: ${faultWords(f)}.`;
-    if (!reasons.some((r) => r.toLowerCase().includes(String(f).toLowerCase()))) reasons.push(words);
+    if (!raw.some((r) => r.toLowerCase().includes(String(f).toLowerCase()))) reasons.push(`Fault: ${faultWords(f)}.`);
   }
   return { state: st.state, reasons };
 }

@@ -37,6 +37,12 @@ export function faultWords(code) {
   return FAULT_WORDS[base] ?? key.replace(/_/g, ' ');
 }
 
+// A reason from the service in plain words: fault codes inside it become the operator's words.
+const FAULT_RE = new RegExp(`\\b(${Object.keys(FAULT_WORDS).join('|')})\\b`, 'g');
+export function plainReason(reason) {
+  return String(reason).replace(FAULT_RE, (code) => FAULT_WORDS[code]);
+}
+
 export function isNum(x) {
   return typeof x === 'number' && Number.isFinite(x);
 }
