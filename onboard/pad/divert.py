@@ -2,6 +2,8 @@
 
     nearest_ready_pads(session_or_config, lat_deg, lon_deg, radius_m, limit=5)
         -> list[RegistryPadRecord], nearest first, each with distance_m
+    choose_divert_pad(session_or_config, lat_deg, lon_deg, current_pad_id=..., vehicle_id=...,
+                      config=DivertConfig(radius_m=...)) -> DivertChoice(pad | None, alternatives, reason)
 
 One Zenoh query to ``tland/registry/pads?near=LAT,LON;radius_m=R;ready=true;online=true;limit=N``
 (:data:`protocol.keys.REGISTRY_PADS`). The registry counts a pad as ready only when it is online
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from dataclasses import dataclass
 
 import zenoh
 
@@ -32,6 +35,7 @@ from protocol.messages import REGISTRY_MAX_LIMIT, ErrorReply, RegistryAnswer, Re
 
 DEFAULT_LIMIT = 5
 DEFAULT_TIMEOUT_S = 2.0
+DEFAULT_DIVERT_RADIUS_M = 5_000.0
 
 
 class DivertError(RuntimeError):
@@ -136,7 +140,66 @@ def nearest_ready_pads(
     return out
 
 
+@dataclass(frozen=True, kw_only=True)
+class DivertConfig:
+    """The divert policy's tunables (e.g. ``[failsafe.divert]`` in the onboard config)."""
+
+    radius_m: float = DEFAULT_DIVERT_RADIUS_M
+    """Only pads within this great-circle distance (the vehicle's remaining range, with margin)."""
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    limit: int = DEFAULT_LIMIT
+    where: str = "divert"
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.radius_m) and self.radius_m > 0):
+            raise ValueError(f"{self.where}.radius_m must be > 0, got {self.radius_m!r}")
+        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
+            raise ValueError(f"{self.where}.timeout_s must be > 0, got {self.timeout_s!r}")
+        if not 1 <= self.limit <= REGISTRY_MAX_LIMIT:
+            raise ValueError(f"{self.where}.limit must be 1..{REGISTRY_MAX_LIMIT}, got {self.limit!r}")
+
+
+@dataclass(frozen=True)
+class DivertChoice:
+    """The pad to divert to (None: none), the alternatives after it, and why, for the log."""
+
+    pad: RegistryPadRecord | None
+    alternatives: tuple[RegistryPadRecord, ...]
+    reason: str
+
+
+def choose_divert_pad(
+    session_or_config: zenoh.Session | zenoh.Config,
+    lat_deg: float,
+    lon_deg: float,
+    *,
+    current_pad_id: str | None,
+    vehicle_id: str | None,
+    config: DivertConfig = DivertConfig(),
+) -> DivertChoice:
+    """The nearest ready pad other than ``current_pad_id`` that nobody else holds.
+
+    Never raises for registry trouble: a missing or refusing registry is a choice of None with
+    the reason, so the failsafe falls back to its next policy (hold / climb / land in place).
+    """
+    try:
+        pads = nearest_ready_pads(
+            session_or_config, lat_deg, lon_deg, config.radius_m, config.limit,
+            vehicle_id=vehicle_id, exclude=[current_pad_id] if current_pad_id else [], timeout_s=config.timeout_s,
+        )
+    except DivertError as exc:
+        return DivertChoice(None, (), f"no divert target: {exc}")
+    if not pads:
+        return DivertChoice(None, (), f"no ready pad within {config.radius_m:.0f} m")
+    best = pads[0]
+    return DivertChoice(best, tuple(pads[1:]),
+                        f"divert to {best.pad_id} ({best.info.name}) at {best.distance_m or 0.0:.0f} m")
+
+
 __all__ = [
+    "DivertChoice",
+    "DivertConfig",
+    "choose_divert_pad",
     "DivertError",
     "RegistryRefused",
     "RegistryUnavailable",

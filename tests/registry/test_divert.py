@@ -90,3 +90,39 @@ def test_bad_arguments_are_value_errors(kw, world):
     args = dict(lat_deg=HOME[0], lon_deg=HOME[1], radius_m=RADIUS_M, limit=5) | kw
     with pytest.raises(ValueError):
         nearest_ready_pads(session, **args)
+
+
+def test_choose_divert_pad_skips_our_own_pad_and_explains(world):
+    from onboard.pad.divert import DivertConfig, choose_divert_pad
+
+    _, fleet, session, order = world
+    choice = choose_divert_pad(session, HOME[0], HOME[1], current_pad_id=order[0], vehicle_id="us",
+                               config=DivertConfig(radius_m=RADIUS_M, limit=3))
+    assert choice.pad is not None and choice.pad.pad_id == order[1]
+    assert [p.pad_id for p in choice.alternatives] == order[2:4]
+    assert order[1] in choice.reason
+    tiny = choose_divert_pad(session, 0.0, 0.0, current_pad_id=None, vehicle_id="us",
+                             config=DivertConfig(radius_m=10.0))
+    assert tiny.pad is None and "no ready pad within 10 m" in tiny.reason
+
+
+def test_choose_divert_pad_without_registry_is_none_not_an_exception():
+    from onboard.pad.divert import DivertConfig, choose_divert_pad
+    from registry.zenoh_config import open_session
+
+    s = open_session(ZenohSettings(listen=(free_endpoint(),)))
+    try:
+        choice = choose_divert_pad(s, HOME[0], HOME[1], current_pad_id="p", vehicle_id="v",
+                                   config=DivertConfig(timeout_s=0.3))
+    finally:
+        s.close()
+    assert choice.pad is None and "no registry answered" in choice.reason
+
+
+def test_divert_config_validation_names_the_field():
+    from onboard.pad.divert import DivertConfig
+
+    with pytest.raises(ValueError, match="divert.radius_m"):
+        DivertConfig(radius_m=0)
+    with pytest.raises(ValueError, match="failsafe.divert.limit"):
+        DivertConfig(limit=0, where="failsafe.divert")
