@@ -31,7 +31,9 @@ Operator controls, each needs ``Authorization: Bearer <operator token>`` (401 wi
 Simulation only (``tland pad --sim``; 404 otherwise), no token:
 
     POST /api/sim/inject-fault     {"marker_id": int, "faults": ["face_sensor_open", ...]}  ([] repairs)
-    POST /api/sim/world            {"ambient_c": float?, "background_c": float?}
+    POST /api/sim/world            {"ambient_c": float?, "background_c": float?, "extra_load_w": float?}
+                                   (extra_load_w: a load on the supply the firmware does not see,
+                                   so the INA226 cross-check disagrees)
 
 The dashboard (the repository's ``web/`` directory, or ``--web-dir``) is served at ``/``.
 """
@@ -238,7 +240,8 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
             raise HTTPException(404, detail={"ok": False, "message": "simulation controls exist only with --sim"})
         body = await _json_body(request)
         try:
-            msg = sim_controls.set_world(ambient_c=body.get("ambient_c"), background_c=body.get("background_c"))
+            msg = sim_controls.set_world(ambient_c=body.get("ambient_c"), background_c=body.get("background_c"),
+                                         extra_load_w=body.get("extra_load_w"))
         except (ValueError, TypeError) as exc:
             raise HTTPException(422, detail={"ok": False, "message": str(exc)}) from None
         return {"ok": True, "message": msg}

@@ -67,6 +67,7 @@ async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
     if sim:
         bus, _, _ = make_sim_bus(lambda: holder["s"].plant if "s" in holder else None,
                                  lambda: holder["s"].fw_status.supply_v if "s" in holder and holder["s"].fw_status else 12.0,
+                                 extra_load_w=lambda: holder["s"].sim_extra_load_w if "s" in holder else 0.0,
                                  ina_address=cfg.i2c.ina226_address, mlx_address=cfg.i2c.mlx90614_address,
                                  shunt_ohm=cfg.i2c.shunt_ohm, ambient_c=cfg.sim.ambient_c if cfg.sim else 20.0)
     else:

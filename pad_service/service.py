@@ -47,6 +47,7 @@ from protocol.messages import (
 log = logging.getLogger("tland.pad")
 
 PLAN_REASSERT_S = 2.0
+STALE_CHECK_S = 0.05
 GLOBAL_ONLY_FAULTS = frozenset({"watchdog", "supply_undervoltage", "supply_overvoltage", "internal"})
 POWER_MISMATCH_PERSIST_S = 2.0
 SENSOR_MAX_AGE_FACTOR = 4.0  # a sensor value older than this many poll periods is not used
@@ -102,6 +103,7 @@ class PadService:
         self._pending_clear = False
         self._plan_dirty = True
         self._sim_ops: list[tuple[str, dict[str, Any]]] = []
+        self.sim_extra_load_w = 0.0  # --sim: load on the supply the firmware does not see
         # sensors
         self.supply_power_w: float | None = None
         self._supply_mono: float | None = None
@@ -225,12 +227,19 @@ class PadService:
         self.event("sim", msg, Severity.WARNING if faults else Severity.INFO)
         return msg
 
-    def set_world(self, *, ambient_c: float | None = None, background_c: float | None = None) -> str:
+    def set_world(self, *, ambient_c: float | None = None, background_c: float | None = None,
+                  extra_load_w: float | None = None) -> str:
         for name, v in (("ambient_c", ambient_c), ("background_c", background_c)):
             if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not -40 <= v <= 80):
                 raise ValueError(f"{name} must be a number in -40..80, got {v!r}")
-        self._sim_ops.append(("world", {"ambient_c": ambient_c, "background_c": background_c}))
-        msg = f"simulation: world ambient {ambient_c} C, background {background_c} C"
+        if extra_load_w is not None:
+            if isinstance(extra_load_w, bool) or not isinstance(extra_load_w, (int, float)) or not 0 <= extra_load_w <= 20:
+                raise ValueError(f"extra_load_w must be a number in 0..20, got {extra_load_w!r}")
+            self.sim_extra_load_w = float(extra_load_w)
+        if ambient_c is not None or background_c is not None:
+            self._sim_ops.append(("world", {"ambient_c": ambient_c, "background_c": background_c}))
+        msg = (f"simulation: world ambient {ambient_c} C, background {background_c} C, "
+               f"extra supply load {self.sim_extra_load_w:g} W")
         self.event("sim", msg)
         return msg
 
@@ -442,7 +451,8 @@ class PadService:
         period = 1.0 / max(self.config.zenoh.status_hz, 2.0)
         while not self._stopping:
             try:
-                await asyncio.wait_for(self._wake.wait(), timeout=min(period, 0.2))
+                # Wake often enough that STALE shows within ~50 ms of the staleness limit.
+                await asyncio.wait_for(self._wake.wait(), timeout=min(period, STALE_CHECK_S))
             except asyncio.TimeoutError:
                 pass
             self._wake.clear()

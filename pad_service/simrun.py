@@ -2,7 +2,8 @@
 
 :class:`PadfwSupervisor` starts padfw-sim (built on demand by :mod:`sim.padfw`) on a fresh
 pseudo-terminal, points the stable symlink ``<data_dir>/padfw.tty`` at it, writes its pid to
-``<data_dir>/padfw-sim.pid``, and starts it again (after ``restart_delay_s``) whenever it exits
+``<data_dir>/padfw-sim.pid``, and starts it again (after ``restart_delay_s``, 2 s: longer than the service's 1 s staleness
+limit, so a crash is always visible as STALE) whenever it exits
 (killed by a test, crashed): the service keeps opening the symlink and so recovers on its own.
 ``TLAND_PADFW_SIM=/path/to/padfw-sim`` uses a prebuilt executable instead of building one.
 
@@ -35,7 +36,7 @@ INA_NOISE_A = 0.002
 
 
 class PadfwSupervisor:
-    def __init__(self, data_dir: Path, *, time_scale: float, ambient_c: float, restart_delay_s: float = 0.5):
+    def __init__(self, data_dir: Path, *, time_scale: float, ambient_c: float, restart_delay_s: float = 2.0):
         self.data_dir = Path(data_dir)
         self.time_scale = time_scale
         self.ambient_c = ambient_c
@@ -119,14 +120,15 @@ class PadfwSupervisor:
                 pass
 
 
-def make_sim_bus(plant: Callable[[], SimPlant | None], supply_v: Callable[[], float], *, ina_address: int = 0x40,
+def make_sim_bus(plant: Callable[[], SimPlant | None], supply_v: Callable[[], float], *,
+                 extra_load_w: Callable[[], float] = lambda: 0.0, ina_address: int = 0x40,
                  mlx_address: int = 0x5A, shunt_ohm: float = 0.01, ambient_c: float = 20.0, seed: int = 0) -> tuple[SimSMBus, SimINA226, SimMLX90614]:
     rng = random.Random(seed)
 
     def supply() -> tuple[float, float]:
         p = plant()
         v = supply_v() or 12.0
-        watts = (p.total_power_w if p is not None else 0.0) + SIM_QUIESCENT_W
+        watts = (p.total_power_w if p is not None else 0.0) + SIM_QUIESCENT_W + extra_load_w()
         return v, watts / v + rng.gauss(0.0, INA_NOISE_A)
 
     def ir() -> tuple[float, float]:
