@@ -27,7 +27,7 @@ set(PADFW_WARNINGS -Wall -Wextra -Werror -pedantic -Wswitch-enum -Wcast-qual -Ws
 
 set(PADFW_CORE_SOURCES
   src/budget.c src/crc16.c src/ctrl_pi.c src/mb_rtu.c src/mb_server.c src/pad.c src/pad_cfg.c
-  src/pad_err.c src/pad_regs.c src/peltier.c src/safety.c src/thermistor.c src/wdog.c)
+  src/pad_err.c src/pad_regs.c src/drive.c src/safety.c src/thermistor.c src/wdog.c)
 
 add_library(padfw_core STATIC ${PADFW_CORE_SOURCES})
 target_include_directories(padfw_core PUBLIC include)

@@ -11,8 +11,9 @@
  *   3. control: target = setpoint, or reference +/- contrast; per channel a feedforward current
  *               (the current whose Peltier heat balances the module's leak and the face's loss
  *               at the target) plus a PI on the face error (amperes).
- *   4. share:   predicted power of each demand -> weighted water-filling under
- *               (1 - budget_margin) x min(power_limit, 10 W) -> current -> duty.
+ *   4. share:   each demand's power bound (drive.h, from the operating point just measured)
+ *               -> weighted water-filling under (1 - budget_margin) x min(power_limit, 10 W)
+ *               -> the largest voltage whose bound fits the share -> duty.
  *   5. actuate: pwm_set per channel, load switch.
  */
 #ifndef PADFW_PAD_H
@@ -89,8 +90,7 @@ typedef struct pad_channel {
     uint16_t alloc_mw;
     float drive_v;      /* applied module voltage (>= 0, in the drive direction) */
     float expected_a;   /* current the applied drive should give at the next tick */
-    float power_corr;   /* measured / predicted power, filtered (>= 1 means the model reads low) */
-    float predicted_w;  /* power predicted for the drive applied */
+    float predicted_w;  /* upper bound of the power of the drive applied (drive.h) */
     uint16_t faults;    /* latched channel faults (PAD_FAULT_*) */
     uint8_t state;      /* REGMAP_CHANNEL_STATE_* */
     ctrl_pi_t pi;

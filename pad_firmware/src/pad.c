@@ -2,12 +2,13 @@
 
 #include "budget.h"
 #include "pad_version.h"
-#include "peltier.h"
+#include "drive.h"
 #include "safety.h"
 
-#define POWER_CORR_MIN 0.9f
-#define POWER_CORR_MAX 1.5f
-#define POWER_CORR_MIN_SAMPLE_W 0.2f
+/* Module resistance is known to -25 % / +35 %: unit tolerance (+-5 %) and ~0.4 %/K over
+ * -40..+85 degC module temperature. Only voltage changes carry this uncertainty. */
+#define R_LO_FACTOR 0.75f
+#define R_HI_FACTOR 1.35f
 #define TARGET_MIN_CDEGC (-2000)
 #define TARGET_MAX_CDEGC 6500
 
@@ -66,7 +67,6 @@ pad_err_t pad_init(pad_t *pad, const pad_hal_t *hal, const pad_cfg_t *cfg) {
         ch->power_mw = 0;
         ch->fan_rpm = -1;
         ch->target_cdegc = PAD_TEMP_INVALID;
-        ch->power_corr = 1.0f;
         ch->faults = 0;
         ch->state = REGMAP_CHANNEL_STATE_OFF;
         ch->rw_start_cdegc = 0;
@@ -193,10 +193,6 @@ static uint16_t sense_channel(pad_t *pad, uint8_t i) {
     ch->voltage_mv = (int16_t)clampf(v_mv, -32000.0f, 32000.0f);
     const float p_mw = (v_mv < 0.0f ? -v_mv : v_mv) * (float)ch->current_ma / 1000.0f;
     ch->power_mw = (uint16_t)clampf(p_mw + 0.5f, 0.0f, 65535.0f);
-    if (ch->predicted_w > POWER_CORR_MIN_SAMPLE_W) {
-        const float ratio = p_mw * 0.001f / ch->predicted_w;
-        ch->power_corr = clampf(0.7f * ch->power_corr + 0.3f * ratio, POWER_CORR_MIN, POWER_CORR_MAX);
-    }
     return f;
 }
 
@@ -230,11 +226,24 @@ static float channel_feedforward_a(const pad_t *pad, const pad_channel_cfg_t *cc
     return clampf(i_a, 0.0f, cc->pi.out_max);
 }
 
-/* Apply drive current i_a to channel i: voltage, duty, expected current and power. */
-static void channel_drive(pad_t *pad, uint8_t i, float i_a, float e_v) {
-    const pad_channel_cfg_t *cc = &pad->cfg.ch[i];
+/* What the next voltage will do, from the point measured this tick when the bridge already
+ * drives this way, else from the thermistors (drive.h). */
+static void channel_model(const pad_t *pad, const pad_channel_cfg_t *cc, const pad_channel_t *ch,
+                          drive_model_t *m) {
+    m->r_nom_ohm = cc->r_ohm;
+    m->r_lo_ohm = cc->r_ohm * R_LO_FACTOR;
+    m->r_hi_ohm = cc->r_ohm * R_HI_FACTOR;
+    const int16_t d = ch->duty_permille;
+    m->from_point = d != 0 && ((d > 0) == (drive_sign(ch) > 0));
+    m->v0_v = (float)(d < 0 ? -d : d) * (float)pad->supply_mv * 1e-6f;
+    m->i0_a = (float)ch->current_ma * 0.001f;
+    m->e_v = channel_emf_v(cc, ch);
+    m->e_margin_v = 0.1f + 0.2f * (m->e_v < 0.0f ? -m->e_v : m->e_v);
+}
+
+/* Apply voltage v (drive direction) to channel i: duty, expected current, power bound. */
+static void channel_drive(pad_t *pad, uint8_t i, const drive_model_t *m, float v) {
     pad_channel_t *ch = &pad->ch[i];
-    float v = peltier_voltage_for_current_v(i_a, e_v, cc->r_ohm);
     const float supply_v = (float)pad->supply_mv * 0.001f;
     float duty = supply_v > 0.0f ? v / supply_v * 1000.0f : 0.0f;
     if (duty > 1000.0f) {
@@ -242,10 +251,9 @@ static void channel_drive(pad_t *pad, uint8_t i, float i_a, float e_v) {
     }
     const int16_t duty_pm = (int16_t)duty; /* truncation: never more than planned */
     v = (float)duty_pm * supply_v * 0.001f;
-    const float i_exp = v > e_v ? (v - e_v) / cc->r_ohm : 0.0f;
     ch->drive_v = v;
-    ch->expected_a = i_exp;
-    ch->predicted_w = v * i_exp;
+    ch->expected_a = drive_current_expected_a(m, v);
+    ch->predicted_w = drive_power_bound_w(m, v);
     output_set(pad, i, (int16_t)(drive_sign(ch) * duty_pm));
 }
 
@@ -260,7 +268,7 @@ void pad_power_limit_set_mw(pad_t *pad, uint32_t limit_mw) {
      * very next measurement under the new limit. */
     float predicted_w = 0.0f;
     for (uint8_t i = 0; i < PAD_CHANNELS; i++) {
-        predicted_w += pad->ch[i].predicted_w * pad->ch[i].power_corr;
+        predicted_w += pad->ch[i].predicted_w;
     }
     const float measured_w = (float)pad->total_power_mw * 0.001f;
     const float worst_w = predicted_w > measured_w ? predicted_w : measured_w;
@@ -329,8 +337,10 @@ void pad_tick(pad_t *pad) {
     uint32_t demand_mw[PAD_CHANNELS];
     uint16_t weight[PAD_CHANNELS];
     float err_k[PAD_CHANNELS];
-    float emf_v[PAD_CHANNELS];
+    float v_cmd[PAD_CHANNELS];
+    drive_model_t model[PAD_CHANNELS];
     bool driving[PAD_CHANNELS];
+    const float supply_v = (float)pad->supply_mv * 0.001f;
     for (uint8_t i = 0; i < PAD_CHANNELS; i++) {
         const pad_channel_cfg_t *cc = &cfg->ch[i];
         pad_channel_t *ch = &pad->ch[i];
@@ -341,21 +351,22 @@ void pad_tick(pad_t *pad) {
         if (!driving[i]) {
             channel_reset(ch);
             err_k[i] = 0.0f;
-            emf_v[i] = 0.0f;
+            v_cmd[i] = 0.0f;
             continue;
         }
         err_k[i] = (float)drive_sign(ch) * ((float)ch->target_cdegc - (float)ch->face_cdegc) * 0.01f;
-        emf_v[i] = channel_emf_v(cc, ch);
+        channel_model(pad, cc, ch, &model[i]);
         ch->ff_a = channel_feedforward_a(pad, cc, ch);
         float i_dem = ch->ff_a + ctrl_pi_step(&ch->pi, &cc->pi, err_k[i], dt_s);
         if (i_dem > cc->pi.out_max) {
             i_dem = cc->pi.out_max;
         }
-        float p_w = peltier_power_w(i_dem, emf_v[i], cc->r_ohm) * ch->power_corr;
-        if (p_w > cc->p_max_w) {
-            p_w = cc->p_max_w;
+        v_cmd[i] = drive_voltage_for_current_v(&model[i], i_dem);
+        if (v_cmd[i] > supply_v) {
+            v_cmd[i] = supply_v;
         }
-        demand_mw[i] = (uint32_t)(p_w * 1000.0f);
+        v_cmd[i] = drive_voltage_for_power_v(&model[i], cc->p_max_w, v_cmd[i]);
+        demand_mw[i] = (uint32_t)(drive_power_bound_w(&model[i], v_cmd[i]) * 1000.0f + 0.999f);
     }
 
     /* 4. share the limit */
@@ -375,17 +386,11 @@ void pad_tick(pad_t *pad) {
         }
         any_driving = true;
         ch->alloc_mw = (uint16_t)alloc_mw[i];
-        float i_a = ch->ff_a + ch->pi.out;
-        if (i_a > cc->pi.out_max) {
-            i_a = cc->pi.out_max;
+        const float v = drive_voltage_for_power_v(&model[i], (float)alloc_mw[i] * 0.001f, v_cmd[i]);
+        if (v < v_cmd[i]) {
+            ctrl_pi_limit_to(&ch->pi, &cc->pi, err_k[i], drive_current_expected_a(&model[i], v) - ch->ff_a);
         }
-        const float p_model_w = (float)alloc_mw[i] * 0.001f / ch->power_corr;
-        const float i_max = peltier_current_for_power_a(p_model_w, emf_v[i], cc->r_ohm);
-        if (i_a > i_max) {
-            i_a = i_max;
-        }
-        ctrl_pi_limit_to(&ch->pi, &cc->pi, err_k[i], i_a - ch->ff_a);
-        channel_drive(pad, i, i_a, emf_v[i]);
+        channel_drive(pad, i, &model[i], v);
         const float band_k = (float)cfg->holding_band_cdegk * 0.01f;
         ch->state = (err_k[i] < band_k && err_k[i] > -band_k) ? REGMAP_CHANNEL_STATE_HOLDING
                                                               : REGMAP_CHANNEL_STATE_TRACKING;
