@@ -1,0 +1,257 @@
+"""Guidance state machine: every transition and failsafe path, with a kinematic vehicle."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from onboard.estimate.ekf import EkfOutput
+from onboard.guidance import (
+    FailsafeAction,
+    Guidance,
+    GuidanceConfig,
+    GuidanceConfigError,
+    GuidanceOutput,
+    GuidancePhase,
+    HoldCause,
+)
+from protocol.messages import VehiclePhase
+
+DT_S = 0.05  # 20 Hz guidance
+GROUND_M = 0.15
+
+
+def est(pos, vel=(0.0, 0.0, 0.0), yaw=0.0, healthy=True, blind_s=0.05, initialised=True, t_s=0.0) -> EkfOutput:
+    cov = np.eye(11) * 1e-4
+    return EkfOutput(t_s=t_s, position_m=np.array(pos, dtype=float), velocity_mps=np.array(vel, dtype=float),
+                     yaw_rad=yaw, cov=cov, healthy=healthy, initialised=initialised, blind_s=blind_s,
+                     innovations={}, counters={})
+
+
+class Kinematic:
+    """Follows the pad-frame velocity setpoint exactly (perfect autopilot), stands on the ground."""
+
+    def __init__(self, pos) -> None:
+        self.p = np.array(pos, dtype=float)
+        self.v = np.zeros(3)
+
+    def apply(self, out: GuidanceOutput) -> None:
+        self.v = out.velocity_sp_pad_mps.copy()
+        self.p = self.p + self.v * DT_S
+        if self.p[2] > -GROUND_M:
+            self.p[2] = -GROUND_M
+            self.v[:] = 0.0
+
+
+def fly(g: Guidance, veh: Kinematic, t0: float, duration_s: float, *, pad_ready=True, session_ok=True,
+        visible=lambda t, p: True, stop=None, t_last_fix=None) -> tuple[float, list[GuidanceOutput]]:
+    outs = []
+    t = t0
+    last_fix = t0 if t_last_fix is None else t_last_fix
+    while t < t0 + duration_s:
+        t += DT_S
+        if visible(t, veh.p):
+            last_fix = t
+        blind = t - last_fix
+        e = est(veh.p, veh.v, blind_s=blind, healthy=blind < 1.0, t_s=t)
+        ready = pad_ready(t) if callable(pad_ready) else pad_ready
+        out = g.step(t, e, -veh.p[2], ready, session_ok)
+        outs.append(out)
+        veh.apply(out)
+        if stop is not None and stop(g):
+            break
+    return t, outs
+
+
+def phases(g: Guidance) -> list[GuidancePhase]:
+    return [tr.to_phase for tr in g.transitions]
+
+
+def test_takeoff_waits_for_an_estimate_climbs_at_most_1_mps_and_hands_over() -> None:
+    g = Guidance(GuidanceConfig(takeoff_height_m=5.0))
+    g.start_takeoff()
+    out = g.step(0.05, est([0, 0, -GROUND_M], initialised=False, healthy=False, blind_s=math.inf), GROUND_M, True, True)
+    assert out.phase is GuidancePhase.TAKEOFF and out.velocity_sp_pad_mps[2] == 0.0
+    assert "waiting" in out.reason
+    veh = Kinematic([0.05, -0.03, -GROUND_M])
+    _, outs = fly(g, veh, 0.05, 20.0, stop=lambda g: g.phase is GuidancePhase.HANDOVER)
+    assert g.phase is GuidancePhase.HANDOVER
+    assert "reached 5.0 m" in g.transitions[-1].reason
+    assert max(-o.velocity_sp_pad_mps[2] for o in outs) <= 1.0 + 1e-9
+    assert abs(-veh.p[2] - 5.0) < 0.2
+    assert np.hypot(*veh.p[:2]) < 0.02  # centred on the way up
+
+
+def test_landing_goes_through_every_phase_in_order_with_reasons() -> None:
+    g = Guidance()
+    veh = Kinematic([1.5, -1.0, -15.0])
+    g.start_landing()
+    _, outs = fly(g, veh, 0.0, 80.0, stop=lambda g: g.phase is GuidancePhase.LANDED)
+    assert phases(g) == [GuidancePhase.ACQUIRE, GuidancePhase.APPROACH, GuidancePhase.REFINE,
+                         GuidancePhase.TOUCHDOWN, GuidancePhase.LANDED]
+    assert all(tr.reason for tr in g.transitions)
+    assert "centred" in g.transitions[3].reason
+    assert max(o.velocity_sp_pad_mps[2] for o in outs) <= 1.0 + 1e-9
+    assert np.hypot(*veh.p[:2]) < 0.05
+    assert outs[-1].disarm
+    assert g.phase.vehicle_phase is VehiclePhase.LANDED
+
+
+def test_refine_holds_until_centred_for_the_settle_time() -> None:
+    g = Guidance(GuidanceConfig(kp_xy_per_s=1e-6))  # cannot correct: stays 6 cm off
+    veh = Kinematic([0.06, 0.0, -0.8])
+    g.start_landing()
+    fly(g, veh, 0.0, 5.0)
+    assert g.phase is GuidancePhase.REFINE
+    g2 = Guidance()
+    veh2 = Kinematic([0.06, 0.0, -0.8])
+    g2.start_landing()
+    t, _ = fly(g2, veh2, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+    assert g2.phase is GuidancePhase.TOUCHDOWN
+    t_refine = next(tr.t_s for tr in g2.transitions if tr.to_phase is GuidancePhase.REFINE)
+    assert t - t_refine >= g2.config.refine_settle_s - 1e-9
+
+
+def test_pad_not_ready_holds_and_never_commands_descent_below_the_hold_height() -> None:
+    cfg = GuidanceConfig()
+    g = Guidance(cfg)
+    veh = Kinematic([0.0, 0.0, -3.0])  # already below the hold height
+    g.start_landing()
+    _, outs = fly(g, veh, 0.0, 20.0, pad_ready=False)
+    assert g.phase is GuidancePhase.HOLD and g.reason.startswith("pad not ready")
+    assert all(o.velocity_sp_pad_mps[2] <= 0.0 for o in outs)
+    assert -veh.p[2] >= cfg.hold_height_m - 0.2  # climbed back to the hold height
+    t, _ = fly(g, veh, 20.0, 1.0, pad_ready=True)
+    assert GuidancePhase.ACQUIRE in phases(g)[-2:] or g.phase is GuidancePhase.APPROACH
+
+
+def test_pad_not_ready_above_the_hold_height_stops_the_descent_where_it_is() -> None:
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -10.0])
+    g.start_landing()
+    fly(g, veh, 0.0, 2.0)
+    h_at = -veh.p[2]
+    fly(g, veh, 2.0, 10.0, pad_ready=False)
+    assert g.phase is GuidancePhase.HOLD
+    assert -veh.p[2] >= h_at - 0.1
+
+
+def test_session_lost_holds_with_its_own_reason() -> None:
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -8.0])
+    g.start_landing()
+    fly(g, veh, 0.0, 2.0)
+    fly(g, veh, 2.0, 1.0, session_ok=False)
+    assert g.phase is GuidancePhase.HOLD
+    assert g.reason.startswith("session lost")
+
+
+def test_pad_wait_timeout_ends_in_the_configured_failsafe() -> None:
+    g = Guidance(GuidanceConfig(pad_wait_timeout_s=5.0, failsafe_action=FailsafeAction.CLIMB, failsafe_height_m=12.0))
+    veh = Kinematic([0.0, 0.0, -8.0])
+    g.start_landing()
+    fly(g, veh, 0.0, 10.0, pad_ready=False)
+    assert g.phase is GuidancePhase.FAILSAFE
+    assert "pad not ready" in (g.failsafe_reason or "")
+    fly(g, veh, 10.0, 10.0, pad_ready=False)
+    assert -veh.p[2] > 11.5  # climbed to the failsafe height
+
+
+def test_target_lost_holds_then_climbs_with_bounded_retries_then_fails_safe() -> None:
+    cfg = GuidanceConfig(max_reacquire_retries=2, hold_before_climb_s=1.0, reacquire_climb_m=1.0)
+    g = Guidance(cfg)
+    veh = Kinematic([0.0, 0.0, -6.0])
+    g.start_landing()
+    fly(g, veh, 0.0, 1.0)
+    assert g.phase is GuidancePhase.APPROACH
+    fly(g, veh, 1.0, 30.0, visible=lambda t, p: False, t_last_fix=1.0)
+    seq = phases(g)
+    assert seq.count(GuidancePhase.CLIMB) == 2
+    assert seq[-1] is GuidancePhase.FAILSAFE
+    assert "not re-acquired after 2 climbs" in (g.failsafe_reason or "")
+    hold = next(tr for tr in g.transitions if tr.to_phase is GuidancePhase.HOLD)
+    assert "target lost" in hold.reason
+
+
+def test_target_reacquired_during_the_climb_resumes_the_approach() -> None:
+    g = Guidance(GuidanceConfig(hold_before_climb_s=1.0))
+    veh = Kinematic([0.0, 0.0, -6.0])
+    g.start_landing()
+    fly(g, veh, 0.0, 1.0)
+    # blind while below 6.5 m
+    fly(g, veh, 1.0, 8.0, visible=lambda t, p: -p[2] > 6.5, t_last_fix=1.0,
+        stop=lambda g: g.phase is GuidancePhase.APPROACH and len(g.transitions) > 3)
+    seq = phases(g)
+    assert GuidancePhase.CLIMB in seq
+    assert seq[-1] is GuidancePhase.APPROACH
+    assert any("re-acquired" in tr.reason for tr in g.transitions)
+
+
+def test_unhealthy_estimate_stops_the_descent() -> None:
+    g = Guidance()
+    g.start_landing()
+    g.step(0.05, est([0, 0, -8.0]), 8.0, True, True)
+    assert g.phase is GuidancePhase.APPROACH
+    e = est([0, 0, -8.0], healthy=False, blind_s=0.2)
+    out = g.step(0.10, e, 8.0, True, True)
+    assert out.velocity_sp_pad_mps[2] <= 0.0
+    assert "unhealthy" in out.reason
+
+
+def test_touchdown_aborts_back_to_refine_when_pushed_off_centre() -> None:
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -0.8])
+    g.start_landing()
+    fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+    assert g.phase is GuidancePhase.TOUCHDOWN
+    out = g.step(20.0, est([0.2, 0.0, -0.6]), 0.6, True, True)
+    assert out.phase is GuidancePhase.REFINE
+    assert "aborted" in g.transitions[-1].reason
+
+
+def test_touchdown_pauses_while_off_centre() -> None:
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -0.8])
+    g.start_landing()
+    fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+    out = g.step(20.0, est([0.04, 0.0, -0.6]), 0.6, True, True)
+    assert out.phase is GuidancePhase.TOUCHDOWN
+    assert out.velocity_sp_pad_mps[2] == 0.0 and "paused" in out.reason
+
+
+def test_setpoints_are_rotated_into_the_local_frame_by_the_heading_offset() -> None:
+    g = Guidance()
+    g.start_landing()
+    yaw_pad = 0.3
+    offset = 1.2  # local yaw = pad yaw + offset
+    out = g.step(0.05, est([1.0, 0.0, -10.0], yaw=yaw_pad), 10.0, True, True, yaw_local_rad=yaw_pad + offset)
+    v_pad = out.velocity_sp_pad_mps
+    assert v_pad[0] < 0.0 and abs(v_pad[1]) < 1e-9  # towards the centre in P
+    c, s = math.cos(offset), math.sin(offset)
+    expected = np.array([c * v_pad[0] - s * v_pad[1], s * v_pad[0] + c * v_pad[1], v_pad[2]])
+    assert np.allclose(out.velocity_sp_local_ned_mps, expected)
+    assert out.yaw_sp_rad is not None and abs(out.yaw_sp_rad - (yaw_pad + offset)) < 1e-9
+
+
+def test_commanded_hold_stays_until_a_new_command() -> None:
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -2.0])
+    g.hold_at(1.0)
+    fly(g, veh, 0.0, 10.0)
+    assert g.phase is GuidancePhase.HOLD and g._hold_cause is HoldCause.COMMANDED
+    assert abs(-veh.p[2] - 1.0) < 0.05
+
+
+def test_every_phase_maps_to_a_protocol_phase() -> None:
+    assert {p.vehicle_phase for p in GuidancePhase} <= set(VehiclePhase)
+
+
+def test_config_rejects_limits_beyond_the_paper_and_names_the_field() -> None:
+    with pytest.raises(GuidanceConfigError, match="max_climb_mps"):
+        GuidanceConfig(max_climb_mps=2.0)
+    with pytest.raises(GuidanceConfigError, match="refine_hover_height_m"):
+        GuidanceConfig(refine_hover_height_m=1.5)
+    with pytest.raises(GuidanceConfigError, match="hold_height_m"):
+        GuidanceConfig(hold_height_m=-1.0)
