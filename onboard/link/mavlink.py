@@ -431,9 +431,12 @@ class MavLink:
         _, main, sub = encode_mode(ap, mode)
         self.command(mavlink.MAV_CMD_DO_SET_MODE, [float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)])
 
-    def takeoff(self, altitude_m: float) -> None:
-        """MAV_CMD_NAV_TAKEOFF; ArduPilot reads param7 as metres above home (in GUIDED)."""
-        self.command(mavlink.MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, math.nan, math.nan, math.nan, float(altitude_m)])
+    def takeoff(self, altitude_m: float, *, home_amsl_m: float | None = None) -> None:
+        """MAV_CMD_NAV_TAKEOFF. ArduPilot (GUIDED) reads param7 as metres above home; PX4 reads it as
+        AMSL, so pass ``home_amsl_m`` (from HOME_POSITION) for a real PX4 - without it the relative
+        height is sent, which tland sim-fc accepts."""
+        alt = float(altitude_m) + (home_amsl_m or 0.0 if self.autopilot is Autopilot.PX4 else 0.0)
+        self.command(mavlink.MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, math.nan, math.nan, math.nan, alt])
 
     def land(self) -> None:
         self.command(mavlink.MAV_CMD_NAV_LAND, [0.0, 0.0, 0.0, math.nan, math.nan, math.nan, 0.0])

@@ -90,6 +90,9 @@ class OnboardConfig:
     speed: float = 1.0
     takeoff_height_m: float = 15.0
     hover_s: float = 5.0
+    liftoff_height_m: float = 1.0
+    """The autopilot's own vertical takeoff ends here; tland's guidance takes over (the plate fills the
+    view from the ground)."""
     ready_timeout_s: float = 600.0
     """Wall seconds to wait for the pad to become READY before giving up."""
     control_hz: float = 50.0
@@ -342,9 +345,13 @@ class OnboardApp:
                 self.emit("phase", **{k: v for k, v in rec.items() if k != "n"})
         self._phase_name = out.phase.value
         self._last_out = out
+        self._check_ground_contact(tel, out)
         if link.state is not LinkState.OK:
             return
-        if self.cfg.fly_mode is FlyMode.OWN or self._flying_own:
+        if self._ground_contact_t is not None:
+            # on the ground by the autopilot's land detector: keep pressing down until disarmed
+            link.send_velocity_ned((0.0, 0.0, 0.3), yaw_rate_rps=0.0)
+        elif self.cfg.fly_mode is FlyMode.OWN or self._flying_own:
             link.send_velocity_ned(out.velocity_sp_local_ned_mps, yaw_rad=out.yaw_sp_rad, yaw_rate_rps=out.yaw_rate_sp_rps)
         elif new_fix is not None and self._precland_active:
             t_cap, meas, att = new_fix
@@ -375,6 +382,24 @@ class OnboardApp:
 
     _flying_own = True
     _precland_active = False
+    _landing = False
+    _ground_contact_t: float | None = None
+
+    def _check_ground_contact(self, tel, out) -> None:
+        """The autopilot's land detector (EXTENDED_SYS_STATE ON_GROUND) ends a landing that the vision
+        can no longer see: below ~0.5 m the plate overfills the view and the EKF coasts, so the
+        guidance's own land detection may come late or not at all."""
+        from onboard.guidance import GuidancePhase
+        from onboard.link.mavlink import LandedState
+
+        if not self._landing or self._ground_contact_t is not None:
+            return
+        h = self._height()
+        low = h is not None and h < self.guidance.config.ground_height_m + 0.2
+        if (tel.landed is LandedState.ON_GROUND and low and out.phase in (
+                GuidancePhase.TOUCHDOWN, GuidancePhase.HOLD, GuidancePhase.CLIMB, GuidancePhase.REFINE, GuidancePhase.LANDED)):
+            self._ground_contact_t = self.clock()
+            self.emit("ground_contact", phase=out.phase.value, height_m=h, source="autopilot land detector")
 
     def _control_loop(self) -> None:
         period = 1.0 / self.cfg.control_hz
@@ -535,15 +560,23 @@ class OnboardApp:
         cfg = self.cfg
         ap = link.autopilot
         self._flying_own = True
-        # the guidance is IDLE and streams zero setpoints: PX4 needs the stream before OFFBOARD
+        # Lift-off is the autopilot's (vertical, holding its horizontal position) to liftoff_height_m,
+        # where the camera sees the whole plate; then tland's guidance climbs on, centred. Meanwhile
+        # the (IDLE) guidance streams zero setpoints, which PX4 needs before OFFBOARD.
         self.clock.sleep(1.0)
-        self._command(f"mode {mode_name(ap, FlightMode.OFFBOARD)}", lambda: link.set_mode(FlightMode.OFFBOARD))
-        self._command("arm", link.arm)
+        h0 = cfg.liftoff_height_m
+        if ap is Autopilot.ARDUPILOT:
+            self._command(f"mode {mode_name(ap, FlightMode.OFFBOARD)}", lambda: link.set_mode(FlightMode.OFFBOARD))
+            self._command("arm", link.arm)
+            self._command(f"takeoff {h0:g} m (GUIDED)", lambda: link.takeoff(h0))
+        else:
+            self._command("arm", link.arm)
+            self._command(f"takeoff {h0:g} m (AUTO.TAKEOFF)", lambda: link.takeoff(h0))
+        self._wait(f"lift-off to {h0:g} m", lambda: (self._height() or 0.0) > h0 - 0.1, 30.0)
+        if ap is not Autopilot.ARDUPILOT:
+            self._command(f"mode {mode_name(ap, FlightMode.OFFBOARD)}", lambda: link.set_mode(FlightMode.OFFBOARD))
         self._offboard_since = self.clock()
         self._expect_offboard = True
-        if ap is Autopilot.ARDUPILOT:
-            self._command("takeoff 1.0 m (GUIDED)", lambda: link.takeoff(1.0))
-            self._wait("GUIDED takeoff to 0.8 m", lambda: (self._height() or 0.0) > 0.8, 30.0)
         with self._guidance_lock:
             self.guidance.start_takeoff(cfg.takeoff_height_m)
         self._wait(f"takeoff to {cfg.takeoff_height_m:g} m",
@@ -559,9 +592,10 @@ class OnboardApp:
 
         with self._guidance_lock:
             self.guidance.start_landing()
-        self._wait("landing", lambda: self._phase() in (GuidancePhase.LANDED, GuidancePhase.FAILSAFE),
-                   timeout_s=self.cfg.max_mission_s)
-        if self._phase() is GuidancePhase.FAILSAFE:
+        self._landing = True
+        self._wait("landing", lambda: self._phase() in (GuidancePhase.LANDED, GuidancePhase.FAILSAFE)
+                   or self._ground_contact_t is not None, timeout_s=self.cfg.max_mission_s)
+        if self._ground_contact_t is None and self._phase() is GuidancePhase.FAILSAFE:
             raise MissionAbort(Outcome.FAILSAFE, self.guidance.failsafe_reason or self.guidance.reason)
         self._expect_offboard = False
         self._command("disarm", self.link.disarm)

@@ -6,7 +6,7 @@ One loop on a :class:`~onboard.link.clock.ScaledClock` (``speed`` x real time):
    SET_POSITION_TARGET_LOCAL_NED, LANDING_TARGET, TIMESYNC (answered with our boot clock);
 2. step :class:`sim.vehicle.Multicopter` (the closed-loop issue's dynamics and velocity controller)
    at ``physics_hz`` with what :class:`~sim.fc.autopilot.AutopilotLogic` commands;
-3. send telemetry at autopilot-like rates: HEARTBEAT 1 Hz, ATTITUDE and HIGHRES_IMU 50 Hz (from
+3. send telemetry at autopilot-like rates: HEARTBEAT 1 Hz, ATTITUDE 50 Hz and HIGHRES_IMU 100 Hz (from
    the IMU and attitude sensor models), LOCAL_POSITION_NED 30 Hz, DISTANCE_SENSOR 20 Hz (radar model,
    downward), EXTENDED_SYS_STATE 5 Hz, STATUSTEXT for failsafes;
 4. render a thermal frame at ``camera_hz`` with :class:`sim.render.ThermalRenderer` from the true
@@ -126,7 +126,7 @@ class FcServer:
         self.vehicle = Multicopter(params, seed=cfg.seed, position_m=start, yaw_rad=cfg.start_yaw_rad)
         self.p_boot_P = np.array(start)
         rng = np.random.default_rng(cfg.seed + 1)
-        self.imu = Imu(ImuConfig(rate_hz=50.0), rng)
+        self.imu = Imu(ImuConfig(rate_hz=100.0), rng)
         self.att = AutopilotAttitude(AttitudeConfig(), rng)
         self.radar = RadarAltimeter(RadarConfig(dropout_probability=0.0), rng)
         self._pos_noise_rng = np.random.default_rng(cfg.seed + 2)
@@ -147,7 +147,7 @@ class FcServer:
         self.touchdown: dict | None = None
         self._was_airborne = False
         self.counts: dict[str, int] = {}
-        self.rates = {k: _Rate(hz) for k, hz in (("hb", 1.0), ("att", 50.0), ("lpos", 30.0), ("dist", 20.0),
+        self.rates = {k: _Rate(hz) for k, hz in (("hb", 1.0), ("att", 50.0), ("imu", 100.0), ("lpos", 30.0), ("dist", 20.0),
                                                  ("ext", 5.0), ("log", 10.0), ("cam", cfg.camera_hz),
                                                  ("radar", 20.0))}
 
@@ -365,6 +365,7 @@ class FcServer:
             a = self.att.sample(t, tr)
             w = tr.angular_rate_b_rps
             self._send(mav.attitude_encode(ms, a.roll_rad, a.pitch_rad, a.yaw_local_rad, w[0], w[1], w[2]))
+        if r["imu"].due(t):
             imu = self.imu.sample(t, tr)
             if imu is not None:
                 acc, gyr = imu.accel_b_mps2, imu.gyro_b_rps
