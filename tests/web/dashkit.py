@@ -16,8 +16,9 @@ CHROMIUM_ARGS = [
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
 ]
 OPERATOR_TOKEN = "dashboard-test-operator-token"
-# padfw-sim runs the plant this many times faster than real time, so the markers warm in seconds.
-TIME_SCALE = 40.0
+# padfw-sim runs the plant this many times faster than real time: the markers warm in about 10 s,
+# slow enough for the page to show WARMING first, fast enough for a short test run.
+TIME_SCALE = 3.0
 DESKTOP = {"width": 1400, "height": 1000}
 PHONE = {"width": 390, "height": 844}
 

@@ -40,7 +40,7 @@ def test_control_with_a_wrong_token_is_403(http, path):
     assert r.status_code == 403, r.text
 
 
-@pytest.mark.parametrize("header", ["Basic dXNlcjpwYXNz", f"Token {OPERATOR_TOKEN}", "Bearer", "Bearer "])
+@pytest.mark.parametrize("header", ["Basic dXNlcjpwYXNz", f"Token {OPERATOR_TOKEN}", "Bearer", f"Bearer{OPERATOR_TOKEN}"])
 def test_malformed_authorization_is_refused(http, header):
     r = http.post("/api/control/heating", json={"on": False}, headers={"Authorization": header})
     assert r.status_code in (401, 403), r.text
