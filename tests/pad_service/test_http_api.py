@@ -115,7 +115,9 @@ def test_websocket_pushes_statuses_and_events(pad):
         async with websockets.connect(url) as ws:
             post(pad, "/api/control/contrast", {"contrast_k": 8.0})  # makes an event
             deadline = time.monotonic() + 4
-            while time.monotonic() < deadline and not ({"status", "event"} <= {m["type"] for m in got} and len(got) > 4):
+            def enough():
+                return sum(m["type"] == "status" for m in got) >= 3 and any(m["type"] == "event" for m in got)
+            while time.monotonic() < deadline and not enough():
                 got.append(json.loads(await asyncio.wait_for(ws.recv(), 3)))
         return got
 
