@@ -33,6 +33,8 @@ static int32_t send_cb(void *ctx, const uint8_t *adu, uint16_t len) {
     return pad->hal->uart_write(pad->hal->arg, adu, len);
 }
 
+static uint16_t sense_channel(pad_t *pad, uint8_t i);
+
 static void channel_reset(pad_channel_t *ch) {
     ch->duty_permille = 0;
     ch->drive_v = 0.0f;
@@ -103,6 +105,10 @@ pad_err_t pad_init(pad_t *pad, const pad_hal_t *hal, const pad_cfg_t *cfg) {
         err = PAD_ERR_HAL;
     }
     pad->load_switch_closed = false;
+    /* Read the sensors once now, so the first status read is not all "invalid". */
+    for (uint8_t i = 0; i < PAD_CHANNELS; i++) {
+        (void)sense_channel(pad, i);
+    }
     if (err != PAD_OK) {
         pad->faults |= PAD_FAULT_INTERNAL;
     }
