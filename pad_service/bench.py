@@ -1,0 +1,172 @@
+"""``tland bench pad``: the pad service's figures, measured on real processes over loopback.
+
+1. Cold start to READY, in simulated seconds (padfw-sim's clock, read from the PlantState the
+   sim pad publishes), at 20 C ambient, at 35 C ambient, and at 35 C air over 50 C sun-heated
+   ground (where the budget policy flips the markers to COLD). READY includes the readiness
+   hold time (``hold_s``, 3 s by default).
+2. Zenoh latency from another process (this one) to a running ``tland pad --sim``: info query
+   round trip and session grant (signed reserve; each is released again), p50 and p99.
+3. Status publish-to-receive latency p50 (PadStatus.stamp_s is the pad's wall clock when it
+   built the status; both processes share the machine's clock).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+from pad_service.testing import start_sim_pad
+from protocol import keys
+from protocol.messages import Intent, PadState, PadStatus, PlantState, SessionAction, SessionReply, SessionRequest, parse
+
+WARM_TIMEOUT_S = 120.0
+
+
+def _client(endpoint: str):
+    import zenoh
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"client"')
+    cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(cfg)
+
+
+def _pct(values: list[float], q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, max(0, int(round(q / 100 * (len(s) - 1)))))]
+
+
+def cold_start(tmp: Path, *, ambient_c: float, background_c: float | None, time_scale: float) -> dict[str, Any]:
+    extra = ["--background-c", f"{background_c:g}"] if background_c is not None else []
+    pad = start_sim_pad(tmp, pad_id=f"bench-{uuid.uuid4().hex[:6]}", time_scale=time_scale, ambient_c=ambient_c, extra_args=extra)
+    z = _client(pad.zenoh_endpoint)
+    lock = threading.Lock()
+    plant: dict[str, float] = {}
+    result: dict[str, Any] = {}
+    first_status: dict[str, float] = {}
+
+    def on_plant(sample):
+        p = parse(PlantState, sample.payload.to_bytes())
+        with lock:
+            plant["t"] = p.sim_time_s
+
+    def on_status(sample):
+        st = parse(PadStatus, sample.payload.to_bytes())
+        with lock:
+            if "t" in plant and st.state is not PadState.STALE and "t" not in first_status:
+                first_status["t"] = plant["t"]  # the service's first good poll: heating starts here
+            if st.ready and "ready_sim_s" not in result and "t" in plant:
+                result["ready_sim_s"] = plant["t"]
+                result["polarity"] = st.markers[0].polarity.value
+                result["total_power_w"] = st.total_power_w
+                result["contrast_k"] = [round(m.contrast_k, 2) for m in st.markers if m.contrast_k is not None]
+            if st.time_to_ready_s is not None and "first_eta_s" not in result:
+                result["first_eta_s"] = st.time_to_ready_s
+            result["max_total_power_w"] = max(result.get("max_total_power_w", 0.0), st.total_power_w)
+
+    subs = [z.declare_subscriber(keys.sim_pad_plant(pad.pad_id), on_plant),
+            z.declare_subscriber(keys.pad_status(pad.pad_id), on_status)]
+    t0 = time.monotonic()
+    try:
+        while time.monotonic() - t0 < WARM_TIMEOUT_S:
+            with lock:
+                if "ready_sim_s" in result:
+                    break
+            time.sleep(0.05)
+    finally:
+        for s in subs:
+            s.undeclare()
+        z.close()
+        pad.stop()
+    result.update(ambient_c=ambient_c, background_c=ambient_c if background_c is None else background_c,
+                  wall_s=round(time.monotonic() - t0, 2), time_scale=time_scale)
+    if "ready_sim_s" not in result:
+        result["ready_sim_s"] = None
+    result["first_poll_sim_s"] = first_status.get("t")
+    result["ready_from_first_poll_s"] = (None if result["ready_sim_s"] is None or "t" not in first_status
+                                         else round(result["ready_sim_s"] - first_status["t"], 2))
+    return result
+
+
+def latencies(tmp: Path, *, n: int, time_scale: float) -> dict[str, Any]:
+    pad = start_sim_pad(tmp, pad_id="bench-lat", time_scale=time_scale)
+    z = _client(pad.zenoh_endpoint)
+    try:
+        for _ in range(10):  # warm the route
+            list(z.get(keys.pad_info(pad.pad_id), timeout=5))
+        info_ms = []
+        for _ in range(n):
+            t = time.perf_counter()
+            replies = list(z.get(keys.pad_info(pad.pad_id), timeout=5))
+            info_ms.append((time.perf_counter() - t) * 1e3)
+            assert replies and replies[0].ok is not None
+        grant_ms = []
+        for i in range(n):
+            req = SessionRequest(pad_id=pad.pad_id, vehicle_id=f"bench-uav-{i}", intent=Intent.LANDING,
+                                 nonce=uuid.uuid4().hex, stamp_s=time.time()).signed(pad.fleet_key)
+            t = time.perf_counter()
+            replies = list(z.get(keys.pad_session(pad.pad_id), payload=req.to_bytes(), timeout=5))
+            grant_ms.append((time.perf_counter() - t) * 1e3)
+            reply = parse(SessionReply, replies[0].ok.payload.to_bytes())
+            assert reply.granted, reply.reason
+            rel = SessionRequest(pad_id=pad.pad_id, vehicle_id=f"bench-uav-{i}", intent=Intent.LANDING,
+                                 action=SessionAction.RELEASE, session_id=reply.session_id, nonce=uuid.uuid4().hex,
+                                 stamp_s=time.time()).signed(pad.fleet_key)
+            list(z.get(keys.pad_session(pad.pad_id), payload=rel.to_bytes(), timeout=5))
+        pub_ms: list[float] = []
+
+        def on_status(sample):
+            st = parse(PadStatus, sample.payload.to_bytes())
+            pub_ms.append((time.time() - st.stamp_s) * 1e3)
+
+        sub = z.declare_subscriber(keys.pad_status(pad.pad_id), on_status)
+        time.sleep(max(3.0, n / 50))
+        sub.undeclare()
+    finally:
+        z.close()
+        pad.stop()
+    return {
+        "info_query_ms": {"n": len(info_ms), "p50": round(statistics.median(info_ms), 3), "p99": round(_pct(info_ms, 99), 3)},
+        "session_grant_ms": {"n": len(grant_ms), "p50": round(statistics.median(grant_ms), 3), "p99": round(_pct(grant_ms, 99), 3)},
+        "status_publish_ms": {"n": len(pub_ms), "p50": round(statistics.median(pub_ms), 3) if pub_ms else None,
+                              "p99": round(_pct(pub_ms, 99), 3) if pub_ms else None},
+    }
+
+
+def main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(prog="tland bench pad", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--time-scale", type=float, default=50.0, help="padfw-sim time scale for the warm-ups (default 50)")
+    p.add_argument("-n", type=int, default=200, help="queries per latency figure (default 200)")
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    args = p.parse_args(argv)
+    out: dict[str, Any] = {"cold_start": []}
+    with tempfile.TemporaryDirectory(prefix="tland-bench-pad-") as d:
+        tmp = Path(d)
+        for amb, bg in ((20.0, None), (35.0, None), (35.0, 50.0)):
+            out["cold_start"].append(cold_start(tmp / f"cold-{amb:g}-{bg}", ambient_c=amb, background_c=bg, time_scale=args.time_scale))
+        out.update(latencies(tmp / "lat", n=args.n, time_scale=args.time_scale))
+    print("tland bench pad")
+    print("  cold start to READY in simulated seconds (includes the 3 s hold; padfw-sim time scale "
+          f"{args.time_scale:g}):")
+    print("  'READY s' counts from the service's first good poll (when heating starts), 'since boot' from padfw-sim's start")
+    print(f"  {'ambient C':>9} {'ground C':>8} {'polarity':>8} {'READY s':>8} {'since boot':>10} {'first ETA s':>11} {'max W':>6}")
+    for r in out["cold_start"]:
+        ready = "never" if r["ready_from_first_poll_s"] is None else f"{r['ready_from_first_poll_s']:.1f}"
+        boot = "never" if r["ready_sim_s"] is None else f"{r['ready_sim_s']:.1f}"
+        eta = r.get("first_eta_s")
+        print(f"  {r['ambient_c']:>9.1f} {r['background_c']:>8.1f} {r.get('polarity', '-'):>8} {ready:>8} {boot:>10} "
+              f"{'-' if eta is None else f'{eta:.1f}':>11} {r.get('max_total_power_w', 0):>6.2f}")
+    for name, label in (("info_query_ms", "Zenoh info query"), ("session_grant_ms", "session grant"),
+                        ("status_publish_ms", "status publish -> receive")):
+        f = out[name]
+        print(f"  {label:<28} p50 {f['p50']} ms   p99 {f['p99']} ms   (n={f['n']})")
+    if args.json:
+        print(json.dumps(out))
+    return 0
