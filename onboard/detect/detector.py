@@ -161,6 +161,14 @@ class _Blob:
     mass: float
 
 
+def _num(v: object) -> float:
+    """float(v), or NaN for anything that is not a number (bad inputs are reported, not raised)."""
+    try:
+        return float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def _yaw_fit(a: np.ndarray, b: np.ndarray) -> float:
     """Yaw psi with b ~ R(psi) a (2-D Kabsch on centred point sets)."""
     a = a - a.mean(axis=0)
@@ -201,6 +209,7 @@ class PadDetector:
         self._outer_xy = np.array([[m.x_m, m.y_m] for m in self._blobs]).reshape(-1, 2)
         self._mode = DetectionMode.NONE
         self._lock_box: tuple[int, int, int, int] | None = None
+        self._lock_mode = DetectionMode.NONE
 
     # ---- state ----------------------------------------------------------------------------
     @property
@@ -234,8 +243,8 @@ class PadDetector:
 
         def fail(status: DetectStatus, reason: str, mode: DetectionMode, **kw: object) -> Detection:
             timings["total"] = time.perf_counter() - t0
-            return Detection(t_s=t_s, mode=mode, status=status, reason=reason, height_m=float(height_m),
-                             roll_rad=float(roll_rad), pitch_rad=float(pitch_rad), timings_s=timings, **kw)  # type: ignore[arg-type]
+            return Detection(t_s=_num(t_s), mode=mode, status=status, reason=reason, height_m=_num(height_m),
+                             roll_rad=_num(roll_rad), pitch_rad=_num(pitch_rad), timings_s=timings, **kw)  # type: ignore[arg-type]
 
         # 1. input checks
         try:
@@ -284,6 +293,7 @@ class PadDetector:
                 return f"{name} is not a number ({v!r})"
             if not math.isfinite(fv):
                 return f"{name} is not finite ({v!r})"
+        height_m, roll_rad, pitch_rad = float(height_m), float(roll_rad), float(pitch_rad)
         if height_m < c.min_height_m:
             return f"height {height_m:.3f} m below {c.min_height_m} m (negative or no radar reading)"
         if height_m > c.max_height_m:
@@ -310,6 +320,8 @@ class PadDetector:
         c = self.config
         W, H = self.camera.width_px, self.camera.height_px
         windows: list[tuple[int, int, int, int]] = []
+        if self._lock_mode is not mode:
+            self._lock_box = None  # a lock from another mode looked for other markers
         if self._lock_box is not None:
             windows.append(self._lock_box)
         windows.append((0, 0, W, H))
@@ -356,6 +368,7 @@ class PadDetector:
             self._lock_box = None  # no gain from a window that big
         else:
             self._lock_box = (x0, y0, x1, y1)
+            self._lock_mode = det.mode
 
     def _detect_in(self, img: np.ndarray, h: float, roll: float, pitch: float, t_s: float, mode: DetectionMode,
                    timings: dict[str, float], win: tuple[int, int, int, int], used_roi: bool) -> Detection:

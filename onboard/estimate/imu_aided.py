@@ -77,6 +77,16 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
     noise = noise or EstimatorNoise()
     a = detection.points_s_m[:, :2]
     w = detection.world_points_m[:, :2]
+    uv = detection.image_points_px
+    kinds = [getattr(k, "value", k) for k in detection.point_kinds]
+    corner = np.array([k == "aruco_corner" for k in kinds], dtype=bool)
+    if len(corner) == len(a) and corner.sum() == 4 and (~corner).sum() >= 2:
+        # With blobs in view, the ArUco plate enters as its centre (mean of the corners): corner
+        # refinement pulls corners slightly inwards, which cancels in the mean but would bias the
+        # pattern scale; the corners' short baselines add nothing to yaw next to the blobs.
+        a = np.vstack([a[corner].mean(axis=0), a[~corner]])
+        w = np.vstack([w[corner].mean(axis=0), w[~corner]])
+        uv = np.vstack([uv[corner].mean(axis=0), uv[~corner]])
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
         return None
     spread = float(np.sum((a - a.mean(0)) ** 2))
@@ -113,7 +123,7 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
     xy = position_from_points(a, w, psi)
 
     # covariance
-    J = ground_jacobian_px(camera, detection.image_points_px, h, detection.roll_rad, detection.pitch_rad)
+    J = ground_jacobian_px(camera, uv, h, detection.roll_rad, detection.pitch_rad)
     S = np.einsum("nij,nkj->nik", J, J) * noise.sigma_px ** 2          # (n, 2, 2) per-point ground cov
     ac = a - a.mean(axis=0)
     t = np.column_stack([-ac[:, 1], ac[:, 0]])
