@@ -1,0 +1,173 @@
+"""Whole-system fixtures: ``tland pad --sim``, ``tland sim-fc`` and ``tland onboard`` as separate
+processes on loopback (MAVLink over UDP, Zenoh over TCP with multicast scouting off).
+
+The flights run at ``SPEED`` x real time: sim-fc and onboard share the factor, so the autopilot's
+timeouts (PX4 COM_OF_LOSS_T, ArduPilot's GUIDED timeout) and the setpoint rates agree in
+simulated seconds. The pad runs its plant with ``--time-scale`` so it is READY within seconds.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from pad_service.testing import start_sim_pad
+
+TLAND = str(Path(sys.executable).with_name("tland"))
+SPEED = 3.0
+PAD_TIME_SCALE = 60.0
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Proc:
+    """A child process whose stdout JSON lines are collected as events."""
+
+    def __init__(self, name: str, cmd: list[str], log_dir: Path) -> None:
+        self.name = name
+        self.err_path = log_dir / f"{name}.err"
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=open(self.err_path, "w"), text=True)
+        self.events: list[dict] = []
+        self.lines: list[str] = []
+        self._cv = threading.Condition()
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            with self._cv:
+                self.lines.append(line)
+                if line.startswith("{"):
+                    try:
+                        self.events.append(json.loads(line))
+                    except ValueError:
+                        pass
+                self._cv.notify_all()
+
+    def wait_event(self, pred, timeout_s: float) -> dict:
+        t_end = time.monotonic() + timeout_s
+        with self._cv:
+            seen = 0
+            while True:
+                for ev in self.events[seen:]:
+                    if pred(ev):
+                        return ev
+                seen = len(self.events)
+                left = t_end - time.monotonic()
+                if left <= 0 or (self.proc.poll() is not None and seen == len(self.events)):
+                    raise AssertionError(f"{self.name}: event not seen within {timeout_s:g} s; last events:\n"
+                                         + "\n".join(json.dumps(e)[:300] for e in self.events[-15:])
+                                         + f"\nstderr tail:\n{self.stderr_tail()}")
+                self._cv.wait(min(left, 0.2))
+
+    def wait_line(self, prefix: str, timeout_s: float) -> str:
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            for line in list(self.lines):
+                if line.startswith(prefix):
+                    return line
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"{self.name}: no line {prefix!r}; stderr:\n{self.stderr_tail()}")
+
+    def wait_exit(self, timeout_s: float) -> int:
+        try:
+            return self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{self.name} did not exit within {timeout_s:g} s; events:\n"
+                                 + "\n".join(json.dumps(e)[:300] for e in self.events[-15:])) from None
+
+    def result(self) -> dict:
+        res = [e for e in self.events if e.get("event") == "result"]
+        assert res, f"{self.name} printed no result; stderr:\n{self.stderr_tail()}"
+        return res[-1]
+
+    def stderr_tail(self, n: int = 25) -> str:
+        try:
+            return "\n".join(self.err_path.read_text(errors="replace").splitlines()[-n:])
+        except OSError:
+            return ""
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+        self._t.join(2)
+
+
+class World:
+    """One pad, and helpers to start a flight controller and an onboard client against it."""
+
+    def __init__(self, tmp: Path, pad) -> None:
+        self.tmp = tmp
+        self.pad = pad
+        self.procs: list[Proc] = []
+
+    def sim_fc(self, autopilot: str, *extra: str) -> Proc:
+        port = free_udp_port()
+        p = Proc(f"sim-fc-{autopilot}", [TLAND, "sim-fc", "--autopilot", autopilot, "--speed", str(SPEED),
+                                         "--mavlink", f"udpin:127.0.0.1:{port}", "--pad-id", self.pad.pad_id,
+                                         "--zenoh-connect", self.pad.zenoh_endpoint,
+                                         "--truth-log", str(self.tmp / f"truth-{port}.jsonl"), *extra], self.tmp)
+        p.wait_line("tland-sim-fc ready", 30)
+        p.mavlink_out = f"udpout:127.0.0.1:{port}"
+        p.truth_path = self.tmp / f"truth-{port}.jsonl"
+        p.truth = lambda: truth_rows(p.truth_path)
+        self.procs.append(p)
+        return p
+
+    def onboard(self, fc: Proc, *extra: str, vehicle_id: str = "uav-01") -> Proc:
+        p = Proc(f"onboard-{vehicle_id}", [TLAND, "onboard", "--mavlink", fc.mavlink_out, "--pad", self.pad.pad_id,
+                                           "--vehicle-id", vehicle_id, "--camera", f"sim:{vehicle_id}",
+                                           "--zenoh-connect", self.pad.zenoh_endpoint, "--dev-fleet-key",
+                                           "--speed", str(SPEED), "--no-status-line", *extra], self.tmp)
+        self.procs.append(p)
+        return p
+
+    def stop_all(self) -> None:
+        for p in reversed(self.procs):
+            p.stop()
+
+
+def truth_rows(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+@pytest.fixture(scope="module")
+def sim_pad(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("pad")
+    with start_sim_pad(tmp, pad_id="pad-it", time_scale=PAD_TIME_SCALE) as pad:
+        yield pad
+
+
+@pytest.fixture
+def world(sim_pad, tmp_path):
+    w = World(tmp_path, sim_pad)
+    yield w
+    w.stop_all()
+
+
+@pytest.fixture
+def zenoh_peer(sim_pad):
+    from onboard.pad import open_session
+
+    s = open_session(mode="peer", connect=[sim_pad.zenoh_endpoint], listen=["tcp/127.0.0.1:0"])
+    yield s
+    s.close()

@@ -1,0 +1,67 @@
+"""Onboard vs sim-fc over real MAVLink on loopback, with the real sim pad: full takeoff and landing
+in PX4-like and ArduPilot-like modes, own guidance and the autopilot's precision landing."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+from protocol import keys
+from protocol.messages import VehicleState, parse
+
+TAKEOFF_M = 3.0
+
+
+def fly(world, autopilot: str, mode: str):
+    fc = world.sim_fc(autopilot)
+    ob = world.onboard(fc, "--mode", mode, "--takeoff-height", str(TAKEOFF_M), "--hover-s", "1")
+    rc = ob.wait_exit(150)
+    fc.stop()
+    return fc, ob, rc
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_own_guidance_full_takeoff_and_landing(world, zenoh_peer, autopilot):
+    phases: set[str] = set()
+    lock = threading.Lock()
+
+    def on_state(sample):
+        st = parse(VehicleState, sample.payload.to_bytes())
+        with lock:
+            phases.add(st.phase.value)
+
+    sub = zenoh_peer.declare_subscriber(keys.vehicle_state("uav-01"), on_state)
+    fc, ob, rc = fly(world, autopilot, "own")
+    sub.undeclare()
+    res = ob.result()
+    assert rc == 0 and res["outcome"] == "landed", res
+    ev = [e["event"] for e in ob.events]
+    # the handshake happened in order: takeoff session, READY, flight, landing session, release
+    sess = [e for e in ob.events if e["event"] == "session"]
+    assert [s.get("intent") for s in sess] == ["takeoff", "takeoff", "landing", "landing"]
+    assert ev.index("pad_ready") < ev.index("takeoff_done") < ev.index("landing_start")
+    to = [e for e in ob.events if e["event"] == "takeoff_done"][0]
+    assert to["height_m"] == pytest.approx(TAKEOFF_M, abs=0.4)
+    td = [e for e in fc.events if e["event"] == "touchdown"]
+    assert len(td) == 1 and td[0]["error_m"] < 0.10, td
+    assert any(e["event"] == "mode" and not e["armed"] for e in fc.events[-5:])  # disarmed at the end
+    # setpoints streamed at >= 10 Hz of the autopilot's clock, and vision fixes fed the loop
+    lat = res["latency"]
+    assert lat["setpoint_rate_sim_hz"] >= 10.0 and lat["fixes"] > 20
+    with lock:
+        assert {"takeoff", "approach", "refine", "touchdown"} <= phases
+    rows = fc.truth()
+    assert max(-r["z_m"] for r in rows) == pytest.approx(TAKEOFF_M + 0.15, abs=0.5)
+
+
+def test_ardupilot_precision_landing_with_landing_target(world):
+    fc, ob, rc = fly(world, "ardupilot", "autopilot")
+    res = ob.result()
+    assert rc == 0 and res["outcome"] == "landed", res
+    assert res["sent"].get("LANDING_TARGET", 0) > 10
+    exit_ev = [e for e in fc.events if e["event"] == "exit"][0]
+    assert exit_ev["landing_targets"] > 10  # the simulated ArduPilot accepted them (BODY_FRD, position_valid)
+    assert any(e["event"] == "command" and e["command"] == "mode LAND" for e in ob.events)
+    td = [e for e in fc.events if e["event"] == "touchdown"]
+    assert len(td) == 1 and td[0]["error_m"] < 0.10
