@@ -82,6 +82,9 @@ def test_page_shows_warming_then_ready_and_never_power_above_budget(sim_pad, pag
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY on the page", period_s=0.25)
     assert page.inner_text("#reasons").strip() == ""
     assert "Yes" in page.inner_text("#state-answer")
+    # the pad has run for seconds only: zoom the charts to the last minute, so the warm-up shows
+    page.check("input[name=chart-window][value='60']")
+    assert page.text_content("#chart-window-label") == "60 seconds"
     page.wait_for_timeout(1200)
     page.screenshot(path=str(screenshot_dir / "02-ready.png"), full_page=True)
 

@@ -277,7 +277,7 @@ function drawCharts() {
     points: history.series((s) => s.markers.get(id)?.[field] ?? null),
   }));
   const temps = byMarker('face_temp_c').map((s) => ({ ...s, label: `${s.label} face` }));
-  temps.push({ label: 'background', colour: '#a9b4c0', dash: [2, 2], width: 1.5, points: history.series((s) => s.background_c) });
+  temps.push({ label: 'background', colour: 'var(--muted)', dash: [2, 2], width: 1.5, points: history.series((s) => s.background_c) });
   temps.push({ label: 'sinks (thin)', colour: '#6d7a88', dash: [], width: 1, points: [] });
   for (const [i, id] of ids.entries()) {
     temps.push({ label: '', colour: SERIES_COLOURS[i % SERIES_COLOURS.length], dash: [1, 3], width: 1, points: history.series((s) => s.markers.get(id)?.sink_temp_c ?? null), noLegend: true });
@@ -291,7 +291,7 @@ function drawCharts() {
   });
   const fallbackTarget = state.status?.markers?.[0]?.target_contrast_k ?? state.info?.contrast_target_k;
   contrast.push({
-    label: 'target', colour: '#e8edf2', dash: [8, 5], width: 1.5,
+    label: 'target', colour: 'var(--text)', dash: [8, 5], width: 1.5, continuous: !target.some(([, v]) => isNum(v)),
     points: target.some(([, v]) => isNum(v)) ? target : (isNum(fallbackTarget) && now ? [[now - 600, fallbackTarget], [now, fallbackTarget]] : []),
   });
   charts.contrast.draw(contrast, now);
@@ -300,7 +300,7 @@ function drawCharts() {
   charts.power.draw([
     { label: 'markers total', colour: '#7cc4ff', dash: [], width: 2.5, points: history.series((s) => s.total_w) },
     { label: 'INA226 supply', colour: '#ffb640', dash: [6, 3], width: 2, points: history.series((s) => s.supply_w) },
-    { label: `budget ${fmt(budget, 0, 'W')}`, colour: '#ff5d5d', dash: [2, 3], width: 1.5, points: now ? [[now - 700, budget], [now + 10, budget]] : [] },
+    { label: `budget ${fmt(budget, 0, 'W')}`, colour: '#ff5d5d', dash: [2, 3], width: 1.5, continuous: true, points: now ? [[now - 700, budget], [now + 10, budget]] : [] },
   ], now);
 }
 
@@ -464,5 +464,13 @@ live.start();
 setInterval(() => { renderAge(); renderReadiness(); drawCharts(); }, 1000);
 setInterval(refreshSessions, 15000);
 window.addEventListener('resize', drawCharts);
+for (const radio of document.querySelectorAll('input[name="chart-window"]')) {
+  radio.addEventListener('change', () => {
+    const windowS = Number(radio.value);
+    for (const c of Object.values(charts)) c.windowS = windowS;
+    $('chart-window-label').textContent = windowS >= 120 ? `${windowS / 60} minutes` : `${windowS} seconds`;
+    drawCharts();
+  });
+}
 // for tests and the curious: the page's model
 window.tlandDashboard = { state, history, events, operator };

@@ -4,10 +4,19 @@
 import { isNum } from './format.js';
 
 export const WINDOW_S = 600;
+// samples further apart than this are not joined, so an outage shows as a gap (the service
+// stores telemetry every few seconds; live statuses come at >= 2 Hz)
+export const GAP_S = 12;
 
 function cssVar(name, fallback) {
   const v = getComputedStyle(document.documentElement).getPropertyValue(name).trim();
   return v || fallback;
+}
+
+// a series colour may name a theme variable, "var(--text)", so it follows the colour scheme
+function resolve(colour) {
+  const m = /^var\((--[\w-]+)\)$/.exec(colour ?? '');
+  return m ? cssVar(m[1], '#888') : colour;
 }
 
 export function niceTicks(lo, hi, maxTicks = 5) {
@@ -51,7 +60,7 @@ export class TimeChart {
       if (!label) continue;
       const wLabel = ctx.measureText(label).width + 34;
       if (lx + wLabel > w - 4) { lx = 8; ly += 16; }
-      ctx.strokeStyle = s.colour; ctx.lineWidth = s.width ?? 2; ctx.setLineDash(s.dash ?? []);
+      ctx.strokeStyle = resolve(s.colour); ctx.lineWidth = s.width ?? 2; ctx.setLineDash(s.dash ?? []);
       ctx.beginPath(); ctx.moveTo(lx, ly - 4); ctx.lineTo(lx + 24, ly - 4); ctx.stroke();
       ctx.setLineDash([]);
       ctx.fillStyle = text; ctx.fillText(label, lx + 28, ly);
@@ -81,23 +90,25 @@ export class TimeChart {
       ctx.textAlign = 'right'; ctx.fillText(String(v), left - 4, y + 4);
     }
     ctx.textAlign = 'center';
-    for (let m = 0; m <= this.windowS / 60; m += 2) {
-      const x = X(nowS - m * 60);
+    const stepS = this.windowS <= 120 ? 15 : this.windowS <= 300 ? 60 : 120;
+    for (let ago = 0; ago <= this.windowS + 1e-6; ago += stepS) {
+      const x = X(nowS - ago);
       ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
-      ctx.fillText(m === 0 ? 'now' : `−${m} min`, Math.min(Math.max(x, left + 16), right - 12), h - 5);
+      const label = ago === 0 ? 'now' : ago < 60 || ago % 60 ? `−${ago} s` : `−${ago / 60} min`;
+      ctx.fillText(label, Math.min(Math.max(x, left + 16), right - 12), h - 5);
     }
     ctx.textAlign = 'left';
 
-    // lines (a gap in the data longer than 5 s breaks the line, so an outage is visible)
+    // lines (a gap in the data longer than GAP_S breaks the line, so an outage is visible)
     ctx.save();
     ctx.beginPath(); ctx.rect(left, top, right - left, bottom - top); ctx.clip();
     for (const s of series) {
-      ctx.strokeStyle = s.colour; ctx.lineWidth = s.width ?? 2; ctx.setLineDash(s.dash ?? []);
+      ctx.strokeStyle = resolve(s.colour); ctx.lineWidth = s.width ?? 2; ctx.setLineDash(s.dash ?? []);
       ctx.beginPath();
       let prevT = null;
       for (const [t, v] of s.points) {
         if (t < t0 - 10 || !isNum(v)) { prevT = null; continue; }
-        if (prevT === null || t - prevT > 5) ctx.moveTo(X(t), Y(v)); else ctx.lineTo(X(t), Y(v));
+        if (prevT === null || (!s.continuous && t - prevT > GAP_S)) ctx.moveTo(X(t), Y(v)); else ctx.lineTo(X(t), Y(v));
         prevT = t;
       }
       ctx.stroke();

@@ -1,7 +1,7 @@
 // The event list: faults, state changes, sessions, operator actions; filterable by kind,
 // severity and text. Newest first.
 
-import { fmtDateTime } from './format.js';
+import { fmtDateTime, plainReason } from './format.js';
 
 const SEVERITY_RANK = { debug: 0, info: 1, notice: 1, warning: 2, warn: 2, error: 3, critical: 4, fault: 3 };
 const SEVERITY_MARK = { warning: '⚠', warn: '⚠', error: '✖', critical: '✖', fault: '✖' };
@@ -81,12 +81,13 @@ export class EventList {
       const sev = String(ev.severity ?? 'info').toLowerCase();
       tr.className = `sev-${sev}`;
       tr.dataset.kind = ev.kind ?? '';
-      const cells = [fmtDateTime(ev.stamp_s), KIND_LABELS[ev.kind] ?? ev.kind ?? '', `${SEVERITY_MARK[sev] ?? ''} ${sev}`.trim(), ev.message ?? ''];
+      const cells = [fmtDateTime(ev.stamp_s), KIND_LABELS[ev.kind] ?? ev.kind ?? '', `${SEVERITY_MARK[sev] ?? ''} ${sev}`.trim(), plainReason(ev.message ?? '')];
       for (const c of cells) {
         const td = document.createElement('td');
         td.textContent = c;
         tr.append(td);
       }
+      if (ev.message && plainReason(ev.message) !== ev.message) tr.lastChild.title = ev.message;
       frag.append(tr);
     }
     if (!rows.length) {
