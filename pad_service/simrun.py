@@ -18,8 +18,6 @@ import asyncio
 import logging
 import os
 import random
-import signal
-import subprocess
 from collections.abc import Callable
 from pathlib import Path
 
@@ -35,7 +33,31 @@ MLX_NOISE_K = 0.05
 INA_NOISE_A = 0.002
 
 
+REPO_ROOT = Path(__file__).resolve().parent.parent
+MAKE_BUILD = REPO_ROOT / "build" / "fw" / "padfw-sim"  # where `make firmware` puts it
+
+
+def find_padfw_sim() -> Path:
+    """The padfw-sim executable: ``$TLAND_PADFW_SIM``, else :func:`sim.padfw.build_padfw` (builds
+    if needed), else the one ``make firmware`` built."""
+    override = os.environ.get(PADFW_ENV)
+    if override:
+        return Path(override)
+    try:
+        from sim.padfw import PadfwBuildError, build_padfw
+    except ImportError as exc:
+        if MAKE_BUILD.exists():
+            return MAKE_BUILD
+        raise PadServiceError(f"padfw-sim is not available ({exc}); run `make firmware`") from exc
+    try:
+        return Path(build_padfw())
+    except PadfwBuildError as exc:
+        raise PadServiceError(f"cannot build padfw-sim: {exc}") from exc
+
+
 class PadfwSupervisor:
+    """Keeps one :class:`sim.padfw.PadfwSim` running behind a stable symlink."""
+
     def __init__(self, data_dir: Path, *, time_scale: float, ambient_c: float, restart_delay_s: float = 2.0):
         self.data_dir = Path(data_dir)
         self.time_scale = time_scale
@@ -43,52 +65,40 @@ class PadfwSupervisor:
         self.restart_delay_s = restart_delay_s
         self.link_path = self.data_dir / "padfw.tty"
         self.pid_path = self.data_dir / "padfw-sim.pid"
-        self.proc: subprocess.Popen[str] | None = None
+        self.sim = None
         self.starts = 0
         self._stopping = False
         self._exe: Path | None = None
 
-    def _command(self) -> list[str]:
-        override = os.environ.get(PADFW_ENV)
-        if override:
-            self._exe = Path(override)
-        if self._exe is None:
-            try:
-                from sim.padfw import build_padfw
-            except ImportError as exc:
-                raise PadServiceError(f"padfw-sim is not available in this build: {exc}") from exc
-            self._exe = Path(build_padfw())
-        return [str(self._exe), "--time-scale", f"{self.time_scale:g}", "--ambient-c", f"{self.ambient_c:g}"]
-
     def start(self) -> Path:
         """Start padfw-sim and return the stable symlink to its pty."""
+        try:
+            from sim.padfw import PadfwBuildError, PadfwSim, PadfwSimError
+        except ImportError as exc:
+            raise PadServiceError(f"padfw-sim is not available in this build: {exc}") from exc
         self.data_dir.mkdir(parents=True, exist_ok=True)
-        cmd = self._command()
-        proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-                                text=True, start_new_session=True)
-        assert proc.stdout is not None
-        first = proc.stdout.readline().strip()
-        pty = first.split()[-1] if first else ""
-        if not pty.startswith("/dev/"):
-            proc.kill()
-            proc.wait(5)
-            raise PadServiceError(f"padfw-sim did not print its pty path (got {first!r})")
+        try:
+            if self._exe is None:
+                self._exe = find_padfw_sim()
+            sim = PadfwSim(time_scale=self.time_scale, ambient_c=self.ambient_c, binary=self._exe).start()
+        except (PadfwBuildError, PadfwSimError, ValueError, OSError) as exc:
+            raise PadServiceError(f"cannot start padfw-sim: {exc}") from exc
         tmp = self.link_path.with_suffix(".tmp")
         if tmp.is_symlink() or tmp.exists():
             tmp.unlink()
-        os.symlink(pty, tmp)
+        os.symlink(sim.port, tmp)
         os.replace(tmp, self.link_path)
-        self.pid_path.write_text(f"{proc.pid}\n")
-        self.proc = proc
+        self.pid_path.write_text(f"{sim.pid}\n")
+        self.sim = sim
         self.starts += 1
-        log.info("padfw-sim pid %d on %s (-> %s), time scale %g", proc.pid, pty, self.link_path, self.time_scale)
+        log.info("padfw-sim pid %d on %s (-> %s), time scale %g", sim.pid, sim.port, self.link_path, self.time_scale)
         return self.link_path
 
     async def supervise(self, on_restart: Callable[[str], None] | None = None) -> None:
         while not self._stopping:
-            proc = self.proc
-            if proc is not None and proc.poll() is not None:
-                msg = f"padfw-sim (pid {proc.pid}) exited with {proc.returncode}; restarting in {self.restart_delay_s:g} s"
+            sim = self.sim
+            if sim is not None and not sim.running:
+                msg = f"padfw-sim (pid {sim.pid}) exited with {sim.returncode}; restarting in {self.restart_delay_s:g} s"
                 log.warning(msg)
                 if on_restart:
                     on_restart(msg)
@@ -105,19 +115,12 @@ class PadfwSupervisor:
 
     def stop(self) -> None:
         self._stopping = True
-        proc = self.proc
-        if proc is not None and proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(3)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(3)
-        for p in (self.pid_path,):
-            try:
-                p.unlink()
-            except OSError:
-                pass
+        if self.sim is not None and self.sim.running:
+            self.sim.stop(timeout_s=3.0)
+        try:
+            self.pid_path.unlink()
+        except OSError:
+            pass
 
 
 def make_sim_bus(plant: Callable[[], SimPlant | None], supply_v: Callable[[], float], *,
