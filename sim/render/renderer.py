@@ -147,6 +147,11 @@ class ThermalRenderer:
         n = camera.undistort_px(np.column_stack([jj.ravel(), ii.ravel()]))
         self._ray_x = n[:, 0].reshape(H + 1, W + 1).astype(np.float32)
         self._ray_y = n[:, 1].reshape(H + 1, W + 1).astype(np.float32)
+        # rays through pixel centres (the ss = 1 case, a marker filling the frame)
+        jc, ic = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+        nc = camera.undistort_px(np.column_stack([jc.ravel(), ic.ravel()]))
+        self._ray_cx = nc[:, 0].reshape(H, W).astype(np.float32)
+        self._ray_cy = nc[:, 1].reshape(H, W).astype(np.float32)
         # 4. fixed pattern and vignetting (kelvin), noise bank
         c = self.config
         uu, vv = np.meshgrid((np.arange(W) - camera.cx_px) / (W / 2), (np.arange(H) - camera.cy_px) / (H / 2))
@@ -227,16 +232,23 @@ class ThermalRenderer:
                 return
         w_px, h_px = u1 - u0, v1 - v0
         ss = c.supersample
+        # finest detail of the feature in pixels: coarse enough detail does not need 4x4 sub-rays
+        detail_m = f.size_m / f.bits.shape[0] if f.bits is not None else 2.0 * f.half_m
+        detail_px = detail_m * cam.focal_px / max(float(np.min(p_c[:, 2])), 1e-3)
+        if detail_px > 24.0:
+            ss = min(ss, 2)
         if w_px * h_px * ss * ss > c.max_roi_samples:
             ss = max(1, int(math.sqrt(c.max_roi_samples / (w_px * h_px))))
-        xs = (u0 + (np.arange(w_px * ss, dtype=np.float32) + 0.5) / ss).astype(np.float32)
-        ys = (v0 + (np.arange(h_px * ss, dtype=np.float32) + 0.5) / ss).astype(np.float32)
-        map_x = np.broadcast_to(xs[None, :], (h_px * ss, w_px * ss))
-        map_y = np.broadcast_to(ys[:, None], (h_px * ss, w_px * ss))
-        map_x = np.ascontiguousarray(map_x)
-        map_y = np.ascontiguousarray(map_y)
-        rx = cv2.remap(self._ray_x, map_x, map_y, cv2.INTER_LINEAR)
-        ry = cv2.remap(self._ray_y, map_x, map_y, cv2.INTER_LINEAR)
+        if ss == 1:
+            rx = self._ray_cx[v0:v1, u0:u1]
+            ry = self._ray_cy[v0:v1, u0:u1]
+        else:
+            xs = (u0 + (np.arange(w_px * ss, dtype=np.float32) + 0.5) / ss).astype(np.float32)
+            ys = (v0 + (np.arange(h_px * ss, dtype=np.float32) + 0.5) / ss).astype(np.float32)
+            map_x = np.ascontiguousarray(np.broadcast_to(xs[None, :], (h_px * ss, w_px * ss)))
+            map_y = np.ascontiguousarray(np.broadcast_to(ys[:, None], (h_px * ss, w_px * ss)))
+            rx = cv2.remap(self._ray_x, map_x, map_y, cv2.INTER_LINEAR)
+            ry = cv2.remap(self._ray_y, map_x, map_y, cv2.INTER_LINEAR)
         R = C_pc.astype(np.float32)
         dz = R[2, 0] * rx + R[2, 1] * ry + R[2, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -245,7 +257,8 @@ class ThermalRenderer:
             lx = np.float32(cam_p[0] - f.x_m) + t * (R[0, 0] * rx + R[0, 1] * ry + R[0, 2])
             ly = np.float32(cam_p[1] - f.y_m) + t * (R[1, 0] * rx + R[1, 1] * ry + R[1, 2])
         val = self._surface(f, lx, ly)
-        patch = val.reshape(h_px, ss, w_px, ss).mean(axis=(1, 3)) * np.float32(dk)
+        patch = val if ss == 1 else cv2.resize(val, (w_px, h_px), interpolation=cv2.INTER_AREA)  # box mean of ss x ss
+        patch = patch * np.float32(dk)
         if c.psf_sigma_px > 0:
             patch = cv2.GaussianBlur(patch, (0, 0), c.psf_sigma_px, borderType=cv2.BORDER_CONSTANT)
         excess[v0:v1, u0:u1] += patch
