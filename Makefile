@@ -47,26 +47,30 @@ $(VENV)/.installed: pyproject.toml
 venv: $(VENV)/.installed
 
 # ---- firmware (pad_firmware/, C11 + CMake) ---------------------------------------------------
+# Host build with ASan+UBSan; clang when present (it also builds the libFuzzer target).
+# Long fuzz run: make firmware-fuzz FUZZ_SECONDS=3600 (log in $(FW_BUILD)/fuzz.log).
+FW_CC := $(shell command -v clang >/dev/null 2>&1 && echo -DCMAKE_C_COMPILER=clang)
 firmware: system-deps
-	@if [ -f pad_firmware/CMakeLists.txt ]; then \
-	  cmake -S pad_firmware -B $(FW_BUILD) -DCMAKE_BUILD_TYPE=Debug -DPADFW_SANITIZE=ON >/dev/null && \
-	  cmake --build $(FW_BUILD) -j2 >/dev/null && echo "== firmware built in $(FW_BUILD)"; \
-	else echo "== no pad_firmware/CMakeLists.txt yet"; fi
+	@cmake -S pad_firmware -B $(FW_BUILD) -DCMAKE_BUILD_TYPE=Debug -DPADFW_SANITIZE=ON $(FW_CC) >/dev/null
+	@cmake --build $(FW_BUILD) -j2 >/dev/null
+	@echo "== firmware built in $(FW_BUILD)"
 
 firmware-test: firmware
-	@if [ -f pad_firmware/CMakeLists.txt ]; then ctest --test-dir $(FW_BUILD) --output-on-failure; fi
+	@ctest --test-dir $(FW_BUILD) --output-on-failure
 
 firmware-fuzz: firmware
 	@if [ -x $(FW_BUILD)/fuzz_modbus ]; then \
 	  mkdir -p $(FW_BUILD)/fuzz-corpus; \
-	  $(FW_BUILD)/fuzz_modbus -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 $(FW_BUILD)/fuzz-corpus pad_firmware/tests/fuzz_seeds 2>&1 | tail -n 12; \
+	  echo "== fuzzing the Modbus frame handler for $(FUZZ_SECONDS) s"; \
+	  $(FW_BUILD)/fuzz_modbus -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 -artifact_prefix=$(FW_BUILD)/ \
+	    $(FW_BUILD)/fuzz-corpus pad_firmware/tests/fuzz_seeds > $(FW_BUILD)/fuzz.log 2>&1 || { tail -n 40 $(FW_BUILD)/fuzz.log; exit 1; }; \
+	  grep -E "stat::number_of_executed_units|stat::peak_rss_mb" $(FW_BUILD)/fuzz.log; \
 	else echo "== no fuzz target built (needs clang)"; fi
 
 firmware-cross: system-deps
-	@if [ -f pad_firmware/cross/cortex-m0plus.cmake ]; then \
-	  cmake -S pad_firmware -B $(FW_CROSS) -DCMAKE_TOOLCHAIN_FILE=cross/cortex-m0plus.cmake -DCMAKE_BUILD_TYPE=MinSizeRel >/dev/null && \
-	  cmake --build $(FW_CROSS) -j2 >/dev/null && cmake --build $(FW_CROSS) --target padfw_size; \
-	fi
+	@cmake -S pad_firmware -B $(FW_CROSS) -DCMAKE_TOOLCHAIN_FILE=cross/cortex-m0plus.cmake -DCMAKE_BUILD_TYPE=MinSizeRel >/dev/null
+	@cmake --build $(FW_CROSS) -j2 >/dev/null
+	@cmake --build $(FW_CROSS) --target padfw_size | grep -v -E "^\[|Built target|pad firmware core on|make\[|Leaving|Entering"
 
 # ---- Python ----------------------------------------------------------------------------------
 protocol-check: venv

@@ -68,6 +68,7 @@ SIM_NAME = "padfw-sim"
 BENCH_NAME = "padfw-bench"
 # Same configuration as `make firmware`, so Python and make share one build tree.
 CMAKE_CONFIGURE_ARGS = ("-DCMAKE_BUILD_TYPE=Debug", "-DPADFW_SANITIZE=ON")
+CLANG = shutil.which("clang")  # like the Makefile: clang when present (it adds the fuzz target)
 SOURCE_GLOBS = ("CMakeLists.txt", "src/*.c", "include/*.h", "ports/host/*.c", "ports/host/*.h")
 DEFAULT_START_TIMEOUT_S = 15.0
 
@@ -115,7 +116,8 @@ def build_padfw(*, force: bool = False, targets: Sequence[str] = (SIM_NAME, BENC
         if not force and not _is_stale(binary) and not _is_stale(BUILD_DIR / BENCH_NAME):
             return binary
         if not (BUILD_DIR / "CMakeCache.txt").exists():
-            _run_build_step([cmake, "-S", str(FIRMWARE_DIR), "-B", str(BUILD_DIR), *CMAKE_CONFIGURE_ARGS])
+            compiler = [f"-DCMAKE_C_COMPILER={CLANG}"] if CLANG else []
+            _run_build_step([cmake, "-S", str(FIRMWARE_DIR), "-B", str(BUILD_DIR), *CMAKE_CONFIGURE_ARGS, *compiler])
         _run_build_step([cmake, "--build", str(BUILD_DIR), "-j2", "--target", *targets])
     if not binary.exists():
         raise PadfwBuildError(f"build finished but {binary} is missing")
