@@ -209,6 +209,7 @@ class PadDetector:
         self._outer_xy = np.array([[m.x_m, m.y_m] for m in self._blobs]).reshape(-1, 2)
         self._mode = DetectionMode.NONE
         self._lock_box: tuple[int, int, int, int] | None = None
+        self._lock_marker_boxes: list[tuple[int, int, int, int]] | None = None
         self._lock_mode = DetectionMode.NONE
 
     # ---- state ----------------------------------------------------------------------------
@@ -219,6 +220,8 @@ class PadDetector:
     def reset(self) -> None:
         self._mode = DetectionMode.NONE
         self._lock_box = None
+        self._lock_marker_boxes = None
+        self._lock_mode = DetectionMode.NONE
 
     def _select_mode(self, h: float) -> DetectionMode:
         c = self.config
@@ -319,12 +322,15 @@ class PadDetector:
                 timings: dict[str, float], t0: float) -> Detection:
         c = self.config
         W, H = self.camera.width_px, self.camera.height_px
-        windows: list[tuple[int, int, int, int]] = []
+        windows: list[list[tuple[int, int, int, int]]] = []
         if self._lock_mode is not mode:
             self._lock_box = None  # a lock from another mode looked for other markers
+            self._lock_marker_boxes = None
+        if self._lock_marker_boxes is not None and mode is not DetectionMode.ARUCO:
+            windows.append(self._lock_marker_boxes)   # every marker was seen: a small window around each
         if self._lock_box is not None:
-            windows.append(self._lock_box)
-        windows.append((0, 0, W, H))
+            windows.append([self._lock_box])
+        windows.append([(0, 0, W, H)])
         last: Detection | None = None
         if mode is DetectionMode.ARUCO and self._lock_box is not None and self._aruco is not None:
             # locked in ArUco mode: the marker is where it was, go straight to ArUco on that crop
@@ -341,13 +347,14 @@ class PadDetector:
                     det.timings_s["total"] = time.perf_counter() - t0
                     return det
         for wi, win in enumerate(windows):
-            det = self._detect_in(img, h, roll, pitch, t_s, mode, timings, win, used_roi=(wi == 0 and len(windows) == 2))
+            det = self._detect_in(img, h, roll, pitch, t_s, mode, timings, win, used_roi=wi < len(windows) - 1)
             if det.ok:
                 self._update_lock(det)
                 det.timings_s["total"] = time.perf_counter() - t0
                 return det
             last = det
         self._lock_box = None
+        self._lock_marker_boxes = None
         assert last is not None
         last.timings_s["total"] = time.perf_counter() - t0
         return last
@@ -368,30 +375,47 @@ class PadDetector:
             self._lock_box = None  # no gain from a window that big
         else:
             self._lock_box = (x0, y0, x1, y1)
-            self._lock_mode = det.mode
+        self._lock_mode = det.mode
+        self._lock_marker_boxes = None
+        if not missing and det.mode is not DetectionMode.ARUCO:
+            f = self.camera.focal_px / max(det.height_m, 0.1)
+            boxes = []
+            for mid in sorted(set(det.marker_ids.tolist())):
+                sel = det.marker_ids == mid
+                pu, pv = det.image_points_px[sel, 0], det.image_points_px[sel, 1]
+                half = 0.5 * self.pad_info.marker(mid).outer_size_m * f * self.config.size_tolerance
+                mm = int(self.config.roi_margin_px * 0.6 + half) + 3
+                boxes.append((max(0, int(pu.min()) - mm), max(0, int(pv.min()) - mm),
+                              min(W, int(pu.max()) + mm + 1), min(H, int(pv.max()) + mm + 1)))
+            if sum((b[2] - b[0]) * (b[3] - b[1]) for b in boxes) < 0.5 * (x1 - x0) * (y1 - y0):
+                self._lock_marker_boxes = boxes
 
     def _detect_in(self, img: np.ndarray, h: float, roll: float, pitch: float, t_s: float, mode: DetectionMode,
-                   timings: dict[str, float], win: tuple[int, int, int, int], used_roi: bool) -> Detection:
+                   timings: dict[str, float], wins: list[tuple[int, int, int, int]], used_roi: bool) -> Detection:
         c = self.config
-        ts = time.perf_counter()
         base = dict(t_s=t_s, mode=mode, height_m=h, roll_rad=roll, pitch_rad=pitch, timings_s=timings, used_roi=used_roi)
-        # 3. signal image in the window
-        x0, y0, x1, y1 = win
-        sub = img[y0:y1, x0:x1].astype(np.float32)
-        sig, sigma = self._signal(sub, local=mode is not DetectionMode.ARUCO)
-        thr = max(c.threshold_sigma * sigma, c.min_threshold)
-        timings["background"] = timings.get("background", 0.0) + time.perf_counter() - ts
-        # 4. blobs (size gate from the height prior before any per-component work)
-        ts = time.perf_counter()
         f = self.camera.focal_px
         tol_size = c.size_tolerance
         blob_edge = (self._blobs[0].outer_size_m if self._blobs else 0.04) * f / h
         plate_edge = (self._plate.outer_size_m if self._plate is not None else 0.12) * f / h
         max_edge = max(blob_edge, plate_edge) * tol_size + 3
-        blobs = self._components(sig, thr, max(c.weight_sigma * sigma, 0.5 * c.min_threshold), x0, y0,
-                                 max_edge_px=None if mode is DetectionMode.ARUCO else max_edge,
-                                 centroids=mode is not DetectionMode.ARUCO)
-        timings["blobs"] = timings.get("blobs", 0.0) + time.perf_counter() - ts
+        blobs: list[_Blob] = []
+        for (x0, y0, x1, y1) in wins:
+            # 3. signal image in the window (small per-marker windows: the window's median is the background)
+            ts = time.perf_counter()
+            sub = img[y0:y1, x0:x1].astype(np.float32)
+            sig, sigma = self._signal(sub, local=mode is not DetectionMode.ARUCO and len(wins) == 1)
+            thr = max(c.threshold_sigma * sigma, c.min_threshold)
+            timings["background"] = timings.get("background", 0.0) + time.perf_counter() - ts
+            # 4. blobs (size gate from the height prior before any per-component work)
+            ts = time.perf_counter()
+            found = self._components(sig, thr, max(c.weight_sigma * sigma, 0.5 * c.min_threshold), x0, y0,
+                                     max_edge_px=None if mode is DetectionMode.ARUCO else max_edge,
+                                     centroids=mode is not DetectionMode.ARUCO)
+            for b in found:  # windows may overlap: keep one copy of each blob
+                if not any(abs(b.u - o.u) < 1.0 and abs(b.v - o.v) < 1.0 for o in blobs):
+                    blobs.append(b)
+            timings["blobs"] = timings.get("blobs", 0.0) + time.perf_counter() - ts
         is_plate = [plate_edge / tol_size - 2 <= b.edge_px <= plate_edge * tol_size + 3 for b in blobs]
         is_blob = [b.edge_px <= blob_edge * tol_size + 3 for b in blobs]
         cand_px = np.array([[b.u, b.v] for b in blobs]).reshape(-1, 2)
@@ -402,7 +426,7 @@ class PadDetector:
         aruco_corners: np.ndarray | None = None
         if mode in (DetectionMode.ARUCO, DetectionMode.MIXED) and self._aruco is not None:
             ts = time.perf_counter()
-            aruco_corners = self._find_aruco(img, sub, sig, blobs, is_plate, mode, plate_edge, win)
+            aruco_corners = self._find_aruco(img, blobs, is_plate, mode, plate_edge)
             timings["aruco"] = timings.get("aruco", 0.0) + time.perf_counter() - ts
 
         # 6. projection to S
@@ -490,8 +514,8 @@ class PadDetector:
         return out
 
     # ---- 5. ArUco --------------------------------------------------------------------------
-    def _find_aruco(self, img: np.ndarray, sub: np.ndarray, sig: np.ndarray, blobs: list[_Blob], is_plate: list[bool],
-                    mode: DetectionMode, plate_edge: float, win: tuple[int, int, int, int]) -> np.ndarray | None:
+    def _find_aruco(self, img: np.ndarray, blobs: list[_Blob], is_plate: list[bool], mode: DetectionMode,
+                    plate_edge: float) -> np.ndarray | None:
         c = self.config
         W, H = self.camera.width_px, self.camera.height_px
         boxes: list[tuple[int, int, int, int]] = []
