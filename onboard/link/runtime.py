@@ -149,7 +149,7 @@ class LatencyStats:
             "frame_to_measurement_p99_ms": 1e3 * pct(self.frame_to_measurement_s, 99),
             "setpoint_rate_wall_hz": rate,
             "setpoint_rate_sim_hz": rate / speed if rate == rate else rate,
-            "fixes": float(len(self.frame_to_setpoint_s)),
+            "fused_fixes": float(len(self.frame_to_setpoint_s)),
         }
 
 
@@ -192,6 +192,7 @@ class OnboardApp:
         self.pad = None
         self.link: MavLink | None = None
         self._guidance_lock = threading.Lock()
+        self._wake = threading.Event()
 
     # ------------------------------------------------------------------ reporting
     def emit(self, event: str, **fields: object) -> None:
@@ -276,6 +277,7 @@ class OnboardApp:
             self.fixes += 1
             self.latency.frame_to_measurement_s.append(self.clock() - frame.t_capture_s)
             self._meas_q.append((frame.t_capture_s, res.measurement, att))
+            self._wake.set()  # the control loop fuses and acts on it now
 
     def _height(self) -> float | None:
         now = self.clock()
@@ -322,7 +324,8 @@ class OnboardApp:
             if inn.accepted:
                 self._pending_fix_t.append(t_cap)
             new_fix = (t_cap, meas, att)
-        if not send_setpoint:
+        # a freshly fused fix is acted on at once, not at the next cadence tick (latency)
+        if not send_setpoint and not self._pending_fix_t:
             return
         tel = link.telemetry()
         est = self.ekf.output(t)
@@ -423,8 +426,14 @@ class OnboardApp:
             if self.cfg.status_line and time.monotonic() - self._last_status_wall >= 1.0:
                 self._last_status_wall = time.monotonic()
                 self._print_status(t)
+            if self._wake.is_set():
+                self._wake.clear()
+                continue  # a fix arrived while stepping: handle it without sleeping
             next_t += period
-            self.clock.sleep_until(next_t)
+            self._wake.wait(max(0.0, self.clock.wall_s(next_t - self.clock())))
+            if self._wake.is_set():
+                self._wake.clear()
+                next_t -= period  # an extra iteration for the fix; keep the cadence
             if self.clock() - next_t > 1.0:
                 next_t = self.clock()
 
