@@ -12,7 +12,7 @@
  *               (the current whose Peltier heat balances the module's leak and the face's loss
  *               at the target) plus a PI on the face error (amperes).
  *   4. share:   each demand's power bound (drive.h, from the operating point just measured)
- *               -> weighted water-filling under (1 - budget_margin) x min(power_limit, 10 W)
+ *               -> weighted water-filling under min(power_limit, 10 W) minus the margin
  *               -> the largest voltage whose bound fits the share -> duty.
  *   5. actuate: pwm_set per channel, load switch.
  */
@@ -58,7 +58,8 @@ typedef struct pad_cfg {
     float supply_mv_per_count;
     uint16_t supply_min_mv;      /* latch supply_undervoltage below */
     uint16_t supply_max_mv;      /* latch supply_overvoltage above */
-    float budget_margin;         /* fraction of the limit held back for model error and noise */
+    float budget_margin;         /* fraction of the limit held back for model error ... */
+    uint16_t budget_margin_min_mw; /* ... but at least this: current-ADC noise x voltage */
     uint16_t runaway_window_ticks;
     int16_t runaway_min_progress_cdegk; /* progress toward the target required per window */
     int16_t runaway_wrong_way_cdegk;    /* movement away from the target that trips at once */
@@ -146,6 +147,9 @@ pad_err_t pad_regs_write(pad_t *pad, uint16_t addr, uint16_t count, const uint16
 /* Set the power limit (mW, clamped to 10 W). A lower limit takes effect at once: outputs are
  * scaled down before this returns, so no later measurement exceeds it. */
 void pad_power_limit_set_mw(pad_t *pad, uint32_t limit_mw);
+
+/* The power the budget may hand out under the limit in force (limit minus margin). */
+uint32_t pad_budget_mw(const pad_t *pad);
 
 /* Clear latched faults: bit n clears channel n, bit 15 the global faults. */
 void pad_faults_clear(pad_t *pad, uint16_t mask);

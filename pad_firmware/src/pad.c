@@ -263,6 +263,15 @@ static void channel_drive(pad_t *pad, uint8_t i, const drive_model_t *m, float v
     output_set(pad, i, (int16_t)(drive_sign(ch) * duty_pm));
 }
 
+uint32_t pad_budget_mw(const pad_t *pad) {
+    const float limit = (float)pad->power_limit_mw;
+    float margin = limit * pad->cfg.budget_margin;
+    if (margin < (float)pad->cfg.budget_margin_min_mw) {
+        margin = (float)pad->cfg.budget_margin_min_mw;
+    }
+    return limit > margin ? (uint32_t)(limit - margin) : 0u;
+}
+
 void pad_power_limit_set_mw(pad_t *pad, uint32_t limit_mw) {
     const uint16_t old = pad->power_limit_mw;
     pad->power_limit_mw = (uint16_t)budget_clamp_mw(limit_mw);
@@ -278,7 +287,7 @@ void pad_power_limit_set_mw(pad_t *pad, uint32_t limit_mw) {
     }
     const float measured_w = (float)pad->total_power_mw * 0.001f;
     const float worst_w = predicted_w > measured_w ? predicted_w : measured_w;
-    const float limit_w = (float)pad->power_limit_mw * 0.001f * (1.0f - pad->cfg.budget_margin);
+    const float limit_w = (float)pad_budget_mw(pad) * 0.001f;
     if (worst_w <= limit_w) {
         return;
     }
@@ -377,7 +386,7 @@ void pad_tick(pad_t *pad) {
 
     /* 4. share the limit */
     uint32_t alloc_mw[PAD_CHANNELS];
-    const uint32_t limit_mw = (uint32_t)((float)pad->power_limit_mw * (1.0f - cfg->budget_margin));
+    const uint32_t limit_mw = pad_budget_mw(pad);
     (void)budget_allocate_mw(demand_mw, weight, PAD_CHANNELS, limit_mw, alloc_mw);
 
     /* 5. actuate */

@@ -47,6 +47,8 @@ void pad_cfg_default(pad_cfg_t *cfg) {
     cfg->supply_min_mv = 10000;
     cfg->supply_max_mv = 14500;
     cfg->budget_margin = 0.03f;
+    /* 4 channels x ~1.5 counts x 2 mA x up to 6 V of measurement noise, with room to spare. */
+    cfg->budget_margin_min_mw = 60;
     cfg->runaway_window_ticks = 300;
     cfg->runaway_min_progress_cdegk = 100;
     cfg->runaway_wrong_way_cdegk = 200;

@@ -84,7 +84,7 @@ static void cap_holds_under_random_commands(uint32_t seed, double hours) {
                 case 3: w(REGMAP_HR_CH_CONTRAST_TARGET_K(i), (uint16_t)rr(0, 3000)); break;
                 case 4: w(REGMAP_HR_CH_POLARITY(i), (uint16_t)rr(0, 1)); break;
                 case 5: w(REGMAP_HR_CH_PRIORITY(i), (uint16_t)rr(0, 1000)); break;
-                case 6: w(REGMAP_HR_POWER_LIMIT_W, (uint16_t)rr(0, 65535)); break;
+                case 6: w(REGMAP_HR_POWER_LIMIT_W, (uint16_t)(rr(0, 2) == 0 ? rr(0, 600) : rr(0, 65535))); break; /* small limits: noise vs margin */
                 case 7: w(REGMAP_HR_REFERENCE_TEMP_C, (uint16_t)(int16_t)rr(-2000, 4500)); break;
                 case 8: h.plant.ambient_c = (float)rr(-20, 45); break;
                 default: w(REGMAP_HR_CLEAR_FAULTS, 0xFFFF); break;
@@ -123,5 +123,6 @@ int main(void) {
     cap_holds_under_random_commands(1, 2.0);
     cap_holds_under_random_commands(2, 1.0);
     cap_holds_under_random_commands(3, 1.0);
+    cap_holds_under_random_commands(4, 1.0);
     TEST_END();
 }

@@ -200,6 +200,15 @@ static void bench_cap(double hours) {
         const uint16_t limit = h->pad.power_limit_mw < limit_before ? h->pad.power_limit_mw : limit_before;
         if (h->pad.total_power_mw > limit) {
             violations++;
+            if (getenv("PADFW_BENCH_DEBUG") != NULL) {
+                fprintf(stderr, "tick %llu: measured %u > limit %u (before %u)", (unsigned long long)k,
+                        h->pad.total_power_mw, limit, limit_before);
+                for (uint8_t i = 0; i < PAD_CHANNELS; i++) {
+                    fprintf(stderr, " | ch%u P=%u alloc=%u d=%d pol=%u", i, h->pad.ch[i].power_mw, h->pad.ch[i].alloc_mw,
+                            h->pad.ch[i].duty_permille, h->pad.ch[i].polarity);
+                }
+                fprintf(stderr, "\n");
+            }
         }
         if (h->pad.total_power_mw + 500u > limit) {
             limited_ticks++;
@@ -273,7 +282,10 @@ static void bench_faults(void) {
             const bool bit = (pad_channel_faults(&h->pad, ch) & fc->expect) != 0u;
             bool off = true;
             for (uint8_t i = 0; i < PAD_CHANNELS; i++) {
-                const bool this_off = h->pad.ch[i].duty_permille == 0 && fabsf(h->plant.ch[i].current_a) < 1e-3f;
+                /* The plant's current follows the bridge at once; a stuck bridge only stops
+                 * when the load switch opens. */
+                const bool stuck = (h->plant.ch[i].inject & PLANT_INJECT_DRIVER_STUCK) != 0u;
+                const bool this_off = h->plant.ch[i].duty_permille == 0 && (!stuck || !h->plant.load_switch_closed);
                 if (i == ch || fc->kind != 0 || fc->inject == PAD_SIM_FAULT_DRIVER_STUCK) {
                     off = off && this_off;
                 }
