@@ -14,14 +14,32 @@ from .conftest import HOME, wait_until
 DASH = "http://dash.example/{pad_id}/"
 
 
-@pytest.fixture
-def running(tmp_path, fleet_factory):
-    with start_registry(tmp_path, extra_args=["--dashboard-url", DASH]) as reg:
-        fleet = fleet_factory(reg.zenoh_endpoint, count=6, seed=3)
+@pytest.fixture(scope="module")
+def _shared(tmp_path_factory):
+    """One registry process and fleet for the module (process start-up dominates otherwise)."""
+    from registry.simpad import SimPadFleet, fleet_infos
+    from registry.zenoh_config import ZenohSettings
+
+    tmp = tmp_path_factory.mktemp("http")
+    with start_registry(tmp, extra_args=["--dashboard-url", DASH]) as reg:
+        fleet = SimPadFleet(fleet_infos(6, center=HOME, seed=3), period_s=0.5,
+                            settings=ZenohSettings(connect=(reg.zenoh_endpoint,))).start()
         http = httpx.Client(base_url=reg.http_url, timeout=5.0)
-        wait_until(lambda: http.get("/api/health").json()["ready"] == 6, what="6 ready pads over HTTP")
-        yield reg, fleet, http
-        http.close()
+        try:
+            yield reg, fleet, http
+        finally:
+            http.close()
+            fleet.close()
+
+
+@pytest.fixture
+def running(_shared):
+    """The shared registry with every pad READY again (tests change states)."""
+    reg, fleet, http = _shared
+    for p in fleet.pad_ids:
+        fleet.set_state(p, PadState.READY)
+    wait_until(lambda: http.get("/api/health").json()["ready"] == 6, what="6 ready pads over HTTP")
+    return reg, fleet, http
 
 
 def _dist(fleet, pad_id):
