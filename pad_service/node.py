@@ -167,12 +167,9 @@ class PadNode:
     def _on_session(self, query: zenoh.Query) -> None:
         try:
             if self.service.controls.standby:
-                # Authenticity is still checked first, so a forged request learns nothing.
-                pass
-            reply = self.service.sessions.handle_bytes(_payload(query)) if not self.service.controls.standby \
-                else self._standby_reply(query)
-            if reply is None:
-                return
+                reply = self._standby_reply(query)  # authenticity is still checked first
+            else:
+                reply = self.service.sessions.handle_bytes(_payload(query))
             query.reply(keys.pad_session(self.pad_id), reply.to_bytes())
         except SessionRefused as exc:
             _err(query, str(exc))

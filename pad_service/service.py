@@ -48,6 +48,7 @@ log = logging.getLogger("tland.pad")
 
 PLAN_REASSERT_S = 2.0
 STALE_CHECK_S = 0.05
+REFERENCE_DEADBAND_K = 0.2
 GLOBAL_ONLY_FAULTS = frozenset({"watchdog", "supply_undervoltage", "supply_overvoltage", "internal"})
 POWER_MISMATCH_PERSIST_S = 2.0
 SENSOR_MAX_AGE_FACTOR = 4.0  # a sensor value older than this many poll periods is not used
@@ -263,10 +264,13 @@ class PadService:
     def compute_plan(self) -> BudgetPlan:
         allowed, _ = self._heating_allowed()
         session = self.sessions.current()
+        # Polarity is part of the geometry a vehicle fetched at the start of its session: it never
+        # flips under a vehicle, only between sessions.
+        ambient = self.ambient_c if session is None else None
         plan = plan_budget(self._info_base, self.config.budget, heating_on=allowed, session_active=session is not None,
                            height_m=session.height_m if session else None, phase=session.phase if session else None,
                            contrast_target_k=self.contrast_target_k(), background_c=self._fresh_background(),
-                           ambient_c=self.ambient_c, current_polarity=self.polarity)
+                           ambient_c=ambient, current_polarity=self.polarity)
         if plan.polarity is not self.polarity:
             old, self.polarity = self.polarity, plan.polarity
             est = ", ".join(f"{k} {v:.1f} W" for k, v in plan.estimated_power_w.items())
@@ -304,6 +308,7 @@ class PadService:
                 last_hb = -math.inf
                 last_plan_mono = -math.inf
                 last_plan: tuple | None = None
+                last_ref: float | None = None
                 first = True
                 while not self._stopping:
                     t0 = self.clock.monotonic_s()
@@ -329,10 +334,13 @@ class PadService:
                             await self.link.write_sim_world(**kw)
                     plan = self.compute_plan()
                     ref = self._fresh_background()
-                    key = (plan, None if ref is None else round(ref, 1))
+                    if ref is not None and last_ref is not None and abs(ref - last_ref) < REFERENCE_DEADBAND_K:
+                        ref = last_ref  # sensor noise is not worth a bus write
+                    key = (plan.power_limit_w, plan.channels, plan.heating_on, ref)
                     if key != last_plan or self._plan_dirty or now - last_plan_mono >= PLAN_REASSERT_S:
                         self._plan_dirty = False
                         await self.link.write_plan(plan, reference_temp_c=ref)
+                        last_ref = ref
                         if self.plan is None or self.plan.reason != plan.reason:
                             self.event("budget", f"budget: {plan.reason} (limit {plan.power_limit_w:g} W)")
                         self.plan, last_plan, last_plan_mono = plan, key, now
@@ -425,7 +433,7 @@ class PadService:
                 self.supply_power_w, self._supply_mono = reading.power_w, now
                 self._sensor_ok("ina226")
             except SensorError as exc:
-                self._ina_configured = False if "calibration" in str(exc) else self._ina_configured
+                self._ina_configured = False  # reconfigure next time (a reset chip lost its calibration)
                 self._sensor_failed("ina226", f"supply monitor INA226: {exc}")
         if self.mlx is not None:
             try:
@@ -544,6 +552,8 @@ class PadService:
             r, _ = assess(inputs, self.readiness._memory, self.readiness.config)
         self._readiness = r
         reasons = list(r.reasons)
+        if r.state is PadState.WARMING and plan is not None and plan.channels and plan.channels[0].contrast_k < target:
+            reasons.insert(0, plan.reason)  # keep-warm: the pad holds less than the landing contrast on purpose
         if r.state is PadState.STALE and self._link_problem:
             reasons.append(f"link: {self._link_problem}")
         markers = []

@@ -177,3 +177,59 @@ def test_corrupted_and_dropped_bytes_never_crash_the_service(tmp_path):
         pad.stop()
         proxy.close()
         fw.stop()
+
+
+def _session(z, pad, vehicle, action=SessionAction.RESERVE, session_id=None) -> SessionReply:
+    req = signed_request(pad, vehicle, action, session_id)
+    replies = list(z.get(keys.pad_session(pad.pad_id), payload=req.to_bytes(), timeout=5))
+    return parse(SessionReply, replies[0].ok.payload.to_bytes())
+
+
+def test_idle_off_heats_only_for_a_session(tmp_path):
+    cfg = tmp_path / "pad.toml"
+    cfg.write_text('[budget]\nidle = "off"\n')
+    pad = start_sim_pad(tmp_path, pad_id="pad-idle", time_scale=TIME_SCALE, extra_args=["--config", str(cfg)])
+    z = zenoh_client(pad.zenoh_endpoint)
+    try:
+        wait_for(lambda: status(pad).state is PadState.OFF, 10, "OFF without a session")
+        st = status(pad)
+        assert any("idle mode is off" in r for r in st.reasons) and st.total_power_w < 0.05
+        grant = _session(z, pad, "uav-idle")
+        assert grant.granted
+        wait_for(lambda: status(pad).state is PadState.READY, WARM_TIMEOUT_S, "READY with a session", 0.2)
+        assert _session(z, pad, "uav-idle", SessionAction.RELEASE, grant.session_id).granted
+        wait_for(lambda: status(pad).state is PadState.OFF, 5, "OFF again after the release")
+    finally:
+        z.close()
+        pad.stop()
+
+
+def test_standby_refuses_sessions_until_it_ends(pad):
+    auth = {"Authorization": f"Bearer {pad.operator_token}"}
+    z = zenoh_client(pad.zenoh_endpoint)
+    try:
+        assert httpx.post(pad.http_url + "/api/control/standby", json={"on": True}, headers=auth, timeout=5).json()["ok"]
+        wait_for(lambda: status(pad).state is PadState.OFF, 5, "OFF in standby")
+        refused = _session(z, pad, "uav-s")
+        assert not refused.granted and "standby" in refused.reason
+        assert httpx.post(pad.http_url + "/api/control/standby", json={"on": False}, headers=auth, timeout=5).json()["ok"]
+        grant = _session(z, pad, "uav-s")
+        assert grant.granted
+        _session(z, pad, "uav-s", SessionAction.RELEASE, grant.session_id)
+    finally:
+        z.close()
+    wait_for(lambda: status(pad).state is PadState.READY, WARM_TIMEOUT_S, "READY after standby", 0.2)
+
+
+def test_warm_ground_flips_the_markers_cold_and_still_gets_ready(tmp_path):
+    pad = start_sim_pad(tmp_path, pad_id="pad-hot-day", time_scale=TIME_SCALE, ambient_c=35.0,
+                        extra_args=["--background-c", "50"])
+    try:
+        wait_for(lambda: status(pad).state is PadState.READY, WARM_TIMEOUT_S, "READY on a hot day", 0.2)
+        st = status(pad)
+        info = httpx.get(pad.http_url + "/api/info", timeout=5).json()
+        assert {m["polarity"] for m in info["markers"]} == {"cold"}
+        assert all(m.polarity.value == "cold" and m.contrast_k <= -7.0 for m in st.markers)
+        assert st.background_temp_c > 45
+    finally:
+        pad.stop()
