@@ -12,6 +12,7 @@ Discovery (all keys from :mod:`protocol.keys`)::
     queryable tland/registry/pads        ?near=LAT,LON;radius_m=R;ready=true;online=true;limit=N
                                           -> RegistryAnswer, or reply_err(ErrorReply)
     queryable tland/registry/pad/{id}    ?since=UNIX_S;limit=N -> RegistryPadHistory
+                                          (a wildcard id: one reply per known pad)
 
 Zenoh delivers samples on its own threads; they only touch the in-memory table (under a lock)
 and queue store writes. One writer thread applies those writes in batches (one transaction per
@@ -551,13 +552,26 @@ class Registry:
     def _on_pad_query(self, query: zenoh.Query) -> None:
         key = str(query.key_expr)
         pad_id = key.rsplit("/", 1)[-1]
+        wildcard = "*" in key or "$" in key
         try:
-            keys.validate_id(pad_id, "pad id")
+            if not wildcard:
+                keys.validate_id(pad_id, "pad id")
             since_s, limit = parse_history_params(dict(query.parameters))
         except (InvalidIdError, MessageValidationError) as exc:
             with self._lock:
                 self.stats.bad_queries += 1
             query.reply_err(error_reply(exc, "bad registry pad query").to_bytes())
+            return
+        if wildcard:
+            # e.g. tland/registry/** or tland/registry/pad/*: one reply per known pad that matches.
+            with self._lock:
+                ids = sorted(e.pad_id for e in self._entries.values() if e.record is not None)
+            for pid in ids:
+                k = keys.registry_pad(pid)
+                if query.key_expr.intersects(zenoh.KeyExpr(k)):
+                    h = self.pad_history(pid, since_s, limit)
+                    if h is not None:
+                        query.reply(k, h.to_bytes())
             return
         hist = self.pad_history(pad_id, since_s, limit)
         if hist is None:

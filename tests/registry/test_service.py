@@ -196,3 +196,16 @@ def test_config_validation_names_the_field():
         RegistryConfig(max_status_age_s=0)
     with pytest.raises(RegistryConfigError, match="dashboard_url_template"):
         RegistryConfig(dashboard_url_template="ftp://x/{pad_id}")
+
+
+def test_wildcard_queries_get_one_answer_per_pad_and_the_list(endpoint, registry_factory, fleet_factory, client_factory):
+    reg = registry_factory(endpoint)
+    fleet = fleet_factory(endpoint, count=3)
+    wait_until(lambda: reg.snapshot_stats().pads == 3, what="3 pads")
+    client = client_factory(endpoint)
+    ok, err = _get(client, "tland/registry/pad/*?limit=1")
+    assert not err
+    assert sorted(parse(RegistryPadHistory, b).record.pad_id for b in ok) == sorted(fleet.pad_ids)
+    ok, err = _get(client, f"{keys.REGISTRY_ALL}?limit=5")
+    assert not err and len(ok) == 4  # the pads list + three pad records
+    assert sum(1 for b in ok if b"\"query\"" in b) == 1
