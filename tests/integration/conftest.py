@@ -171,3 +171,13 @@ def zenoh_peer(sim_pad):
     s = open_session(mode="peer", connect=[sim_pad.zenoh_endpoint], listen=["tcp/127.0.0.1:0"])
     yield s
     s.close()
+
+
+@pytest.fixture
+def fresh_world(tmp_path):
+    """A world with its own pad: for tests that leave the pad reserved (a vehicle that lost its link
+    keeps its session while the autopilot's failsafe flies it) or change the pad's state."""
+    with start_sim_pad(tmp_path, pad_id="pad-fresh", time_scale=PAD_TIME_SCALE) as pad:
+        w = World(tmp_path, pad)
+        yield w
+        w.stop_all()

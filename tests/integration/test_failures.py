@@ -15,11 +15,12 @@ from protocol.messages import Intent
 TAKEOFF_M = 4.0
 
 
-def test_px4_link_loss_mid_approach_vehicle_holds(world):
+def test_px4_link_loss_mid_approach_vehicle_holds(fresh_world):
+    world = fresh_world
     fc = world.sim_fc("px4", "--drop-link-below-m", "2.5", "--loss-action", "hold")
     ob = world.onboard(fc, "--takeoff-height", str(TAKEOFF_M), "--hover-s", "1")
     drop = fc.wait_event(lambda e: e["event"] == "link_drop", 90)
-    hold = fc.wait_event(lambda e: e["event"] == "mode" and e["mode"] == "AUTO.LOITER", 10)
+    hold = fc.wait_event(lambda e: e["event"] == "mode" and e["mode"] == "AUTO.LOITER" and e["t_s"] >= drop["t_s"], 10)
     # the last setpoint (descending at <= 1 m/s) flies on for COM_OF_LOSS_T = 1 s, then the hold
     assert hold["t_s"] - drop["t_s"] == pytest.approx(1.0, abs=0.2)
     ob.wait_event(lambda e: e["event"] == "link" and e.get("state") == "lost", 10)
@@ -35,12 +36,14 @@ def test_px4_link_loss_mid_approach_vehicle_holds(world):
     assert not any(e["event"] == "touchdown" for e in fc.events)
 
 
-def test_ardupilot_link_loss_mid_approach_lands_per_policy(world):
+def test_ardupilot_link_loss_mid_approach_lands_per_policy(fresh_world):
+    world = fresh_world
     fc = world.sim_fc("ardupilot", "--drop-link-below-m", "2.5", "--loss-action", "land")
     ob = world.onboard(fc, "--takeoff-height", str(TAKEOFF_M), "--hover-s", "1")
-    fc.wait_event(lambda e: e["event"] == "link_drop", 90)
+    drop = fc.wait_event(lambda e: e["event"] == "link_drop", 90)
     # GUIDED keeps the last setpoint for its 3 s timeout, then the policy: LAND
-    fc.wait_event(lambda e: e["event"] == "mode" and e["mode"] == "LAND", 10)
+    land = fc.wait_event(lambda e: e["event"] == "mode" and e["mode"] == "LAND", 10)
+    assert land["t_s"] - drop["t_s"] == pytest.approx(3.0, abs=0.3)
     fc.wait_event(lambda e: e["event"] == "touchdown", 30)
     fc.wait_event(lambda e: e["event"] == "mode" and not e["armed"], 10)
     ob.wait_event(lambda e: e["event"] == "link" and e.get("state") == "lost", 10)
@@ -75,28 +78,20 @@ def test_second_vehicle_refused_while_the_first_holds_the_pad(world, zenoh_peer)
     assert ob.wait_exit(120) == 0 and ob.result()["outcome"] == "landed"
 
 
-def test_pad_not_ready_mid_approach_stops_the_descent(tmp_path):
-    from conftest import PAD_TIME_SCALE, World  # noqa: PLC0415
-
-    from pad_service.testing import start_sim_pad
-
-    with start_sim_pad(tmp_path, pad_id="pad-nr", time_scale=PAD_TIME_SCALE) as pad:
-        w = World(tmp_path, pad)
-        try:
-            fc = w.sim_fc("px4")
-            ob = w.onboard(fc, "--takeoff-height", "8", "--hover-s", "1")
-            ob.wait_event(lambda e: e["event"] == "phase" and e["to"] == "approach", 120)
-            r = httpx.post(f"{pad.http_url}/api/control/heating", json={"on": False},
-                           headers={"Authorization": f"Bearer {pad.operator_token}"}, timeout=5)
-            assert r.status_code == 200, r.text
-            closed = ob.wait_event(lambda e: e["event"] == "gate" and not e["ok"], 10)
-            assert "pad" in closed["reason"] or "session" in closed["reason"]
-            hold = ob.wait_event(lambda e: e["event"] == "phase" and e["to"] == "hold", 5)
-            assert "not ready" in hold["reason"] or "session" in hold["reason"]
-            n0 = len(fc.truth())
-            time.sleep(2.0)  # 6 simulated seconds
-            heights = [-row["z_m"] for row in fc.truth()[n0:]]
-            assert heights and min(heights) > 4.5  # hold height 5 m: no descent towards a pad that is not ready
-            assert not any(e["event"] == "touchdown" for e in fc.events)
-        finally:
-            w.stop_all()
+def test_pad_not_ready_mid_approach_stops_the_descent(fresh_world):
+    w, pad = fresh_world, fresh_world.pad
+    fc = w.sim_fc("px4")
+    ob = w.onboard(fc, "--takeoff-height", "8", "--hover-s", "1")
+    ob.wait_event(lambda e: e["event"] == "phase" and e["to"] == "approach", 120)
+    r = httpx.post(f"{pad.http_url}/api/control/heating", json={"on": False},
+                   headers={"Authorization": f"Bearer {pad.operator_token}"}, timeout=5)
+    assert r.status_code == 200, r.text
+    closed = ob.wait_event(lambda e: e["event"] == "gate" and not e["ok"], 10)
+    assert "pad" in closed["reason"] or "session" in closed["reason"]
+    hold = ob.wait_event(lambda e: e["event"] == "phase" and e["to"] == "hold", 5)
+    assert "not ready" in hold["reason"] or "session" in hold["reason"]
+    n0 = len(fc.truth())
+    time.sleep(2.0)  # 6 simulated seconds
+    heights = [-row["z_m"] for row in fc.truth()[n0:]]
+    assert heights and min(heights) > 4.5  # hold height 5 m: no descent towards a pad that is not ready
+    assert not any(e["event"] == "touchdown" for e in fc.events)
