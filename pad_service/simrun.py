@@ -18,6 +18,7 @@ import asyncio
 import logging
 import os
 import random
+import signal
 from collections.abc import Callable
 from pathlib import Path
 
@@ -55,6 +56,27 @@ def find_padfw_sim() -> Path:
         raise PadServiceError(f"cannot build padfw-sim: {exc}") from exc
 
 
+def kill_stale_padfw(pid_path: Path) -> int | None:
+    """Kill the padfw-sim a previous, killed service left behind (its pid file survived it).
+    Only a process whose command line is padfw-sim's is touched. Returns the pid killed."""
+    try:
+        pid = int(pid_path.read_text().strip())
+    except (OSError, ValueError):
+        return None
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0]
+    except OSError:
+        cmdline = b""
+    if not cmdline.endswith(b"padfw-sim"):
+        return None
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except OSError:
+        return None
+    log.warning("killed padfw-sim pid %d left behind by a previous run", pid)
+    return pid
+
+
 class PadfwSupervisor:
     """Keeps one :class:`sim.padfw.PadfwSim` running behind a stable symlink."""
 
@@ -77,6 +99,8 @@ class PadfwSupervisor:
         except ImportError as exc:
             raise PadServiceError(f"padfw-sim is not available in this build: {exc}") from exc
         self.data_dir.mkdir(parents=True, exist_ok=True)
+        if self.sim is None:
+            kill_stale_padfw(self.pid_path)
         try:
             if self._exe is None:
                 self._exe = find_padfw_sim()

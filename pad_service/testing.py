@@ -108,9 +108,13 @@ class SimPadProcess:
         return self.proc.returncode
 
     def kill(self) -> None:
+        """SIGKILL the service at once (a crash). Its padfw-sim child cannot be stopped by a
+        killed parent, so it is killed here too (from the pid file the service keeps)."""
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait(5)
+        from pad_service.simrun import kill_stale_padfw
+        kill_stale_padfw(self.data_dir / "padfw-sim.pid")
 
     def __enter__(self) -> SimPadProcess:
         return self
