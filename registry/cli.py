@@ -118,6 +118,8 @@ def serve_main(argv: list[str]) -> int:
                    help="a READY status older than this no longer counts as ready (default 5)")
     p.add_argument("--history-interval-s", type=float, default=None,
                    help="write a history sample at least this often per online pad (default 10)")
+    p.add_argument("--history-keep-days", type=float, default=None,
+                   help="delete status history older than this (default 30 days)")
     p.add_argument("--dashboard-url", metavar="TEMPLATE",
                    help="link for pads whose info has no dashboard_url, e.g. http://{pad_id}.pads.lan:8080/")
     p.add_argument("--web-dir", type=Path, default=None, help="fleet page directory (default: web/fleet in the repo)")
@@ -140,6 +142,8 @@ def serve_main(argv: list[str]) -> int:
             kw["max_status_age_s"] = args.max_status_age_s
         if args.history_interval_s is not None:
             kw["history_interval_s"] = args.history_interval_s
+        if args.history_keep_days is not None:
+            kw["history_keep_s"] = args.history_keep_days * 86400.0
         config = RegistryConfig(zenoh=settings, dashboard_url_template=args.dashboard_url, **kw)  # type: ignore[arg-type]
         store_ = open_store(db=args.db, dsn=args.dsn)
     except RegistryError as exc:

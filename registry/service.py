@@ -20,7 +20,8 @@ burst), one small pool fetches pad info (a blocking ``get`` must not run on a Ze
 thread), and a maintenance tick retries info that did not come and writes periodic history.
 
 History: a sample is written when a pad's state, ready flag or online flag changes, and at
-least every ``history_interval_s`` while nothing changes.
+least every ``history_interval_s`` while nothing changes; samples older than
+``history_keep_s`` (default 30 days) are deleted every ten minutes.
 
 Clocks: ``wall`` (Unix seconds) stamps first/last seen and history, since those cross process
 boundaries; ``monotonic`` measures status age for readiness.
@@ -64,6 +65,8 @@ DEFAULT_HISTORY_INTERVAL_S = 10.0
 DEFAULT_INFO_TIMEOUT_S = 2.0
 DEFAULT_INFO_RETRY_S = 1.0
 DEFAULT_TICK_S = 0.25
+DEFAULT_HISTORY_KEEP_S = 30 * 86400.0
+PRUNE_EVERY_S = 600.0
 MAX_HISTORY_LIMIT = 10_000
 
 
@@ -76,11 +79,13 @@ class RegistryConfig:
     """Write a history sample at least this often per online pad, even without a change."""
     info_timeout_s: float = DEFAULT_INFO_TIMEOUT_S
     info_retry_s: float = DEFAULT_INFO_RETRY_S
+    history_keep_s: float = DEFAULT_HISTORY_KEEP_S
+    """History older than this is deleted (checked every ``PRUNE_EVERY_S``)."""
     dashboard_url_template: str | None = None
     """Fallback link for pads whose info has no dashboard_url, with ``{pad_id}``."""
 
     def __post_init__(self) -> None:
-        for name in ("max_status_age_s", "history_interval_s", "info_timeout_s", "info_retry_s"):
+        for name in ("max_status_age_s", "history_interval_s", "info_timeout_s", "info_retry_s", "history_keep_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0 and v < 1e9):
                 raise RegistryConfigError(f"registry config: {name} must be a positive number of seconds, got {v!r}")
@@ -455,9 +460,14 @@ class Registry:
         return StatusSample(stamp_s=now, state=state, ready=ready, online=e.online)
 
     def _ticker(self) -> None:
+        next_prune = self._mono()
         while not self._stop.wait(DEFAULT_TICK_S):
             mono = self._mono()
             now = self._wall()
+            if mono >= next_prune:
+                next_prune = mono + PRUNE_EVERY_S
+                cutoff = now - self.config.history_keep_s
+                self._write(lambda st, c=cutoff: log.info("pruned %d history samples", st.prune_history(c)))
             retry: list[str] = []
             periodic: list[tuple[str, StatusSample]] = []
             with self._lock:

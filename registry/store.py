@@ -57,6 +57,10 @@ class RecordStore(abc.ABC):
         """Append one status sample to the pad's history."""
 
     @abc.abstractmethod
+    def prune_history(self, before_s: float) -> int:
+        """Delete history samples stamped before ``before_s``; returns how many."""
+
+    @abc.abstractmethod
     def get(self, pad_id: str) -> RegistryPadRecord | None:
         """The stored record, or None."""
 
@@ -196,6 +200,13 @@ class SqliteStore(RecordStore):
             "INSERT INTO history (pad_id, stamp_s, state, ready, online) VALUES (?, ?, ?, ?, ?)",
             (pad_id, sample.stamp_s, sample.state.value, 1 if sample.ready else 0, 1 if sample.online else 0),
         )
+
+    def prune_history(self, before_s: float) -> int:
+        try:
+            with self._lock:
+                return int(self._conn.execute("DELETE FROM history WHERE stamp_s < ?", (before_s,)).rowcount)
+        except sqlite3.Error as exc:
+            raise StorageError(f"{self.path}: prune failed: {exc}") from exc
 
     # -- reads ------------------------------------------------------------------------------
 

@@ -209,3 +209,16 @@ def test_wildcard_queries_get_one_answer_per_pad_and_the_list(endpoint, registry
     ok, err = _get(client, f"{keys.REGISTRY_ALL}?limit=5")
     assert not err and len(ok) == 4  # the pads list + three pad records
     assert sum(1 for b in ok if b"\"query\"" in b) == 1
+
+
+def test_old_history_is_pruned_on_start(endpoint, registry_factory, tmp_path):
+    from protocol.messages import StatusSample, default_pad_info
+    from registry.store import SqliteStore
+
+    with SqliteStore(tmp_path / "prune.db") as st:
+        st.upsert_info(default_pad_info("old"), 1.0)
+        st.append_history("old", StatusSample(stamp_s=time.time() - 3 * 86400, state=PadState.READY, ready=True))
+        st.append_history("old", StatusSample(stamp_s=time.time() - 60, state=PadState.OFF, ready=False))
+    reg = registry_factory(endpoint, db_name="prune.db", history_keep_s=86400.0)
+    wait_until(lambda: len(reg.pad_history("old").history) == 1, what="pruned")
+    assert reg.pad_history("old").history[0].state is PadState.OFF

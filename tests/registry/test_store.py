@@ -133,3 +133,12 @@ def test_unopenable_path_is_a_storage_error(tmp_path):
     (tmp_path / "dir.db").mkdir()
     with pytest.raises(StorageError, match="cannot open"):
         SqliteStore(tmp_path / "dir.db")
+
+
+def test_prune_history_deletes_only_old_samples(tmp_path):
+    with SqliteStore(tmp_path / "r.db") as st:
+        st.upsert_info(default_pad_info("a"), 1.0)
+        for t in (10.0, 20.0, 30.0):
+            st.append_history("a", StatusSample(stamp_s=t, state=PadState.READY, ready=True))
+        assert st.prune_history(25.0) == 2
+        assert [s.stamp_s for s in st.history("a")] == [30.0]
