@@ -14,7 +14,7 @@ from collections.abc import Generator
 
 import uvicorn
 
-from pad_service.app import LiveHub, create_app
+from pad_service.api import LiveHub, create_app
 from pad_service.budget import BudgetPlan
 from pad_service.clock import SystemClock
 from pad_service.config import ServiceConfig, ZenohMode, to_json

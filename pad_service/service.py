@@ -577,7 +577,9 @@ class PadService:
         return PadStatus(
             pad_id=self.pad_id, seq=seq, stamp_s=self.clock.wall_s(), state=r.state, ready=ready, markers=markers,
             total_power_w=max(0.0, fw_power) if fw_power is not None and age is not None else 0.0,
-            budget_w=min(plan.power_limit_w, 10.0) if plan is not None else self.config.budget.total_w,
+            # The limit the firmware reports in force, read in the same poll as the total it caps.
+            budget_w=min(fw.power_limit_active_w, 10.0) if fw is not None else
+            (min(plan.power_limit_w, 10.0) if plan is not None else self.config.budget.total_w),
             supply_power_w=supply, background_temp_c=bg, reasons=[] if ready else reasons,
             time_to_ready_s=None if r.time_to_ready_s is None else max(0.0, r.time_to_ready_s), faults=[] if ready else sorted(set(fw.faults)) if fw else [],
             session=session.summary() if session else None,

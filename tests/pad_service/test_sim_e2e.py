@@ -60,7 +60,15 @@ def pad(tmp_path_factory):
 
 
 def test_cold_start_reaches_ready(pad):
-    wait_for(lambda: status(pad).state is PadState.READY, WARM_TIMEOUT_S, "READY after a cold start", 0.2)
+    watch = StatusWatch(pad)
+    try:
+        wait_for(lambda: status(pad).state is PadState.READY, WARM_TIMEOUT_S, "READY after a cold start", 0.2)
+    finally:
+        watch.close()
+    seen = [s for _, s in watch.seen]
+    assert any(s.state is PadState.WARMING and s.time_to_ready_s is not None for s in seen), "no ETA while warming"
+    over = [(s.total_power_w, s.budget_w) for s in seen if s.total_power_w > s.budget_w + 1e-3]
+    assert not over, f"total power above the budget in force: {over[:3]}"
     st = status(pad)
     assert st.ready and not st.reasons and not st.faults
     assert st.background_temp_c is not None and st.supply_power_w is not None
