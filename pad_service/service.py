@@ -3,7 +3,7 @@ decides readiness, keeps sessions, logs, and hands every new status to its liste
 Zenoh node, the WebSocket clients).
 
 Concurrency: one asyncio loop runs the firmware loop, the sensor loop and the status loop
-(and the HTTP server, see :mod:`pad_service.app`). Zenoh calls in from its own threads; those
+(and the HTTP server, see :mod:`pad_service.api`). Zenoh calls in from its own threads; those
 paths only read immutable snapshots (:meth:`PadService.latest_status`, :meth:`current_info`)
 or go through the thread-safe :class:`~pad_service.sessions.SessionManager`.
 
