@@ -22,7 +22,6 @@ import argparse
 import json
 import math
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +32,6 @@ from onboard.detect.detector import DetectorConfig
 from onboard.estimate.measurement import EstimateMethod
 from onboard.estimate.projection import project_pad_points
 from onboard.perception import Perception, PerceptionResult
-from protocol.errors import MessageValidationError
-from protocol.messages import PadInfo, parse
 from sim.scenarios import (
     ARUCO_RANGE_SIZES_M,
     PAPER_ARUCO_RANGE_M,
@@ -217,13 +214,16 @@ def exp_circle(camera: CameraModel, seed: int, out: Path | None) -> dict[str, An
                         "yaw_mean_le_0.25deg": i["mae_yaw_deg"] <= 0.25, "yaw_max_le_1.5deg": i["yaw_max_deg"] <= 1.5}}
 
 
-def exp_range(camera: CameraModel, seed: int, out: Path | None, name: str = "range") -> dict[str, Any]:
-    scn = make_scenario(name, seed)
-    rows = run(scn, camera, (EstimateMethod.IMU,), seed)
+def exp_range(camera: CameraModel, seed: int, out: Path | None, name: str = "range", runs: int = 1) -> dict[str, Any]:
+    rows: list[dict[str, Any]] = []
+    for k in range(runs):  # each run: its own seed (trajectory phase, clutter layout, sensor noise)
+        scn = make_scenario(name, seed + k)
+        rows += run(scn, camera, (EstimateMethod.IMU,), seed + k)
     bands = [(0.8, 4.0), (4.0, 8.0), (8.0, 12.0), (12.0, 15.0), (15.0, 19.0), (19.0, 21.0), (21.0, 25.0)]
-    print(f"{name}: climb 0.8-25 m, {len(rows)} frames{', ' + str(len(scn.clutter)) + ' hot spots' if scn.clutter else ''}")
+    print(f"{name}: climb 0.8-25 m, {runs} run(s), {len(rows)} frames"
+          f"{', ' + str(len(scn.clutter)) + ' hot spots per run' if scn.clutter else ''}")
     print(f"{'height band m':>15s}{'frames':>8s}{'detected':>10s}{'wrong assoc':>13s}{'horiz MAE m':>13s}")
-    res: dict[str, Any] = {"scenario": name, "frames": len(rows), "bands": []}
+    res: dict[str, Any] = {"scenario": name, "runs": runs, "frames": len(rows), "bands": []}
     for lo, hi in bands:
         rate, n = _rate(rows, "imu", lo, hi)
         sel = [r for r in rows if lo <= r["h_m"] < hi]
@@ -276,10 +276,9 @@ def exp_ffc(camera: CameraModel, seed: int, out: Path | None) -> dict[str, Any]:
     meas_frozen = sum(1 for r in frozen if r["imu"]["ok"])
     false_flag = sum(1 for r in rows if not r["frozen"] and r["imu"]["repeated"])
     rate = float(np.mean([r["imu"]["ok"] for r in rows if not r["frozen"]]))
-    print(f"ffc: {len(rows)} frames, {len(frozen)} frozen (2 x 0.5 s); repeated frames flagged {flagged}, "
-          f"measurements from frozen frames {meas_frozen} (must be 0 after the first of each freeze... the first "
-          f"frozen frame is a new exposure's repeat), fresh frames wrongly flagged {false_flag}, "
-          f"detection rate on fresh frames {100 * rate:.1f} %")
+    print(f"ffc: {len(rows)} frames, {len(frozen)} frozen (2 x 0.5 s of flat-field correction)")
+    print(f"  frozen frames flagged as repeated: {flagged} of {len(frozen)}; measurements made from frozen frames: "
+          f"{meas_frozen} (target 0); fresh frames wrongly flagged: {false_flag}; detected on fresh frames: {100 * rate:.1f} %")
     return {"scenario": "ffc", "frames": len(rows), "frozen": len(frozen), "flagged": flagged,
             "measurements_from_frozen": meas_frozen, "fresh_flagged": false_flag, "fresh_detection_rate": rate}
 
@@ -293,6 +292,7 @@ def perception_main(argv: list[str]) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--camera", type=Path, help="camera JSON (default Boson 640 8.7 mm)")
     ap.add_argument("--out", type=Path, default=None, help="directory for plots and metrics JSON")
+    ap.add_argument("--runs", type=int, default=1, help="range/clutter: independent runs (seeds seed, seed+1, ...)")
     ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = ap.parse_args(argv)
     try:
@@ -300,8 +300,10 @@ def perception_main(argv: list[str]) -> int:
     except ValueError as exc:
         print(f"tland experiment perception: {exc}", file=sys.stderr)
         return 2
-    table = {"hover": exp_hover, "step": exp_step, "circle": exp_circle, "range": exp_range,
-             "clutter": lambda c, s, o: exp_range(c, s, o, "clutter"), "aruco-range": exp_aruco_range, "ffc": exp_ffc}
+    table = {"hover": exp_hover, "step": exp_step, "circle": exp_circle,
+             "range": lambda c, s, o: exp_range(c, s, o, "range", args.runs),
+             "clutter": lambda c, s, o: exp_range(c, s, o, "clutter", args.runs), "aruco-range": exp_aruco_range,
+             "ffc": exp_ffc}
     names = EXPERIMENTS if args.scenario == "all" else (args.scenario,)
     results: dict[str, Any] = {}
     for n in names:
@@ -321,4 +323,3 @@ def perception_main(argv: list[str]) -> int:
 
 
 __all__ = ["perception_main", "run"]
-_ = (replace, PadInfo, parse, MessageValidationError)

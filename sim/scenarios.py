@@ -8,7 +8,8 @@ sensor readings the onboard computer would get:
     step         takeoff with 1 m steps every 3 s up to 9 m, then down (Fig. 10a)
     circle       8 m altitude, 1.5 m radius circle, yaw forward through the full 360 deg (Fig. 10b)
     range        a slow climb from 0.8 m to 25 m over the pad
-    clutter      the range climb with 12 hot spots around the pad (people, lamps, vents, decoy blobs)
+    clutter      the range climb with 12 hot spots around the pad (people, lamps, vents, reflections,
+                 blob-sized decoys just off the pad)
     aruco-range  a climb for each ArUco plate alone, 10/15/20/25 cm (Table 1); one sub-recording each
     ffc          hover at 3 m; the camera freezes for 0.5 s (flat-field correction) twice
 
@@ -156,7 +157,7 @@ def clutter_spots(rng: np.random.Generator, n: int = 12, background_c: float = B
     """Hot spots around (not on) the pad: lamps, vents, people, and blob-sized decoys nearby."""
     spots = []
     kinds = [  # (size range m, excess range K, shape, radius range m)
-        ((0.03, 0.06), (4.0, 15.0), ClutterShape.SQUARE, (0.8, 3.0)),   # decoy blobs near the pad
+        ((0.03, 0.06), (4.0, 15.0), ClutterShape.SQUARE, (0.75, 1.5)),  # decoy blobs just off the pad
         ((0.08, 0.20), (8.0, 40.0), ClutterShape.DISC, (1.0, 6.0)),     # lamps
         ((0.3, 0.6), (10.0, 20.0), ClutterShape.DISC, (1.5, 7.0)),      # people seen from above
         ((0.2, 0.5), (3.0, 10.0), ClutterShape.SQUARE, (1.0, 7.0)),     # vents, warm patches

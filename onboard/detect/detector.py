@@ -98,6 +98,8 @@ class DetectorConfig:
     aruco_max_crop_px: int = 128
     """Large crops (a plate close to the camera) are downscaled to this edge for the ArUco search."""
     aruco_full_frame_fallback: bool = True
+    aruco_square_tolerance: float = 0.04
+    """Sides and diagonals of the ArUco corners on the plane may differ by this fraction."""
     max_saturated_fraction: float = 0.5
     mask_fraction: float = 0.1
     """Share of the plate excess that its mask cells show (for the plate's hot centroid)."""
@@ -438,7 +440,9 @@ class PadDetector:
         ts = time.perf_counter()
         try:
             if aruco_corners is not None:
-                return self._assemble_with_aruco(aruco_corners, blobs, is_blob, p_s, valid, h, base)
+                det = self._assemble_with_aruco(aruco_corners, blobs, is_blob, p_s, valid, h, base)
+                if det.ok or mode is DetectionMode.ARUCO:
+                    return det
             if mode is DetectionMode.ARUCO:
                 return Detection(status=DetectStatus.NOT_FOUND, reason="ArUco mode: marker not found", **base)  # type: ignore[arg-type]
             return self._associate(blobs, is_plate, is_blob, cand_px, p_s, valid, h, base)
@@ -552,7 +556,7 @@ class PadDetector:
         if edge < c.aruco_min_crop_px:
             scale = float(math.ceil(c.aruco_min_crop_px / edge))
             img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
-        elif edge > c.aruco_max_crop_px:
+        elif edge > 1.5 * c.aruco_max_crop_px:
             scale = c.aruco_max_crop_px / edge
             img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
         else:
@@ -571,7 +575,10 @@ class PadDetector:
                 p32 = pts.astype(np.float32).reshape(-1, 1, 2)
                 cv2.cornerSubPix(u8, p32, (win, win), (-1, -1),
                                  (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
-                pts = p32.reshape(4, 2).astype(np.float64)
+                refined = p32.reshape(4, 2).astype(np.float64)
+                # a refinement that wandered off (to an inner cell's corner) keeps the coarse corner
+                moved = np.hypot(*(refined - pts).T)
+                pts = np.where((moved < 1.0 / scale)[:, None], refined, pts)
             return pts + np.array([ox, oy])
         return None
 
@@ -586,6 +593,16 @@ class PadDetector:
         pc, ok = project_to_plane(self.camera, corners_px, h, base["roll_rad"], base["pitch_rad"])
         if not ok.all():
             return Detection(status=DetectStatus.NOT_FOUND, reason="ArUco corners do not meet the pad plane", **base)
+        # the four corners must form a square on the plane (one corner refined onto an inner cell,
+        # or a false marker, does not)
+        sides = np.hypot(*(pc[:, :2] - np.roll(pc[:, :2], 1, axis=0)).T)
+        diags = np.array([np.hypot(*(pc[0, :2] - pc[2, :2])), np.hypot(*(pc[1, :2] - pc[3, :2]))]) / math.sqrt(2.0)
+        both = np.concatenate([sides, diags])
+        if np.max(np.abs(both / both.mean() - 1.0)) > self.config.aruco_square_tolerance:
+            return Detection(status=DetectStatus.NOT_FOUND, reason="ArUco corners are not a square on the pad plane", **base)
+        if abs(both.mean() / self._plate.size_m - 1.0) > 0.3:
+            return Detection(status=DetectStatus.NOT_FOUND,
+                             reason=f"ArUco marker is {both.mean() * 100:.1f} cm, not {self._plate.size_m * 100:.0f} cm", **base)
         world_c = self._plate_corners
         psi = _yaw_fit(pc[:, :2], world_c[:, :2])
         R_inv = _R2(-psi)
