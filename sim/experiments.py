@@ -282,7 +282,7 @@ def step_takeoff_main(argv: list[str]) -> int:
     wall = time.perf_counter() - w0
     # errors by height band
     a = loop.trace.arrays()
-    bands = [(lo, lo + 1.0) for lo in range(0, int(args.max_m) + 1)]
+    bands = [(lo, lo + 1.0) for lo in range(0, int(math.ceil(args.max_m)))]
     rows = []
     band_metrics = []
     for lo, hi in bands:
@@ -495,6 +495,9 @@ def takeoff_landing_main(argv: list[str]) -> int:
          "<= 1 m/s commanded", max_descent_sp <= 1.0 + 1e-9],
         ["landing: sim time / wall time", f"{res.sim_duration_s - t_land0:.1f} s / {wall_land:.1f} s",
          "wall <= 10 s per 60 s", wall_land <= 10.0 * max(res.sim_duration_s - t_land0, 1.0) / 60.0],
+        ["whole flight: sim time / wall time", f"{res.sim_duration_s:.1f} s / {res.wall_s:.1f} s "
+         f"({60.0 * res.wall_s / max(res.sim_duration_s, 1e-9):.1f} s wall per 60 s)", "<= 10 s per 60 s",
+         60.0 * res.wall_s / max(res.sim_duration_s, 1e-9) <= 10.0],
         ["outcome", res.final_phase.value, "landed", res.landed],
     ]
     text = _table(f"takeoff-landing: wind {args.wind_mps:.1f} m/s + gusts {args.gust_mps:.1f} m/s, "
@@ -503,7 +506,8 @@ def takeoff_landing_main(argv: list[str]) -> int:
     return _finish(args, "takeoff-landing", {
         "takeoff_max_dev_m": takeoff_dev, "takeoff_s": takeoff_s, "max_climb_mps": max_climb,
         "max_climb_sp_mps": max_climb_sp, "max_descent_sp_mps": max_descent_sp, "max_descent_mps": max_descent, "landing_sim_s": res.sim_duration_s - t_land0, "landing_wall_s": wall_land,
-        "wall_s": wall, "phase_s": phases, "result": res.to_dict()}, text)
+        "wall_s": wall, "wall_s_per_60s_flight": 60.0 * res.wall_s / max(res.sim_duration_s, 1e-9),
+        "phase_s": phases, "result": res.to_dict()}, text)
 
 
 # -- landing Monte Carlo --------------------------------------------------------------------------------------

@@ -7,6 +7,7 @@ Public surface::
     Imu(ImuConfig, rng).sample(t_s, truth) -> ImuSample | None
     RadarAltimeter(RadarConfig, rng).sample(t_s, truth) -> RadarSample | None
     AutopilotAttitude(AttitudeConfig, rng).sample(t_s, truth) -> AttitudeSample
+    GeometricVision(GeometricVisionConfig, rng).measure(t_exposure_s, truth, attitude) -> PoseMeasurement | None
 
 See :mod:`sim.vehicle.multicopter` and :mod:`sim.vehicle.sensors` for the models and noise figures.
 """
@@ -20,6 +21,7 @@ from sim.vehicle.multicopter import (
     Wind,
     WindConfig,
 )
+from sim.vehicle.vision import GeometricVision, GeometricVisionConfig
 from sim.vehicle.sensors import (
     AttitudeConfig,
     AttitudeSample,
@@ -33,7 +35,8 @@ from sim.vehicle.sensors import (
 )
 
 __all__ = [
-    "AttitudeConfig", "AttitudeSample", "AutopilotAttitude", "ControllerParams", "Imu", "ImuConfig",
+    "AttitudeConfig", "AttitudeSample", "AutopilotAttitude", "ControllerParams", "GeometricVision",
+    "GeometricVisionConfig", "Imu", "ImuConfig",
     "ImuSample", "Multicopter", "MulticopterParams", "RadarAltimeter", "RadarConfig", "RadarSample",
     "SimVehicleError", "VehicleConfigError", "VehicleTruth", "Wind", "WindConfig",
 ]
