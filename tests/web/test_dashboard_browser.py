@@ -44,7 +44,8 @@ def shown_state(page) -> str:
 
 def open_dashboard(page, pad) -> None:
     page.goto(pad.http_url + "/")
-    page.wait_for_function("document.getElementById('state').dataset.state !== ''", timeout=15_000)
+    page.wait_for_function("document.getElementById('state').dataset.state !== ''"
+                           " && document.getElementById('pad-id').textContent !== ''", timeout=15_000)
 
 
 def login(page, token: str = OPERATOR_TOKEN) -> None:
@@ -105,8 +106,14 @@ def test_ready_page_is_readable_on_a_phone(sim_pad, browser, screenshot_dir):
     ctx = browser.new_context(viewport=PHONE, is_mobile=True, has_touch=True, device_scale_factor=2)
     try:
         pg = ctx.new_page()
+        opened_s = time.time()
         open_dashboard(pg, sim_pad)
         wait_until(lambda: shown_state(pg) == "READY", WARM_TIMEOUT_S, "READY on the phone page")
+        # the charts start with the pad's stored history (the warm-up before this page opened)
+        wait_until(lambda: pg.evaluate("window.tlandDashboard.history.samples.length") > 5, 5, "history samples")
+        first_t = pg.evaluate("window.tlandDashboard.history.samples[0].t")
+        assert first_t < opened_s - 5, f"oldest chart sample {opened_s - first_t:.1f} s before the page opened"
+        assert pg.evaluate("window.tlandDashboard.history.samples[0].markers.size") == 4
         # one column, nothing wider than the screen
         scroll_w = pg.evaluate("document.documentElement.scrollWidth")
         assert scroll_w <= PHONE["width"] + 1, f"page is {scroll_w} px wide on a {PHONE['width']} px phone"

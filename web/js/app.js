@@ -5,7 +5,7 @@
 // old data: a status older than STALE_AFTER_S, or a lost connection, shows as STALE.
 
 import { PadApi, LiveFeed } from './api.js';
-import { History, normaliseRow, sampleFromStatus } from './history.js';
+import { History, KEEP_S, normaliseRow, sampleFromStatus } from './history.js';
 import { TimeChart } from './charts.js';
 import { EventList } from './events.js';
 import { Operator } from './operator.js';
@@ -363,7 +363,7 @@ function sessionList(body) {
 async function refreshSessions() {
   let body;
   try { body = await api.get('/api/session'); } catch { return; }
-  const list = sessionList(body).slice().sort((a, b) => (b.started_s ?? b.granted_s ?? b.expires_s ?? 0) - (a.started_s ?? a.granted_s ?? a.expires_s ?? 0));
+  const list = sessionList(body).slice().sort((a, b) => (b.granted_s ?? b.started_s ?? 0) - (a.granted_s ?? a.started_s ?? 0));
   const tbody = $('session-recent');
   if (!list.length) {
     tbody.innerHTML = '<tr><td colspan="4" class="muted">none</td></tr>';
@@ -371,9 +371,14 @@ async function refreshSessions() {
   }
   tbody.replaceChildren(...list.slice(0, 10).map((s) => {
     const tr = document.createElement('tr');
-    const end = s.ended_s ?? s.released_s ?? s.expires_s;
-    const why = s.end ?? s.end_reason ?? s.reason ?? s.outcome ?? (isNum(s.ended_s) ? '' : 'active');
-    const cells = [s.vehicle_id ?? '–', s.intent ?? '–', s.phase ?? s.last_phase ?? '–', `${isNum(end) ? fmtClock(end) : '–'}${why ? ' · ' + why : ''}`];
+    const ended = s.ended_s ?? s.released_s;
+    const why = s.end ?? s.end_reason ?? s.reason ?? '';
+    const cells = [
+      s.vehicle_id ?? '–',
+      s.intent ?? '–',
+      isNum(s.granted_s) ? fmtClock(s.granted_s) : '–',
+      isNum(ended) ? `${fmtClock(ended)}${why ? ' · ' + why : ''}` : '◆ still holds the pad',
+    ];
     for (const c of cells) { const td = document.createElement('td'); td.textContent = c; tr.append(td); }
     return tr;
   }));
@@ -399,10 +404,11 @@ function telemetryRows(body) {
   return body?.rows ?? body?.telemetry ?? body?.samples ?? [];
 }
 
-async function loadHistory() {
-  const since = history.lastT ?? Date.now() / 1000 - 600;
+// History from the pad's store: everything after `sinceS` (pad clock), thinned by the service.
+async function loadHistory(sinceS) {
+  if (!isNum(sinceS)) return;
   try {
-    const rows = telemetryRows(await api.get('/api/telemetry', { since }));
+    const rows = telemetryRows(await api.get('/api/telemetry', { since: sinceS }));
     for (const r of rows) history.add(normaliseRow(r));
   } catch { /* charts fill from live data */ }
 }
@@ -433,15 +439,21 @@ function renderAll() {
 }
 
 async function loadAll() {
+  // Captured before any new status arrives: after an outage, fetch the gap since the last sample.
+  const lastSampleT = history.lastT;
   try {
     state.info = await api.get('/api/info');
   } catch { /* retried on the next connection */ }
+  let padNowS = null;
   try {
     const st = await api.get('/api/status');
+    padNowS = st.stamp_s;
     if (!state.status || st.seq !== state.status.seq || st.stamp_s > state.status.stamp_s) onStatus(st);
   } catch { /* idem */ }
   renderAll();
-  await Promise.all([refreshEvents(), loadHistory(), refreshSessions()]);
+  // The pad's own clock decides what "the last ten minutes" are, not the browser's.
+  const sinceS = lastSampleT ?? (isNum(padNowS) ? padNowS - KEEP_S : null);
+  await Promise.all([refreshEvents(), loadHistory(sinceS), refreshSessions()]);
   drawCharts();
 }
 
