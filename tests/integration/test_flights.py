@@ -48,7 +48,7 @@ def test_own_guidance_full_takeoff_and_landing(world, zenoh_peer, autopilot):
     assert any(e["event"] == "mode" and not e["armed"] for e in fc.events[-5:])  # disarmed at the end
     # setpoints streamed at >= 10 Hz of the autopilot's clock, and vision fixes fed the loop
     lat = res["latency"]
-    assert lat["setpoint_rate_sim_hz"] >= 10.0 and lat["fixes"] > 20
+    assert lat["setpoint_rate_sim_hz"] >= 10.0 and lat["fused_fixes"] > 20
     with lock:
         assert {"takeoff", "approach", "refine", "touchdown"} <= phases
     rows = fc.truth()

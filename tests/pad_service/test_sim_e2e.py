@@ -241,3 +241,17 @@ def test_warm_ground_flips_the_markers_cold_and_still_gets_ready(tmp_path):
         assert st.background_temp_c > 45
     finally:
         pad.stop()
+
+
+def test_a_stalled_service_trips_the_firmware_watchdog_and_recovers(pad):
+    wait_for(lambda: status(pad).state is PadState.READY, WARM_TIMEOUT_S, "READY", 0.2)
+    pid = pad.proc.pid
+    os.kill(pid, signal.SIGSTOP)  # no heartbeats for longer than the 3 s watchdog
+    try:
+        time.sleep(4.0)
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    wait_for(lambda: status(pad).state is PadState.READY, WARM_TIMEOUT_S, "READY after the watchdog", 0.2)
+    events = httpx.get(pad.http_url + "/api/events", params={"limit": 500}, timeout=5).json()
+    assert any("watchdog" in e["message"] and e["kind"] == "fault" for e in events)
+    assert any("clearing it" in e["message"] for e in events)

@@ -45,3 +45,12 @@ def test_retention_deletes_old_rows(tmp_path):
     assert s.prune(T0_S + 150) == 2
     assert [e["message"] for e in s.events()] == ["new"]
     assert s.count("telemetry") == 0
+
+
+def test_row_cap_keeps_the_newest(tmp_path):
+    s = Store(tmp_path, max_rows=50)
+    for i in range(120):
+        s.add_event(stamp_s=T0_S + i, kind="flood", message=f"e{i}")
+    s.prune(T0_S + 120)
+    msgs = [e["message"] for e in s.events(limit=1000)]
+    assert len(msgs) == 50 and msgs[-1] == "e119" and msgs[0] == "e70"

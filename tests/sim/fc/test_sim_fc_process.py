@@ -8,7 +8,7 @@ import pytest
 
 from onboard.link import Autopilot, CommandRejectedError, FlightMode, LinkState, MavLink, ScaledClock
 
-SPEED = 4.0
+SPEED = 2.0
 
 
 def wait_until(pred, timeout_s: float) -> bool:
