@@ -49,6 +49,7 @@ log = logging.getLogger("tland.pad")
 PLAN_REASSERT_S = 2.0
 STALE_CHECK_S = 0.05
 REFERENCE_DEADBAND_K = 0.2
+WATCHDOG_AUTO_CLEAR_S = 10.0
 GLOBAL_ONLY_FAULTS = frozenset({"watchdog", "supply_undervoltage", "supply_overvoltage", "internal"})
 POWER_MISMATCH_PERSIST_S = 2.0
 SENSOR_MAX_AGE_FACTOR = 4.0  # a sensor value older than this many poll periods is not used
@@ -102,6 +103,7 @@ class PadService:
         self._polls = 0
         self._last_uptime: int | None = None
         self._pending_clear = False
+        self._last_auto_clear_mono = -math.inf
         self._plan_dirty = True
         self._sim_ops: list[tuple[str, dict[str, Any]]] = []
         self.sim_extra_load_w = 0.0  # --sim: load on the supply the firmware does not see
@@ -375,10 +377,14 @@ class PadService:
             self.readiness.reset()
         self._last_uptime = status.uptime_s
         faults = set(status.faults)
-        if first and faults == {"watchdog"}:
-            # Our own absence tripped the watchdog while the link was down: clear it once.
+        if faults == {"watchdog"} and (first or now - self._last_auto_clear_mono >= WATCHDOG_AUTO_CLEAR_S):
+            # Our own silence tripped the watchdog (link down, process stalled); heartbeats flow
+            # again now, so the cause is gone: clear it, and say so. Any other fault waits for
+            # the operator.
             self._pending_clear = True
-            self.event("faults", "watchdog fault latched while the link was down; clearing it", Severity.WARNING)
+            self._last_auto_clear_mono = now
+            self.event("faults", "watchdog fault latched while the service was silent; heartbeats resumed, clearing it",
+                       Severity.WARNING)
         new, gone = faults - self._prev_faults, self._prev_faults - faults
         if new:
             self.event("fault", f"firmware faults raised: {', '.join(sorted(new))}", Severity.ERROR, {"faults": sorted(faults)})

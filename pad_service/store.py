@@ -7,7 +7,8 @@ One file, ``<data_dir>/pad.db``:
 
 Events: state changes, faults, sessions, control actions, config changes, link problems.
 Telemetry: one row per ``telemetry_period_s`` (the service downsamples before it writes).
-Rows older than ``retention_s`` are deleted (checked every few hundred writes). The store is
+Rows older than ``retention_s`` are deleted, and each table keeps at most ``max_rows``
+(checked every few hundred writes). The store is
 shared by the poll loop, the Zenoh threads and the HTTP handlers: one connection, one lock.
 """
 
@@ -24,7 +25,8 @@ from pad_service.errors import StoreError
 
 DEFAULT_RETENTION_S = 7 * 24 * 3600.0
 PRUNE_EVERY_WRITES = 200
-MAX_ROWS = 5000
+MAX_ROWS = 5000  # per read
+MAX_STORED_ROWS = 200_000  # per table: a flood of bad requests cannot fill the disk
 
 
 class Severity(str, enum.Enum):
@@ -53,9 +55,10 @@ CREATE INDEX IF NOT EXISTS telemetry_stamp ON telemetry(stamp_s);
 
 
 class Store:
-    def __init__(self, data_dir: Path | str, *, retention_s: float = DEFAULT_RETENTION_S):
+    def __init__(self, data_dir: Path | str, *, retention_s: float = DEFAULT_RETENTION_S, max_rows: int = MAX_STORED_ROWS):
         self.path = Path(data_dir) / "pad.db"
         self.retention_s = retention_s
+        self.max_rows = max_rows
         self._lock = threading.Lock()
         self._writes = 0
         try:
@@ -109,8 +112,11 @@ class Store:
     def _prune_locked(self, now_s: float) -> int:
         horizon = now_s - self.retention_s
         try:
-            n = self._db.execute("DELETE FROM events WHERE stamp_s < ?", (horizon,)).rowcount
-            n += self._db.execute("DELETE FROM telemetry WHERE stamp_s < ?", (horizon,)).rowcount
+            n = 0
+            for table in ("events", "telemetry"):
+                n += self._db.execute(f"DELETE FROM {table} WHERE stamp_s < ?", (horizon,)).rowcount
+                n += self._db.execute(f"DELETE FROM {table} WHERE id <= (SELECT MAX(id) FROM {table}) - ?",
+                                      (self.max_rows,)).rowcount
         except sqlite3.Error as exc:
             raise StoreError(f"cannot prune: {exc}") from exc
         return n
