@@ -13,8 +13,8 @@ TLAND := $(VENV)/bin/tland
 FW_BUILD := build/fw
 FW_CROSS := build/fw-cross
 # Debian packages the tests need: clang (libFuzzer), the Cortex-M cross compiler, mbpoll (an
-# independent Modbus master), Chromium for the dashboard's browser tests.
-DEB_PACKAGES := clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-eabi mbpoll chromium
+# independent Modbus master), Chromium for the browser tests, openssl for the TLS test certificates.
+DEB_PACKAGES := clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-eabi mbpoll chromium openssl
 FUZZ_SECONDS ?= 60
 
 .PHONY: help setup system-deps venv firmware firmware-test firmware-fuzz firmware-cross \
