@@ -99,9 +99,9 @@ def _site(text: str, base: Site) -> Site:
 
 
 def config_from_args(args: argparse.Namespace) -> ServiceConfig:
-    cfg = load_config(args.config, sim=args.sim)
     if not args.sim and args.config is None:
         raise ConfigError("command line", "", "give --config pad.toml (real hardware) or --sim")
+    cfg = load_config(args.config, sim=args.sim)
     pad = pad_info_from_file(args.pad) if args.pad else cfg.pad
     upd: dict = {}
     if args.pad_id:

@@ -1,0 +1,57 @@
+"""``tland pad`` on the command line: help, bad configuration refused at start, overrides."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+from pad_service.testing import tland_command
+
+
+def run(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*tland_command(), "pad", *args], capture_output=True, text=True, timeout=timeout_s)
+
+
+def test_help_explains_itself():
+    r = run("--help")
+    assert r.returncode == 0
+    for flag in ("--sim", "--config", "--pad-id", "--zenoh-listen", "--http", "--time-scale", "--fleet-key-file"):
+        assert flag in r.stdout
+
+
+def test_neither_sim_nor_config_is_refused():
+    r = run()
+    assert r.returncode == 2 and "--config" in r.stderr
+
+
+def test_bad_config_is_rejected_with_file_field_and_reason(tmp_path):
+    cfg = tmp_path / "pad.toml"
+    cfg.write_text("[firmware]\nbaudrate = 1234\n")
+    r = run("--sim", "--config", str(cfg))
+    assert r.returncode == 2
+    assert f"{cfg}: firmware.baudrate must be one of" in r.stderr
+
+
+def test_bad_overrides_are_rejected():
+    assert "--site" in run("--sim", "--site", "91,0", "--print-config").stderr
+    assert "pad id" in run("--sim", "--pad-id", "a/b", "--print-config").stderr
+    assert "--http" in run("--sim", "--http", "nohost", "--print-config").stderr
+    assert "--zenoh-connect" in run("--sim", "--zenoh-mode", "client", "--print-config").stderr
+    assert "only apply with --sim" in run("--config", "pad_service/examples/pad.toml", "--time-scale", "5").stderr
+
+
+def test_overrides_reach_the_configuration(tmp_path):
+    key = tmp_path / "fleet.key"
+    key.write_text("a-fleet-key-of-enough-length\n")
+    r = run("--sim", "--pad-id", "pad-x", "--name", "Roof", "--site", "47.5,8.25", "--zenoh-listen", "tcp/127.0.0.1:7999",
+            "--zenoh-connect", "tcp/127.0.0.1:7000", "--http", "127.0.0.1:0", "--data-dir", str(tmp_path / "d"),
+            "--time-scale", "7", "--ambient-c", "31", "--operator-token", "secret-token-1", "--fleet-key-file", str(key),
+            "--print-config")
+    assert r.returncode == 0, r.stderr
+    cfg = json.loads(r.stdout)
+    assert cfg["pad"]["pad_id"] == "pad-x" and cfg["pad"]["name"] == "Roof"
+    assert cfg["pad"]["site"]["lat_deg"] == 47.5 and cfg["pad"]["site"]["lon_deg"] == 8.25
+    assert cfg["zenoh"]["listen"] == ["tcp/127.0.0.1:7999"] and cfg["zenoh"]["connect"] == ["tcp/127.0.0.1:7000"]
+    assert cfg["http"]["port"] == 0 and cfg["http"]["operator_token"] == "<redacted>"
+    assert cfg["sim"]["time_scale"] == 7 and cfg["sim"]["ambient_c"] == 31
+    assert cfg["fleet_key"] == "<redacted>"
