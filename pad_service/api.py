@@ -182,7 +182,8 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
     def health() -> dict[str, Any]:
         h = service.link_health()
         return {"link": {"connected": h.connected, "last_good_age_s": h.last_good_age_s, "problem": h.problem,
-                         "reconnects": h.reconnects, "errors": h.errors, "polls": h.polls, "port": service.link.port},
+                         "reconnects": h.reconnects, "errors": h.errors, "polls": h.polls, "poll_rate_hz": h.poll_rate_hz,
+                         "port": service.link.port},
                 "sensors": {"problems": list(service._sensor_problems.values()), "background_c": service.background_c,
                             "ambient_c": service.ambient_c, "supply_power_w": service.supply_power_w},
                 "plan": None if service.plan is None else {"reason": service.plan.reason, "limit_w": service.plan.power_limit_w,

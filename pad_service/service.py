@@ -70,6 +70,7 @@ class LinkHealth:
     reconnects: int
     errors: int
     polls: int
+    poll_rate_hz: float | None
 
 
 class PadService:
@@ -101,6 +102,8 @@ class PadService:
         self._reconnects = 0
         self._link_errors = 0
         self._polls = 0
+        self._prev_poll_mono: float | None = None
+        self._poll_period_s: float | None = None
         self._last_uptime: int | None = None
         self._pending_clear = False
         self._last_auto_clear_mono = -math.inf
@@ -149,7 +152,8 @@ class PadService:
     def link_health(self) -> LinkHealth:
         age = None if self._last_good_mono is None else self.clock.monotonic_s() - self._last_good_mono
         return LinkHealth(connected=self._link_connected, last_good_age_s=age, problem=self._link_problem,
-                          reconnects=self._reconnects, errors=self._link_errors, polls=self._polls)
+                          reconnects=self._reconnects, errors=self._link_errors, polls=self._polls,
+                          poll_rate_hz=None if self._poll_period_s is None else round(1.0 / self._poll_period_s, 2))
 
     # ---- events ---------------------------------------------------------------------------------
     def event(self, kind: str, message: str, severity: Severity = Severity.INFO, data: dict[str, Any] | None = None) -> None:
@@ -396,6 +400,10 @@ class PadService:
             if plant is not None:
                 self.plant = plant
         self._polls += 1
+        if self._prev_poll_mono is not None and now > self._prev_poll_mono:
+            dt = now - self._prev_poll_mono
+            self._poll_period_s = dt if self._poll_period_s is None else 0.9 * self._poll_period_s + 0.1 * dt
+        self._prev_poll_mono = now
         if plant is not None:
             self._publish_plant(plant)
 

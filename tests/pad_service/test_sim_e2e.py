@@ -75,6 +75,8 @@ def test_cold_start_reaches_ready(pad):
     for m in st.markers:
         assert m.at_contrast and m.contrast_k >= st.markers[0].target_contrast_k - 1.0
     assert st.total_power_w <= st.budget_w + 1e-6 <= 10.0 + 1e-6
+    link = httpx.get(pad.http_url + "/api/health", timeout=5).json()["link"]
+    assert link["connected"] and link["poll_rate_hz"] >= 5.0, link
 
 
 def test_plant_state_is_published_for_the_renderer(pad):
