@@ -8,7 +8,9 @@ the smaller reprojection error is kept and polished with Levenberg-Marquardt
 (``C_p_b = C_p_c C_b_c^T``, body origin = camera - C_p_b r_b_c).
 
 Covariance: ``Sigma_theta = sigma_px^2 (J^T J)^-1`` over (rvec, tvec) with J the projection
-Jacobian, mapped to [x, y, z, yaw] of the body by a numerical Jacobian.
+Jacobian, mapped to [x, y, z, yaw] of the body by a numerical Jacobian; when the second planar
+solution fits the pixels almost as well, the difference between the two is added (the fix may be
+the flipped one, which is what makes PnP unreliable far from the pad).
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ if TYPE_CHECKING:
 from onboard.estimate.projection import euler_from_C_n_b, wrap_pi
 
 
+AMBIGUITY_PX = 0.5
+
+
 def _body_pose(camera: CameraModel, rvec: np.ndarray, tvec: np.ndarray) -> tuple[np.ndarray, float, float, float]:
     R, _ = cv2.Rodrigues(rvec)
     C_pc = R.T
@@ -39,28 +44,37 @@ def _body_pose(camera: CameraModel, rvec: np.ndarray, tvec: np.ndarray) -> tuple
 
 def solve_pnp(camera: CameraModel, world_m: np.ndarray, image_px: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """(rvec, tvec) of the pad in the camera frame, or None."""
+    sols = solve_pnp_all(camera, world_m, image_px)
+    return None if not sols else sols[0][:2]
+
+
+def solve_pnp_all(camera: CameraModel, world_m: np.ndarray,
+                  image_px: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Every planar solution (rvec, tvec, rms reprojection px), best first, each LM-refined."""
     obj = np.ascontiguousarray(world_m, dtype=np.float64).reshape(-1, 1, 3)
     img = np.ascontiguousarray(image_px, dtype=np.float64).reshape(-1, 1, 2)
     n = len(obj)
     if n < 3:
-        return None
+        return []
+    out = []
     try:
         if n == 3:
             ok, rvec, tvec = cv2.solvePnP(obj, img, camera.K, camera.dist, flags=cv2.SOLVEPNP_SQPNP)
-            if not ok:
-                return None
+            cands = [(rvec, tvec)] if ok else []
         else:
-            count, rvecs, tvecs, errs = cv2.solvePnPGeneric(obj, img, camera.K, camera.dist, flags=cv2.SOLVEPNP_IPPE)
-            if count == 0:
-                return None
-            k = int(np.argmin(np.asarray(errs).ravel()))
-            rvec, tvec = rvecs[k], tvecs[k]
-        rvec, tvec = cv2.solvePnPRefineLM(obj, img, camera.K, camera.dist, rvec, tvec)
+            count, rvecs, tvecs, _ = cv2.solvePnPGeneric(obj, img, camera.K, camera.dist, flags=cv2.SOLVEPNP_IPPE)
+            cands = list(zip(rvecs, tvecs))[:count]
+        for rvec, tvec in cands:
+            rvec, tvec = cv2.solvePnPRefineLM(obj, img, camera.K, camera.dist, rvec.copy(), tvec.copy())
+            if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))) or float(tvec.reshape(3)[2]) <= 0:
+                continue
+            proj, _ = cv2.projectPoints(obj, rvec, tvec, camera.K, camera.dist)
+            rms = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img.reshape(-1, 2)) ** 2, axis=1))))
+            out.append((rvec.reshape(3), tvec.reshape(3), rms))
     except cv2.error:
-        return None
-    if not (np.all(np.isfinite(rvec)) and np.all(np.isfinite(tvec))) or float(tvec.reshape(3)[2]) <= 0:
-        return None
-    return rvec.reshape(3), tvec.reshape(3)
+        return []
+    out.sort(key=lambda t: t[2])
+    return out
 
 
 def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNoise | None = None,
@@ -71,10 +85,10 @@ def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNois
     noise = noise or EstimatorNoise()
     world = detection.world_points_m
     img = detection.image_points_px
-    sol = solve_pnp(camera, world, img)
-    if sol is None:
+    sols = solve_pnp_all(camera, world, img)
+    if not sols:
         return None
-    rvec, tvec = sol
+    rvec, tvec, rms = sols[0]
     body, roll, pitch, yaw = _body_pose(camera, rvec, tvec)
 
     # covariance: projection Jacobian -> (rvec, tvec) -> (x, y, z, yaw)
@@ -99,6 +113,14 @@ def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNois
         diff[3] = wrap_pi(diff[3])
         G[:, k] = diff / 2e-6
     cov = G @ S_theta @ G.T
+    # The planar ambiguity: when the other IPPE solution explains the pixels nearly as well
+    # (within AMBIGUITY_PX of the best, or 3x its rms), the fix may be the wrong one of the two:
+    # widen the covariance to cover the other solution.
+    for rv2, tv2, rms2 in sols[1:]:
+        if rms2 < 3.0 * rms + AMBIGUITY_PX:
+            d = g(np.concatenate([rv2, tv2])) - g0
+            d[3] = wrap_pi(d[3])
+            cov = cov + np.outer(d, d)
     if not np.all(np.isfinite(cov)):
         return None
     return PoseMeasurement(
@@ -111,6 +133,5 @@ def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNois
         frame_index=frame_index,
         roll_rad=roll,
         pitch_rad=pitch,
-        extra={"reproj_px": float(np.sqrt(np.mean(np.sum((cv2.projectPoints(world.reshape(-1, 1, 3), rvec, tvec, camera.K,
-                                                                                       camera.dist)[0].reshape(-1, 2) - img) ** 2, axis=1))))},
+        extra={"reproj_px": rms, "solutions": float(len(sols))},
     )
