@@ -134,7 +134,7 @@ def test_controls_are_absent_before_login_and_a_wrong_token_is_refused(sim_pad, 
     assert "not the operator token" in page.inner_text("#login-result")
     assert page.locator("#heating-off").count() == 0
     assert page.is_visible("#token-input")
-    page.screenshot(path=str(screenshot_dir / "04-wrong-token-refused.png"), full_page=False)
+    page.screenshot(path=str(screenshot_dir / "04-wrong-token-refused.png"), full_page=True)
 
 
 def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
@@ -213,7 +213,18 @@ def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, 
     page.wait_for_selector("#fault-banner", state="hidden", timeout=10_000)
     assert page.inner_text("#control-result").startswith("✔")
     wait_until(lambda: shown_state(page) in ("WARMING", "READY"), 10, "not FAULT after clearing")
-    page.fill("#text-filter", "")
+    # the event list tells the story, and its kind filter narrows it to the faults
+    rows = page.locator("#event-rows tr")
+    wait_until(lambda: "latched faults cleared" in page.inner_text("#event-rows"), 5, "the clear in the event list")
+    assert "temperature sensor disconnected" in page.inner_text("#event-rows")
+    page.uncheck("#kind-state")
+    assert page.locator("#event-rows tr[data-kind='state']").count() == 0
+    assert page.locator("#event-rows tr[data-kind='fault']").count() >= 2  # raised, then cleared
+    page.check("#kind-state")
+    assert page.locator("#event-rows tr[data-kind='state']").count() > 0
+    page.select_option("#severity-filter", "error")
+    assert rows.count() > 0 and all(k == "fault" for k in rows.evaluate_all("rs => rs.map(r => r.dataset.kind)"))
+    page.select_option("#severity-filter", "")
     page.screenshot(path=str(screenshot_dir / "09-fault-cleared.png"), full_page=True)
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY after the fault")
 
