@@ -498,7 +498,8 @@ class PadService:
         key = (status.state, tuple(status.reasons), tuple(status.faults),
                status.session.session_id if status.session else None, self.polarity)
         changed = key != self._last_published
-        if changed or now - self._last_publish_mono >= 1.0 / self.config.zenoh.status_hz:
+        # 10 % margin so the periodic rate stays above status_hz despite the loop granularity
+        if changed or now - self._last_publish_mono >= 0.9 / self.config.zenoh.status_hz:
             if self._last_published is None or key[0] != self._last_published[0]:
                 sev = Severity.INFO if status.state in (PadState.READY, PadState.WARMING, PadState.OFF) else Severity.WARNING
                 self.event("state", f"pad state {status.state.value}" + (f": {'; '.join(status.reasons[:3])}" if status.reasons else ""),

@@ -55,3 +55,18 @@ def test_overrides_reach_the_configuration(tmp_path):
     assert cfg["http"]["port"] == 0 and cfg["http"]["operator_token"] == "<redacted>"
     assert cfg["sim"]["time_scale"] == 7 and cfg["sim"]["ambient_c"] == 31
     assert cfg["fleet_key"] == "<redacted>"
+
+
+def test_pad_file_sets_the_geometry(tmp_path):
+    from protocol.messages import Marker, MarkerKind, default_pad_info
+    info = default_pad_info(pad_id="from-file").model_copy(update={"markers": [
+        Marker(marker_id=0, kind=MarkerKind.ARUCO, x_m=0.0, y_m=0.0, size_m=0.2, aruco_dictionary="DICT_5X5_50", aruco_id=7),
+        Marker(marker_id=1, kind=MarkerKind.BLOB, x_m=0.4, y_m=0.4, size_m=0.05)]})
+    f = tmp_path / "pad.json"
+    f.write_text(info.to_json())
+    cfg = json.loads(run("--sim", "--pad", str(f), "--print-config").stdout)
+    assert cfg["pad"]["pad_id"] == "from-file"
+    assert [m["aruco_id"] for m in cfg["pad"]["markers"]] == [7, None]
+    f.write_text('{"schema_version": 1, "pad_id": "x"}')
+    r = run("--sim", "--pad", str(f), "--print-config")
+    assert r.returncode == 2 and str(f) in r.stderr
