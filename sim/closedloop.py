@@ -223,6 +223,8 @@ class RunResult:
     reason: str
     failsafe_reason: str | None
     landed: bool
+    false_land_detection: bool
+    """The guidance declared a landing while the vehicle was still in the air."""
     touchdown_xy_m: tuple[float, float] | None
     touchdown_error_m: float | None
     touchdown_speed_mps: float | None
@@ -429,13 +431,16 @@ class ClosedLoop:
     def result(self) -> RunResult:
         v = self.vehicle
         td = v.touchdown_position_m
-        landed = self.guidance.phase is GuidancePhase.LANDED
+        # landed means the guidance detected it AND the vehicle really stands on the ground
+        false_land = self.guidance.phase is GuidancePhase.LANDED and not self.truth.on_ground
+        landed = self.guidance.phase is GuidancePhase.LANDED and not false_land
         rv = self.vision if isinstance(self.vision, RenderedVision) else None
         return RunResult(
             final_phase=self.guidance.phase,
             reason=self.guidance.reason,
             failsafe_reason=self.guidance.failsafe_reason,
             landed=landed,
+            false_land_detection=false_land,
             touchdown_xy_m=None if td is None else (float(td[0]), float(td[1])),
             touchdown_error_m=None if td is None else float(math.hypot(td[0], td[1])),
             touchdown_speed_mps=v.touchdown_speed_mps,

@@ -559,6 +559,7 @@ def _mc_run(job: _McJob) -> dict[str, Any]:
     res = loop.run(180.0)
     return {"index": job.index, **d, "landed": res.landed, "final_phase": res.final_phase.value,
             "failsafe_reason": res.failsafe_reason, "reason": res.reason, "touchdown_error_m": res.touchdown_error_m,
+            "false_land_detection": res.false_land_detection,
             "touchdown_xy_m": res.touchdown_xy_m, "on_pad": res.on_pad, "touchdown_speed_mps": res.touchdown_speed_mps,
             "sim_s": res.sim_duration_s, "wall_s": res.wall_s, "imu_bias_mps2": loop.imu.accel_bias_mps2.tolist(),
             "tilt_bias_deg": [math.degrees(loop.attitude.roll_bias_rad), math.degrees(loop.attitude.pitch_bias_rad)],
@@ -599,6 +600,7 @@ def landing_mc_main(argv: list[str]) -> int:
     errs = np.array([r["touchdown_error_m"] for r in results if r["touchdown_error_m"] is not None])
     off_pad = sum(1 for r in results if r["on_pad"] is False)
     undeclared = [r for r in results if not r["landed"] and r["final_phase"] != "failsafe"]
+    false_lands = sum(1 for r in results if r["false_land_detection"])
     failsafes: dict[str, int] = {}
     for r in results:
         if r["final_phase"] == "failsafe":
@@ -606,6 +608,7 @@ def landing_mc_main(argv: list[str]) -> int:
     pct = (lambda q: float(np.percentile(errs, q)) if errs.size else math.nan)
     m = {
         "runs": len(results), "landed": len(landed), "failsafe": failsafes, "undeclared_endings": len(undeclared),
+        "false_land_detections": false_lands,
         "touchdowns": int(errs.size), "off_pad": off_pad,
         "error_p50_m": pct(50), "error_p95_m": pct(95), "error_p99_m": pct(99),
         "error_max_m": float(errs.max()) if errs.size else math.nan,
@@ -642,6 +645,7 @@ def landing_mc_main(argv: list[str]) -> int:
         ["landed / runs", f"{len(landed)} / {len(results)}", ""],
         ["declared failsafes", sum(failsafes.values()), "(each with its reason)"],
         ["runs ending neither landed nor in failsafe", len(undeclared), "0"],
+        ["land detected while still in the air", false_lands, "0"],
         ["max touchdown speed", f"{m['touchdown_speed_max_mps']:.2f} m/s", ""],
         ["mean flight / wall per run", f"{m['sim_s_mean']:.1f} s / {m['wall_s_per_run_mean']:.1f} s", ""],
     ]

@@ -100,7 +100,7 @@ class GuidanceConfig:
     touchdown_speed_mps: float = 0.4
     touchdown_pause_m: float = 0.02
     """During touchdown, hover (stop descending) while the estimate is further than this off centre."""
-    touchdown_commit_m: float = 0.05
+    touchdown_commit_m: float = 0.10
     """Below ``ground_height_m`` + this the touchdown no longer pauses: it is committed."""
     touchdown_abort_m: float = 0.12
     touchdown_blind_max_s: float = 3.0
@@ -108,7 +108,8 @@ class GuidanceConfig:
     ground_height_m: float = 0.15
     """Height of the body origin above the ground when the vehicle stands (landing gear)."""
     land_detect_margin_m: float = 0.08
-    """Land detected below ``ground_height_m + land_detect_margin_m`` and still."""
+    """Land detected below ``ground_height_m + land_detect_margin_m`` and still while a descent is
+    commanded (so it must stay below ``touchdown_commit_m``, where pauses end)."""
     land_detect_speed_mps: float = 0.15
     land_detect_s: float = 0.5
     cone_base_m: float = 0.3
@@ -146,6 +147,10 @@ class GuidanceConfig:
             raise GuidanceConfigError(
                 f"GuidanceConfig.refine_hover_height_m ({self.refine_hover_height_m}) must be below refine_height_m "
                 f"({self.refine_height_m})")
+        if self.land_detect_margin_m >= self.touchdown_commit_m:
+            raise GuidanceConfigError(
+                f"GuidanceConfig.land_detect_margin_m ({self.land_detect_margin_m}) must be below touchdown_commit_m "
+                f"({self.touchdown_commit_m}), or a paused hover could be taken for a landing")
         if self.hold_height_m < self.refine_height_m:
             raise GuidanceConfigError("GuidanceConfig.hold_height_m must be >= refine_height_m")
 
@@ -349,11 +354,15 @@ class Guidance:
         elif ph is GuidancePhase.TOUCHDOWN:
             vxy = self._centre_xy(est, low=True)
             vz = c.touchdown_speed_mps
-            if e_xy > c.touchdown_pause_m and h > c.ground_height_m + c.touchdown_commit_m:
+            paused = e_xy > c.touchdown_pause_m and h > c.ground_height_m + c.touchdown_commit_m
+            if paused:
                 vz = 0.0
                 note = f"touchdown paused: {100 * e_xy:.1f} cm off centre"
+                self._land_since = None
             if e_xy > c.touchdown_abort_m and h > c.ground_height_m + 0.1:
                 self._go(GuidancePhase.REFINE, f"touchdown aborted: {100 * e_xy:.1f} cm off centre", t_s)
+            elif paused:
+                pass  # a hover is not a landing: the land detector needs a commanded descent
             elif h < c.ground_height_m + c.land_detect_margin_m and abs(est.velocity_mps[2]) < c.land_detect_speed_mps:
                 if self._land_since is None:
                     self._land_since = t_s

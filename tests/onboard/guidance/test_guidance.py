@@ -255,3 +255,16 @@ def test_config_rejects_limits_beyond_the_paper_and_names_the_field() -> None:
         GuidanceConfig(refine_hover_height_m=1.5)
     with pytest.raises(GuidanceConfigError, match="hold_height_m"):
         GuidanceConfig(hold_height_m=-1.0)
+
+
+def test_a_paused_hover_just_above_the_ground_is_not_taken_for_a_landing() -> None:
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -0.8])
+    g.start_landing()
+    fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+    h = GROUND_M + g.config.touchdown_commit_m + 0.01
+    for k in range(40):  # 2 s hovering 3 cm off centre, still
+        out = g.step(20.0 + k * DT_S, est([0.03, 0.0, -h]), h, True, True)
+        assert out.phase is GuidancePhase.TOUCHDOWN
+    with pytest.raises(GuidanceConfigError, match="land_detect_margin_m"):
+        GuidanceConfig(land_detect_margin_m=0.2)
