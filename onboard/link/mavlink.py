@@ -39,7 +39,7 @@ from onboard.link.timesync import TimeSync
 log = logging.getLogger("tland.link")
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
-DEFAULT_HEARTBEAT_TIMEOUT_S = 1.5
+DEFAULT_HEARTBEAT_TIMEOUT_S = 3.0  # three missed 1 Hz heartbeats
 _URL = re.compile(r"^(udp|udpin|udpout|tcp|tcpin|serial):(.+)$")
 
 
