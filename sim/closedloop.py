@@ -253,6 +253,47 @@ def constant_marker_temps(pad_info: PadInfo, background_temp_c: float, contrast_
     return lambda _t: (faces, background_temp_c)
 
 
+class FirstOrderPadModel:
+    """A pad whose marker faces follow a first-order response to the heating (time constant
+    ``tau_s``): warm-up towards background +/- contrast when heating, back to the background when
+    not. ``ready`` when every marker holds ``ready_fraction`` of the contrast. Its ``temps`` is a
+    ``marker_temps`` callable for :class:`ClosedLoop`; a fault scenario flips ``set_heating``.
+    (For the firmware's own plant, run ``tland pad --sim``; this is the lockstep stand-in.)
+    """
+
+    def __init__(self, pad_info: PadInfo, background_temp_c: float = 10.0, contrast_k: float | None = None,
+                 tau_s: float = 20.0, ready_fraction: float = 0.8, heating: bool = True,
+                 initial_fraction: float = 1.0) -> None:
+        from protocol.messages import Polarity
+
+        self._sign = {m.marker_id: (1.0 if m.polarity is Polarity.HOT else -1.0) for m in pad_info.markers}
+        self.background_temp_c = background_temp_c
+        self.contrast_k = pad_info.contrast_target_k if contrast_k is None else contrast_k
+        self.tau_s = tau_s
+        self.ready_fraction = ready_fraction
+        self._heating = heating
+        self._fraction = initial_fraction
+        self._t: float | None = None
+
+    def set_heating(self, on: bool) -> None:
+        self._heating = on
+
+    def _advance(self, t_s: float) -> None:
+        if self._t is not None and t_s > self._t:
+            target = 1.0 if self._heating else 0.0
+            self._fraction = target + (self._fraction - target) * math.exp(-(t_s - self._t) / self.tau_s)
+        self._t = t_s if self._t is None else max(self._t, t_s)
+
+    def temps(self, t_s: float) -> tuple[dict[int, float], float]:
+        self._advance(t_s)
+        k = self.contrast_k * self._fraction
+        return {mid: self.background_temp_c + sign * k for mid, sign in self._sign.items()}, self.background_temp_c
+
+    def ready(self, t_s: float) -> bool:
+        self._advance(t_s)
+        return self._heating and self._fraction >= self.ready_fraction
+
+
 class ClosedLoop:
     """One simulated flight. Drive it with :meth:`run` (or :meth:`step` for custom scripts)."""
 

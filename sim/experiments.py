@@ -43,7 +43,7 @@ from onboard.estimate.ekf_math import rot_2d, wrap_pi
 from onboard.estimate.measurement import EstimateMethod
 from onboard.guidance import GuidanceOutput, GuidancePhase
 from protocol.messages import PadInfo, default_pad_info, parse
-from sim.closedloop import ClosedLoop, RenderedVision, SimConfig, VisionKind
+from sim.closedloop import ClosedLoop, FirstOrderPadModel, RenderedVision, SimConfig, VisionKind
 from sim.vehicle import AttitudeSample, MulticopterParams, WindConfig
 
 # Paper figures (section 5), for the side-by-side tables.
@@ -659,28 +659,32 @@ def landing_mc_main(argv: list[str]) -> int:
 
 # -- faults ----------------------------------------------------------------------------------------------------
 
-def _fault_loop(args: argparse.Namespace, seed: int, height_m: float = 10.0, **cfg_changes: Any) -> ClosedLoop:
+def _fault_loop(args: argparse.Namespace, seed: int, height_m: float = 10.0, marker_temps: Any = None,
+                **cfg_changes: Any) -> ClosedLoop:
     cfg = _config(args, vehicle=MulticopterParams(wind=WindConfig(mean_north_mps=1.5, mean_east_mps=-0.8, gust_std_mps=0.5),
                                                   local_heading_offset_rad=0.4), **cfg_changes)
-    loop = _new_loop(args, cfg, seed=seed, start_position_m=(0.5, -0.4, -height_m))
+    loop = _new_loop(args, cfg, seed=seed, start_position_m=(0.5, -0.4, -height_m), marker_temps=marker_temps)
     loop.guidance.start_landing()
     return loop
 
 
 def _fault_not_ready(args: argparse.Namespace, seed: int, trigger_m: float) -> dict[str, Any]:
-    """The pad stops being ready when the vehicle passes ``trigger_m``; ready again 15 s later."""
-    loop = _fault_loop(args, seed)
+    """The pad's heating stops when the vehicle passes ``trigger_m`` (the markers cool, the pad
+    reports not ready) and restarts 15 s later; ready again once the contrast is back."""
+    pad_model = FirstOrderPadModel(_load(args)[1], tau_s=20.0)
+    loop = _fault_loop(args, seed, marker_temps=pad_model.temps)
     hold = loop.config.guidance.hold_height_m
-    state = {"t_off": None}
+    state: dict[str, Any] = {"t_off": None}
 
     def on_step(l: ClosedLoop) -> None:
         if state["t_off"] is None and l.truth.height_m < trigger_m and l.guidance.phase is GuidancePhase.APPROACH:
             state["t_off"] = l.t_s
-            l.pad_ready = False
-        elif state["t_off"] is not None and not l.pad_ready and l.t_s - state["t_off"] > 15.0:
-            l.pad_ready = True
+            pad_model.set_heating(False)
+        elif state["t_off"] is not None and l.t_s - state["t_off"] > 15.0:
+            pad_model.set_heating(True)
+        l.pad_ready = pad_model.ready(l.t_s)
 
-    res = loop.run(150.0, on_step=on_step)
+    res = loop.run(200.0, on_step=on_step)
     a = loop.trace.arrays()
     nr = ~a["pad_ready"]
     h = -a["truth_p"][:, 2]
@@ -696,7 +700,7 @@ def _fault_not_ready(args: argparse.Namespace, seed: int, trigger_m: float) -> d
     commanded_descent_low = bool(np.any(seen & sp_down & (h <= hold + 1e-6)))
     dip_m = float(max(0.0, floor - min_h_nr)) if nr.any() else 0.0
     violation = bool(commanded_descent_low or (h_at > hold and min_h_nr < hold))
-    return {"scenario": f"pad not ready at {trigger_m:.0f} m for 15 s", "seed": seed, "landed": res.landed,
+    return {"scenario": f"pad heating off at {trigger_m:.0f} m for 15 s", "seed": seed, "landed": res.landed,
             "final_phase": res.final_phase.value, "failsafe_reason": res.failsafe_reason,
             "touchdown_error_m": res.touchdown_error_m, "min_height_not_ready_m": min_h_nr, "floor_m": floor,
             "stopping_dip_m": dip_m, "descent_commanded_below_hold": commanded_descent_low,

@@ -151,3 +151,19 @@ def test_faults_experiment_runs_a_scenario(tmp_path: Path) -> None:
     m = _tland("faults", "--runs", "1", "--only", "dropout", "--only", "not-ready-high", tmp_path=tmp_path)
     assert m["scenarios"]["dropout"]["ok"] and m["scenarios"]["not-ready-high"]["ok"]
     assert (tmp_path / "faults.png").exists()
+
+
+def test_pad_model_warms_up_to_ready_and_cools_when_heating_stops() -> None:
+    from protocol.messages import default_pad_info
+    from sim.closedloop import FirstOrderPadModel
+
+    pad = FirstOrderPadModel(default_pad_info(), background_temp_c=5.0, contrast_k=10.0, tau_s=10.0,
+                             initial_fraction=0.0)
+    faces, bg = pad.temps(0.0)
+    assert bg == 5.0 and all(v == pytest.approx(5.0) for v in faces.values())
+    assert not pad.ready(5.0)
+    assert pad.ready(20.0)  # 1 - e^-2 = 0.86 of the contrast
+    assert pad.temps(20.0)[0][0] == pytest.approx(5.0 + 10.0 * (1 - math.exp(-2.0)), abs=1e-6)
+    pad.set_heating(False)
+    assert not pad.ready(20.1)
+    assert pad.temps(40.0)[0][0] < 5.0 + 2.0
