@@ -73,3 +73,69 @@ def hot_centroid_m(marker: Marker, mask_fraction: float = 0.0) -> np.ndarray:
     x = (np.sum(w * cx)) / total
     y = (np.sum(w * cy)) / total
     return np.array([marker.x_m + x, marker.y_m + y, 0.0])
+
+
+def refine_corners_by_edges(img: np.ndarray, corners: np.ndarray, inner_px: float, outer_px: float,
+                            min_contrast: float, max_shift_px: float = 1.5) -> np.ndarray:
+    """Corners (4, 2) re-estimated from the marker's four outer edges.
+
+    OpenCV's corner refinement looks at a small window around each corner, where blur pulls an
+    L-shaped corner inwards by a few tenths of a pixel. Here each side is sampled along its whole
+    length: across the edge, between the black border (``inner_px`` wide) and the heated margin
+    (``outer_px``), the 50 % crossing of the intensity profile is an unbiased edge point for a
+    symmetric PSF; a line is fitted through them and adjacent lines are intersected. Works for
+    either polarity. A corner that would move more than ``max_shift_px`` keeps its old place.
+    """
+    c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+    centre = c.mean(axis=0)
+    r = float(np.clip(0.8 * min(inner_px, outer_px), 0.8, 3.0))
+    offs = np.arange(-r, r + 1e-9, 0.25)
+    lines: list[tuple[np.ndarray, np.ndarray] | None] = []
+    for i in range(4):
+        a, b = c[i], c[(i + 1) % 4]
+        d = b - a
+        length = float(np.hypot(*d))
+        if length < 4.0:
+            return c
+        d /= length
+        n = np.array([-d[1], d[0]])
+        if np.dot(n, 0.5 * (a + b) - centre) < 0:
+            n = -n  # outwards
+        ts = np.linspace(0.15, 0.85, int(np.clip(length / 2.0, 4, 32)))
+        pts = a + ts[:, None] * (b - a)
+        samp = pts[:, None, :] + offs[None, :, None] * n
+        prof = cv2.remap(img, samp[..., 0].astype(np.float32), samp[..., 1].astype(np.float32), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+        inner = prof[:, :2].mean(axis=1)
+        outer = prof[:, -2:].mean(axis=1)
+        contrast = outer - inner
+        good = np.abs(contrast) > min_contrast
+        s = (prof - 0.5 * (inner + outer)[:, None]) * np.sign(contrast)[:, None]
+        edge_pts = []
+        for k in np.flatnonzero(good):
+            row = s[k]
+            j = np.flatnonzero((row[:-1] < 0) & (row[1:] >= 0))
+            if len(j) != 1:
+                continue
+            j = int(j[0])
+            frac = row[j] / (row[j] - row[j + 1])
+            edge_pts.append(pts[k] + (offs[j] + frac * (offs[j + 1] - offs[j])) * n)
+        if len(edge_pts) < 3:
+            return c
+        e = np.array(edge_pts)
+        m = e.mean(axis=0)
+        _, _, vt = np.linalg.svd(e - m)
+        lines.append((m, vt[0]))
+    out = c.copy()
+    for i in range(4):
+        l1, l2 = lines[i - 1], lines[i]
+        assert l1 is not None and l2 is not None
+        (p1, d1), (p2, d2) = l1, l2
+        A = np.column_stack([d1, -d2])
+        if abs(np.linalg.det(A)) < 1e-6:
+            return c
+        t = np.linalg.solve(A, p2 - p1)
+        q = p1 + t[0] * d1
+        if np.hypot(*(q - c[i])) <= max_shift_px:
+            out[i] = q
+    return out

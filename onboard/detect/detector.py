@@ -39,7 +39,7 @@ import cv2
 import numpy as np
 
 from onboard.camera.model import CameraModel
-from onboard.detect.aruco import corners_p, hot_centroid_m
+from onboard.detect.aruco import corners_p, hot_centroid_m, marker_bits, refine_corners_by_edges
 from onboard.estimate.projection import project_to_plane
 from protocol.messages import MarkerKind, PadInfo, Polarity
 
@@ -98,6 +98,8 @@ class DetectorConfig:
     aruco_max_crop_px: int = 128
     """Large crops (a plate close to the camera) are downscaled to this edge for the ArUco search."""
     aruco_full_frame_fallback: bool = True
+    aruco_edge_refine: bool = True
+    """Re-fit the corners from the marker's whole outer edges (see onboard.detect.aruco)."""
     aruco_square_tolerance: float = 0.04
     """Sides and diagonals of the ArUco corners on the plane may differ by this fraction."""
     max_saturated_fraction: float = 0.5
@@ -579,6 +581,11 @@ class PadDetector:
                 # a refinement that wandered off (to an inner cell's corner) keeps the coarse corner
                 moved = np.hypot(*(refined - pts).T)
                 pts = np.where((moved < 1.0 / scale)[:, None], refined, pts)
+            if c.aruco_edge_refine:
+                cell_px = float(np.mean(np.hypot(*(pts - np.roll(pts, 1, axis=0)).T))) / marker_bits(self._plate).shape[0]
+                margin_px = cell_px * marker_bits(self._plate).shape[0] * self._plate.margin_m / self._plate.size_m
+                contrast = 0.2 * (hi - lo)
+                pts = refine_corners_by_edges(crop, pts, cell_px, margin_px if margin_px > 0 else cell_px, contrast)
             return pts + np.array([ox, oy])
         return None
 

@@ -24,7 +24,7 @@ def test_detects_the_pad_on_both_sides_of_each_mode_boundary(camera, pad, render
     assert det.ok, det.reason
     err = np.hypot(*(true_pixels(camera, det, p) - det.image_points_px).T)
     corner = np.array([k is PointKind.ARUCO_CORNER for k in det.point_kinds])
-    assert np.all(err[corner] < 0.75) and np.all(err[~corner] < 0.3), err  # ArUco corners are the coarser points
+    assert np.all(err[corner] < 0.4) and np.all(err[~corner] < 0.3), err
     if mode is DetectionMode.ARUCO:
         assert det.point_kinds == [PointKind.ARUCO_CORNER] * 4
     if mode is DetectionMode.BLOBS:
@@ -70,7 +70,7 @@ def test_cold_polarity_pad_is_detected_with_inverted_aruco(camera, pad):
         assert set(det.point_kinds) == kinds
         err = np.hypot(*(true_pixels(camera, det, p) - det.image_points_px).T)
         corner = np.array([k is PointKind.ARUCO_CORNER for k in det.point_kinds])
-        assert np.all(err[corner] < 1.0) and np.all(err[~corner] < 0.3), err
+        assert np.all(err[corner] < 0.4) and np.all(err[~corner] < 0.3), err
 
 
 def test_after_a_lock_the_next_frame_is_searched_in_a_roi_first(camera, pad, renderer, temps):
@@ -146,3 +146,18 @@ def test_stage_timings_are_reported(camera, pad, renderer, temps):
     for stage in ("check", "background", "blobs", "aruco", "project", "associate", "total"):
         assert det.timings_s[stage] >= 0.0
     assert det.timings_s["total"] >= det.timings_s["blobs"]
+
+
+def test_edge_refinement_beats_opencv_corner_refinement(camera, pad, renderer, temps):
+    errs = {}
+    for refine in (False, True):
+        e = []
+        for k, h in enumerate((0.6, 1.5, 2.5, 3.5)):
+            p = pose(h, x_m=0.0, y_m=0.0, yaw_deg=25.0 + 40 * k) if h < 1 else pose(h, yaw_deg=25.0 + 40 * k)
+            frame = renderer.render(p, temps, BACKGROUND_C)
+            det = PadDetector(camera, pad, DetectorConfig(aruco_edge_refine=refine)).detect(frame, h, p.roll_rad, p.pitch_rad)
+            assert det.aruco_found, (h, det.reason)
+            corner = np.array([k is PointKind.ARUCO_CORNER for k in det.point_kinds])
+            e.append(np.hypot(*(true_pixels(camera, det, p)[corner] - det.image_points_px[corner]).T).mean())
+        errs[refine] = float(np.mean(e))
+    assert errs[True] < 0.5 * errs[False], errs
