@@ -110,6 +110,9 @@ class PadService:
         self._plan_dirty = True
         self._sim_ops: list[tuple[str, dict[str, Any]]] = []
         self.sim_extra_load_w = 0.0  # --sim: load on the supply the firmware does not see
+        s = config.sim
+        self.sim_world: dict[str, float] = {} if s is None else {
+            "ambient_c": s.ambient_c, "background_c": s.background_c if s.background_c is not None else s.ambient_c}
         # sensors
         self.supply_power_w: float | None = None
         self._supply_mono: float | None = None
@@ -244,8 +247,12 @@ class PadService:
                 raise ValueError(f"extra_load_w must be a number in 0..20, got {extra_load_w!r}")
             self.sim_extra_load_w = float(extra_load_w)
         if ambient_c is not None or background_c is not None:
-            self._sim_ops.append(("world", {"ambient_c": ambient_c, "background_c": background_c}))
-        msg = (f"simulation: world ambient {ambient_c} C, background {background_c} C, "
+            if ambient_c is not None:
+                self.sim_world["ambient_c"] = float(ambient_c)
+            if background_c is not None:
+                self.sim_world["background_c"] = float(background_c)
+            self._sim_ops.append(("world", dict(self.sim_world)))
+        msg = (f"simulation: world ambient {self.sim_world['ambient_c']:g} C, background {self.sim_world['background_c']:g} C, "
                f"extra supply load {self.sim_extra_load_w:g} W")
         self.event("sim", msg)
         return msg
@@ -303,10 +310,9 @@ class PadService:
                 self.fw_info = await self.link.read_info()
                 await self.link.configure(watchdog_timeout_s=fw.watchdog_timeout_s)
                 if self.sim and self.config.sim is not None:
-                    s = self.config.sim
-                    await self.link.write_sim_world(time_scale=s.time_scale, ambient_c=s.ambient_c,
-                                                    background_c=s.background_c if s.background_c is not None else s.ambient_c,
-                                                    supply_v=s.supply_v)
+                    # A (re)started padfw-sim comes up at its defaults: give it the current world.
+                    await self.link.write_sim_world(time_scale=self.config.sim.time_scale, supply_v=self.config.sim.supply_v,
+                                                    **self.sim_world)
                 if self._reconnects or self._link_problem:
                     self.event("link", f"firmware link up on {self.link.port} (firmware {self.fw_info.version})")
                 self._link_connected, self._link_problem = True, None
