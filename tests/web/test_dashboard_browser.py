@@ -106,6 +106,8 @@ def test_ready_page_is_readable_on_a_phone(sim_pad, browser, screenshot_dir):
     ctx = browser.new_context(viewport=PHONE, is_mobile=True, has_touch=True, device_scale_factor=2)
     try:
         pg = ctx.new_page()
+        # the warm-up (about 10 s) is then in the pad's store, older than the page
+        wait_until(lambda: api_status(sim_pad)["state"] == "READY", WARM_TIMEOUT_S, "READY (API)")
         opened_s = time.time()
         open_dashboard(pg, sim_pad)
         wait_until(lambda: shown_state(pg) == "READY", WARM_TIMEOUT_S, "READY on the phone page")
@@ -143,6 +145,12 @@ def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
     login(page)
     page.wait_for_selector("#heating-off")
     assert "Logged in" in page.inner_text("#login-result")
+    # every control has a name a screen reader can say
+    unnamed = page.evaluate("""() => [...document.querySelectorAll('button, input, select')]
+        .filter((e) => e.offsetParent !== null)
+        .filter((e) => !(e.labels && e.labels.length) && !e.getAttribute('aria-label') && !e.textContent.trim())
+        .map((e) => e.outerHTML)""")
+    assert not unnamed, f"controls without an accessible name: {unnamed}"
     assert not page.is_visible("#token-input")
 
     # by keyboard alone: Tab reaches "Heating off", Enter asks, the dialog opens on Cancel, Escape cancels

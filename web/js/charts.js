@@ -91,11 +91,16 @@ export class TimeChart {
     }
     ctx.textAlign = 'center';
     const stepS = this.windowS <= 120 ? 15 : this.windowS <= 300 ? 60 : 120;
-    for (let ago = 0; ago <= this.windowS + 1e-6; ago += stepS) {
+    // label every grid line if there is room, else every second or third (narrow phone charts)
+    const pxPerStep = ((right - left) * stepS) / this.windowS;
+    const every = pxPerStep >= 60 ? 1 : pxPerStep >= 30 ? 2 : 3;
+    for (let i = 0, ago = 0; ago <= this.windowS + 1e-6; i++, ago += stepS) {
       const x = X(nowS - ago);
       ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, bottom); ctx.stroke();
+      if (i % every) continue;
       const label = ago === 0 ? 'now' : ago < 60 || ago % 60 ? `−${ago} s` : `−${ago / 60} min`;
-      ctx.fillText(label, Math.min(Math.max(x, left + 16), right - 12), h - 5);
+      const half = ctx.measureText(label).width / 2;
+      ctx.fillText(label, Math.min(Math.max(x, half + 2), w - half - 2), h - 5);
     }
     ctx.textAlign = 'left';
 
