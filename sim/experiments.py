@@ -449,11 +449,14 @@ def takeoff_landing_main(argv: list[str]) -> int:
     p.add_argument("--height-m", type=float, default=15.0)
     p.add_argument("--wind-mps", type=float, default=2.0, help="mean wind at 10 m (default: %(default)s)")
     p.add_argument("--gust-mps", type=float, default=0.5, help="gust std at 10 m (default: %(default)s)")
+    p.add_argument("--blind-liftoff-m", type=float, default=0.0,
+                   help="lift off without a fix up to this height (for lenses that cannot see the pad from the ground)")
     args = p.parse_args(argv)
     cfg = _config(args, vehicle=MulticopterParams(
         wind=WindConfig(mean_north_mps=args.wind_mps * 0.8, mean_east_mps=args.wind_mps * 0.6, gust_std_mps=args.gust_mps),
         local_heading_offset_rad=0.6))
-    cfg = cfg.replace(guidance=cfg.guidance.replace(takeoff_height_m=args.height_m))
+    cfg = cfg.replace(guidance=cfg.guidance.replace(takeoff_height_m=args.height_m,
+                                                    blind_liftoff_height_m=args.blind_liftoff_m))
     loop = _new_loop(args, cfg)
     w0 = time.perf_counter()
     loop.guidance.start_takeoff()

@@ -114,6 +114,9 @@ class GuidanceConfig:
     land_detect_s: float = 0.5
     cone_base_m: float = 0.3
     cone_slope: float = 0.1
+    blind_liftoff_height_m: float = 0.0
+    """0: never lift off without a vision fix. > 0: lift off vertically (no horizontal command) up
+    to this height to find the pad, for a lens that cannot see it from the ground."""
     acquire_timeout_s: float = 10.0
     target_lost_after_s: float = 1.0
     hold_before_climb_s: float = 2.0
@@ -311,9 +314,18 @@ class Guidance:
             pass
         elif ph is GuidancePhase.TAKEOFF:
             if not self._airborne and not (est.initialised and est.healthy):
-                note = "waiting for a healthy estimate before lifting off"
+                if c.blind_liftoff_height_m > 0.0:
+                    self._airborne = True  # a narrow lens sees nothing on the ground: lift off vertically
+                else:
+                    note = "waiting for a healthy estimate before lifting off"
             else:
                 self._airborne = True
+            if self._airborne and not est.initialised:
+                vz = self._vz_to(h, c.blind_liftoff_height_m)
+                note = f"no fix yet: vertical climb to {c.blind_liftoff_height_m:.1f} m"
+                if t_s - self._t_phase > c.acquire_timeout_s:
+                    self._failsafe(f"no fix within {c.acquire_timeout_s:.0f} s of lifting off", h, t_s)
+            elif self._airborne:
                 vxy = self._centre_xy(est, low=h < c.refine_height_m)
                 vz = self._vz_to(h, self._target_height_m)
                 if vz < 0.0:

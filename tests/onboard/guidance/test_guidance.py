@@ -268,3 +268,24 @@ def test_a_paused_hover_just_above_the_ground_is_not_taken_for_a_landing() -> No
         assert out.phase is GuidancePhase.TOUCHDOWN
     with pytest.raises(GuidanceConfigError, match="land_detect_margin_m"):
         GuidanceConfig(land_detect_margin_m=0.2)
+
+
+def test_blind_liftoff_climbs_vertically_until_a_fix_then_centres() -> None:
+    g = Guidance(GuidanceConfig(blind_liftoff_height_m=2.0, takeoff_height_m=6.0))
+    g.start_takeoff()
+    no_fix = est([0, 0, -GROUND_M], initialised=False, healthy=False, blind_s=math.inf)
+    out = g.step(0.05, no_fix, GROUND_M, True, True)
+    assert out.velocity_sp_pad_mps[2] < 0.0 and np.allclose(out.velocity_sp_pad_mps[:2], 0.0)
+    assert "no fix yet" in out.reason
+    out = g.step(0.10, est([0, 0, -2.0], initialised=False, healthy=False, blind_s=math.inf), 2.0, True, True)
+    assert abs(out.velocity_sp_pad_mps[2]) < 1e-9  # holds at the blind height
+    out = g.step(0.15, est([0.3, 0, -2.0]), 2.0, True, True)
+    assert out.velocity_sp_pad_mps[0] < 0.0 and out.velocity_sp_pad_mps[2] < 0.0  # centring, climbing on
+
+
+def test_blind_liftoff_without_a_fix_ends_in_failsafe() -> None:
+    g = Guidance(GuidanceConfig(blind_liftoff_height_m=2.0, acquire_timeout_s=3.0))
+    g.start_takeoff()
+    for k in range(1, 100):
+        g.step(k * DT_S, est([0, 0, -2.0], initialised=False, healthy=False, blind_s=math.inf), 2.0, True, True)
+    assert g.phase is GuidancePhase.FAILSAFE and "no fix" in (g.failsafe_reason or "")
