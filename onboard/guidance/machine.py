@@ -3,6 +3,7 @@
 Phases (:class:`GuidancePhase`, each maps to :class:`protocol.messages.VehiclePhase`)::
 
     IDLE --start_takeoff--> TAKEOFF --height reached--> HANDOVER
+    (TAKEOFF lifts off only with a healthy estimate, or vertically to blind_liftoff_height_m if set)
     any  --start_landing--> ACQUIRE --estimate healthy, pad ready, session--> APPROACH
     APPROACH --height < refine_height_m--> REFINE
     REFINE --|e_xy| < 5 cm and |v_xy| < 0.1 m/s for 1 s--> TOUCHDOWN --land detected--> LANDED
