@@ -111,18 +111,16 @@ def refine_corners_by_edges(img: np.ndarray, corners: np.ndarray, inner_px: floa
         contrast = outer - inner
         good = np.abs(contrast) > min_contrast
         s = (prof - 0.5 * (inner + outer)[:, None]) * np.sign(contrast)[:, None]
-        edge_pts = []
-        for k in np.flatnonzero(good):
-            row = s[k]
-            j = np.flatnonzero((row[:-1] < 0) & (row[1:] >= 0))
-            if len(j) != 1:
-                continue
-            j = int(j[0])
-            frac = row[j] / (row[j] - row[j + 1])
-            edge_pts.append(pts[k] + (offs[j] + frac * (offs[j + 1] - offs[j])) * n)
-        if len(edge_pts) < 3:
+        cross = (s[:, :-1] < 0) & (s[:, 1:] >= 0)
+        ok = good & (cross.sum(axis=1) == 1)  # one clean crossing per profile
+        if ok.sum() < 3:
             return c
-        e = np.array(edge_pts)
+        j = np.argmax(cross[ok], axis=1)
+        rows = s[ok]
+        s0 = rows[np.arange(len(j)), j]
+        s1 = rows[np.arange(len(j)), j + 1]
+        off = offs[j] + s0 / (s0 - s1) * (offs[1] - offs[0])
+        e = pts[ok] + off[:, None] * n
         m = e.mean(axis=0)
         _, _, vt = np.linalg.svd(e - m)
         lines.append((m, vt[0]))
