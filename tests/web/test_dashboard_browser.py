@@ -237,6 +237,35 @@ def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, 
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY after the fault")
 
 
+def test_warm_ground_degrades_the_pad_then_cold_markers_make_it_ready(sim_pad, page, screenshot_dir):
+    """A ground warmer than the air: the hot markers lose their contrast (DEGRADED), the service
+    turns them cold, and the page shows cold markers with targets below the background."""
+    page.add_init_script(RECORDER)
+    open_dashboard(page, sim_pad)
+    wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY before warming the ground")
+    ground_c = api_status(sim_pad)["background_temp_c"]
+    r = httpx.post(sim_pad.http_url + "/api/sim/world", json={"background_c": ground_c + 6.0}, timeout=5)
+    assert r.status_code == 200, r.text
+    try:
+        page.wait_for_function("document.getElementById('state').dataset.state === 'DEGRADED'", timeout=10_000)
+        page.screenshot(path=str(screenshot_dir / "13-ground-warmer-degraded.png"), full_page=False)
+        wait_until(lambda: "cold" in page.inner_text("#marker-tiles"), 15, "cold markers in the tiles")
+        wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY with cold markers")
+        tiles = page.inner_text("#marker-tiles")
+        assert "of −8.0 K" in tiles, tiles
+        assert "−8" in page.text_content("#pad-svg")
+        page.wait_for_timeout(800)
+        page.screenshot(path=str(screenshot_dir / "14-cold-markers-ready.png"), full_page=True)
+        seen = page.evaluate("window.__seen.states")
+        assert seen.index("DEGRADED") < len(seen) - 1 and seen[-1] == "READY", seen
+        reasons_seen = page.evaluate("[...window.tlandDashboard.events.events.values()].map(e => e.message).join(' | ')")
+        assert "lost contrast" in reasons_seen
+    finally:
+        httpx.post(sim_pad.http_url + "/api/sim/world", json={"background_c": ground_c}, timeout=5)
+    wait_until(lambda: shown_state(page) == "READY" and "hot" in page.inner_text("#marker-tiles")
+               and "cold" not in page.inner_text("#marker-tiles"), WARM_TIMEOUT_S, "hot and READY again")
+
+
 def test_session_panel_follows_a_vehicle_from_reserve_to_release(sim_pad, page, screenshot_dir):
     open_dashboard(page, sim_pad)
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY before the session test")

@@ -12,7 +12,7 @@ import { Operator } from './operator.js';
 import { renderPad, renderLegend } from './paddraw.js';
 import {
   SERIES_COLOURS, SERIES_DASHES, crossCheck, contrastWord, faultWords, fmt, fmtAge, fmtClock, fmtDuration,
-  fmtLatLon, fmtSigned, isNum, markerClass, markerName, plainReason, stateInfo,
+  fmtLatLon, fmtSigned, isNum, markerClass, markerName, plainReason, signedTarget, contrastFraction, stateInfo,
 } from './format.js';
 
 export const STALE_AFTER_S = 5;
@@ -169,10 +169,12 @@ function renderTiles() {
     tag.textContent = contrastWord(ms);
     h.append(name, tag);
     const dl = document.createElement('dl');
-    const target = ms?.target_contrast_k;
-    const frac = ms && isNum(ms.contrast_k) && isNum(target) && target !== 0 ? Math.max(0, Math.min(1, ms.contrast_k / target)) : 0;
+    const target = signedTarget(ms);
+    const frac = contrastFraction(ms);
+    const polarity = ms?.polarity ?? mi?.polarity;
     const rows = [
-      ['kind', mi ? `${mi.kind}${mi.kind === 'aruco' ? ` ${mi.aruco_dictionary ?? ''} #${mi.aruco_id ?? ''}` : ''}, ${(mi.size_m * 100).toFixed(0)} cm, ${mi.polarity}` : '–'],
+      ['kind', mi ? `${mi.kind}${mi.kind === 'aruco' ? ` ${mi.aruco_dictionary ?? ''} #${mi.aruco_id ?? ''}` : ''}, ${(mi.size_m * 100).toFixed(0)} cm` : '–'],
+      ['drive', polarity === 'cold' ? '❄ cold (cooled below the ground)' : polarity === 'hot' ? '♨ hot (heated above the ground)' : '–'],
       ['face', fmt(ms?.face_temp_c, 1, '°C')],
       ['sink', fmt(ms?.sink_temp_c, 1, '°C')],
       ['contrast', `${fmtSigned(ms?.contrast_k, 1, 'K')} of ${fmtSigned(target, 1, 'K')}`],
@@ -286,10 +288,10 @@ function drawCharts() {
 
   const contrast = byMarker('contrast_k');
   const target = history.series((s) => {
-    for (const m of s.markers.values()) if (isNum(m.target_contrast_k)) return m.target_contrast_k;
+    for (const m of s.markers.values()) if (isNum(m.target_contrast_k)) return m.target_contrast_k;  // signed, see sampleFromStatus
     return null;
   });
-  const fallbackTarget = state.status?.markers?.[0]?.target_contrast_k ?? state.info?.contrast_target_k;
+  const fallbackTarget = signedTarget(state.status?.markers?.[0]) ?? state.info?.contrast_target_k;
   contrast.push({
     label: 'target', colour: 'var(--text)', dash: [8, 5], width: 1.5, continuous: !target.some(([, v]) => isNum(v)),
     points: target.some(([, v]) => isNum(v)) ? target : (isNum(fallbackTarget) && now ? [[now - 600, fallbackTarget], [now, fallbackTarget]] : []),

@@ -131,6 +131,20 @@ export function thermalColour(tempC, span) {
   return ironbow((tempC - span.lo) / (span.hi - span.lo));
 }
 
+// The service reports contrast_k signed (face minus background) and target_contrast_k as a
+// magnitude; a cold marker's target is below the background, so give the target its sign.
+export function signedTarget(ms) {
+  if (!ms || !isNum(ms.target_contrast_k)) return null;
+  return (ms.polarity === 'cold' ? -1 : 1) * Math.abs(ms.target_contrast_k);
+}
+
+// How far a marker is towards its target, 0..1 (contrast the wrong way counts as 0).
+export function contrastFraction(ms) {
+  const t = signedTarget(ms);
+  if (!isNum(t) || t === 0 || !isNum(ms.contrast_k)) return 0;
+  return Math.max(0, Math.min(1, ms.contrast_k / t));
+}
+
 // How a marker stands against its target: 'ok' at contrast, 'warn' short of it, 'bad' faulted,
 // 'off' disabled. Always paired with a word (see contrastWord).
 export function markerClass(ms) {

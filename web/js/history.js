@@ -1,7 +1,7 @@
 // The last ten minutes of samples, from /api/telemetry when the page opens and from every live
 // status after that. Each sample: {t, total_w, supply_w, background_c, markers: Map(id -> {...})}.
 
-import { isNum } from './format.js';
+import { isNum, signedTarget } from './format.js';
 
 export const KEEP_S = 660;
 const FIELDS = ['face_temp_c', 'sink_temp_c', 'contrast_k', 'target_contrast_k', 'duty_permille', 'power_w'];
@@ -57,7 +57,8 @@ export function sampleFromStatus(status) {
     total_power_w: status.total_power_w,
     supply_power_w: status.supply_power_w,
     background_temp_c: status.background_temp_c,
-    markers: status.markers,
+    // targets with their sign, so a cold marker's target line sits below zero like its contrast
+    markers: (status.markers ?? []).map((m) => ({ ...m, target_contrast_k: signedTarget(m) })),
   });
 }
 

@@ -5,7 +5,7 @@
 // (margin included), filled with its face temperature on a thermal ramp, outlined by how it
 // stands against its target contrast, and labelled with a symbol and the number.
 
-import { contrastWord, fmt, fmtSigned, isNum, markerClass, markerName, thermalColour, thermalSpan, ironbow } from './format.js';
+import { contrastWord, fmt, fmtSigned, isNum, markerClass, markerName, signedTarget, thermalColour, thermalSpan, ironbow } from './format.js';
 
 const NS = 'http://www.w3.org/2000/svg';
 const OUTLINE = { ok: '#3ecf6e', warn: '#ffb640', bad: '#ff5d5d', off: '#9aa7b4' };
@@ -36,7 +36,8 @@ export function renderPad(svg, info, status) {
   if (title) svg.append(title);
   const byId = new Map((status?.markers ?? []).map((m) => [m.marker_id, m]));
   const targetK = Math.max(...(status?.markers ?? []).map((m) => Math.abs(m.target_contrast_k ?? 0)), info.contrast_target_k ?? 8);
-  const span = thermalSpan(status?.background_temp_c, targetK, info.markers.some((m) => m.polarity === 'cold'));
+  const anyCold = status?.markers?.length ? status.markers.some((m) => m.polarity === 'cold') : info.markers.some((m) => m.polarity === 'cold');
+  const span = thermalSpan(status?.background_temp_c, targetK, anyCold);
 
   // the pad plate, drawn at the colour of the background temperature
   const [u0, v0] = g.toSvg(g.sx / 2, -g.sy / 2);
@@ -104,7 +105,7 @@ export function renderPad(svg, info, status) {
     const label = `${symbol} ${m.kind === 'aruco' ? 'A' : 'B'}${m.marker_id} ${contrast}`;
     const txt = el('text', { x: lu, y: mv - g.font * 0.1, 'font-size': g.font, 'text-anchor': right ? 'start' : 'end', 'font-weight': 700 }, label);
     const sub = el('text', { x: lu, y: mv + g.font * 0.95, 'font-size': g.font * 0.8, 'text-anchor': right ? 'start' : 'end', class: 'sub' },
-      ms ? `${fmt(ms.face_temp_c, 1, '°C')} / ${fmtSigned(ms.target_contrast_k, 0, 'K')}` : 'no data');
+      ms ? `${fmt(ms.face_temp_c, 1, '°C')} / ${fmtSigned(signedTarget(ms), 0, 'K')}` : 'no data');
     grp.append(txt, sub);
     svg.append(grp);
     described.push(`${markerName(m)} ${contrastWord(ms)} ${contrast}`);
