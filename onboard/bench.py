@@ -174,8 +174,10 @@ def bench_replay_rss(n_frames: int, seed: int) -> dict[str, Any]:
         if proc.returncode != 0:
             raise RuntimeError(f"tland replay failed ({proc.returncode}): {err.strip()[-500:]}")
         stats = json.loads(out.strip().splitlines()[-1])
-    return {"frames": n, "peak_rss_mb": rusage.ru_maxrss / 1024.0, "replay_wall_s": wall, "write_s": t_write,
-            "replay_measurements": stats.get("measurements")}
+    # the child's own VmHWM; ru_maxrss of a forked child also counts this (big) process's pages
+    rss = stats.get("peak_rss_mb", rusage.ru_maxrss / 1024.0)
+    return {"frames": n, "peak_rss_mb": rss, "ru_maxrss_mb": rusage.ru_maxrss / 1024.0, "replay_wall_s": wall,
+            "write_s": t_write, "replay_measurements": stats.get("measurements")}
 
 
 def main(argv: list[str]) -> int:
@@ -212,7 +214,8 @@ def main(argv: list[str]) -> int:
     if args.replay_frames > 0:
         rss = bench_replay_rss(args.replay_frames, args.seed)
         result["replay"] = rss
-        print(f"tland replay on {rss['frames']} frames: peak RSS {rss['peak_rss_mb']:.0f} MB, {rss['replay_wall_s']:.1f} s wall "
+        print(f"tland replay on {rss['frames']} frames: peak RSS {rss['peak_rss_mb']:.0f} MB (its VmHWM; ru_maxrss, which "
+              f"also counts the forking bench, {rss['ru_maxrss_mb']:.0f} MB), {rss['replay_wall_s']:.1f} s wall "
               f"({rss['replay_measurements']} measurements)")
     t = {"blobs_p50_le_2ms": modes["blobs"]["p50_ms"] <= 2.0, "mixed_p50_le_4ms": modes["mixed"]["p50_ms"] <= 4.0,
          "speedup_ge_5x_linear_agc_every_mode": all(r["speedup_p50"] >= 5.0 for r in modes.values()),

@@ -95,6 +95,20 @@ def replay(rec: Recording, method: EstimateMethod, out_csv: Path | None) -> Repl
     return stats
 
 
+def peak_rss_mb() -> float | None:
+    """This process's peak resident set (VmHWM, Linux), or None where /proc is not there.
+
+    (``ru_maxrss`` would also count the parent's pages a forked child held before ``exec``.)"""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="tland replay", description="Run the pad detector and an estimator on a recording "
                                  "directory (camera.json, pad.json, telemetry.csv, frames/*.png) and write the estimates.")
@@ -117,6 +131,10 @@ def main(argv: list[str]) -> int:
               f"yaw {s['mae_yaw_deg']:.3f} deg")
         print(f"  horizontal error norm mean {s['horiz_norm_mean_m']:.4f} m, max {s['horiz_norm_max_m']:.4f} m; "
               f"yaw max {s['yaw_max_deg']:.3f} deg; detection rate {100 * s['detection_rate']:.1f} %")
+    rss = peak_rss_mb()
+    if rss is not None:
+        s["peak_rss_mb"] = rss
+        print(f"  peak resident memory {rss:.0f} MB")
     if args.json:
         print(json.dumps(s))
     return 0

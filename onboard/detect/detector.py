@@ -404,11 +404,12 @@ class PadDetector:
         plate_edge = (self._plate.outer_size_m if self._plate is not None else 0.12) * f / h
         max_edge = max(blob_edge, plate_edge) * tol_size + 3
         blobs: list[_Blob] = []
+        sigma_frame = self._noise_sigma(img) if len(wins) > 1 else None
         for (x0, y0, x1, y1) in wins:
             # 3. signal image in the window (small per-marker windows: the window's median is the background)
             ts = time.perf_counter()
             sub = img[y0:y1, x0:x1].astype(np.float32)
-            sig, sigma = self._signal(sub, local=mode is not DetectionMode.ARUCO and len(wins) == 1)
+            sig, sigma = self._signal(sub, local=mode is not DetectionMode.ARUCO and len(wins) == 1, sigma=sigma_frame)
             thr = max(c.threshold_sigma * sigma, c.min_threshold)
             timings["background"] = timings.get("background", 0.0) + time.perf_counter() - ts
             # 4. blobs (size gate from the height prior before any per-component work)
@@ -452,7 +453,14 @@ class PadDetector:
             timings["associate"] = timings.get("associate", 0.0) + time.perf_counter() - ts
 
     # ---- 3. background and noise ---------------------------------------------------------
-    def _signal(self, sub: np.ndarray, local: bool) -> tuple[np.ndarray, float]:
+    def _noise_sigma(self, img: np.ndarray) -> float:
+        """Temporal + fixed-pattern noise sigma of the frame from a sparse grid (MAD of neighbour differences)."""
+        g = img[3::12, 5::12].astype(np.float32)
+        d = (g[:, 1:] - g[:, :-1]).ravel()
+        mad = float(np.median(np.abs(d - np.median(d))))
+        return max(1.4826 * mad / math.sqrt(2.0), 0.3)
+
+    def _signal(self, sub: np.ndarray, local: bool, sigma: float | None = None) -> tuple[np.ndarray, float]:
         hh, ww = sub.shape
         t = self.config.bg_tile_px
         if local and hh >= 2 * t and ww >= 2 * t:
@@ -465,6 +473,8 @@ class PadDetector:
             step = max(1, int(math.sqrt(hh * ww / 2000)))
             med = float(np.median(sub[::step, ::step]))
             diff = cv2.subtract(sub, (med, 0.0, 0.0, 0.0)) if self._sign > 0 else cv2.subtract((med, 0.0, 0.0, 0.0), sub)
+        if sigma is not None:
+            return diff, sigma
         # noise: MAD of about 1500 pixels (hot markers are a small share of them)
         step = max(1, int(math.sqrt(hh * ww / 1500)))
         s = diff[1::step, 1::step].ravel()
