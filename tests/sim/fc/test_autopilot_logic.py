@@ -169,3 +169,17 @@ def test_land_then_auto_disarm_after_touchdown():
     lg.step(view(1.0, on_ground=True))
     assert lg.armed
     assert lg.step(view(2.1, on_ground=True)).motors_off and not lg.armed
+
+
+def test_ardupilot_hover_after_takeoff_is_not_a_guided_timeout():
+    lg = AutopilotLogic(Autopilot.ARDUPILOT, FcConfig(guided_timeout_s=3.0, loss_action=LossAction.LAND))
+    lg.step(view(0.0))
+    lg.on_command(0.0, set_mode(Autopilot.ARDUPILOT, FlightMode.OFFBOARD))
+    lg.on_command(0.0, cmd(*ARM))
+    lg.on_command(0.0, cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 1.0))
+    lg.step(view(2.0, z=-1.0, on_ground=False))  # takeoff done, no setpoint yet
+    lg.step(view(9.0, z=-1.0, on_ground=False))
+    assert lg.mode is FlightMode.OFFBOARD
+    stream(lg, 9.0, 9.5, v=(0.0, 0.0, 0.2))
+    lg.step(view(13.0, z=-1.0, on_ground=False))  # the stream stopped 3.5 s ago: now it is a timeout
+    assert lg.mode is FlightMode.LAND
