@@ -142,6 +142,7 @@ def test_controls_are_absent_before_login_and_a_wrong_token_is_refused(sim_pad, 
 def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
     open_dashboard(page, sim_pad)
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY before the control test")
+    target_before = api_status(sim_pad)["markers"][0]["target_contrast_k"]
     login(page)
     page.wait_for_selector("#heating-off")
     assert "Logged in" in page.inner_text("#login-result")
@@ -191,9 +192,15 @@ def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY again after the controls")
     page.screenshot(path=str(screenshot_dir / "07-logged-in-controls.png"), full_page=True)
 
-    # every action shows up in the event list, filterable by kind
+    # every action shows up in the event list, filterable by text
     page.fill("#text-filter", "heating")
     wait_until(lambda: "heating" in page.inner_text("#event-rows").lower(), 5, "heating events in the list")
+
+    # leave the pad as this module's other tests expect it: the default target
+    r = httpx.post(sim_pad.http_url + "/api/control/contrast", json={"contrast_k": target_before},
+                   headers={"Authorization": f"Bearer {OPERATOR_TOKEN}"}, timeout=5)
+    assert r.status_code == 200, r.text
+    wait_until(lambda: api_status(sim_pad)["state"] == "READY", WARM_TIMEOUT_S, "READY at the default target")
 
 
 def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, page, screenshot_dir):
@@ -251,9 +258,10 @@ def test_warm_ground_degrades_the_pad_then_cold_markers_make_it_ready(sim_pad, p
         page.screenshot(path=str(screenshot_dir / "13-ground-warmer-degraded.png"), full_page=False)
         wait_until(lambda: "cold" in page.inner_text("#marker-tiles"), 15, "cold markers in the tiles")
         wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY with cold markers")
+        target_k = abs(api_status(sim_pad)["markers"][0]["target_contrast_k"])
         tiles = page.inner_text("#marker-tiles")
-        assert "of −8.0 K" in tiles, tiles
-        assert "−8" in page.text_content("#pad-svg")
+        assert f"of −{target_k:.1f} K" in tiles, tiles
+        assert f"−{target_k:.0f} K" in page.text_content("#pad-svg")
         page.wait_for_timeout(800)
         page.screenshot(path=str(screenshot_dir / "14-cold-markers-ready.png"), full_page=True)
         seen = page.evaluate("window.__seen.states")
