@@ -7,7 +7,8 @@ Each scenario (sim.scenarios) is rendered in memory and run through the onboard 
     step         error over height for PnP and IMU (paper Fig. 10a), PNG plot in --out
     circle       8 m circle with yaw through 360 deg: error norm mean/max, yaw mean/max (Fig. 10b)
     range        detection rate by height band (targets: >= 99 % up to 15 m, >= 90 % at 20 m),
-                 wrong associations (a point more than 4 px from its marker's true projection)
+                 wrong associations (a point farther from its marker's true projection than 4 px or a
+                 quarter of the smallest marker's image size, whichever is larger)
     clutter      the same with 12 hot spots around the pad
     aruco-range  maximum ArUco detection height per plate size beside paper Table 1
     ffc          frozen frames during flat-field correction give no measurement
@@ -32,6 +33,7 @@ from onboard.detect.detector import DetectorConfig
 from onboard.estimate.measurement import EstimateMethod
 from onboard.estimate.projection import project_pad_points
 from onboard.perception import Perception, PerceptionResult
+from protocol.messages import PadInfo
 from sim.scenarios import (
     ARUCO_RANGE_SIZES_M,
     PAPER_ARUCO_RANGE_M,
@@ -42,7 +44,7 @@ from sim.scenarios import (
     make_scenario,
 )
 
-WRONG_ASSOCIATION_PX = 4.0
+WRONG_ASSOCIATION_PX = 4.0  # or a quarter of the smallest marker's image size, if larger
 PAPER_TABLE2 = {"pnp": (0.05, 0.02, 0.01, 1.67), "imu": (0.02, 0.03, 0.03, 0.59)}
 PAPER_CIRCLE = {"norm_mean_m": 0.13, "norm_max_m": 0.4, "yaw_mean_deg": 0.35, "yaw_max_deg": 2.0}
 EXPERIMENTS = ("hover", "step", "circle", "range", "clutter", "aruco-range", "ffc")
@@ -62,12 +64,12 @@ def run(scn: Scenario, camera: CameraModel, methods: tuple[EstimateMethod, ...],
         row: dict[str, Any] = {"t_s": s.t_s, "h_m": s.pose.height_m, "frozen": s.frozen, "pose": s.pose}
         for m, p in pipes.items():
             res = p.process(img, s.t_s, s.height_meas_m, s.roll_meas_rad, s.pitch_meas_rad, s.index)
-            row[m.value] = _score(res, s, camera)
+            row[m.value] = _score(res, s, camera, scn.pad_info)
         rows.append(row)
     return rows
 
 
-def _score(res: PerceptionResult, s: Sample, camera: CameraModel) -> dict[str, Any]:
+def _score(res: PerceptionResult, s: Sample, camera: CameraModel, pad_info: PadInfo) -> dict[str, Any]:
     out: dict[str, Any] = {"ok": res.measurement is not None, "repeated": res.repeated, "mode": res.detection.mode.value,
                            "reason": res.reason, "time_s": res.timings_s.get("total", math.nan)}
     det = res.detection
@@ -76,7 +78,11 @@ def _score(res: PerceptionResult, s: Sample, camera: CameraModel) -> dict[str, A
         uv, front = project_pad_points(camera, det.world_points_m, p.position_m, p.roll_rad, p.pitch_rad, p.yaw_rad)
         d = np.hypot(*(uv - det.image_points_px).T) if np.all(front) else np.array([np.inf])
         out["assoc_err_px"] = float(np.max(d))
-        out["wrong"] = bool(np.max(d) > WRONG_ASSOCIATION_PX)
+        # wrong = attributed to the wrong thing: farther from its marker than 4 px or a quarter of the
+        # smallest marker's image size, whichever is larger (close up, 4 px is a mm)
+        smallest_m = min(m.size_m for m in pad_info.markers)
+        limit = max(WRONG_ASSOCIATION_PX, 0.25 * smallest_m * camera.focal_px / max(p.height_m, 0.1))
+        out["wrong"] = bool(np.max(d) > limit)
     m = res.measurement
     if m is not None:
         e = m.position_m - s.pose.position_m

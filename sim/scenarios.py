@@ -9,7 +9,7 @@ sensor readings the onboard computer would get:
     circle       8 m altitude, 1.5 m radius circle, yaw forward through the full 360 deg (Fig. 10b)
     range        a slow climb from 0.8 m to 25 m over the pad
     clutter      the range climb with 12 hot spots around the pad (people, lamps, vents, reflections,
-                 blob-sized decoys just off the pad)
+                 blob-sized decoys just off the pad) over textured ground (1 K, 1.5-10 m wavelengths)
     aruco-range  a climb for each ArUco plate alone, 10/15/20/25 cm (Table 1); one sub-recording each
     ffc          hover at 3 m; the camera freezes for 0.5 s (flat-field correction) twice
 
@@ -88,6 +88,7 @@ class Scenario:
     pad_info: PadInfo = field(default_factory=default_pad_info)
     rate_hz: float = RATE_HZ
     detector_overrides: dict[str, float] = field(default_factory=dict)
+    ground_texture_k: float = 0.0
 
     @property
     def n_frames(self) -> int:
@@ -198,7 +199,8 @@ def make_scenario(name: str, seed: int = 0, pad_info: PadInfo | None = None, aru
                         description="climb 0.8 -> 25 m over the pad")
     if name == "clutter":
         return Scenario(name=name, duration_s=60.0, trajectory=_climb(0.8, 25.0, 60.0, ph), pad_info=pad,
-                        clutter=clutter_spots(rng), description="climb 0.8 -> 25 m with 12 hot spots around the pad")
+                        clutter=clutter_spots(rng), ground_texture_k=1.0,
+                        description="climb 0.8 -> 25 m with 12 hot spots around the pad on textured ground (1 K)")
     if name == "ffc":
         def hover3(t: float) -> VehiclePose:
             r, p = _wobble(t, ph)
@@ -246,7 +248,8 @@ def frames(scn: Scenario, camera: CameraModel, seed: int = 0, noise: SensorNoise
     """Rendered frames with their samples; a frozen camera repeats its last frame."""
     noise = noise or SensorNoiseModel()
     cfg = render_config or RenderConfig(netd_k=noise.netd_k)
-    cfg = replace(cfg, clutter=tuple(cfg.clutter) + scn.clutter)
+    cfg = replace(cfg, clutter=tuple(cfg.clutter) + scn.clutter,
+                  ground_texture_k=max(cfg.ground_texture_k, scn.ground_texture_k))
     renderer = ThermalRenderer(camera, scn.pad_info, cfg, seed=seed)
     temps = marker_temps(scn.pad_info)
     last: np.ndarray | None = None

@@ -40,7 +40,7 @@ import numpy as np
 
 from onboard.camera.model import CameraModel
 from onboard.detect.aruco import corners_p, hot_centroid_m, marker_bits, refine_corners_by_edges
-from onboard.estimate.projection import project_to_plane
+from onboard.estimate.projection import C_s_b, project_to_plane
 from protocol.messages import MarkerKind, PadInfo, Polarity
 
 
@@ -76,6 +76,8 @@ class DetectorConfig:
     max_height_m: float = 80.0
     max_tilt_rad: float = math.radians(35.0)
     bg_tile_px: int = 32
+    """Largest background tile (the tile is about twice the plate's expected size, within limits)."""
+    bg_tile_min_px: int = 8
     threshold_sigma: float = 7.0
     min_threshold: float = 2.0
     """Floor of the threshold in frame counts (8-bit AGC frames have a quantised noise floor)."""
@@ -89,6 +91,8 @@ class DetectorConfig:
     match_tol_rel: float = 0.03
     """Association gate in S: max(min, px * h / f, rel * distance)."""
     min_outer_blobs: int = 2
+    min_outer_if_visible: int = 3
+    """A hypothesis with fewer outer blobs is refused when the missing one should be well inside the image."""
     ambiguity_margin: float = 0.25
     """A second assignment within this fraction of the gate of the best rms is ambiguous."""
     roi_margin_px: int = 40
@@ -405,11 +409,15 @@ class PadDetector:
         max_edge = max(blob_edge, plate_edge) * tol_size + 3
         blobs: list[_Blob] = []
         sigma_frame = self._noise_sigma(img) if len(wins) > 1 else None
+        # background tiles about twice the plate: small enough to follow ground texture far away,
+        # big enough that the plate does not lift its own background close up
+        tile = int(np.clip(2.0 * plate_edge, c.bg_tile_min_px, c.bg_tile_px))
         for (x0, y0, x1, y1) in wins:
             # 3. signal image in the window (small per-marker windows: the window's median is the background)
             ts = time.perf_counter()
             sub = img[y0:y1, x0:x1].astype(np.float32)
-            sig, sigma = self._signal(sub, local=mode is not DetectionMode.ARUCO and len(wins) == 1, sigma=sigma_frame)
+            sig, sigma = self._signal(sub, local=mode is not DetectionMode.ARUCO and len(wins) == 1, sigma=sigma_frame,
+                                      tile_px=tile)
             thr = max(c.threshold_sigma * sigma, c.min_threshold)
             timings["background"] = timings.get("background", 0.0) + time.perf_counter() - ts
             # 4. blobs (size gate from the height prior before any per-component work)
@@ -460,9 +468,10 @@ class PadDetector:
         mad = float(np.median(np.abs(d - np.median(d))))
         return max(1.4826 * mad / math.sqrt(2.0), 0.3)
 
-    def _signal(self, sub: np.ndarray, local: bool, sigma: float | None = None) -> tuple[np.ndarray, float]:
+    def _signal(self, sub: np.ndarray, local: bool, sigma: float | None = None,
+                tile_px: int | None = None) -> tuple[np.ndarray, float]:
         hh, ww = sub.shape
-        t = self.config.bg_tile_px
+        t = tile_px or self.config.bg_tile_px
         if local and hh >= 2 * t and ww >= 2 * t:
             small = cv2.resize(sub, (max(1, ww // t), max(1, hh // t)), interpolation=cv2.INTER_AREA)
             if min(small.shape) >= 3:
@@ -652,6 +661,22 @@ class PadDetector:
                          image_points_px=np.vstack(img_pts), marker_ids=np.concatenate(ids), point_kinds=kinds,
                          world_points_m=np.vstack(world), points_s_m=np.vstack(ps), yaw_hint_rad=psi, **base)
 
+    def _missing_in_view(self, centre_s: np.ndarray, R_inv: np.ndarray, V: np.ndarray, assign: list[int], h: float,
+                         base: dict) -> int:
+        """How many unassigned outer markers this hypothesis puts well inside the image."""
+        miss = [m for m in range(len(V)) if assign[m] < 0]
+        if not miss:
+            return 0
+        pred = np.array([centre_s + R_inv @ V[m] for m in miss])
+        C_sc = C_s_b(base["roll_rad"], base["pitch_rad"]) @ self.camera.C_b_c
+        r_s = C_s_b(base["roll_rad"], base["pitch_rad"]) @ self.camera.r_b_c_m
+        p_s = np.column_stack([pred, np.full(len(pred), h)])
+        p_c = (p_s - r_s) @ C_sc  # C_c_s (p - r)
+        if np.any(p_c[:, 2] <= 0):
+            return 0
+        uv = self.camera.project_c(p_c)
+        return int(np.count_nonzero(self.camera.in_image(uv, margin_px=self.config.roi_margin_px / 2)))
+
     def _associate(self, blobs: list[_Blob], is_plate: list[bool], is_blob: list[bool], cand_px: np.ndarray,
                    p_s: np.ndarray, valid: np.ndarray, h: float, base: dict) -> Detection:
         c = self.config
@@ -698,6 +723,8 @@ class PadDetector:
                             assign[m] = best
                             sq += best_d ** 2
                     n_in = sum(1 for a in assign if a >= 0)
+                    if n_in < K and self._missing_in_view(xy[i], R_inv, V, assign, h, base) > 0 and n_in < c.min_outer_if_visible:
+                        continue  # a marker that must be in view is not there: not the pad
                     key = (i, tuple(assign))
                     if n_in >= c.min_outer_blobs and key not in hyps:
                         # refine the residual with a proper 2-D fit over all inliers

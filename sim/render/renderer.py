@@ -15,6 +15,9 @@ Model, per frame, for the body pose (x, y, z, roll, pitch, yaw) in the pad frame
    (people, lamps, vents, reflections) are discs or squares at their own temperature.
 3. Optics: a Gaussian PSF of ``psf_sigma_px`` (a Boson at f/1.0 in LWIR has an Airy radius of about
    one 12 um pixel; sigma 0.5 px approximates it), applied to each ROI patch (linear, so patches add).
+   Optionally the ground itself is not uniform (``ground_texture_k``): a smooth temperature field
+   fixed to the ground (plane waves of 1.5-10 m wavelength by default), so the background moves
+   with the vehicle as real grass, paths and damp patches do.
 4. Sensor: a fixed-pattern offset per pixel and per column (seeded, constant for the renderer),
    an additive vignetting/narcissus bowl (``vignetting_k`` colder at the corners), temporal white
    noise of ``netd_k`` (Boson: <= 50 mK), drawn from a seeded bank of normal deviates at a random
@@ -102,6 +105,9 @@ class RenderConfig:
     mask_coupling: float = 0.1
     """Fraction of the plate excess that the mask cells show (the mask is close to the plate)."""
     clutter: tuple[ClutterSpot, ...] = ()
+    ground_texture_k: float = 0.0
+    """Std of a smooth ground temperature field (grass, paths, damp patches), fixed to the ground."""
+    ground_texture_wavelength_m: tuple[float, float] = (1.5, 10.0)
     noise_bank_frames: int = 3
 
     def __post_init__(self) -> None:
@@ -115,6 +121,9 @@ class RenderConfig:
             ("counts_per_k", self.counts_per_k > 0.0, self.counts_per_k),
             ("mask_coupling", 0.0 <= self.mask_coupling <= 1.0, self.mask_coupling),
             ("noise_bank_frames", self.noise_bank_frames >= 2, self.noise_bank_frames),
+            ("ground_texture_k", 0.0 <= self.ground_texture_k <= 20.0, self.ground_texture_k),
+            ("ground_texture_wavelength_m", 0.05 <= self.ground_texture_wavelength_m[0] <= self.ground_texture_wavelength_m[1],
+             self.ground_texture_wavelength_m),
         ]
         for name, ok, value in checks:
             if not ok:
@@ -161,6 +170,22 @@ class ThermalRenderer:
         pattern += c.fpn_column_sigma_k * self._rng.standard_normal((1, W))
         self._pattern_k = pattern.astype(np.float32)
         self._bank = self._rng.standard_normal(W * H * c.noise_bank_frames, dtype=np.float32)
+        # ground texture: a sum of plane waves on the ground (log-uniform wavelengths, more power at
+        # long ones), evaluated on a coarse pixel grid (every 8th pixel) and interpolated
+        self._tex = None
+        if c.ground_texture_k > 0:
+            n_waves = 12
+            lam = np.exp(self._rng.uniform(*np.log(c.ground_texture_wavelength_m), n_waves))
+            ang = self._rng.uniform(0, 2 * np.pi, n_waves)
+            amp = np.sqrt(lam)
+            amp *= c.ground_texture_k / np.sqrt(np.sum(amp ** 2) / 2.0)
+            kvec = np.column_stack([np.cos(ang), np.sin(ang)]) * (2 * np.pi / lam)[:, None]
+            phase = self._rng.uniform(0, 2 * np.pi, n_waves)
+            gu = np.arange(W // 8) * 8 + 3.5
+            gv = np.arange(H // 8) * 8 + 3.5
+            uu8, vv8 = np.meshgrid(gu, gv)
+            n8 = camera.undistort_px(np.column_stack([uu8.ravel(), vv8.ravel()]))
+            self._tex = (kvec, phase, amp, n8, uu8.shape)
         self._features = self._build_features()
 
     def _build_features(self) -> list[_Feature]:
@@ -201,6 +226,8 @@ class ThermalRenderer:
                 self._draw(excess, f, dk, C_pc, cam_p)
         frame_k = self._pattern_k + np.float32(background_temp_c + KELVIN_OFFSET)
         frame_k += excess
+        if self._tex is not None and cam_p[2] < -1e-3:
+            frame_k += self._ground_texture(C_pc, cam_p)
         if c.netd_k > 0:
             n = W * H
             off = int(self._rng.integers(0, len(self._bank) - n))
@@ -208,6 +235,19 @@ class ThermalRenderer:
         counts = frame_k * np.float32(c.counts_per_k)
         np.clip(counts, 0, 65535, out=counts)
         return (counts + 0.5).astype(np.uint16)
+
+    def _ground_texture(self, C_pc: np.ndarray, cam_p: np.ndarray) -> np.ndarray:
+        assert self._tex is not None
+        kvec, phase, amp, n8, shape = self._tex
+        d = np.column_stack([n8, np.ones(len(n8))]) @ C_pc.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -cam_p[2] / d[:, 2]
+        ok = d[:, 2] > 1e-6
+        gx = cam_p[0] + t * d[:, 0]
+        gy = cam_p[1] + t * d[:, 1]
+        arg = np.outer(gx, kvec[:, 0]) + np.outer(gy, kvec[:, 1]) + phase
+        tex = np.where(ok, np.sin(arg) @ amp, 0.0).reshape(shape).astype(np.float32)
+        return cv2.resize(tex, (self.camera.width_px, self.camera.height_px), interpolation=cv2.INTER_LINEAR)
 
     def _draw(self, excess: np.ndarray, f: _Feature, dk: float, C_pc: np.ndarray, cam_p: np.ndarray) -> None:
         cam = self.camera

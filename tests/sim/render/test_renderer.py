@@ -123,3 +123,14 @@ def test_render_config_rejects_nonsense():
         RenderConfig(netd_k=-1.0)
     with pytest.raises(ValueError, match="size_m"):
         ClutterSpot(x_m=0, y_m=0, size_m=0.0, temp_c=20.0)
+
+
+def test_ground_texture_is_fixed_to_the_ground(camera, pad):
+    cfg = RenderConfig(netd_k=0.0, fpn_sigma_k=0.0, fpn_column_sigma_k=0.0, vignetting_k=0.0, ground_texture_k=1.0)
+    r = ThermalRenderer(camera, pad, cfg, seed=SEED)
+    a = r.render(VehiclePose(x_m=0.0, y_m=0.0, z_m=-10.0), {}, BG_C).astype(np.float64)
+    b = r.render(VehiclePose(x_m=1.0, y_m=0.0, z_m=-10.0), {}, BG_C).astype(np.float64)
+    assert np.std(a) / 100 == pytest.approx(1.0, rel=0.5)
+    # moving 1 m forward at 10 m shifts the ground 72.5 px down in the image (image top = forward)
+    shift = int(round(1.0 * camera.focal_px / 10.0))
+    assert np.abs(a[100:300, 200:400] - b[100 + shift:300 + shift, 200:400]).mean() < 0.1 * np.abs(a[100:300, 200:400] - b[100:300, 200:400]).mean()
