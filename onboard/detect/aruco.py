@@ -36,7 +36,8 @@ def _bits(dictionary: str, aruco_id: int) -> np.ndarray:
 
 def marker_bits(marker: Marker) -> np.ndarray:
     """(n, n) bool, True = white (open) cell, row 0 at pad +x, column 0 at pad -y; border included."""
-    assert marker.aruco_dictionary is not None and marker.aruco_id is not None
+    if marker.aruco_dictionary is None or marker.aruco_id is None:
+        raise ValueError(f"marker {marker.marker_id} is not an ArUco marker")
     return _bits(marker.aruco_dictionary, marker.aruco_id)
 
 

@@ -7,21 +7,25 @@ Stages (numbered in the code, each timed into ``Detection.timings_s``):
 2. mode from the radar height with hysteresis (:class:`DetectionMode`): below
    ``aruco_only_below_m`` (1 m) ArUco only, up to ``blobs_only_above_m`` (4 m) ArUco and blobs,
    above blobs only;
-3. signal image in the search window (the ROI around the last lock, else the full frame):
+3. signal image in the search windows: after a lock with every marker seen, a small window around
+   each marker; else the ROI around the last lock; else (and as the fallback) the full frame.
    ``s = +-(frame - local background)`` (sign from the pad's polarity); the local background is a
-   tile mean (``bg_tile_px``) filtered by a 5 x 5 tile median, so hot things smaller than about two
-   tiles do not lift it; the noise sigma is a MAD estimate;
-4. blobs: ``s > threshold_sigma * sigma``, 8-connected components, a size gate from the height
-   prior (marker size x focal length / height), and an intensity-weighted sub-pixel centroid over
-   each component's box;
+   tile mean filtered by a 5 x 5 tile median, with tiles about twice the plate's expected size
+   (8-32 px), so the plate does not lift its own background close up and ground texture is
+   followed far away; the noise sigma is a MAD estimate;
+4. blobs: ``s > threshold_sigma * sigma``, outer contours, a size gate from the height prior
+   (marker size x focal length / height), components cut by the window edge dropped, and an
+   intensity-weighted sub-pixel centroid over each component's box;
 5. ArUco: OpenCV's ``cv2.aruco.ArucoDetector`` on an 8-bit crop around the plate candidate (or the
-   lock), restricted to the pad's dictionary and id, inverted markers enabled for cold polarity,
-   sub-pixel corner refinement;
+   lock), restricted to the pad's dictionary and id, inverted markers enabled for cold polarity;
+   corners re-fitted from the marker's whole outer edges (onboard.detect.aruco) and checked to be
+   a square of the right size on the pad plane;
 6. projection of all candidates to the stabilized frame (eq. 1-4, each ray cut with the pad plane);
 7. association (paper Fig. 6) as a rigid 2-D fit without mirror or scale: a centre candidate and
    one outer candidate at the right distance fix a yaw hypothesis; the other outer markers are
-   predicted and gated; most inliers then smallest residual wins; a different assignment as good
-   as the best is reported as ambiguous; with an ArUco fix the blobs are predicted from it.
+   predicted and gated; a hypothesis that leaves out a marker it places well inside the image
+   needs all outer markers; most inliers then smallest residual wins; a different assignment as
+   good as the best is reported as ambiguous; with an ArUco fix the blobs are predicted from it.
 
 The ``Detection`` carries, for each accepted point, the pixel, the marker id, the world point in
 P (ArUco corners, the plate's hot-area centroid, blob centres) and its projection ``p_s`` into
@@ -294,8 +298,7 @@ class PadDetector:
             return f"frame is {frame.shape[1]}x{frame.shape[0]}, camera is {self.camera.width_px}x{self.camera.height_px}"
         if frame.dtype.kind not in "uif":
             return f"frame dtype {frame.dtype} is not numeric"
-        if frame.dtype.kind == "f" and not np.all(np.isfinite(frame[::7, ::7])) or (
-                frame.dtype.kind == "f" and not np.isfinite(frame).all()):
+        if frame.dtype.kind == "f" and not bool(np.isfinite(frame).all()):
             return "frame contains NaN or infinite pixels"
         for name, v in (("height_m", height_m), ("roll_rad", roll_rad), ("pitch_rad", pitch_rad)):
             try:
