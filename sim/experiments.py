@@ -341,7 +341,7 @@ def circle_main(argv: list[str]) -> int:
     p.add_argument("--height-m", type=float, default=8.0)
     p.add_argument("--radius-m", type=float, default=2.0)
     p.add_argument("--speed-mps", type=float, default=0.6)
-    p.add_argument("--laps", type=float, default=1.0)
+    p.add_argument("--laps", type=float, default=1.1, help="laps (default: %(default)s, so the yaw covers 360 deg)")
     args = p.parse_args(argv)
     cfg = _config(args, vehicle=MulticopterParams(wind=WindConfig(mean_north_mps=1.0, gust_std_mps=0.3)))
     loop = _new_loop(args, cfg, start_position_m=(0.0, 0.0, -args.height_m))
