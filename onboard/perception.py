@@ -71,6 +71,10 @@ class Perception:
         self._frames = 0
         self.repeated_count = 0
 
+    def set_active_markers(self, marker_ids: set[int] | None) -> None:
+        """Tell the detector which markers the pad drives now (PadStatus: enabled and at contrast)."""
+        self.detector.set_active_markers(marker_ids)
+
     def reset(self) -> None:
         self.detector.reset()
         self._last = None

@@ -220,11 +220,17 @@ class PadDetector:
             self._plate_corners = corners_p(self._plate)
         self._outer_xy = np.array([[m.x_m, m.y_m] for m in self._blobs]).reshape(-1, 2)
         self._mode = DetectionMode.NONE
+        self._active: set[int] | None = None
         self._lock_box: tuple[int, int, int, int] | None = None
         self._lock_marker_boxes: list[tuple[int, int, int, int]] | None = None
         self._lock_mode = DetectionMode.NONE
 
     # ---- state ----------------------------------------------------------------------------
+    def set_active_markers(self, marker_ids: set[int] | None) -> None:
+        """Markers the pad currently drives (from its status); None = all. A marker known to be
+        off is not expected in view, so a pattern without it is not refused for missing it."""
+        self._active = None if marker_ids is None else set(marker_ids)
+
     @property
     def mode(self) -> DetectionMode:
         return self._mode
@@ -667,7 +673,8 @@ class PadDetector:
     def _missing_in_view(self, centre_s: np.ndarray, R_inv: np.ndarray, V: np.ndarray, assign: list[int], h: float,
                          base: dict) -> int:
         """How many unassigned outer markers this hypothesis puts well inside the image."""
-        miss = [m for m in range(len(V)) if assign[m] < 0]
+        miss = [m for m in range(len(V)) if assign[m] < 0
+                and (self._active is None or self._blobs[m].marker_id in self._active)]
         if not miss:
             return 0
         pred = np.array([centre_s + R_inv @ V[m] for m in miss])

@@ -88,3 +88,16 @@ def test_clutter_hot_spots_around_the_pad_are_rejected(camera, pad):
             ok += 1
             assert np.hypot(*(true_pixels(camera, det, p) - det.image_points_px).T).max() < 0.6
     assert ok == 12
+
+
+def test_a_marker_that_should_be_in_view_but_is_missing_refuses_the_pattern_unless_known_off(camera, pad):
+    r = ThermalRenderer(camera, pad, RenderConfig(), seed=SEED)
+    temps = {m.marker_id: BACKGROUND_C + CONTRAST_K for m in pad.markers if m.marker_id != 3}  # blob 3 is off
+    p = pose(H_M, x_m=0.2, y_m=0.1, yaw_deg=60.0)
+    frame = r.render(p, temps, BACKGROUND_C)
+    d = PadDetector(camera, pad)
+    assert not d.detect(frame, H_M, p.roll_rad, p.pitch_rad).ok
+    d.set_active_markers({0, 1, 2})
+    det = d.detect(frame, H_M, p.roll_rad, p.pitch_rad)
+    assert det.ok and sorted(det.marker_ids.tolist()) == [0, 1, 2]
+    assert np.hypot(*(true_pixels(camera, det, p) - det.image_points_px).T).max() < 0.6
