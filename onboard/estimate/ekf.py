@@ -79,7 +79,7 @@ class EkfConfigError(ValueError):
 class EkfConfig:
     accel_noise_mps2_per_sqrt_hz: float = 0.03
     """Process noise on the velocity: accelerometer noise plus roll/pitch noise times g."""
-    yaw_rate_noise_rps_per_sqrt_hz: float = 0.01
+    yaw_rate_noise_rps_per_sqrt_hz: float = 0.003
     accel_bias_walk_mps2_per_sqrt_s: float = 0.004
     yaw_rate_bias_walk_rps_per_sqrt_s: float = 1e-4
     position_walk_m_per_sqrt_s: float = 0.002
