@@ -147,8 +147,12 @@ class FirmwareLink:
         return self._client
 
     async def _call(self, what: str, coro: Any) -> Any:
+        task = asyncio.ensure_future(coro)
+        # On shutdown the request is cancelled and pymodbus turns that into its own exception:
+        # retrieve it, so asyncio does not report it as never retrieved.
+        task.add_done_callback(lambda t: t.cancelled() or t.exception())
         try:
-            rr = await asyncio.wait_for(coro, timeout=self.timeout_s * 2 + 0.2)
+            rr = await asyncio.wait_for(task, timeout=self.timeout_s * 2 + 0.2)
         except asyncio.TimeoutError as exc:
             raise PadLinkError(f"{what}: no reply within {self.timeout_s:g} s") from exc
         except (ModbusException, OSError) as exc:
