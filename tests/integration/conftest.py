@@ -22,7 +22,7 @@ import pytest
 from pad_service.testing import start_sim_pad
 
 TLAND = str(Path(sys.executable).with_name("tland"))
-SPEED = 3.0
+SPEED = 2.0
 PAD_TIME_SCALE = 60.0
 
 

@@ -27,7 +27,7 @@ def test_px4_link_loss_mid_approach_vehicle_holds(fresh_world):
     assert ob.wait_exit(30) == 1
     res = ob.result()
     assert res["outcome"] == "link_lost" and "link lost" in res["reason"]
-    time.sleep(1.5)  # 4.5 simulated seconds of the hold
+    time.sleep(2.0)  # 4 simulated seconds of the hold
     rows = [r for r in fc.truth() if r["t_s"] >= hold["t_s"] + 0.5]
     heights = [-r["z_m"] for r in rows]
     assert len(heights) > 30
@@ -91,7 +91,7 @@ def test_pad_not_ready_mid_approach_stops_the_descent(fresh_world):
     hold = ob.wait_event(lambda e: e["event"] == "phase" and e["to"] == "hold", 5)
     assert "not ready" in hold["reason"] or "session" in hold["reason"]
     n0 = len(fc.truth())
-    time.sleep(2.0)  # 6 simulated seconds
+    time.sleep(3.0)  # 6 simulated seconds
     heights = [-row["z_m"] for row in fc.truth()[n0:]]
     assert heights and min(heights) > 4.5  # hold height 5 m: no descent towards a pad that is not ready
     assert not any(e["event"] == "touchdown" for e in fc.events)
