@@ -234,6 +234,8 @@ class RunResult:
     transitions: list[dict[str, Any]]
     counters: dict[str, int]
     vision_frames: int
+    max_wind_mps: float
+    """Largest wind speed met (mean + gust, at the vehicle's height)."""
     render_wall_s: float
     perception_wall_s: float
 
@@ -357,6 +359,7 @@ class ClosedLoop:
         self.setpoint_override: Callable[[ClosedLoop, EkfOutput, AttitudeSample], GuidanceOutput] | None = None
         """When set, called at the guidance rate instead of the guidance (scripted flights)."""
         self._wall_s = 0.0
+        self._max_wind_mps = 0.0
 
     # -- one step -----------------------------------------------------------------------------
     def step(self) -> None:
@@ -436,6 +439,7 @@ class ClosedLoop:
         self._queue.append((t + self.config.camera_latency_s, m))
 
     def _record(self, truth: VehicleTruth) -> None:
+        self._max_wind_mps = max(self._max_wind_mps, float(np.linalg.norm(truth.wind_mps)))
         o = self.ekf.output(self.t_s)
         tr = self.trace
         tr.t_s.append(self.t_s)
@@ -493,6 +497,7 @@ class ClosedLoop:
                           "reason": tr.reason} for tr in self.guidance.transitions],
             counters=dict(self.ekf.counters),
             vision_frames=len(self.trace.meas_t_s),
+            max_wind_mps=self._max_wind_mps,
             render_wall_s=rv.render_wall_s if rv else 0.0,
             perception_wall_s=rv.perception_wall_s if rv else 0.0,
         )

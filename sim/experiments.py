@@ -562,7 +562,7 @@ def _mc_run(job: _McJob) -> dict[str, Any]:
     res = loop.run(180.0)
     return {"index": job.index, **d, "landed": res.landed, "final_phase": res.final_phase.value,
             "failsafe_reason": res.failsafe_reason, "reason": res.reason, "touchdown_error_m": res.touchdown_error_m,
-            "false_land_detection": res.false_land_detection,
+            "false_land_detection": res.false_land_detection, "max_wind_mps": res.max_wind_mps,
             "touchdown_xy_m": res.touchdown_xy_m, "on_pad": res.on_pad, "touchdown_speed_mps": res.touchdown_speed_mps,
             "sim_s": res.sim_duration_s, "wall_s": res.wall_s, "imu_bias_mps2": loop.imu.accel_bias_mps2.tolist(),
             "tilt_bias_deg": [math.degrees(loop.attitude.roll_bias_rad), math.degrees(loop.attitude.pitch_bias_rad)],
@@ -612,6 +612,8 @@ def landing_mc_main(argv: list[str]) -> int:
     m = {
         "runs": len(results), "landed": len(landed), "failsafe": failsafes, "undeclared_endings": len(undeclared),
         "false_land_detections": false_lands,
+        "max_wind_mps": float(max(r["max_wind_mps"] for r in results)) if results else math.nan,
+        "max_wind_p50_mps": float(np.median([r["max_wind_mps"] for r in results])) if results else math.nan,
         "touchdowns": int(errs.size), "off_pad": off_pad,
         "error_p50_m": pct(50), "error_p95_m": pct(95), "error_p99_m": pct(99),
         "error_max_m": float(errs.max()) if errs.size else math.nan,
@@ -650,6 +652,7 @@ def landing_mc_main(argv: list[str]) -> int:
         ["runs ending neither landed nor in failsafe", len(undeclared), "0"],
         ["land detected while still in the air", false_lands, "0"],
         ["max touchdown speed", f"{m['touchdown_speed_max_mps']:.2f} m/s", ""],
+        ["peak wind met per run: median / max", f"{m['max_wind_p50_mps']:.1f} / {m['max_wind_mps']:.1f} m/s", ""],
         ["mean flight / wall per run", f"{m['sim_s_mean']:.1f} s / {m['wall_s_per_run_mean']:.1f} s", ""],
     ]
     text = _table(f"landing-mc: {len(results)} landings from {args.height_m:.0f} m (paper: 10 indoor flights from "
