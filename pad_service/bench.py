@@ -129,12 +129,15 @@ def latencies(tmp: Path, *, n: int, time_scale: float) -> dict[str, Any]:
         sub = z.declare_subscriber(keys.pad_status(pad.pad_id), on_status)
         time.sleep(max(3.0, n / 50))
         sub.undeclare()
+        import httpx
+        link = httpx.get(pad.http_url + "/api/health", timeout=5).json()["link"]
     finally:
         z.close()
         pad.stop()
     return {
         "info_query_ms": {"n": len(info_ms), "p50": round(statistics.median(info_ms), 3), "p99": round(_pct(info_ms, 99), 3)},
         "session_grant_ms": {"n": len(grant_ms), "p50": round(statistics.median(grant_ms), 3), "p99": round(_pct(grant_ms, 99), 3)},
+        "modbus_poll_rate_hz": link["poll_rate_hz"],
         "status_publish_ms": {"n": len(pub_ms), "p50": round(statistics.median(pub_ms), 3) if pub_ms else None,
                               "p99": round(_pct(pub_ms, 99), 3) if pub_ms else None},
     }
@@ -142,7 +145,8 @@ def latencies(tmp: Path, *, n: int, time_scale: float) -> dict[str, Any]:
 
 def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="tland bench pad", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--time-scale", type=float, default=50.0, help="padfw-sim time scale for the warm-ups (default 50)")
+    p.add_argument("--time-scale", type=float, default=10.0,
+                   help="padfw-sim time scale for the warm-ups (default 10: at 10 polls/s the READY time resolves to ~1 simulated s)")
     p.add_argument("-n", type=int, default=200, help="queries per latency figure (default 200)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = p.parse_args(argv)
@@ -167,6 +171,7 @@ def main(argv: list[str]) -> int:
                         ("status_publish_ms", "status publish -> receive")):
         f = out[name]
         print(f"  {label:<28} p50 {f['p50']} ms   p99 {f['p99']} ms   (n={f['n']})")
+    print(f"  {'Modbus status poll rate':<28} {out['modbus_poll_rate_hz']} Hz (target >= 5 Hz)")
     if args.json:
         print(json.dumps(out))
     return 0
