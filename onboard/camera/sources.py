@@ -2,7 +2,7 @@
 
     open_source(spec, clock=..., zenoh_session=None, time_map=None) -> FrameSource
         "v4l2:/dev/video0" or "/dev/video0"   UVC/V4L2 thermal camera (FLIR Boson: 16-bit Y16)
-        "replay:DIR"                           a recording: 16-bit PNG frames in name order
+        "replay:DIR"                           a recording (onboard.recording layout) or a directory of PNGs
         "zenoh:KEY" or "sim:VEHICLE_ID"        frames published on Zenoh (what tland sim-fc sends)
 
     source.read(timeout_s) -> Frame | None    the newest frame (older ones are dropped, never queued)
@@ -194,18 +194,38 @@ class V4l2Source(FrameSource):
 
 
 class ReplaySource(FrameSource):
-    """Frames of a recording directory (16-bit PNGs in name order) at ``rate_hz`` on the clock."""
+    """Frames of a recording, paced on the clock.
+
+    ``DIR`` is either a tland recording (``frames/NNNNNN.png`` + ``telemetry.csv``, see
+    onboard.recording: frames are replayed at the recorded ``t_s`` spacing) or any directory of
+    16-bit PNGs in name order, replayed at ``rate_hz``.
+    """
 
     name = "replay"
 
     def __init__(self, directory: str | Path, *, clock: Callable[[], float], rate_hz: float = 10.0,
                  loop: bool = False) -> None:
         self.directory = Path(directory)
-        self._files = sorted(self.directory.glob("*.png"))
-        if not self._files:
-            raise CameraError(f"recording {self.directory} has no PNG frames")
         if not rate_hz > 0:
             raise CameraError(f"replay rate must be > 0, got {rate_hz}")
+        self._dt: list[float] | None = None
+        frames_dir = self.directory / "frames"
+        telemetry = self.directory / "telemetry.csv"
+        if frames_dir.is_dir() and telemetry.exists():
+            import csv
+
+            with open(telemetry, newline="") as f:
+                rows = list(csv.DictReader(f))
+            try:
+                self._files = [frames_dir / f"{int(r['frame']):06d}.png" for r in rows]
+                t = [float(r["t_s"]) for r in rows]
+            except (KeyError, ValueError) as exc:
+                raise CameraError(f"{telemetry}: needs t_s and frame columns ({exc})") from exc
+            self._dt = [max(0.0, b - a) for a, b in zip(t, t[1:])] + [1.0 / rate_hz]
+        else:
+            self._files = sorted(self.directory.glob("*.png"))
+        if not self._files:
+            raise CameraError(f"recording {self.directory} has no PNG frames")
         self._clock = clock
         self._period_s = 1.0 / rate_hz
         self._loop = loop
@@ -225,16 +245,22 @@ class ReplaySource(FrameSource):
                 return None
             sleep = getattr(self._clock, "sleep", None)
             (sleep or threading.Event().wait)(wait)
-        img = cv2.imread(str(self._files[self._i]), cv2.IMREAD_UNCHANGED)
+        path = self._files[self._i]
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
         if img is None:
-            raise CameraError(f"cannot read {self._files[self._i]}")
+            raise CameraError(f"cannot read {path}")
         t = self._clock()
-        self._next_t = max(self._next_t + self._period_s, t)
+        period = self._dt[self._i] if self._dt is not None else self._period_s
+        self._next_t = max(self._next_t + period, t)
         self._i += 1
         if img.ndim == 3:
             img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
         return Frame(image=img.astype(np.uint16, copy=False), t_capture_s=t, index=self._i,
                      frozen=self._freeze.check(img))
+
+    @property
+    def remaining(self) -> int:
+        return len(self._files) - self._i
 
 
 def open_source(spec: str, *, clock: Callable[[], float], zenoh_session: object | None = None,
