@@ -367,11 +367,11 @@ class ClosedLoop:
         w0 = time.perf_counter()
         sp = self._setpoint
         if sp is None:
-            truth = self.vehicle.step(c.dt_s, (0.0, 0.0, 0.0), motors_off=self.vehicle.truth().on_ground)
+            truth = self.vehicle.step(c.dt_s, (0.0, 0.0, 0.0), motors_off=self.truth.on_ground)
         else:
             truth = self.vehicle.step(c.dt_s, sp.velocity_sp_local_ned_mps, yaw_sp_rad=sp.yaw_sp_rad,
                                       yaw_rate_sp_rps=sp.yaw_rate_sp_rps,
-                                      motors_off=sp.disarm and truth_on_ground(self.vehicle))
+                                      motors_off=sp.disarm and self.truth.on_ground)
         self._k += 1
         t = self.t_s = truth.t_s
         self.truth = truth
@@ -507,6 +507,3 @@ def _short_reason(reason: str) -> str:
     """Group perception reasons (which carry numbers) into counters."""
     return reason.split(":")[0].split("(")[0].strip()[:60]
 
-
-def truth_on_ground(vehicle: Multicopter) -> bool:
-    return vehicle.truth().on_ground
