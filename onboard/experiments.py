@@ -26,6 +26,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from onboard.camera.model import CameraModel, boson640
@@ -54,13 +55,36 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def miscalibrated(camera: CameraModel, seed: int) -> CameraModel:
+    """The camera as it really is when ``camera`` is its calibration: focal length off by 0.3 %,
+    principal point by 0.5 px, k1 by 0.005 and the mounting by 0.2 deg (one sigma each, seeded)."""
+    rng = np.random.default_rng([seed, 23])
+    K = camera.K.copy()
+    K[0, 0] *= 1 + 0.003 * rng.standard_normal()
+    K[1, 1] = K[0, 0] * (1 + 0.0005 * rng.standard_normal())
+    K[0, 2] += 0.5 * rng.standard_normal()
+    K[1, 2] += 0.5 * rng.standard_normal()
+    dist = camera.dist.copy()
+    dist[0] += 0.005 * rng.standard_normal()
+    axis = rng.standard_normal(3)
+    axis *= np.radians(0.2) / np.linalg.norm(axis)
+    R, _ = cv2.Rodrigues(axis)
+    return CameraModel(width_px=camera.width_px, height_px=camera.height_px, K=K, dist=dist, C_b_c=R @ camera.C_b_c,
+                       r_b_c_m=camera.r_b_c_m, name=camera.name + "-true", pixel_pitch_m=camera.pixel_pitch_m)
+
+
+# set by --calib-error: the camera the renderer uses differs from the calibration perception uses
+RENDER_CAMERA: dict[str, CameraModel] = {}
+
+
 def run(scn: Scenario, camera: CameraModel, methods: tuple[EstimateMethod, ...], seed: int,
         noise: SensorNoiseModel | None = None) -> list[dict[str, Any]]:
     """One row per frame: truth, sensors, and per method the result."""
     cfg = DetectorConfig(**scn.detector_overrides) if scn.detector_overrides else None
     pipes = {m: Perception(camera, scn.pad_info, m, detector_config=cfg) for m in methods}
     rows: list[dict[str, Any]] = []
-    for s, img in frames(scn, camera, seed, noise):
+    render_camera = RENDER_CAMERA.get("true", camera)
+    for s, img in frames(scn, render_camera, seed, noise):
         row: dict[str, Any] = {"t_s": s.t_s, "h_m": s.pose.height_m, "frozen": s.frozen, "pose": s.pose}
         for m, p in pipes.items():
             res = p.process(img, s.t_s, s.height_meas_m, s.roll_meas_rad, s.pitch_meas_rad, s.index)
@@ -75,7 +99,8 @@ def _score(res: PerceptionResult, s: Sample, camera: CameraModel, pad_info: PadI
     det = res.detection
     if det.ok and det.n_points:
         p = s.pose
-        uv, front = project_pad_points(camera, det.world_points_m, p.position_m, p.roll_rad, p.pitch_rad, p.yaw_rad)
+        true_cam = RENDER_CAMERA.get("true", camera)
+        uv, front = project_pad_points(true_cam, det.world_points_m, p.position_m, p.roll_rad, p.pitch_rad, p.yaw_rad)
         d = np.hypot(*(uv - det.image_points_px).T) if np.all(front) else np.array([np.inf])
         out["assoc_err_px"] = float(np.max(d))
         # wrong = attributed to the wrong thing: farther from its marker than 4 px or a quarter of the
@@ -299,6 +324,9 @@ def perception_main(argv: list[str]) -> int:
     ap.add_argument("--camera", type=Path, help="camera JSON (default Boson 640 8.7 mm)")
     ap.add_argument("--out", type=Path, default=None, help="directory for plots and metrics JSON")
     ap.add_argument("--runs", type=int, default=1, help="range/clutter: independent runs (seeds seed, seed+1, ...)")
+    ap.add_argument("--calib-error", action="store_true",
+                    help="render with a camera that differs from the calibration (f 0.3 %%, c 0.5 px, k1 0.005, "
+                         "mounting 0.2 deg, one sigma, seeded): what a real calibration leaves")
     ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = ap.parse_args(argv)
     try:
@@ -310,6 +338,9 @@ def perception_main(argv: list[str]) -> int:
              "range": lambda c, s, o: exp_range(c, s, o, "range", args.runs),
              "clutter": lambda c, s, o: exp_range(c, s, o, "clutter", args.runs), "aruco-range": exp_aruco_range,
              "ffc": exp_ffc}
+    if args.calib_error:
+        RENDER_CAMERA["true"] = miscalibrated(camera, args.seed)
+        print(f"calibration error: rendering with {RENDER_CAMERA['true']!r}, perception uses {camera!r}")
     names = EXPERIMENTS if args.scenario == "all" else (args.scenario,)
     results: dict[str, Any] = {}
     for n in names:
