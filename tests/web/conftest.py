@@ -3,6 +3,7 @@ system Chromium driven by Playwright. Screenshots go to ``artifacts/screenshots/
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 from collections.abc import Iterator
@@ -21,6 +22,17 @@ from pad_service.testing import SimPadProcess  # noqa: E402
 def screenshot_dir() -> Path:
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     return SCREENSHOTS
+
+
+@pytest.fixture(scope="session")
+def figures() -> Iterator[dict[str, float]]:
+    """Timings the browser tests measured (seconds), written to artifacts/dashboard-figures.json."""
+    data: dict[str, float] = {}
+    yield data
+    if data:
+        out = SCREENSHOTS.parent / "dashboard-figures.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({k: round(v, 3) for k, v in sorted(data.items())}, indent=2) + "\n")
 
 
 @pytest.fixture(scope="session")

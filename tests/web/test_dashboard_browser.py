@@ -7,6 +7,8 @@ screenshots of what it checked under artifacts/screenshots/.
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 
 import httpx
@@ -69,7 +71,7 @@ def api_status(pad) -> dict:
     return httpx.get(pad.http_url + "/api/status", timeout=5).json()
 
 
-def test_page_shows_warming_then_ready_and_never_power_above_budget(sim_pad, page, screenshot_dir):
+def test_page_shows_warming_then_ready_and_never_power_above_budget(sim_pad, page, screenshot_dir, figures):
     page.add_init_script(RECORDER)
     open_dashboard(page, sim_pad)
     assert page.inner_text("#pad-id") == sim_pad.pad_id
@@ -80,7 +82,9 @@ def test_page_shows_warming_then_ready_and_never_power_above_budget(sim_pad, pag
     reasons = page.inner_text("#reasons")
     assert reasons.strip(), "a WARMING pad must say why it is not ready"
 
+    t_warm = time.monotonic()
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY on the page", period_s=0.25)
+    figures["warming_shown_to_ready_shown_s"] = time.monotonic() - t_warm
     assert page.inner_text("#reasons").strip() == ""
     assert "Yes" in page.inner_text("#state-answer")
     # the pad has run for seconds only: zoom the charts to the last minute, so the warm-up shows
@@ -203,7 +207,7 @@ def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
     wait_until(lambda: api_status(sim_pad)["state"] == "READY", WARM_TIMEOUT_S, "READY at the default target")
 
 
-def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, page, screenshot_dir):
+def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, page, screenshot_dir, figures):
     open_dashboard(page, sim_pad)
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY before the fault test")
     login(page)
@@ -214,6 +218,7 @@ def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, 
     sim_inject(sim_pad, 1, ["face_sensor_open"])
     page.wait_for_selector("#fault-banner", state="visible", timeout=5_000)
     dt = time.monotonic() - t0
+    figures["fault_injected_to_banner_s"] = dt
     assert dt <= FAULT_BANNER_MAX_S, f"fault banner after {dt:.2f} s"
     assert "disconnected" in page.inner_text("#fault-banner-text") or "sensor" in page.inner_text("#fault-banner-text")
     wait_until(lambda: shown_state(page) == "FAULT", 5, "FAULT state")
@@ -224,8 +229,10 @@ def test_fault_banner_within_2s_of_a_fault_and_cleared_by_clear_faults(sim_pad, 
     sim_inject(sim_pad, 1, [])  # the wire is mended; the fault stays latched until cleared
     time.sleep(1.0)
     assert page.is_visible("#fault-banner"), "a latched fault must stay until cleared"
+    t_clear = time.monotonic()
     confirm_action(page, "#clear-faults")
     page.wait_for_selector("#fault-banner", state="hidden", timeout=10_000)
+    figures["clear_confirmed_to_banner_gone_s"] = time.monotonic() - t_clear
     assert page.inner_text("#control-result").startswith("✔")
     wait_until(lambda: shown_state(page) in ("WARMING", "READY"), 10, "not FAULT after clearing")
     # the event list tells the story, and its kind filter narrows it to the faults
@@ -296,24 +303,42 @@ def test_session_panel_follows_a_vehicle_from_reserve_to_release(sim_pad, page, 
         vehicle.close()
 
 
-def test_disconnected_banner_when_the_service_dies_and_cleared_after_restart(tmp_path, page, screenshot_dir):
+def test_disconnected_banner_when_the_service_dies_and_cleared_after_restart(tmp_path, page, screenshot_dir, figures):
     pad = start_pad(tmp_path)
     try:
         open_dashboard(page, pad)
         assert page.is_hidden("#conn-banner")
         port = int(pad.http_url.rsplit(":", 1)[1])
         zport = int(pad.zenoh_endpoint.rsplit(":", 1)[1])
+        t_kill = time.monotonic()
         pad.kill()
         page.wait_for_selector("#conn-banner", state="visible", timeout=5_000)
+        figures["service_killed_to_banner_s"] = time.monotonic() - t_kill
         assert shown_state(page) == "STALE"
         assert "offline" in page.inner_text("#conn-state")
         page.wait_for_timeout(1500)
         page.screenshot(path=str(screenshot_dir / "11-disconnected.png"), full_page=False)
 
         pad = start_pad(tmp_path, http_port=port, zenoh_port=zport)
+        t_up = time.monotonic()
         page.wait_for_selector("#conn-banner", state="hidden", timeout=15_000)
+        figures["service_ready_to_banner_gone_s"] = time.monotonic() - t_up
         wait_until(lambda: shown_state(page) != "STALE", 10, "a fresh state after reconnecting")
         assert "live" in page.inner_text("#conn-state")
         page.screenshot(path=str(screenshot_dir / "12-reconnected.png"), full_page=False)
+
+        # a frozen service keeps its socket open but sends nothing: the page must notice by itself
+        os.kill(pad.proc.pid, signal.SIGSTOP)
+        try:
+            t0 = time.monotonic()
+            wait_until(lambda: shown_state(page) == "STALE", 10, "STALE while the service is frozen")
+            page.wait_for_selector("#conn-banner", state="visible", timeout=15_000)
+            silent_s = time.monotonic() - t0
+            figures["service_frozen_to_banner_s"] = silent_s
+        finally:
+            os.kill(pad.proc.pid, signal.SIGCONT)
+        assert silent_s < 12, f"banner {silent_s:.1f} s after the service froze"
+        page.wait_for_selector("#conn-banner", state="hidden", timeout=15_000)
+        assert "live" in page.inner_text("#conn-state")
     finally:
         pad.stop()

@@ -95,9 +95,11 @@ export class LiveFeed {
     this.ws = ws;
     ws.onopen = () => {
       this.attempt = 0;
+      this.lastMessageAt = performance.now();
       this.onConnection(true, null);
     };
     ws.onmessage = (ev) => {
+      this.lastMessageAt = performance.now();
       let msg;
       try { msg = JSON.parse(ev.data); } catch { return; }
       if (!msg || typeof msg !== 'object') return;
@@ -110,6 +112,18 @@ export class LiveFeed {
       this._scheduleRetry('connection closed');
     };
     ws.onerror = () => { /* onclose follows and schedules the retry */ };
+  }
+
+  // Give up on a connection that went silent (a frozen service or a dead link may never close
+  // the socket): drop it and reconnect, which also shows the disconnected banner meanwhile.
+  reset(why) {
+    const ws = this.ws;
+    this.ws = null;
+    if (ws) {
+      ws.onopen = ws.onmessage = ws.onclose = ws.onerror = null;
+      try { ws.close(); } catch { /* already closing */ }
+    }
+    this._scheduleRetry(why);
   }
 
   _scheduleRetry(why) {

@@ -16,6 +16,9 @@ import {
 } from './format.js';
 
 export const STALE_AFTER_S = 5;
+// The service pushes a status at >= 2 Hz; this long without any message means the connection
+// is dead even if the socket never closed.
+export const LIVE_SILENCE_S = 8;
 
 const $ = (id) => document.getElementById(id);
 const api = new PadApi('');
@@ -475,7 +478,14 @@ const live = new LiveFeed({
 
 renderAll();
 live.start();
-setInterval(() => { renderAge(); renderReadiness(); drawCharts(); }, 1000);
+setInterval(() => {
+  if (state.connected && live.lastMessageAt && (performance.now() - live.lastMessageAt) / 1000 > LIVE_SILENCE_S) {
+    live.reset(`no data for ${LIVE_SILENCE_S} s`);
+  }
+  renderAge();
+  renderReadiness();
+  drawCharts();
+}, 1000);
 setInterval(refreshSessions, 15000);
 window.addEventListener('resize', drawCharts);
 for (const radio of document.querySelectorAll('input[name="chart-window"]')) {
