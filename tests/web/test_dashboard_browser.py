@@ -87,6 +87,8 @@ def test_page_shows_warming_then_ready_and_never_power_above_budget(sim_pad, pag
     figures["warming_shown_to_ready_shown_s"] = time.monotonic() - t_warm
     assert page.inner_text("#reasons").strip() == ""
     assert "Yes" in page.inner_text("#state-answer")
+    assert page.title().startswith("✔ READY") and sim_pad.pad_id in page.title()
+    assert page.inner_text("#status-age").startswith("updated")
     # the pad has run for seconds only: zoom the charts to the last minute, so the warm-up shows
     page.check("input[name=chart-window][value='60']")
     assert page.text_content("#chart-window-label") == "60 seconds"
@@ -185,6 +187,12 @@ def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
 
     confirm_action(page, "#heating-on")
     wait_until(lambda: shown_state(page) in ("WARMING", "READY"), 10, "heating back on")
+
+    confirm_action(page, "#standby-on")
+    wait_until(lambda: shown_state(page) == "OFF", 10, "OFF in standby")
+    assert "standby" in page.inner_text("#reasons").lower()
+    confirm_action(page, "#standby-off")
+    wait_until(lambda: shown_state(page) in ("WARMING", "READY"), 10, "out of standby")
 
     # a new contrast target reaches the firmware and comes back in every marker tile
     page.fill("#contrast-input", "6")

@@ -70,7 +70,6 @@ function renderHeader() {
   if (!info) return;
   $('pad-name').textContent = info.name;
   $('pad-id').textContent = info.pad_id;
-  document.title = `${info.name} (${info.pad_id}) — tland pad`;
   const s = info.site;
   $('pad-site').textContent = s
     ? `${fmtLatLon(s.lat_deg, s.lon_deg)} · ${fmt(s.alt_m, 0, 'm')} · pad north ${fmt(s.heading_deg, 0, '°')} from true north · ${info.size_x_m} × ${info.size_y_m} m`
@@ -105,6 +104,8 @@ function renderReadiness() {
   const si = stateInfo(s);
   box.className = `state ${si.cls}`;
   box.dataset.state = s;
+  // the tab title carries the answer too, for an operator with several pads open
+  if (state.info) document.title = `${si.icon} ${s} — ${state.info.name} (${state.info.pad_id})`;
   $('state-icon').textContent = si.icon;
   $('state-word').textContent = s;
   $('state-answer').textContent = answer ?? si.answer;
