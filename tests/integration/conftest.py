@@ -126,7 +126,8 @@ class World:
                                          "--mavlink", f"udpin:127.0.0.1:{port}", "--pad-id", self.pad.pad_id,
                                          "--zenoh-connect", self.pad.zenoh_endpoint,
                                          "--truth-log", str(self.tmp / f"truth-{port}.jsonl"), *extra], self.tmp)
-        p.wait_line("tland-sim-fc ready", 30)
+        ready = p.wait_line("tland-sim-fc ready", 30)
+        p.radar_pty = ready.split("radar=")[1].split()[0] if "radar=" in ready else None
         p.mavlink_out = f"udpout:127.0.0.1:{port}"
         p.truth_path = self.tmp / f"truth-{port}.jsonl"
         p.truth = lambda: truth_rows(p.truth_path)

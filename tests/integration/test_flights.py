@@ -13,16 +13,19 @@ from protocol.messages import VehicleState, parse
 TAKEOFF_M = 3.0
 
 
-def fly(world, autopilot: str, mode: str):
-    fc = world.sim_fc(autopilot)
-    ob = world.onboard(fc, "--mode", mode, "--takeoff-height", str(TAKEOFF_M), "--hover-s", "1")
+def fly(world, autopilot: str, mode: str, radar: str = "mavlink"):
+    fc = world.sim_fc(autopilot, *(["--radar-pty"] if radar == "ti" else []))
+    ob = world.onboard(fc, "--mode", mode, "--takeoff-height", str(TAKEOFF_M), "--hover-s", "1",
+                       "--radar", fc.radar_pty if radar == "ti" else "mavlink")
     rc = ob.wait_exit(150)
     fc.stop()
     return fc, ob, rc
 
 
-@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
-def test_own_guidance_full_takeoff_and_landing(world, zenoh_peer, autopilot):
+@pytest.mark.parametrize("autopilot, radar", [("px4", "mavlink"), ("ardupilot", "ti")],
+                         ids=["px4-distance-sensor", "ardupilot-ti-radar-pty"])
+def test_own_guidance_full_takeoff_and_landing(world, zenoh_peer, autopilot, radar):
+    """PX4-like with the autopilot's DISTANCE_SENSOR; ArduPilot-like with the TI radar's data port (pty)."""
     phases: set[str] = set()
     lock = threading.Lock()
 
@@ -32,7 +35,7 @@ def test_own_guidance_full_takeoff_and_landing(world, zenoh_peer, autopilot):
             phases.add(st.phase.value)
 
     sub = zenoh_peer.declare_subscriber(keys.vehicle_state("uav-01"), on_state)
-    fc, ob, rc = fly(world, autopilot, "own")
+    fc, ob, rc = fly(world, autopilot, "own", radar)
     sub.undeclare()
     res = ob.result()
     assert rc == 0 and res["outcome"] == "landed", res

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
+import numpy as np
 import pytest
 
 from onboard.link import Autopilot, CommandRejectedError, FlightMode, LinkState, MavLink, ScaledClock
@@ -80,3 +82,47 @@ def test_ardupilot_like_guided_takeoff_then_velocity_control_and_land(start_sim_
         assert link.telemetry().landed.name == "ON_GROUND"
     td = [e for e in fc.events if e["event"] == "touchdown"]
     assert td and td[0]["error_m"] < 3.0
+
+
+def test_radar_pty_speaks_the_ti_demo_format_with_the_true_height(start_sim_fc):
+    from onboard.radar import SerialRadar
+
+    fc = start_sim_fc("--autopilot", "px4", "--speed", str(SPEED), "--no-camera", "--radar-pty")
+    ready = [line for line in fc.lines if line.startswith("tland-sim-fc ready")][0]
+    pty = ready.split("radar=")[1].split()[0]
+    clock = ScaledClock(SPEED)
+    with MavLink(fc.url, clock=clock) as link, SerialRadar(pty, clock=clock) as radar:
+        link.wait_heartbeat(10 * SPEED)
+        readings = []
+        t_end = time.monotonic() + 3.0
+        while len(readings) < 10 and time.monotonic() < t_end:
+            readings += [r for r in radar.poll() if r.valid]
+            time.sleep(0.02)
+        assert len(readings) >= 10 and radar.stream.counters.corrupt == 0
+        on_ground = np.median([r.height_m for r in readings])
+        assert on_ground == pytest.approx(0.15, abs=0.05)  # the landing gear holds the body origin 15 cm up
+        # read the port continuously while flying, as tland onboard does (a UART delivers frames as they come)
+        readings.clear()
+        stop = threading.Event()
+
+        def reader():
+            while not stop.is_set():
+                readings.extend(radar.poll())
+                time.sleep(0.01)
+
+        th = threading.Thread(target=reader, daemon=True)
+        th.start()
+        try:
+            stream(link, clock, 1.0)
+            link.set_mode(FlightMode.OFFBOARD)
+            link.arm()
+            stream(link, clock, 3.0, v=(0.0, 0.0, -1.0))
+            stream(link, clock, 1.0)
+        finally:
+            stop.set()
+            th.join(2)
+        valid = [r for r in readings if r.valid]
+        assert len(valid) > 0.9 * len(readings)  # the plausibility filter followed the climb
+        h_radar = np.median([r.height_m for r in valid[-5:]])
+        h_fc = -link.telemetry().local_position.position_ned_m[2] + 0.15
+        assert h_radar == pytest.approx(h_fc, abs=0.15) and h_radar > 2.0
