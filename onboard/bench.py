@@ -12,6 +12,9 @@ exercised as in flight. Each frame is then timed single-threaded (``cv2.setNumTh
   default AGC family; made before the timing). Both are printed; the second is what a naive
   integration of the camera's video stream would see.
 
+Each frame's wall time and this thread's CPU time are both recorded: on a shared machine the
+wall time includes waiting for a core, the CPU time is the work itself.
+
 Then a 300-frame recording is written to a temporary directory and ``tland replay`` is run on
 it as a child process; its peak resident set size (``ru_maxrss`` of the child) is reported.
 
@@ -126,17 +129,22 @@ def bench_modes(n: int, seed: int) -> dict[str, Any]:
             base.process(img)
         perc.reset()
         ours, naive, ok, modes = [], [], 0, set()
+        ours_cpu, naive_cpu = [], []
         for k, (img, hh, r, p) in enumerate(fr):
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             out = perc.process(img, 0.1 * k, hh, r, p)
             t1 = time.perf_counter()
+            ours_cpu.append(time.thread_time() - c0)
             ours.append(t1 - t0)
             ok += out.measurement is not None
             modes.add(out.detection.mode.value)
         for img, *_ in fr:
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             base.process(img)
             naive.append(time.perf_counter() - t0)
+            naive_cpu.append(time.thread_time() - c0)
         cam8 = [camera_agc_8bit(img) for img, *_ in fr]
         naive_cam = []
         for u8 in cam8:
@@ -148,7 +156,10 @@ def bench_modes(n: int, seed: int) -> dict[str, Any]:
                      "baseline_p50_ms": _pct(naive, 50), "baseline_p99_ms": _pct(naive, 99),
                      "speedup_p50": _pct(naive, 50) / max(_pct(ours, 50), 1e-9),
                      "baseline_camera_agc_p50_ms": _pct(naive_cam, 50), "baseline_camera_agc_p99_ms": _pct(naive_cam, 99),
-                     "speedup_camera_agc_p50": _pct(naive_cam, 50) / max(_pct(ours, 50), 1e-9)}
+                     "speedup_camera_agc_p50": _pct(naive_cam, 50) / max(_pct(ours, 50), 1e-9),
+                     "cpu_p50_ms": _pct(ours_cpu, 50), "cpu_p99_ms": _pct(ours_cpu, 99),
+                     "baseline_cpu_p50_ms": _pct(naive_cpu, 50),
+                     "speedup_cpu_p50": _pct(naive_cpu, 50) / max(_pct(ours_cpu, 50), 1e-9)}
         res[mode]["_ours"] = ours
         res[mode]["_naive"] = naive
         res[mode]["_naive_cam"] = naive_cam
@@ -192,13 +203,17 @@ def main(argv: list[str]) -> int:
     cv2.setNumThreads(args.threads)
     modes = bench_modes(args.frames, args.seed)
     print(f"perception per frame (detector + IMU estimator), 640x512, {args.frames} frames per mode, "
-          f"{args.threads} OpenCV thread(s), {os.cpu_count()} CPUs")
+          f"{args.threads} OpenCV thread(s), {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
     print(f"{'mode':8s}{'height':>8s}{'detected':>10s}{'p50 ms':>9s}{'p99 ms':>9s}"
           f"{'naive-lin p50':>15s}{'p99':>7s}{'speedup':>9s}{'naive-cam p50':>15s}{'p99':>7s}{'speedup':>9s}")
     for m, r in modes.items():
         print(f"{m:8s}{r['height_m']:7.1f}m{r['detected']:6d}/{r['frames']:<3d}{r['p50_ms']:9.2f}{r['p99_ms']:9.2f}"
               f"{r['baseline_p50_ms']:15.2f}{r['baseline_p99_ms']:7.2f}{r['speedup_p50']:8.1f}x"
               f"{r['baseline_camera_agc_p50_ms']:15.2f}{r['baseline_camera_agc_p99_ms']:7.2f}{r['speedup_camera_agc_p50']:8.1f}x")
+    print("CPU time of the same frames (this thread only: what the work costs without the other processes on the machine)")
+    print(f"{'mode':8s}{'cpu p50 ms':>12s}{'cpu p99 ms':>12s}{'naive-lin cpu p50':>19s}{'speedup':>9s}")
+    for m, r in modes.items():
+        print(f"{m:8s}{r['cpu_p50_ms']:12.2f}{r['cpu_p99_ms']:12.2f}{r['baseline_cpu_p50_ms']:19.2f}{r['speedup_cpu_p50']:8.1f}x")
     all_ours = sum((r.pop("_ours") for r in modes.values()), [])
     all_lin = sum((r.pop("_naive") for r in modes.values()), [])
     all_cam = sum((r.pop("_naive_cam") for r in modes.values()), [])
@@ -210,7 +225,7 @@ def main(argv: list[str]) -> int:
     print(f"all modes: tland mean {overall['mean_ms']:.2f} ms; naive mean {overall['baseline_linear_mean_ms']:.2f} ms "
           f"(linear AGC, {overall['speedup_linear_mean']:.1f}x), {overall['baseline_camera_agc_mean_ms']:.2f} ms "
           f"(camera AGC, {overall['speedup_camera_agc_mean']:.1f}x)")
-    result: dict[str, Any] = {"modes": modes, "overall": overall}
+    result: dict[str, Any] = {"modes": modes, "overall": overall, "load_average": os.getloadavg()[0]}
     if args.replay_frames > 0:
         rss = bench_replay_rss(args.replay_frames, args.seed)
         result["replay"] = rss
@@ -218,6 +233,7 @@ def main(argv: list[str]) -> int:
               f"also counts the forking bench, {rss['ru_maxrss_mb']:.0f} MB), {rss['replay_wall_s']:.1f} s wall "
               f"({rss['replay_measurements']} measurements)")
     t = {"blobs_p50_le_2ms": modes["blobs"]["p50_ms"] <= 2.0, "mixed_p50_le_4ms": modes["mixed"]["p50_ms"] <= 4.0,
+         "blobs_cpu_p50_le_2ms": modes["blobs"]["cpu_p50_ms"] <= 2.0, "mixed_cpu_p50_le_4ms": modes["mixed"]["cpu_p50_ms"] <= 4.0,
          "speedup_ge_5x_linear_agc_every_mode": all(r["speedup_p50"] >= 5.0 for r in modes.values()),
          "speedup_ge_5x_camera_agc_every_mode": all(r["speedup_camera_agc_p50"] >= 5.0 for r in modes.values())}
     if "replay" in result:
