@@ -347,6 +347,8 @@ class OnboardApp:
                 self.transitions.append(rec)
                 self.emit("phase", **{k: v for k, v in rec.items() if k != "n"})
         self._phase_name = out.phase.value
+        if not self._flying_own:
+            self._phase_name = "precland" if self._precland_active else "hold"
         self._last_out = out
         self._check_ground_contact(tel, out)
         if link.state is not LinkState.OK:
@@ -441,10 +443,12 @@ class OnboardApp:
         from protocol.messages import VehicleState
 
         est = self.ekf.output(t)
-        out = getattr(self, "_last_out", None)
-        phase = out.vehicle_phase if out is not None else None
         from protocol.messages import VehiclePhase
 
+        out = getattr(self, "_last_out", None)
+        phase = out.vehicle_phase if out is not None else None
+        if not self._flying_own:  # the autopilot's precision landing flies
+            phase = VehiclePhase.APPROACH if self._precland_active else VehiclePhase.HOLD
         g = self.pad.grant if self.pad is not None else None
         pos = est.position_m if est.initialised else None
         try:
@@ -460,10 +464,15 @@ class OnboardApp:
             self.emit("state_publish_error", message=str(exc))
 
     def _phase_hint(self) -> None:
+        from protocol.messages import VehiclePhase
+
         out = getattr(self, "_last_out", None)
         if out is not None and self.pad is not None:
             self.pad.tick()
-            self.pad.send_phase(out.vehicle_phase, self._height())
+            phase = out.vehicle_phase
+            if not self._flying_own:
+                phase = VehiclePhase.APPROACH if self._precland_active else VehiclePhase.HOLD
+            self.pad.send_phase(phase, self._height())
 
     def _print_status(self, t: float) -> None:
         tel = self.link.telemetry()

@@ -31,7 +31,6 @@ import math
 import os
 import sys
 import threading
-import time
 import tty
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -461,6 +460,3 @@ def _result_name(r: int) -> str:
     e = mavlink.enums["MAV_RESULT"].get(r)
     return e.name if e else str(r)
 
-
-def wall_sleep(s: float) -> None:
-    time.sleep(s)
