@@ -360,7 +360,7 @@ def config_from_dict(doc: dict[str, Any], *, source: str = "pad.toml", base_dir:
         stale_after_s=rs.number("stale_after_s", r.stale_after_s, gt=0.0),
         power_mismatch_w=rs.number("power_mismatch_w", r.power_mismatch_w, gt=0.0),
         converge_timeout_s=rs.number("converge_timeout_s", r.converge_timeout_s, gt=0.0),
-        max_excess_k=rs.number("max_excess_k", r.max_excess_k, gt=0.0),
+        max_excess_k=rs.number("max_excess_k", r.max_excess_k, gt=0.0, le=100.0),
     ))
     rs.check_unknown()
     # ---- sessions

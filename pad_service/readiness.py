@@ -19,7 +19,8 @@ State, first match wins (a later state is never claimed while an earlier one app
     DEGRADED  background unknown, a required marker disabled or without a face reading,
               supply power (INA226) and firmware power disagree by more than
               ``power_mismatch_w``, a required marker lost its contrast after the pad was
-              READY, or cannot reach it (not converging for ``converge_timeout_s``)
+              READY, or cannot reach it (its distance to the band has not shrunk by 0.2 K
+              within ``converge_timeout_s``)
     WARMING   a required marker is not yet held at contrast
     READY     every required marker held at contrast; nothing above applies
 
@@ -36,7 +37,8 @@ import math
 from protocol.messages import PadState, Polarity
 
 RATE_SMOOTHING = 0.3  # EWMA weight of the newest contrast-rate sample
-MIN_RATE_K_PER_S = 1e-3  # below this the contrast is not considered to be converging
+MIN_RATE_K_PER_S = 1e-3  # below this no time to ready is estimated
+PROGRESS_K = 0.2  # closing the gap by less than this in converge_timeout_s: "cannot reach"
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -50,9 +52,10 @@ class ReadinessConfig:
     hysteresis_k: float = 0.3
     """A marker enters the band only ``hysteresis_k`` inside its lower edge and leaves it at the
     edge, so sensor noise at the boundary does not flap the state."""
-    max_excess_k: float = 6.0
-    """How far above the target a contrast may be and still count (a hot channel over a cold
-    background, or a cold one over a warm background, sits passively beyond its target)."""
+    max_excess_k: float = 40.0
+    """How far beyond the target a contrast may be and still count. More contrast only makes a
+    marker easier to see (a cold channel over sun-heated ground sits passively at the air
+    temperature, well beyond its target), so by default only absurd readings are refused."""
 
     def __post_init__(self) -> None:
         for name in ("contrast_target_k", "tolerance_k", "stale_after_s", "power_mismatch_w", "converge_timeout_s", "max_excess_k"):
@@ -102,7 +105,9 @@ class _MarkerMemory:
     last_t_s: float | None = None
     last_effective_k: float | None = None
     rate_k_per_s: float | None = None
-    short_since_s: float | None = None
+    best_gap_k: float | None = None
+    """While short of the band: the smallest distance to it so far, and when it last shrank."""
+    progress_t_s: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,8 +181,14 @@ def assess(inputs: ReadinessInputs, memory: ReadinessMemory, config: ReadinessCo
         if old.last_t_s is not None and old.last_effective_k is not None and t > old.last_t_s:
             sample = (eff - old.last_effective_k) / (t - old.last_t_s)
             rate = sample if rate is None else (1 - RATE_SMOOTHING) * rate + RATE_SMOOTHING * sample
-        short_since = None if at else (old.short_since_s if old.short_since_s is not None else t)
-        new_mem[m.marker_id] = _MarkerMemory(held_since, t, eff, rate, short_since)
+        below = eff < enter_low
+        gap = max(0.0, enter_low - eff if below else eff - high)  # distance to the band
+        best_gap, progress_t = None, None
+        if not at:
+            best_gap, progress_t = old.best_gap_k, old.progress_t_s
+            if best_gap is None or progress_t is None or gap < best_gap - PROGRESS_K:
+                best_gap, progress_t = gap, t
+        new_mem[m.marker_id] = _MarkerMemory(held_since, t, eff, rate, best_gap, progress_t)
         sign = 1.0 if m.polarity is Polarity.HOT else -1.0
         per_marker[m.marker_id] = MarkerReadiness(marker_id=m.marker_id, contrast_k=sign * eff, at_contrast=at, held=held)
         if not m.required:
@@ -187,8 +198,6 @@ def assess(inputs: ReadinessInputs, memory: ReadinessMemory, config: ReadinessCo
             if not held:
                 short.append(f"marker {m.marker_id} at contrast, holding ({t - held_since:.1f}/{config.hold_s:g} s)")  # type: ignore[operator]
             continue
-        below = eff < enter_low
-        gap = max(0.0, enter_low - eff if below else eff - high)  # distance to the band
         toward = (rate if below else -rate) if rate is not None else None
         if toward is not None and toward > MIN_RATE_K_PER_S:
             etas.append(gap / toward + config.hold_s)
@@ -196,9 +205,9 @@ def assess(inputs: ReadinessInputs, memory: ReadinessMemory, config: ReadinessCo
             etas.append(None)
         where = "below" if below else "above"
         short.append(f"marker {m.marker_id} contrast {eff:.1f} K {where} target {target:g} K (band {low:g}..{high:g} K)")
-        converging = toward is not None and toward > MIN_RATE_K_PER_S
-        if not converging and short_since is not None and t - short_since >= config.converge_timeout_s:
-            diverging.append(f"marker {m.marker_id} cannot reach its contrast (stuck at {eff:.1f} K for {t - short_since:.0f} s)")
+        if progress_t is not None and t - progress_t >= config.converge_timeout_s:
+            diverging.append(f"marker {m.marker_id} cannot reach its contrast "
+                             f"(stuck at {eff:.1f} K, no progress for {t - progress_t:.0f} s)")
 
     reasons: list[str] = []
     state: PadState

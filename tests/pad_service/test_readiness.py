@@ -131,3 +131,20 @@ def test_hysteresis_keeps_a_marker_at_the_edge_from_flapping():
     out = run(inside + wobble)
     assert out[-1].state is PadState.READY
     assert all(r.state in (PadState.WARMING, PadState.READY) for r in out)
+
+
+def test_more_contrast_than_asked_still_counts():
+    # a cold channel over 50 C ground, passively at 35 C air: -15 K against an 8 K target
+    out = run([snap(i * DT_S, [50.0 - 15.0] * 4, bg=50.0, polarity=Polarity.COLD) for i in range(10)])
+    assert out[-1].state is PadState.READY
+
+
+def test_a_marker_stuck_short_of_contrast_is_degraded_without_flapping():
+    import random
+    rng = random.Random(4)
+    cfg = ReadinessConfig(converge_timeout_s=20.0)
+    tr = ReadinessTracker(cfg)
+    states = [tr.update(snap(i * DT_S, [BG_C + 5.0 + rng.gauss(0, 0.05)] * 4)).state for i in range(200)]
+    first = states.index(PadState.DEGRADED)
+    assert first * DT_S >= cfg.converge_timeout_s
+    assert all(s is PadState.DEGRADED for s in states[first:]), "flapped out of DEGRADED on noise"
