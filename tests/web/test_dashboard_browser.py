@@ -14,6 +14,8 @@ import time
 import httpx
 import pytest
 
+from pad_service.simrun import kill_stale_padfw
+
 from dashkit import OPERATOR_TOKEN, PHONE, TestVehicle, start_pad, wait_until
 
 pytestmark = pytest.mark.browser
@@ -350,3 +352,5 @@ def test_disconnected_banner_when_the_service_dies_and_cleared_after_restart(tmp
         assert "live" in page.inner_text("#conn-state")
     finally:
         pad.stop()
+        # a killed service leaves its padfw-sim running, as a real pad's firmware would; end it
+        kill_stale_padfw(pad.data_dir / "padfw-sim.pid")
