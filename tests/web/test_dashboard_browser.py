@@ -110,8 +110,9 @@ def test_page_shows_warming_then_ready_and_never_power_above_budget(sim_pad, pag
     assert all(txt.endswith(" W") for txt in shown_text)
 
 
-def test_ready_page_is_readable_on_a_phone(sim_pad, browser, screenshot_dir):
-    ctx = browser.new_context(viewport=PHONE, is_mobile=True, has_touch=True, device_scale_factor=2)
+def test_ready_page_is_readable_on_a_phone_at_night(sim_pad, browser, screenshot_dir):
+    # at night, with the phone in dark mode (the page follows the system colour scheme)
+    ctx = browser.new_context(viewport=PHONE, is_mobile=True, has_touch=True, device_scale_factor=2, color_scheme="dark")
     try:
         pg = ctx.new_page()
         # the warm-up (about 10 s) is then in the pad's store, older than the page
@@ -130,7 +131,8 @@ def test_ready_page_is_readable_on_a_phone(sim_pad, browser, screenshot_dir):
         box = pg.locator("#state").bounding_box()
         assert box and box["width"] <= PHONE["width"]
         pg.wait_for_timeout(800)
-        pg.screenshot(path=str(screenshot_dir / "03-phone-ready.png"), full_page=True)
+        assert pg.evaluate("getComputedStyle(document.body).backgroundColor") == "rgb(17, 21, 26)"
+        pg.screenshot(path=str(screenshot_dir / "03-phone-ready-dark.png"), full_page=True)
     finally:
         ctx.close()
 

@@ -112,7 +112,7 @@ export class TimeChart {
       ctx.beginPath();
       let prevT = null;
       for (const [t, v] of s.points) {
-        if (t < t0 - 10 || !isNum(v)) { prevT = null; continue; }
+        if (!isNum(v) || (t < t0 - GAP_S && !s.continuous)) { prevT = null; continue; }
         if (prevT === null || (!s.continuous && t - prevT > GAP_S)) ctx.moveTo(X(t), Y(v)); else ctx.lineTo(X(t), Y(v));
         prevT = t;
       }
