@@ -51,6 +51,7 @@ def cold_start(tmp: Path, *, ambient_c: float, background_c: float | None, time_
     plant: dict[str, float] = {}
     result: dict[str, Any] = {}
     first_status: dict[str, float] = {}
+    etas: list[tuple[float, float]] = []  # (sim time, estimated seconds to READY) while warming
 
     def on_plant(sample):
         p = parse(PlantState, sample.payload.to_bytes())
@@ -67,8 +68,8 @@ def cold_start(tmp: Path, *, ambient_c: float, background_c: float | None, time_
                 result["polarity"] = st.markers[0].polarity.value
                 result["total_power_w"] = st.total_power_w
                 result["contrast_k"] = [round(m.contrast_k, 2) for m in st.markers if m.contrast_k is not None]
-            if st.time_to_ready_s is not None and "first_eta_s" not in result:
-                result["first_eta_s"] = st.time_to_ready_s
+            if st.time_to_ready_s is not None and "t" in plant and "ready_sim_s" not in result:
+                etas.append((plant["t"], st.time_to_ready_s))
             result["max_total_power_w"] = max(result.get("max_total_power_w", 0.0), st.total_power_w)
 
     subs = [z.declare_subscriber(keys.sim_pad_plant(pad.pad_id), on_plant),
@@ -89,6 +90,11 @@ def cold_start(tmp: Path, *, ambient_c: float, background_c: float | None, time_
                   wall_s=round(time.monotonic() - t0, 2), time_scale=time_scale)
     if "ready_sim_s" not in result:
         result["ready_sim_s"] = None
+    if result["ready_sim_s"] is not None and etas:
+        errs = [eta - (result["ready_sim_s"] - t) for t, eta in etas]
+        result["eta_error_median_s"] = round(statistics.median(errs), 2)
+        half = [e for (t, _), e in zip(etas, errs) if t >= (first_status.get("t", 0.0) + result["ready_sim_s"]) / 2]
+        result["eta_error_halfway_s"] = round(half[0], 2) if half else None
     result["first_poll_sim_s"] = first_status.get("t")
     result["ready_from_first_poll_s"] = (None if result["ready_sim_s"] is None or "t" not in first_status
                                          else round(result["ready_sim_s"] - first_status["t"], 2))
@@ -160,13 +166,15 @@ def main(argv: list[str]) -> int:
     print("  cold start to READY in simulated seconds (includes the 3 s hold; padfw-sim time scale "
           f"{args.time_scale:g}):")
     print("  'READY s' counts from the service's first good poll (when heating starts), 'since boot' from padfw-sim's start")
-    print(f"  {'ambient C':>9} {'ground C':>8} {'polarity':>8} {'READY s':>8} {'since boot':>10} {'first ETA s':>11} {'max W':>6}")
+    print("  'ETA err' = estimated minus actual time to READY: median over the warm-up / at half way")
+    print(f"  {'ambient C':>9} {'ground C':>8} {'polarity':>8} {'READY s':>8} {'since boot':>10} {'ETA err s':>12} {'max W':>6}")
     for r in out["cold_start"]:
         ready = "never" if r["ready_from_first_poll_s"] is None else f"{r['ready_from_first_poll_s']:.1f}"
         boot = "never" if r["ready_sim_s"] is None else f"{r['ready_sim_s']:.1f}"
-        eta = r.get("first_eta_s")
+        med, half = r.get("eta_error_median_s"), r.get("eta_error_halfway_s")
+        eta = "-" if med is None else f"{med:+.1f} / {'-' if half is None else f'{half:+.1f}'}"
         print(f"  {r['ambient_c']:>9.1f} {r['background_c']:>8.1f} {r.get('polarity', '-'):>8} {ready:>8} {boot:>10} "
-              f"{'-' if eta is None else f'{eta:.1f}':>11} {r.get('max_total_power_w', 0):>6.2f}")
+              f"{eta:>12} {r.get('max_total_power_w', 0):>6.2f}")
     for name, label in (("info_query_ms", "Zenoh info query"), ("session_grant_ms", "session grant"),
                         ("status_publish_ms", "status publish -> receive")):
         f = out[name]
