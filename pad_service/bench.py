@@ -69,7 +69,7 @@ def cold_start(tmp: Path, *, ambient_c: float, background_c: float | None, time_
                 result["total_power_w"] = st.total_power_w
                 result["contrast_k"] = [round(m.contrast_k, 2) for m in st.markers if m.contrast_k is not None]
             if st.time_to_ready_s is not None and "t" in plant and "ready_sim_s" not in result:
-                etas.append((plant["t"], st.time_to_ready_s))
+                etas.append((plant["t"], st.time_to_ready_s * time_scale))  # status ETA is in real seconds
             result["max_total_power_w"] = max(result.get("max_total_power_w", 0.0), st.total_power_w)
 
     subs = [z.declare_subscriber(keys.sim_pad_plant(pad.pad_id), on_plant),

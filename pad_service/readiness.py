@@ -26,7 +26,9 @@ State, first match wins (a later state is never claimed while an earlier one app
 
 ``time_to_ready_s`` (while WARMING) is the largest over required markers of
 (distance to the tolerance band) / (contrast rate toward it) + the hold time still needed.
-Times here are the thermal clock's seconds: simulated seconds when padfw-sim runs time-scaled.
+Times here are the thermal clock's seconds: simulated seconds when padfw-sim runs time-scaled
+(the service divides ``time_to_ready_s`` by the time scale before publishing it, so
+``PadStatus.time_to_ready_s`` is always real seconds).
 """
 
 from __future__ import annotations

@@ -495,6 +495,12 @@ class PadService:
             return self.plant.sim_time_s
         return self.clock.monotonic_s()
 
+    def _thermal_rate(self) -> float:
+        """Thermal-clock seconds per real second (padfw-sim's time scale; 1 on hardware)."""
+        if self.sim and self.plant is not None and self.plant.time_scale > 0:
+            return self.plant.time_scale
+        return 1.0
+
     def _evaluate(self, *, fresh: bool) -> None:
         """Build a status; on a fresh poll also advance the readiness memory."""
         status = self._build_status(advance=fresh)
@@ -602,7 +608,8 @@ class PadService:
             budget_w=min(fw.power_limit_active_w, 10.0) if fw is not None else
             (min(plan.power_limit_w, 10.0) if plan is not None else self.config.budget.total_w),
             supply_power_w=supply, background_temp_c=bg, reasons=[] if ready else reasons,
-            time_to_ready_s=None if r.time_to_ready_s is None else max(0.0, r.time_to_ready_s), faults=[] if ready else sorted(set(fw.faults)) if fw else [],
+            # Readiness runs on the plant's clock; consumers wait in real seconds.
+            time_to_ready_s=None if r.time_to_ready_s is None else max(0.0, r.time_to_ready_s) / self._thermal_rate(), faults=[] if ready else sorted(set(fw.faults)) if fw else [],
             session=session.summary() if session else None,
             firmware_version=self.fw_info.version if self.fw_info else None,
         )
