@@ -102,6 +102,7 @@ function renderReadiness() {
   const box = $('state');
   if (!s) return;
   const si = stateInfo(s);
+  if (box.dataset.state && box.dataset.state !== s) $('announce').textContent = `Pad state now ${s}. ${answer ?? si.answer}`;
   box.className = `state ${si.cls}`;
   box.dataset.state = s;
   // the tab title carries the answer too, for an operator with several pads open
@@ -282,13 +283,15 @@ function drawCharts() {
     dash: SERIES_DASHES[i % SERIES_DASHES.length],
     points: history.series((s) => s.markers.get(id)?.[field] ?? null),
   }));
-  const temps = byMarker('face_temp_c').map((s) => ({ ...s, label: `${s.label} face` }));
-  temps.push({ label: 'background', colour: 'var(--muted)', dash: [2, 2], width: 1.5, points: history.series((s) => s.background_c) });
-  temps.push({ label: 'sinks (thin)', colour: '#6d7a88', dash: [], width: 1, points: [] });
-  for (const [i, id] of ids.entries()) {
-    temps.push({ label: '', colour: SERIES_COLOURS[i % SERIES_COLOURS.length], dash: [1, 3], width: 1, points: history.series((s) => s.markers.get(id)?.sink_temp_c ?? null), noLegend: true });
-  }
-  charts.temp.draw(temps.filter((s) => !s.noLegend).concat(temps.filter((s) => s.noLegend).map((s) => ({ ...s, label: '' }))).filter((s) => s.label || s.points.length), now);
+  // faces with a legend entry each; sinks thin and dotted in their marker's colour, one legend entry
+  const faces = byMarker('face_temp_c').map((s) => ({ ...s, label: `${s.label} face` }));
+  const sinks = byMarker('sink_temp_c').map((s) => ({ ...s, label: '', dash: [1, 3], width: 1 }));
+  charts.temp.draw([
+    ...faces,
+    { label: 'background', colour: 'var(--muted)', dash: [2, 2], width: 1.5, points: history.series((s) => s.background_c) },
+    { label: 'sinks (thin, dotted)', colour: 'var(--muted)', dash: [1, 3], width: 1, points: [] },
+    ...sinks,
+  ], now);
 
   const contrast = byMarker('contrast_k');
   const target = history.series((s) => {
