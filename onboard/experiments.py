@@ -33,7 +33,7 @@ from onboard.camera.model import CameraModel, boson640
 from onboard.detect.detector import DetectorConfig
 from onboard.estimate.measurement import EstimateMethod
 from onboard.estimate.projection import project_pad_points
-from onboard.perception import Perception, PerceptionResult
+from onboard.perception import AttitudeBiasConfig, Perception, PerceptionResult
 from protocol.messages import PadInfo
 from sim.scenarios import (
     ARUCO_RANGE_SIZES_M,
@@ -75,13 +75,16 @@ def miscalibrated(camera: CameraModel, seed: int) -> CameraModel:
 
 # set by --calib-error: the camera the renderer uses differs from the calibration perception uses
 RENDER_CAMERA: dict[str, CameraModel] = {}
+# set by --no-attitude-bias
+OPTIONS: dict[str, bool] = {}
 
 
 def run(scn: Scenario, camera: CameraModel, methods: tuple[EstimateMethod, ...], seed: int,
         noise: SensorNoiseModel | None = None) -> list[dict[str, Any]]:
     """One row per frame: truth, sensors, and per method the result."""
     cfg = DetectorConfig(**scn.detector_overrides) if scn.detector_overrides else None
-    pipes = {m: Perception(camera, scn.pad_info, m, detector_config=cfg) for m in methods}
+    bias = AttitudeBiasConfig(enabled=OPTIONS.get("attitude_bias", True))
+    pipes = {m: Perception(camera, scn.pad_info, m, detector_config=cfg, attitude_bias=bias) for m in methods}
     rows: list[dict[str, Any]] = []
     render_camera = RENDER_CAMERA.get("true", camera)
     for s, img in frames(scn, render_camera, seed, noise):
@@ -226,7 +229,7 @@ def _plot_step(rows: list[dict[str, Any]], out: Path) -> Path:
 
 def exp_circle(camera: CameraModel, seed: int, out: Path | None) -> dict[str, Any]:
     scn = make_scenario("circle", seed)
-    rows = run(scn, camera, (EstimateMethod.IMU, EstimateMethod.PNP), seed)
+    rows = [r for r in run(scn, camera, (EstimateMethod.IMU, EstimateMethod.PNP), seed) if r["t_s"] >= scn.eval_from_s]
     i, p = _mae(_errors(rows, "imu")), _mae(_errors(rows, "pnp"))
     rate = float(np.mean([r["imu"]["ok"] for r in rows]))
     yaw_cover = float(np.degrees(np.ptp(np.unwrap([r["pose"].yaw_rad for r in rows]))))
@@ -327,6 +330,8 @@ def perception_main(argv: list[str]) -> int:
     ap.add_argument("--calib-error", action="store_true",
                     help="render with a camera that differs from the calibration (f 0.3 %%, c 0.5 px, k1 0.005, "
                          "mounting 0.2 deg, one sigma, seeded): what a real calibration leaves")
+    ap.add_argument("--no-attitude-bias", action="store_true",
+                    help="do not learn the autopilot's roll/pitch error from PnP near the pad (onboard.perception)")
     ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = ap.parse_args(argv)
     try:
@@ -338,6 +343,9 @@ def perception_main(argv: list[str]) -> int:
              "range": lambda c, s, o: exp_range(c, s, o, "range", args.runs),
              "clutter": lambda c, s, o: exp_range(c, s, o, "clutter", args.runs), "aruco-range": exp_aruco_range,
              "ffc": exp_ffc}
+    OPTIONS["attitude_bias"] = not args.no_attitude_bias
+    if args.no_attitude_bias:
+        print("attitude bias learning off (the paper's IMU method as is)")
     if args.calib_error:
         RENDER_CAMERA["true"] = miscalibrated(camera, args.seed)
         print(f"calibration error: rendering with {RENDER_CAMERA['true']!r}, perception uses {camera!r}")

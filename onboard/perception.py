@@ -8,7 +8,10 @@
     result.timings_s     # {"detect": s, "estimate": s, "total": s} + the detector's stages
 
 ``height_m`` is the radar altimeter reading: the height of the body origin above the pad plane.
-``roll_rad``/``pitch_rad`` come from the autopilot's attitude at the exposure time.
+``roll_rad``/``pitch_rad`` come from the autopilot's attitude at the exposure time. Their
+constant error (accelerometer offsets, camera mounting, a pad that is not level) is learned from
+PnP between 1.2 and 4.5 m and then removed (:class:`AttitudeBiasConfig`, on by default):
+``perception.bias_rad`` is the current estimate.
 
 Repeated frames: a thermal camera freezes its output during flat-field correction (FFC, about
 0.5 s on a Boson) and a stalled driver may hand out the last frame again. A frame identical to
@@ -32,6 +35,31 @@ from onboard.estimate.imu_aided import estimate_imu_aided
 from onboard.estimate.measurement import EstimateMethod, PoseMeasurement
 from onboard.estimate.pnp import estimate_pnp
 from protocol.messages import PadInfo
+
+
+@dataclass(frozen=True, kw_only=True)
+class AttitudeBiasConfig:
+    """Learning the roll/pitch error of the autopilot's attitude (accelerometer offsets, camera
+    mounting, a pad that is not level) from PnP close to the pad, where PnP is accurate.
+
+    Between ``min_height_m`` and ``max_height_m``, when PnP has at least ``min_points`` points, no
+    planar ambiguity and a small reprojection error, the difference between PnP's and the
+    autopilot's roll/pitch updates a running estimate (gain ``gain``, innovations beyond
+    ``gate_rad`` ignored). After ``min_updates`` updates the estimate is subtracted from the
+    attitude handed to the detector and the IMU-aided estimator: the error that makes the IMU
+    method's position error grow with height (paper section 5.2) is removed on the way up."""
+
+    enabled: bool = True
+    min_height_m: float = 1.2
+    max_height_m: float = 4.5
+    min_points: int = 6
+    max_reproj_px: float = 0.6
+    min_separation_px: float = 0.3
+    """The second planar PnP solution must reproject at least this badly (and 10x the best)."""
+    gain: float = 0.05
+    gate_rad: float = 0.01
+    max_bias_rad: float = 0.035
+    min_updates: int = 20
 
 
 @dataclass
@@ -61,7 +89,8 @@ class Perception:
     """Detector + estimator with frozen-frame detection; one instance per camera stream."""
 
     def __init__(self, camera: CameraModel, pad_info: PadInfo, method: EstimateMethod = EstimateMethod.IMU, *,
-                 detector_config: DetectorConfig | None = None, noise: EstimatorNoise | None = None) -> None:
+                 detector_config: DetectorConfig | None = None, noise: EstimatorNoise | None = None,
+                 attitude_bias: AttitudeBiasConfig | None = None) -> None:
         self.camera = camera
         self.pad_info = pad_info
         self.method = method
@@ -70,6 +99,11 @@ class Perception:
         self._last: np.ndarray | None = None
         self._frames = 0
         self.repeated_count = 0
+        self.bias_config = attitude_bias or AttitudeBiasConfig()
+        self.bias_rad = np.zeros(2)
+        """Learned (roll, pitch) error of the attitude input, subtracted once ``bias_updates`` is enough."""
+        self.bias_updates = 0
+        self._bias_samples: list[np.ndarray] = []
 
     def set_active_markers(self, marker_ids: set[int] | None) -> None:
         """Tell the detector which markers the pad drives now (PadStatus: enabled and at contrast)."""
@@ -93,23 +127,55 @@ class Perception:
                             pitch_rad=float(pitch_rad) if _isnum(pitch_rad) else float("nan"))
             return PerceptionResult(None, det, {"total": time.perf_counter() - t0}, det.reason, True, idx)
         self._last = frame_signature(frame) if isinstance(frame, np.ndarray) and frame.ndim == 2 else None
-        det = self.detector.detect(frame, height_m, roll_rad, pitch_rad, t_exposure_s)
+        bc = self.bias_config
+        use_bias = bc.enabled and self.bias_updates >= bc.min_updates and _isnum(roll_rad) and _isnum(pitch_rad)
+        roll_c = float(roll_rad) - self.bias_rad[0] if use_bias else roll_rad
+        pitch_c = float(pitch_rad) - self.bias_rad[1] if use_bias else pitch_rad
+        det = self.detector.detect(frame, height_m, roll_c, pitch_c, t_exposure_s)
         t1 = time.perf_counter()
         meas: PoseMeasurement | None = None
+        pnp: PoseMeasurement | None = None
         reason = ""
         if det.ok:
+            learn = bc.enabled and bc.min_height_m <= det.height_m <= bc.max_height_m and det.n_points >= bc.min_points
+            if self.method is EstimateMethod.PNP or learn:
+                pnp = estimate_pnp(det, self.camera, self.noise, idx, t_exposure_s)
             if self.method is EstimateMethod.PNP:
-                meas = estimate_pnp(det, self.camera, self.noise, idx, t_exposure_s)
+                meas = pnp
             else:
                 meas = estimate_imu_aided(det, self.camera, self.noise, idx, t_exposure_s)
             if meas is None:
                 reason = f"{self.method.value} estimator: no solution from {det.n_points} point(s)"
+            if learn and pnp is not None:
+                self._learn_bias(pnp, float(roll_rad), float(pitch_rad))
         else:
             reason = det.reason
         t2 = time.perf_counter()
         timings = {f"detect.{k}": v for k, v in det.timings_s.items()}
         timings.update({"detect": t1 - t0, "estimate": t2 - t1, "total": t2 - t0})
         return PerceptionResult(meas, det, timings, reason, False, idx)
+
+
+    def _learn_bias(self, pnp: PoseMeasurement, roll_rad: float, pitch_rad: float) -> None:
+        bc = self.bias_config
+        if pnp.roll_rad is None or pnp.pitch_rad is None:
+            return
+        rms = pnp.extra.get("reproj_px", 1e9)
+        if rms > bc.max_reproj_px or pnp.extra.get("second_reproj_px", 0.0) < max(10.0 * rms, bc.min_separation_px):
+            return  # the other planar solution is not clearly worse: PnP's attitude is not trustworthy
+        d = np.array([roll_rad - pnp.roll_rad, pitch_rad - pnp.pitch_rad])  # error of the autopilot's attitude
+        if np.any(np.abs(d) > bc.max_bias_rad):
+            return
+        if self.bias_updates < bc.min_updates:
+            # start from the median of the first samples (one bad PnP must not set the bias)
+            self._bias_samples.append(d)
+            self.bias_updates += 1
+            self.bias_rad = np.median(np.array(self._bias_samples), axis=0)
+            return
+        if np.any(np.abs(d - self.bias_rad) > bc.gate_rad):
+            return
+        self.bias_rad = self.bias_rad + bc.gain * (d - self.bias_rad)
+        self.bias_updates += 1
 
 
 def _isnum(v: object) -> bool:
@@ -120,4 +186,4 @@ def _isnum(v: object) -> bool:
         return False
 
 
-__all__ = ["DetectionMode", "EstimateMethod", "Perception", "PerceptionResult", "frames_identical"]
+__all__ = ["AttitudeBiasConfig", "DetectionMode", "EstimateMethod", "Perception", "PerceptionResult", "frames_identical"]

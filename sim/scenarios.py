@@ -6,7 +6,8 @@ sensor readings the onboard computer would get:
 
     hover        0.5-2 m for 30 s with small drift and yaw (the motion-capture flight, Table 2)
     step         takeoff with 1 m steps every 3 s up to 9 m, then down (Fig. 10a)
-    circle       8 m altitude, 1.5 m radius circle, yaw forward through the full 360 deg (Fig. 10b)
+    circle       takeoff to 8 m, then a 1.5 m radius circle at 8 m with yaw forward through the full
+                 360 deg (Fig. 10b); evaluated on the circle
     range        a slow climb from 0.8 m to 25 m over the pad
     clutter      the range climb with 12 hot spots around the pad (people, lamps, vents, reflections,
                  blob-sized decoys just off the pad) over textured ground (1 K, 1.5-10 m wavelengths)
@@ -89,6 +90,8 @@ class Scenario:
     rate_hz: float = RATE_HZ
     detector_overrides: dict[str, float] = field(default_factory=dict)
     ground_texture_k: float = 0.0
+    eval_from_s: float = 0.0
+    """Errors are evaluated from this time on (the circle: after the takeoff)."""
 
     @property
     def n_frames(self) -> int:
@@ -132,10 +135,21 @@ def _step(ph: float) -> Callable[[float], VehiclePose]:
     return f
 
 
+CIRCLE_CLIMB_S = 12.0
+
+
 def _circle(ph: float) -> Callable[[float], VehiclePose]:
+    """Take off from the pad (12 s to 8 m, drifting to the circle's start), then the circle."""
     radius_m, period_s = 1.5, 40.0
 
     def f(t: float) -> VehiclePose:
+        if t < CIRCLE_CLIMB_S:
+            u = t / CIRCLE_CLIMB_S
+            r, p = _wobble(t, ph, math.radians(1.5))
+            yaw0 = ph + math.pi / 2
+            return VehiclePose(x_m=u * radius_m * math.cos(ph), y_m=u * radius_m * math.sin(ph), z_m=-(0.3 + 7.7 * u),
+                               roll_rad=r, pitch_rad=p, yaw_rad=math.atan2(math.sin(yaw0), math.cos(yaw0)))
+        t = t - CIRCLE_CLIMB_S
         a = 2 * math.pi * t / period_s + ph
         r, p = _wobble(t, ph, math.radians(1.5))
         yaw = a + math.pi / 2  # forward along the circle (counter-clockwise seen from above: +x to +y)
@@ -192,8 +206,10 @@ def make_scenario(name: str, seed: int = 0, pad_info: PadInfo | None = None, aru
         return Scenario(name=name, duration_s=57.0, trajectory=_step(ph), pad_info=pad,
                         description="1 m steps every 3 s to 9 m and down (paper Fig. 10a)")
     if name == "circle":
-        return Scenario(name=name, duration_s=40.0, trajectory=_circle(ph), pad_info=pad,
-                        description="8 m altitude circle, r = 1.5 m, yaw forward through 360 deg (paper Fig. 10b)")
+        return Scenario(name=name, duration_s=40.0 + CIRCLE_CLIMB_S, trajectory=_circle(ph), pad_info=pad,
+                        eval_from_s=CIRCLE_CLIMB_S,
+                        description="takeoff to 8 m, then an 8 m circle, r = 1.5 m, yaw forward through 360 deg "
+                                    "(paper Fig. 10b); errors from the circle only")
     if name == "range":
         return Scenario(name=name, duration_s=60.0, trajectory=_climb(0.8, 25.0, 60.0, ph), pad_info=pad,
                         description="climb 0.8 -> 25 m over the pad")

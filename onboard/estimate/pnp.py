@@ -74,7 +74,13 @@ def solve_pnp_all(camera: CameraModel, world_m: np.ndarray,
     except cv2.error:
         return []
     out.sort(key=lambda t: t[2])
-    return out
+    # both IPPE starts often refine into the same minimum: that is one solution, not an ambiguity
+    distinct: list[tuple[np.ndarray, np.ndarray, float]] = []
+    for sol in out:
+        if not any(np.linalg.norm(sol[0] - o[0]) < 1e-4 and np.linalg.norm(sol[1] - o[1]) < 1e-4 * (1 + np.linalg.norm(o[1]))
+                   for o in distinct):
+            distinct.append(sol)
+    return distinct
 
 
 def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNoise | None = None,
@@ -116,8 +122,10 @@ def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNois
     # The planar ambiguity: when the other IPPE solution explains the pixels nearly as well
     # (within AMBIGUITY_PX of the best, or 3x its rms), the fix may be the wrong one of the two:
     # widen the covariance to cover the other solution.
+    ambiguous = False
     for rv2, tv2, rms2 in sols[1:]:
         if rms2 < 3.0 * rms + AMBIGUITY_PX:
+            ambiguous = True
             d = g(np.concatenate([rv2, tv2])) - g0
             d[3] = wrap_pi(d[3])
             cov = cov + np.outer(d, d)
@@ -133,5 +141,6 @@ def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNois
         frame_index=frame_index,
         roll_rad=roll,
         pitch_rad=pitch,
-        extra={"reproj_px": rms, "solutions": float(len(sols))},
+        extra={"reproj_px": rms, "solutions": float(len(sols)), "ambiguous": float(ambiguous),
+               "second_reproj_px": sols[1][2] if len(sols) > 1 else float("inf")},
     )

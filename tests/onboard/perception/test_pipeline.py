@@ -44,3 +44,24 @@ def test_bad_input_reaches_the_caller_as_a_reason(camera, pad):
     assert res.measurement is None and "flat" in res.reason
     res = per.process(None, 0.0, 3.0, 0.0, 0.0)  # type: ignore[arg-type]
     assert res.measurement is None and res.reason
+
+
+def test_attitude_bias_is_learned_near_the_pad_and_removes_the_position_error_higher_up(camera, pad, renderer, temps):
+    bias_rad = np.radians([0.3, -0.2])  # the autopilot reads roll 0.3 deg high, pitch 0.2 deg low
+    results = {}
+    for enabled in (False, True):
+        from onboard.perception import AttitudeBiasConfig
+
+        per = Perception(camera, pad, attitude_bias=AttitudeBiasConfig(enabled=enabled))
+        for k in range(40):  # climb through 1.5-4 m
+            h = 1.5 + 2.5 * k / 39
+            p = pose(h, yaw_deg=10.0 + 3 * k, roll_deg=2.0 * math.sin(k), pitch_deg=1.5 * math.cos(k))
+            per.process(renderer.render(p, temps, BACKGROUND_C), 0.1 * k, h, p.roll_rad + bias_rad[0],
+                        p.pitch_rad + bias_rad[1])
+        p = pose(10.0, yaw_deg=40.0)
+        m = per.process(renderer.render(p, temps, BACKGROUND_C), 5.0, 10.0, p.roll_rad + bias_rad[0],
+                        p.pitch_rad + bias_rad[1]).measurement
+        results[enabled] = (np.hypot(*(m.position_m[:2] - p.position_m[:2])), per.bias_rad.copy())
+    assert results[False][0] > 0.045             # 0.36 deg at 10 m
+    assert results[True][0] < 0.3 * results[False][0]
+    assert np.allclose(results[True][1], bias_rad, atol=np.radians(0.05))

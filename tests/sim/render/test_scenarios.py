@@ -42,9 +42,11 @@ def test_step_profile_and_circle_match_the_paper():
     hs = [step.trajectory(t).height_m for t in np.arange(0, step.duration_s, 0.1)]
     assert max(hs) == pytest.approx(9.0) and hs[0] < 0.5 and hs[-1] < 0.5
     circle = make_scenario("circle")
-    yaws = np.unwrap([circle.trajectory(t).yaw_rad for t in np.arange(0, circle.duration_s, 0.1)])
+    t_circle = np.arange(circle.eval_from_s, circle.duration_s, 0.1)
+    yaws = np.unwrap([circle.trajectory(t).yaw_rad for t in t_circle])
     assert abs(yaws[-1] - yaws[0]) > math.radians(350)
-    assert all(circle.trajectory(t).height_m == 8.0 for t in (0.0, 10.0, 20.0))
+    assert all(circle.trajectory(t).height_m == 8.0 for t in t_circle)
+    assert circle.trajectory(0.0).height_m < 0.5  # it takes off from the pad first
 
 
 def test_ffc_scenario_freezes_twice_for_half_a_second():
