@@ -66,7 +66,10 @@ def test_cold_start_reaches_ready(pad):
     finally:
         watch.close()
     seen = [s for _, s in watch.seen]
-    assert any(s.state is PadState.WARMING and s.time_to_ready_s is not None for s in seen), "no ETA while warming"
+    etas = [s.time_to_ready_s for s in seen if s.state is PadState.WARMING and s.time_to_ready_s is not None]
+    assert etas, "no ETA while warming"
+    # real seconds: at time scale 50 the ~25 simulated seconds of warm-up take about half a second
+    assert max(etas) < 10.0, etas
     over = [(s.total_power_w, s.budget_w) for s in seen if s.total_power_w > s.budget_w + 1e-3]
     assert not over, f"total power above the budget in force: {over[:3]}"
     st = status(pad)
