@@ -60,6 +60,8 @@ class AttitudeBiasConfig:
     gate_rad: float = 0.01
     max_bias_rad: float = 0.035
     min_updates: int = 20
+    every_n_frames: int = 5
+    """Once the first estimate stands, PnP runs for it on every n-th frame only (it costs ~0.3 ms)."""
 
 
 @dataclass
@@ -137,7 +139,8 @@ class Perception:
         pnp: PoseMeasurement | None = None
         reason = ""
         if det.ok:
-            learn = bc.enabled and bc.min_height_m <= det.height_m <= bc.max_height_m and det.n_points >= bc.min_points
+            learn = (bc.enabled and bc.min_height_m <= det.height_m <= bc.max_height_m and det.n_points >= bc.min_points
+                     and (self.bias_updates < bc.min_updates or idx % bc.every_n_frames == 0))
             if self.method is EstimateMethod.PNP or learn:
                 pnp = estimate_pnp(det, self.camera, self.noise, idx, t_exposure_s)
             if self.method is EstimateMethod.PNP:
