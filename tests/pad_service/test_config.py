@@ -69,3 +69,10 @@ def test_toml_syntax_error_names_the_file(tmp_path):
     with pytest.raises(ConfigError, match="not valid TOML") as info:
         load_config(path)
     assert info.value.source == str(path)
+
+
+def test_the_example_zenoh_security_config_is_valid_zenoh():
+    import zenoh
+    cfg = zenoh.Config.from_file(str(EXAMPLE.with_name("zenoh-mtls.json5")))
+    assert cfg.get_json("transport/link/tls/enable_mtls") == "true"
+    assert cfg.get_json("access_control/default_permission") == '"deny"'
