@@ -112,6 +112,7 @@ class Perception:
         self.detector.set_active_markers(marker_ids)
 
     def reset(self) -> None:
+        """Forget the lock and the last frame (the learned attitude bias is kept)."""
         self.detector.reset()
         self._last = None
 
@@ -157,7 +158,6 @@ class Perception:
         timings = {f"detect.{k}": v for k, v in det.timings_s.items()}
         timings.update({"detect": t1 - t0, "estimate": t2 - t1, "total": t2 - t0})
         return PerceptionResult(meas, det, timings, reason, False, idx)
-
 
     def _learn_bias(self, pnp: PoseMeasurement, roll_rad: float, pitch_rad: float) -> None:
         bc = self.bias_config
