@@ -294,6 +294,28 @@ def test_warm_ground_degrades_the_pad_then_cold_markers_make_it_ready(sim_pad, p
                and "cold" not in page.inner_text("#marker-tiles"), WARM_TIMEOUT_S, "hot and READY again")
 
 
+def test_ina226_disagreeing_with_the_firmware_is_shown_and_degrades_the_pad(sim_pad, page, screenshot_dir):
+    """A load on the supply the firmware does not see: the INA226 reads more than the markers
+    draw. The page flags the cross-check (in words, not only colour) and shows the pad DEGRADED."""
+    open_dashboard(page, sim_pad)
+    wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY before the cross-check test")
+    assert page.get_attribute("#ina226", "data-ok") == "true"
+    r = httpx.post(sim_pad.http_url + "/api/sim/world", json={"extra_load_w": 3.0}, timeout=5)
+    assert r.status_code == 200, r.text
+    try:
+        wait_until(lambda: page.get_attribute("#ina226", "data-ok") == "false", 10, "the cross-check to disagree")
+        assert "disagree" in page.inner_text("#ina226")
+        wait_until(lambda: shown_state(page) == "DEGRADED", 10, "DEGRADED from the cross-check")
+        assert "INA226" in page.inner_text("#reasons")
+        assert "The pad reports" in page.inner_text("#ina226")  # the pad's verdict, in its words
+        page.wait_for_timeout(500)
+        page.screenshot(path=str(screenshot_dir / "15-ina226-disagrees.png"), full_page=False)
+    finally:
+        httpx.post(sim_pad.http_url + "/api/sim/world", json={"extra_load_w": 0.0}, timeout=5)
+    wait_until(lambda: page.get_attribute("#ina226", "data-ok") == "true", 10, "the cross-check to agree again")
+    wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY again")
+
+
 def test_session_panel_follows_a_vehicle_from_reserve_to_release(sim_pad, page, screenshot_dir):
     open_dashboard(page, sim_pad)
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY before the session test")

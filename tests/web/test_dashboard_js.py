@@ -58,6 +58,8 @@ def test_cross_check_agrees_within_tolerance_and_flags_a_disagreement(js):
     bad = js("return fmt.crossCheck(4.0, 7.5)")
     assert bad["ok"] is False
     assert "disagree by 3.50 W" in bad["text"]
+    verdict = js("return fmt.crossCheck(4.0, 4.2, 'supply power 4.2 W (INA226) disagrees')")
+    assert verdict["ok"] is False and "The pad reports: supply power 4.2 W (INA226) disagrees" in verdict["text"]
     missing = js("return fmt.crossCheck(4.0, null)")
     assert missing["ok"] is None and "not available" in missing["text"]
 
@@ -113,7 +115,7 @@ def test_telemetry_rows_in_each_shape_normalise_to_the_same_sample(js):
          "m2_face_temp_c": 19.0, "m2_contrast_k": 8.0, "m2_power_w": 1.5},
         {"stamp_s": 100.0, "total_power_w": 5.0, "supply_power_w": 5.4, "background_temp_c": 11.0,
          "face_temp_c_2": 19.0, "contrast_k_2": 8.0, "power_w_2": 1.5},
-        # pad_service's own rows (pad_service/app.py): short names
+        # pad_service's own rows (pad_service/api.py): short names
         {"stamp_s": 100.0, "state": "WARMING", "total_power_w": 5.0, "supply_power_w": 5.4, "budget_w": 10.0,
          "background_c": 11.0, "markers": [{"marker_id": 2, "face_c": 19.0, "sink_c": 14.0, "contrast_k": 8.0,
                                             "duty_permille": 300, "power_w": 1.5}]},

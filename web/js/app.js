@@ -262,7 +262,7 @@ function renderPower() {
     return tr;
   });
   $('power-rows').replaceChildren(...rows);
-  const cc = crossCheck(total, st.supply_power_w);
+  const cc = crossCheck(total, st.supply_power_w, (st.reasons ?? []).find((r) => /INA226/i.test(r)) ?? null);
   const p = $('ina226');
   p.className = `crosscheck small ${cc.ok === true ? 'ok' : cc.ok === false ? 'warn' : ''}`;
   p.textContent = cc.text;

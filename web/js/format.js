@@ -169,7 +169,10 @@ export function contrastWord(ms) {
 export const CROSSCHECK_TOLERANCE_W = 1.0;
 export const CROSSCHECK_TOLERANCE_FRAC = 0.15;
 
-export function crossCheck(totalW, supplyW) {
+// The pad's own verdict (a DEGRADED reason naming the INA226, from pad_service/readiness.py,
+// which also knows the electronics' share of the supply) overrides the page's estimate.
+export function crossCheck(totalW, supplyW, padVerdict = null) {
+  if (padVerdict) return { ok: false, diffW: isNum(supplyW) && isNum(totalW) ? supplyW - totalW : null, text: `⚠ The pad reports: ${padVerdict}.` };
   if (!isNum(supplyW)) return { ok: null, diffW: null, text: 'INA226 supply reading not available.' };
   if (!isNum(totalW)) return { ok: null, diffW: null, text: `INA226 reads ${fmt(supplyW, 2, 'W')}.` };
   const diffW = supplyW - totalW;

@@ -5,7 +5,7 @@ import { isNum, signedTarget } from './format.js';
 
 export const KEEP_S = 660;
 const FIELDS = ['face_temp_c', 'sink_temp_c', 'contrast_k', 'target_contrast_k', 'duty_permille', 'power_w'];
-// pad_service's telemetry rows use the short names (pad_service/app.py docstring)
+// pad_service's telemetry rows use the short names (pad_service/api.py docstring)
 const ALIASES = { face_c: 'face_temp_c', sink_c: 'sink_temp_c', background_c: 'background_temp_c' };
 const canon = (f) => ALIASES[f] ?? f;
 
