@@ -153,8 +153,8 @@ class LatencyStats:
         }
 
 
-def _interp_attitude(hist: deque, t: float) -> tuple[float, float, float] | None:
-    """Roll, pitch, yaw (local) at time t from a history of (t, roll, pitch, yaw)."""
+def _attitude_at(hist: deque, t: float) -> tuple[float, float, float] | None:
+    """Roll, pitch, yaw (local) of the ATTITUDE sample nearest to t (50 Hz: within 10 ms)."""
     snap = tuple(hist)  # one C-level copy: the receive thread appends concurrently
     if not snap:
         return None
@@ -263,7 +263,7 @@ class OnboardApp:
             if frame is None:
                 continue
             self.frames += 1
-            att = _interp_attitude(self._att_hist, frame.t_capture_s)
+            att = _attitude_at(self._att_hist, frame.t_capture_s)
             h = self._height()
             if att is None or h is None:
                 self.vision_reasons["no attitude or height yet"] = self.vision_reasons.get("no attitude or height yet", 0) + 1
@@ -299,7 +299,7 @@ class OnboardApp:
         link = self.link
         while self._imu_q:
             imu = self._imu_q.popleft()
-            att = _interp_attitude(self._att_hist, imu.t_s)
+            att = _attitude_at(self._att_hist, imu.t_s)
             if att is not None:
                 self.ekf.predict_imu(imu.t_s, imu.accel_b_mps2, imu.gyro_b_rps, att[0], att[1])
         if self.radar is not None:
