@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import math
+import contextlib
 import threading
 import time
 from pathlib import Path
@@ -25,7 +25,15 @@ WEB = Path(__file__).resolve().parents[2] / "web"
 
 def make_app(token: str, time_scale: float) -> FastAPI:
     info = default_pad_info()
-    app = FastAPI()
+    holder: dict[str, asyncio.AbstractEventLoop] = {}
+
+    @contextlib.asynccontextmanager
+    async def lifespan(_app: FastAPI):
+        holder["loop"] = asyncio.get_running_loop()
+        threading.Thread(target=step, daemon=True).start()
+        yield
+
+    app = FastAPI(lifespan=lifespan)
     lock = threading.Lock()
     bg = 12.0
     sim = {
@@ -103,7 +111,7 @@ def make_app(token: str, time_scale: float) -> FastAPI:
                     last_state = st["state"]
             for q in list(subscribers):
                 for msg in msgs:
-                    loop.call_soon_threadsafe(q.put_nowait, msg)
+                    holder["loop"].call_soon_threadsafe(q.put_nowait, msg)
             time.sleep(0.5)
 
     def auth(authorization: str | None) -> None:
@@ -112,12 +120,6 @@ def make_app(token: str, time_scale: float) -> FastAPI:
         if authorization[7:] != token:
             raise HTTPException(403, "wrong operator token")
 
-    @app.on_event("startup")
-    async def _start() -> None:
-        global loop
-        loop = asyncio.get_running_loop()
-        globals()["loop"] = loop
-        threading.Thread(target=step, daemon=True).start()
 
     @app.get("/api/info")
     def get_info() -> dict:
