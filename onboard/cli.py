@@ -28,6 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera-model", help="CameraModel JSON (default: Boson 640 preset, nadir)")
     p.add_argument("--radar", default="mavlink",
                    help="TI mmWave data port (/dev/ttyACM1 or a pty) or 'mavlink' for the autopilot's DISTANCE_SENSOR")
+    p.add_argument("--radar-cli", metavar="PORT", help="the radar's CLI port (115200 baud) to send --radar-cfg to at start")
+    p.add_argument("--radar-cfg", metavar="FILE", help="TI mmWave demo .cfg profile (clutterRemoval off for an altimeter)")
     p.add_argument("--pad", default="pad-01", help="pad id to land on")
     p.add_argument("--vehicle-id", default="uav-01")
     p.add_argument("--mode", choices=[m.value for m in FlyMode], default="own",
@@ -58,7 +60,7 @@ def config_from_args(a: argparse.Namespace) -> OnboardConfig:
 
         key = DEV_FLEET_KEY
     return OnboardConfig(
-        mavlink_url=a.mavlink, camera=a.camera, radar=a.radar, pad_id=a.pad, vehicle_id=a.vehicle_id,
+        mavlink_url=a.mavlink, camera=a.camera, radar=a.radar, radar_cli=a.radar_cli, radar_cfg=a.radar_cfg, pad_id=a.pad, vehicle_id=a.vehicle_id,
         fly_mode=FlyMode(a.mode), mission=Mission(a.mission), autopilot=Autopilot(a.autopilot) if a.autopilot else None,
         zenoh_connect=tuple(a.zenoh_connect), zenoh_listen=tuple(a.zenoh_listen or ["tcp/127.0.0.1:0"]), fleet_key=key, speed=a.speed,
         takeoff_height_m=a.takeoff_height, hover_s=a.hover_s, ready_timeout_s=a.ready_timeout,

@@ -78,6 +78,9 @@ class OnboardConfig:
     camera: str = "sim:uav-01"
     radar: str = "mavlink"
     """A serial device / pty of the TI radar's data port, or ``mavlink`` (the autopilot's DISTANCE_SENSOR)."""
+    radar_cli: str | None = None
+    radar_cfg: str | None = None
+    """The radar's CLI port and a TI .cfg profile typed into it at start (None: already configured)."""
     pad_id: str = "pad-01"
     vehicle_id: str = "uav-01"
     fly_mode: FlyMode = FlyMode.OWN
@@ -236,8 +239,11 @@ class OnboardApp:
                                   time_map=self.link.timesync.to_local_s)
         self.radar = None
         if cfg.radar != "mavlink":
-            from onboard.radar import SerialRadar
+            from onboard.radar import SerialRadar, config_lines, send_config
 
+            if cfg.radar_cli and cfg.radar_cfg:
+                send_config(cfg.radar_cli, config_lines(cfg.radar_cfg))
+                self.emit("radar", configured=cfg.radar_cfg, cli=cfg.radar_cli)
             self.radar = SerialRadar(cfg.radar, clock=self.clock)
 
     def _on_mavlink(self, msg: object) -> None:

@@ -4,6 +4,7 @@
     parse_frame(buf) -> RadarFrame                             one complete frame (RadarFormatError)
     RadarAltimeter(AltimeterConfig()).update(frame, t_s) -> AltimeterReading
     SerialRadar(port, clock=...).poll() -> list[AltimeterReading]
+    send_config(cli_port, config_lines("profile.cfg"))        start the demo (CLI port, 115200 baud)
     encode_frame(FrameSpec(...)) -> bytes                     the same layout, for tests and the simulator
 
 See ``_tlv`` for the documented byte layout and ``_altimeter`` for the height rules.
@@ -18,6 +19,7 @@ from onboard.radar._altimeter import (
     height_from_points,
     height_from_profile,
 )
+from onboard.radar._cli import CLI_BAUD, config_lines, send_config
 from onboard.radar._serial import DATA_BAUD, SerialRadar
 from onboard.radar._stream import FrameStream, StreamCounters
 from onboard.radar._tlv import (
@@ -38,7 +40,7 @@ from onboard.radar.errors import RadarError, RadarFormatError, RadarLinkError
 
 __all__ = [
     "AltimeterConfig", "AltimeterReading", "HeightSource", "RadarAltimeter", "ReadingStatus",
-    "height_from_points", "height_from_profile", "DATA_BAUD", "SerialRadar", "FrameStream",
+    "height_from_points", "height_from_profile", "CLI_BAUD", "config_lines", "send_config", "DATA_BAUD", "SerialRadar", "FrameStream",
     "StreamCounters", "HEADER_LEN_V1", "HEADER_LEN_V3", "MAGIC", "DetectedPoints", "EncodePoint",
     "FrameHeader", "FrameSpec", "RadarFrame", "SdkFormat", "encode_frame", "parse_frame",
     "parse_header", "RadarError", "RadarFormatError", "RadarLinkError",

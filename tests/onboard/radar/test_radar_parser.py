@@ -217,3 +217,51 @@ def test_serial_radar_reads_frames_over_a_real_pty():
     finally:
         os.close(master)
         os.close(slave)
+
+
+def _fake_cli(master: int, refuse: str | None, stop) -> None:
+    buf = b""
+    while not stop.is_set():
+        try:
+            buf += os.read(master, 256)
+        except BlockingIOError:
+            time.sleep(0.01)
+            continue
+        except OSError:
+            return
+        while b"\n" in buf:
+            line, buf = buf.split(b"\n", 1)
+            cmd = line.decode().strip()
+            reply = f"{cmd}\nError -1\nmmwDemo:/>" if refuse and cmd.startswith(refuse) else f"{cmd}\nDone\nmmwDemo:/>"
+            os.write(master, reply.encode())
+
+
+@pytest.mark.parametrize("refuse", [None, "profileCfg"])
+def test_cli_config_is_typed_line_by_line_and_errors_name_the_command(tmp_path, refuse):
+    import threading
+
+    from onboard.radar import RadarLinkError, config_lines, send_config
+
+    cfg = tmp_path / "alt.cfg"
+    cfg.write_text("% altimeter profile\nsensorStop\nflushCfg\nprofileCfg 0 77 7 7 57.14 0 0 70 1 240 4884 0 0 30\n"
+                   "clutterRemoval -1 0\nsensorStart\n")
+    lines = config_lines(cfg)
+    assert lines[0] == "sensorStop" and len(lines) == 5
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)
+    stop = threading.Event()
+    th = threading.Thread(target=_fake_cli, args=(master, refuse, stop), daemon=True)
+    th.start()
+    try:
+        if refuse:
+            with pytest.raises(RadarLinkError, match="profileCfg"):
+                send_config(os.ttyname(slave), lines)
+        else:
+            answers = send_config(os.ttyname(slave), lines)
+            assert len(answers) == 5 and all("Done" in a for a in answers)
+    finally:
+        stop.set()
+        th.join(2)
+        os.close(master)
+        os.close(slave)
