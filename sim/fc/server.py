@@ -355,8 +355,10 @@ class FcServer:
         mav = self._conn.mav
         r = self.rates
         if r["hb"].due(t):
-            custom, _, _ = encode_mode(self.flavour, self.logic.mode if self.logic.mode is not FlightMode.TAKEOFF
-                                       or self.flavour is Autopilot.PX4 else FlightMode.OFFBOARD)
+            mode = self.logic.mode
+            if mode is FlightMode.TAKEOFF and self.flavour is Autopilot.ARDUPILOT:
+                mode = FlightMode.OFFBOARD  # ArduCopter takes off inside GUIDED
+            custom, _, _ = encode_mode(self.flavour, mode)
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.logic.armed else 0)
             status = mavlink.MAV_STATE_ACTIVE if self.logic.armed else mavlink.MAV_STATE_STANDBY
             self._send(mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mav_autopilot_of(self.flavour), base, custom, status))
