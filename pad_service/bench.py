@@ -101,6 +101,41 @@ def cold_start(tmp: Path, *, ambient_c: float, background_c: float | None, time_
     return result
 
 
+def kill_and_recover(pad, z) -> tuple[float | None, float | None]:
+    """SIGKILL padfw-sim: seconds until a STALE status arrives, and from the supervised restart
+    until READY again (real seconds)."""
+    import os
+    import signal
+    seen: list[tuple[float, PadStatus]] = []
+    sub = z.declare_subscriber(keys.pad_status(pad.pad_id),
+                               lambda s: seen.append((time.monotonic(), parse(PadStatus, s.payload.to_bytes()))))
+    try:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 30 and not (seen and seen[-1][1].ready):
+            time.sleep(0.05)
+        pid_path = pad.data_dir / "padfw-sim.pid"
+        pid = int(pid_path.read_text())
+        t_kill = time.monotonic()
+        os.kill(pid, signal.SIGKILL)
+        stale = restart = ready = None
+        while time.monotonic() - t_kill < 30 and ready is None:
+            if stale is None:
+                stale = next((t for t, s in list(seen) if t >= t_kill and s.state is PadState.STALE), None)
+            if restart is None:
+                try:
+                    if int(pid_path.read_text()) != pid:
+                        restart = time.monotonic()
+                except (OSError, ValueError):
+                    pass
+            if restart is not None:
+                ready = next((t for t, s in list(seen) if t >= restart and s.ready), None)
+            time.sleep(0.02)
+    finally:
+        sub.undeclare()
+    return (None if stale is None else round(stale - t_kill, 3),
+            None if ready is None or restart is None else round(ready - restart, 3))
+
+
 def latencies(tmp: Path, *, n: int, time_scale: float) -> dict[str, Any]:
     pad = start_sim_pad(tmp, pad_id="bench-lat", time_scale=time_scale)
     z = _client(pad.zenoh_endpoint)
@@ -137,6 +172,7 @@ def latencies(tmp: Path, *, n: int, time_scale: float) -> dict[str, Any]:
         sub.undeclare()
         import httpx
         link = httpx.get(pad.http_url + "/api/health", timeout=5).json()["link"]
+        stale_s, recover_s = kill_and_recover(pad, z)
     finally:
         z.close()
         pad.stop()
@@ -144,6 +180,8 @@ def latencies(tmp: Path, *, n: int, time_scale: float) -> dict[str, Any]:
         "info_query_ms": {"n": len(info_ms), "p50": round(statistics.median(info_ms), 3), "p99": round(_pct(info_ms, 99), 3)},
         "session_grant_ms": {"n": len(grant_ms), "p50": round(statistics.median(grant_ms), 3), "p99": round(_pct(grant_ms, 99), 3)},
         "modbus_poll_rate_hz": link["poll_rate_hz"],
+        "kill_to_stale_s": stale_s,
+        "restart_to_ready_s": recover_s,
         "status_publish_ms": {"n": len(pub_ms), "p50": round(statistics.median(pub_ms), 3) if pub_ms else None,
                               "p99": round(_pct(pub_ms, 99), 3) if pub_ms else None},
     }
@@ -180,6 +218,8 @@ def main(argv: list[str]) -> int:
         f = out[name]
         print(f"  {label:<28} p50 {f['p50']} ms   p99 {f['p99']} ms   (n={f['n']})")
     print(f"  {'Modbus status poll rate':<28} {out['modbus_poll_rate_hz']} Hz (target >= 5 Hz)")
+    print(f"  {'padfw-sim killed -> STALE':<28} {out['kill_to_stale_s']} s (target <= 1 s)")
+    print(f"  {'padfw-sim restart -> READY':<28} {out['restart_to_ready_s']} s real (time scale {args.time_scale:g})")
     if args.json:
         print(json.dumps(out))
     return 0

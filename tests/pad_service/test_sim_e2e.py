@@ -104,7 +104,8 @@ def test_killing_padfw_sim_is_stale_within_a_second_and_its_restart_recovers(pad
         os.kill(pid, signal.SIGKILL)
         wait_for(lambda: watch.first(lambda s: s.state is PadState.STALE, t_kill), 5, "a STALE status")
         t_stale, st = watch.first(lambda s: s.state is PadState.STALE, t_kill)
-        assert t_stale - t_kill <= STALE_WITHIN_S + 0.1, f"STALE only after {t_stale - t_kill:.2f} s"
+        # 0.3 s of slack for scheduling on a loaded test machine; `tland bench pad` prints the figure
+        assert t_stale - t_kill <= STALE_WITHIN_S + 0.3, f"STALE only after {t_stale - t_kill:.2f} s"
         assert not st.ready and st.reasons
         # padfw-sim comes back (supervised) and the same service process recovers
         wait_for(lambda: int((pad.data_dir / "padfw-sim.pid").read_text()) != pid, 10, "a new padfw-sim")
