@@ -40,6 +40,7 @@ const charts = {
 
 const events = new EventList({
   tbody: $('event-rows'), kindBox: $('kind-filters'), severity: $('severity-filter'), text: $('text-filter'), count: $('event-count'),
+  describe: (message) => withMarkerNames(plainReason(message)),
 });
 
 const operator = new Operator({
@@ -56,6 +57,11 @@ function markerInfo(id) {
 function markerLabel(id) {
   const m = markerInfo(id);
   return m ? markerName(m) : `Marker ${id}`;
+}
+
+// "marker 1" in the service's words -> "Blob 1", the name the tiles and the drawing use
+function withMarkerNames(text) {
+  return text.replace(/\bmarker (\d+)\b/g, (whole, id) => (markerInfo(Number(id)) ? markerLabel(Number(id)) : whole));
 }
 
 function statusAgeS() {
@@ -90,7 +96,7 @@ function shownState() {
     return { state: 'STALE', answer: lost, reasons: [`No status from the pad for ${fmtDuration(age)}; the last state it reported was ${st.state}.`] };
   }
   const raw = st.reasons ?? [];
-  const reasons = raw.map(plainReason);
+  const reasons = raw.map((r) => withMarkerNames(plainReason(r)));
   for (const f of st.faults ?? []) {
     if (!raw.some((r) => r.toLowerCase().includes(String(f).toLowerCase()))) reasons.push(`Fault: ${faultWords(f)}.`);
   }

@@ -15,7 +15,9 @@ export function severityRank(sev) {
 }
 
 export class EventList {
-  constructor({ tbody, kindBox, severity, text, count }) {
+  // describe(message) -> the text shown (plain words, marker names); the raw message is the tooltip
+  constructor({ tbody, kindBox, severity, text, count, describe = plainReason }) {
+    this.describe = describe;
     this.tbody = tbody;
     this.kindBox = kindBox;
     this.severity = severity;
@@ -81,13 +83,13 @@ export class EventList {
       const sev = String(ev.severity ?? 'info').toLowerCase();
       tr.className = `sev-${sev}`;
       tr.dataset.kind = ev.kind ?? '';
-      const cells = [fmtDateTime(ev.stamp_s), KIND_LABELS[ev.kind] ?? ev.kind ?? '', `${SEVERITY_MARK[sev] ?? ''} ${sev}`.trim(), plainReason(ev.message ?? '')];
+      const cells = [fmtDateTime(ev.stamp_s), KIND_LABELS[ev.kind] ?? ev.kind ?? '', `${SEVERITY_MARK[sev] ?? ''} ${sev}`.trim(), this.describe(ev.message ?? '')];
       for (const c of cells) {
         const td = document.createElement('td');
         td.textContent = c;
         tr.append(td);
       }
-      if (ev.message && plainReason(ev.message) !== ev.message) tr.lastChild.title = ev.message;
+      if (ev.message && this.describe(ev.message) !== ev.message) tr.lastChild.title = ev.message;
       frag.append(tr);
     }
     if (!rows.length) {
