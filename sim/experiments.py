@@ -44,7 +44,7 @@ from onboard.estimate.measurement import EstimateMethod
 from onboard.guidance import GuidanceOutput, GuidancePhase
 from protocol.messages import PadInfo, default_pad_info, parse
 from sim.closedloop import ClosedLoop, FirstOrderPadModel, RenderedVision, SimConfig, VisionKind
-from sim.vehicle import AttitudeSample, MulticopterParams, WindConfig
+from sim.vehicle import AttitudeSample, ControllerParams, MulticopterParams, WindConfig
 
 # Paper figures (section 5), for the side-by-side tables.
 PAPER_TABLE2 = {"PnP": (0.05, 0.02, 0.01, 1.67), "IMU": (0.02, 0.03, 0.03, 0.59)}
@@ -527,6 +527,8 @@ class _McJob:
     max_gust_mps: float
     max_offset_m: float
     height_m: float
+    vel_kp_per_s: float = 5.0
+    vel_ki_per_s2: float = 3.0
 
 
 def mc_draw(seed: int, index: int, max_wind_mps: float = 3.0, max_gust_mps: float = 1.0,
@@ -555,7 +557,9 @@ def _mc_run(job: _McJob) -> dict[str, Any]:
     cfg = SimConfig(vision=VisionKind.GEOMETRIC if job.geometric else VisionKind.RENDERED, camera_latency_s=job.latency_s,
                     vehicle=MulticopterParams(wind=WindConfig(mean_north_mps=d["wind_n_mps"], mean_east_mps=d["wind_e_mps"],
                                                               gust_std_mps=d["gust_mps"]),
-                                              local_heading_offset_rad=d["heading_offset_rad"]))
+                                              local_heading_offset_rad=d["heading_offset_rad"],
+                                              controller=ControllerParams(kp_vel_xy_per_s=job.vel_kp_per_s,
+                                                                          ki_vel_xy_per_s2=job.vel_ki_per_s2)))
     loop = ClosedLoop(cfg, seed=job.seed * 100_003 + job.index, pad_info=pad, camera=camera,
                       start_position_m=(d["x0_m"], d["y0_m"], -job.height_m), start_yaw_rad=d["yaw0_rad"])
     loop.guidance.start_landing()
@@ -580,10 +584,14 @@ def landing_mc_main(argv: list[str]) -> int:
     p.add_argument("--max-wind-mps", type=float, default=3.0)
     p.add_argument("--max-gust-mps", type=float, default=1.0)
     p.add_argument("--max-offset-m", type=float, default=3.0)
+    p.add_argument("--vel-kp", type=float, default=5.0,
+                   help="autopilot stand-in horizontal velocity P gain, 1/s (default: %(default)s; PX4's default is 1.8)")
+    p.add_argument("--vel-ki", type=float, default=3.0,
+                   help="autopilot stand-in horizontal velocity I gain, 1/s^2 (default: %(default)s; PX4's is 0.4)")
     args = p.parse_args(argv)
     jobs = [_McJob(i, args.seed, args.geometric, str(args.camera) if args.camera else None,
                    args.pad.read_text() if args.pad else None, args.latency_s, args.max_wind_mps, args.max_gust_mps,
-                   args.max_offset_m, args.height_m) for i in range(args.runs)]
+                   args.max_offset_m, args.height_m, args.vel_kp, args.vel_ki) for i in range(args.runs)]
     w0 = time.perf_counter()
     results: list[dict[str, Any]] = []
     n_jobs = max(1, min(args.jobs, 2))
@@ -621,7 +629,7 @@ def landing_mc_main(argv: list[str]) -> int:
         "touchdown_speed_max_mps": float(max((r["touchdown_speed_mps"] or 0.0) for r in results)) if results else math.nan,
         "sim_s_mean": float(np.mean([r["sim_s"] for r in results])) if results else math.nan,
         "wall_s_per_run_mean": float(np.mean([r["wall_s"] for r in results])) if results else math.nan,
-        "wall_s_total": wall, "jobs": n_jobs,
+        "wall_s_total": wall, "jobs": n_jobs, "vel_kp_per_s": args.vel_kp, "vel_ki_per_s2": args.vel_ki,
     }
     _mk(args)
     (args.out / "runs.json").write_text(json.dumps(results, indent=1, default=_jsonable) + "\n")

@@ -8,7 +8,8 @@ Phases (:class:`GuidancePhase`, each maps to :class:`protocol.messages.VehiclePh
     APPROACH --height < refine_height_m--> REFINE
     REFINE --|e_xy| < 5 cm and |v_xy| < 0.1 m/s for 1 s--> TOUCHDOWN --land detected--> LANDED
     TOUCHDOWN pauses its descent while |e_xy| > touchdown_pause_m (until the last few cm)
-    TOUCHDOWN --|e_xy| > touchdown_abort_m--> REFINE (climb back to the refine height)
+    TOUCHDOWN --|e_xy| > touchdown_abort_m--> REFINE (climb back; more than max_touchdown_aborts: FAILSAFE)
+    any landing phase, HOLD, CLIMB --landing_timeout_s after start_landing--> FAILSAFE
     landing phases --pad not ready / session lost--> HOLD at max(height, hold_height_m)
     landing/takeoff phases --target lost (blind > target_lost_after_s)--> HOLD
     HOLD(target lost) --hold_before_climb_s--> CLIMB (re-acquire, bounded retries) --> FAILSAFE
@@ -104,6 +105,11 @@ class GuidanceConfig:
     touchdown_commit_m: float = 0.10
     """Below ``ground_height_m`` + this the touchdown no longer pauses: it is committed."""
     touchdown_abort_m: float = 0.12
+    max_touchdown_aborts: int = 3
+    """More touchdown aborts than this in one landing end in the failsafe."""
+    landing_timeout_s: float = 150.0
+    """A landing not completed this long after start_landing() ends in the failsafe (so every landing
+    ends landed or in a declared failsafe, whatever loop the phases get into)."""
     touchdown_blind_max_s: float = 3.0
     """Below the refine height the camera may lose the plate: the EKF bridges this long."""
     ground_height_m: float = 0.15
@@ -208,22 +214,28 @@ class Guidance:
         self._pending: tuple[GuidancePhase, str, HoldCause | None] | None = None
         self.failsafe_reason: str | None = None
         self._airborne = False
+        self._touchdown_aborts = 0
+        self._t_landing_start: float | None = None
 
     # -- commands ------------------------------------------------------------------------------
     def start_takeoff(self, target_height_m: float | None = None) -> None:
         """Climb centred over the pad to ``target_height_m`` (default: the configured height)."""
         self._target_height_m = self.config.takeoff_height_m if target_height_m is None else float(target_height_m)
         self._retries = 0
+        self._t_landing_start = None
         self._airborne = self._airborne and self.phase is not GuidancePhase.LANDED and self.phase is not GuidancePhase.IDLE
         self._pending = (GuidancePhase.TAKEOFF, f"takeoff to {self._target_height_m:.1f} m commanded", None)
 
     def start_landing(self) -> None:
         self._retries = 0
+        self._touchdown_aborts = 0
+        self._t_landing_start = None  # set at the next step
         self._pending = (GuidancePhase.ACQUIRE, "landing commanded", None)
 
     def hold_at(self, height_m: float) -> None:
         """Hover centred over the pad at ``height_m`` (used by experiments and by an operator)."""
         self._hold_height_m = float(height_m)
+        self._t_landing_start = None
         self._pending = (GuidancePhase.HOLD, f"hold at {height_m:.2f} m commanded", HoldCause.COMMANDED)
 
     # -- internals -----------------------------------------------------------------------------
@@ -295,7 +307,14 @@ class Guidance:
         note = ""
 
         # -- transitions that any landing phase obeys, in priority order
-        if self.phase in LANDING_PHASES:
+        landing_active = self.phase in LANDING_PHASES | {GuidancePhase.HOLD, GuidancePhase.CLIMB}
+        if self._t_landing_start is None and self.phase is GuidancePhase.ACQUIRE:
+            self._t_landing_start = t_s
+        if (landing_active and self._t_landing_start is not None
+                and t_s - self._t_landing_start > c.landing_timeout_s):
+            self._t_landing_start = None
+            self._failsafe(f"landing not completed within {c.landing_timeout_s:.0f} s", h, t_s)
+        elif self.phase in LANDING_PHASES:
             if not session_ok:
                 self._hold(HoldCause.SESSION_LOST, h, t_s, "session lost: hold at a safe height")
             elif not pad_ready:
@@ -373,7 +392,11 @@ class Guidance:
                 note = f"touchdown paused: {100 * e_xy:.1f} cm off centre"
                 self._land_since = None
             if e_xy > c.touchdown_abort_m and h > c.ground_height_m + 0.1:
-                self._go(GuidancePhase.REFINE, f"touchdown aborted: {100 * e_xy:.1f} cm off centre", t_s)
+                self._touchdown_aborts += 1
+                if self._touchdown_aborts > c.max_touchdown_aborts:
+                    self._failsafe(f"touchdown aborted {self._touchdown_aborts} times", h, t_s)
+                else:
+                    self._go(GuidancePhase.REFINE, f"touchdown aborted: {100 * e_xy:.1f} cm off centre", t_s)
             elif paused:
                 pass  # a hover is not a landing: the land detector needs a commanded descent
             elif h < c.ground_height_m + c.land_detect_margin_m and abs(est.velocity_mps[2]) < c.land_detect_speed_mps:

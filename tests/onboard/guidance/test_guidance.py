@@ -289,3 +289,28 @@ def test_blind_liftoff_without_a_fix_ends_in_failsafe() -> None:
     for k in range(1, 100):
         g.step(k * DT_S, est([0, 0, -2.0], initialised=False, healthy=False, blind_s=math.inf), 2.0, True, True)
     assert g.phase is GuidancePhase.FAILSAFE and "no fix" in (g.failsafe_reason or "")
+
+
+def test_repeated_touchdown_aborts_end_in_failsafe() -> None:
+    g = Guidance(GuidanceConfig(max_touchdown_aborts=2))
+    g.start_landing()
+    t = 0.0
+    for _ in range(3):
+        veh = Kinematic([0.0, 0.0, -0.8])
+        t, _ = fly(g, veh, t, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+        assert g.phase is GuidancePhase.TOUCHDOWN
+        t += DT_S
+        g.step(t, est([0.2, 0.0, -0.6]), 0.6, True, True)  # a gust throws it off centre
+    assert g.phase is GuidancePhase.FAILSAFE
+    assert "aborted 3 times" in (g.failsafe_reason or "")
+
+
+def test_a_landing_that_never_completes_ends_in_failsafe_after_the_timeout() -> None:
+    g = Guidance(GuidanceConfig(landing_timeout_s=20.0, hold_before_climb_s=100.0))
+    veh = Kinematic([0.0, 0.0, -25.0])
+    g.start_landing()
+    fly(g, veh, 0.0, 1.0)
+    # the pad flickers out of view for ever: lost, re-acquired, lost ... never lands
+    fly(g, veh, 1.0, 30.0, visible=lambda t, p: int(t) % 3 == 0)
+    assert g.phase is GuidancePhase.FAILSAFE
+    assert "not completed within 20 s" in (g.failsafe_reason or "")
