@@ -136,8 +136,9 @@ async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
     done, _ = await asyncio.wait([done_task, *tasks], return_when=asyncio.FIRST_COMPLETED)
     rc = 0
     for t in done:
-        if t is not done_task and t.exception() is not None:
-            log.error("task %s failed: %r", t.get_name(), t.exception())
+        if t is not done_task:
+            # The loops run until stopped; one that ends by itself is a bug: stop and say so.
+            log.error("task %s ended unexpectedly: %r", t.get_name(), t.exception())
             rc = 1
     # ---- shutdown: heaters off first, then the network
     service.stop()

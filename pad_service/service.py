@@ -432,6 +432,11 @@ class PadService:
     # ---- sensor loop ----------------------------------------------------------------------------
     async def sensor_loop(self) -> None:
         if self.ina is None and self.mlx is None:
+            if self.config.i2c.enabled:
+                self._sensor_failed("i2c", f"I2C bus {self.config.i2c.bus} is not available: no supply power "
+                                           "(INA226) and no background temperature (MLX90614)")
+            while not self._stopping:  # nothing to poll, but this loop's end must not end the service
+                await self._sleep(1.0)
             return
         period = 1.0 / self.config.i2c.poll_hz
         while not self._stopping:

@@ -70,3 +70,34 @@ def test_pad_file_sets_the_geometry(tmp_path):
     f.write_text('{"schema_version": 1, "pad_id": "x"}')
     r = run("--sim", "--pad", str(f), "--print-config")
     assert r.returncode == 2 and str(f) in r.stderr
+
+
+def test_hardware_mode_without_hardware_keeps_serving_stale(tmp_path):
+    import re
+    import time
+
+    import httpx
+
+    from tests.conftest import free_tcp_port
+    key = tmp_path / "fleet.key"
+    key.write_text("a-fleet-key-of-enough-length\n")
+    cfg = tmp_path / "pad.toml"
+    cfg.write_text(f'[firmware]\nport = "{tmp_path}/no-such-tty"\n[i2c]\nbus = 250\n'
+                   f'[sessions]\nfleet_key_file = "fleet.key"\n[store]\ndata_dir = "data"\n')
+    proc = subprocess.Popen([*tland_command(), "pad", "--config", str(cfg), "--http", "127.0.0.1:0",
+                             "--zenoh-listen", f"tcp/127.0.0.1:{free_tcp_port()}"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        line = proc.stdout.readline()
+        url = re.search(r"http=(\S+)", line).group(1)
+        time.sleep(2.5)
+        assert proc.poll() is None, "the service ended without its hardware"
+        st = httpx.get(url + "/api/status", timeout=5).json()
+        assert st["state"] == "STALE" and not st["ready"]
+        assert any("no-such-tty" in r for r in st["reasons"])
+        health = httpx.get(url + "/api/health", timeout=5).json()
+        assert any("I2C bus 250" in p for p in health["sensors"]["problems"])
+        assert health["link"]["reconnects"] >= 2  # it keeps trying, with backoff
+    finally:
+        proc.terminate()
+        proc.wait(10)
