@@ -35,7 +35,9 @@ def figures() -> Iterator[dict[str, float]]:
         out.write_text(json.dumps({k: round(v, 3) for k, v in sorted(data.items())}, indent=2) + "\n")
 
 
-@pytest.fixture(scope="session")
+# Module scope: the Playwright sync API runs an event loop on this thread while it is open, so it
+# must not outlive the modules that use it (other areas' tests may call asyncio.run).
+@pytest.fixture(scope="module")
 def browser():
     if not CHROMIUM.exists() or shutil.which(str(CHROMIUM)) is None:
         pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium (`make test` does, as root)", pytrace=False)
