@@ -273,5 +273,10 @@ class ReadinessTracker:
         result, self._memory = assess(inputs, self._memory, self.config)
         return result
 
+    def peek(self, inputs: ReadinessInputs) -> Readiness:
+        """The decision for ``inputs`` without keeping its memory (between two fresh samples)."""
+        result, _ = assess(inputs, self._memory, self.config)
+        return result
+
     def reset(self) -> None:
         self._memory = ReadinessMemory()

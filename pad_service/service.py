@@ -570,8 +570,6 @@ class PadService:
                     compare_supply = net
             else:
                 self._mismatch_since = None
-        if self._link_problem and age is not None and age <= self.config.readiness.stale_after_s:
-            pass  # a transient error inside the staleness window: the data is still fresh
         inputs = ReadinessInputs(t_s=self._thermal_time_s(), data_age_s=age, heating_on=heating_on, background_temp_c=bg,
                                  markers=tuple(samples), faults=global_faults, firmware_power_w=fw_power,
                                  supply_power_w=compare_supply, problems=tuple(problems), off_reason=off_reason or "heating is off",
@@ -580,8 +578,7 @@ class PadService:
             r = self.readiness.update(inputs)
         else:
             # Between polls: re-check staleness and controls without advancing the hold timers.
-            from pad_service.readiness import assess
-            r, _ = assess(inputs, self.readiness._memory, self.readiness.config)
+            r = self.readiness.peek(inputs)
         self._readiness = r
         reasons = list(r.reasons)
         if r.state is PadState.WARMING and plan is not None and plan.channels and plan.channels[0].contrast_k < target:
