@@ -151,7 +151,26 @@ MALFORMED = [b"", b"{", b"\xff\xfe\x00", b"[]", b"null", b"42", b'{"schema_versi
                          "nonce": "abcdefgh", "stamp_s": 1.0}).encode()]
 
 
-@pytest.mark.parametrize("payload", MALFORMED, ids=range(len(MALFORMED)))
+def _other_messages() -> list[bytes]:
+    """Valid messages of every other type: none of them is a SessionRequest."""
+    from protocol.messages import (
+        Intent, PadState, RegistryQuery, SessionRelease, SessionSummary, VehicleState, default_pad_info)
+    now = time.time()
+    return [m.to_bytes() for m in (
+        default_pad_info("pad-zen"),
+        PadStatus(pad_id="pad-zen", seq=1, stamp_s=now, state=PadState.OFF, ready=False, reasons=["x"]),
+        SessionReply(pad_id="pad-zen", vehicle_id="v", nonce="abcdefgh", action=SessionAction.RESERVE, granted=False, reason="r"),
+        PhaseHint(pad_id="pad-zen", session_id="s", vehicle_id="v", phase=VehiclePhase.APPROACH, stamp_s=now),
+        SessionRelease(pad_id="pad-zen", session_id="s", vehicle_id="v", stamp_s=now),
+        VehicleState(vehicle_id="v", stamp_s=now, phase=VehiclePhase.HOLD),
+        RegistryQuery(), ErrorReply(error="e"),
+    )] + [json.dumps(SessionSummary(session_id="s", vehicle_id="v", intent=Intent.LANDING, expires_s=now).model_dump(mode="json")).encode()]
+
+
+OTHER = _other_messages()
+
+
+@pytest.mark.parametrize("payload", MALFORMED + OTHER, ids=range(len(MALFORMED) + len(OTHER)))
 def test_malformed_session_requests_get_reply_err(sim_pad, zsession, payload):
     replies = query(zsession, keys.pad_session(sim_pad.pad_id), payload)
     errs = err_payloads(replies)
