@@ -67,4 +67,4 @@ def test_ardupilot_precision_landing_with_landing_target(world):
     assert exit_ev["landing_targets"] > 10  # the simulated ArduPilot accepted them (BODY_FRD, position_valid)
     assert any(e["event"] == "command" and e["command"] == "mode LAND" for e in ob.events)
     td = [e for e in fc.events if e["event"] == "touchdown"]
-    assert len(td) == 1 and td[0]["error_m"] < 0.10
+    assert len(td) == 1 and td[0]["error_m"] < 0.10, td
