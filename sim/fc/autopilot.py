@@ -67,7 +67,7 @@ class FcConfig:
     precland_max_speed_mps: float = 1.0
     landing_target_timeout_s: float = 3.0
     """Steer on to the last target position (a fixed point in the local frame) this long after the last
-    LANDING_TARGET: the camera loses the plate in the last half metre (ArduPilot PLND_OPTIONS bit 0)."""
+    LANDING_TARGET: the camera loses the plate in the last half metre (a simulator choice, not a PX4/ArduPilot parameter)."""
     max_speed_xy_mps: float = 3.0
     max_speed_z_mps: float = 2.0
 
