@@ -64,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     net.add_argument("--zenoh-config", type=Path, metavar="FILE", help="zenoh JSON5 config (TLS/mTLS, access control)")
     net.add_argument("--http", metavar="HOST:PORT", help=f"HTTP bind (default {DEFAULT_HTTP}; port 0 picks a free one)")
     net.add_argument("--no-http", action="store_true", help="do not serve HTTP")
+    net.add_argument("--public-url", metavar="URL", help="dashboard URL advertised in the pad info (default: the bound one)")
     net.add_argument("--web-dir", type=Path, help=f"dashboard directory served at / (default {REPO_WEB_DIR})")
     hw = p.add_argument_group("hardware")
     hw.add_argument("--firmware-port", metavar="DEV", help="serial port of the firmware (with --sim: attach to this "
@@ -136,6 +137,10 @@ def config_from_args(args: argparse.Namespace) -> ServiceConfig:
         http = dataclasses.replace(http, host=host, port=port)
     if args.no_http:
         http = dataclasses.replace(http, enabled=False)
+    if args.public_url:
+        if not args.public_url.startswith(("http://", "https://")):
+            raise ConfigError("command line", "--public-url", f"must start with http:// or https://, got {args.public_url!r}")
+        http = dataclasses.replace(http, public_url=args.public_url)
     if args.operator_token:
         if len(args.operator_token) < 8:
             raise ConfigError("command line", "--operator-token", "must be at least 8 characters")

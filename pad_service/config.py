@@ -88,6 +88,8 @@ class HttpConfig:
     operator_token: str | None = None
     web_dir: Path | None = None
     enabled: bool = True
+    public_url: str | None = None
+    """The dashboard URL advertised in PadInfo.dashboard_url (default: the bound address)."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -408,8 +410,11 @@ def config_from_dict(doc: dict[str, Any], *, source: str = "pad.toml", base_dir:
     if token is None and sim:
         token = DEV_OPERATOR_TOKEN
     web = hs.get("web_dir", str, None)
+    public = hs.get("public_url", str, None)
+    if public is not None and not public.startswith(("http://", "https://")):
+        raise hs.err("public_url", f"must start with http:// or https://, got {public!r}")
     http = HttpConfig(host=host, port=port, operator_token=token, web_dir=(base_dir / web) if web else None,
-                      enabled=hs.get("enabled", bool, True))
+                      enabled=hs.get("enabled", bool, True), public_url=public)
     hs.check_unknown()
     # ---- store
     st = root.sub("store")

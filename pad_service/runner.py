@@ -115,6 +115,10 @@ async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
         await server.startup(sockets=[sock])
         host = cfg.http.host if ":" not in cfg.http.host else f"[{cfg.http.host}]"
         http_url = f"http://{host}:{port}"
+        if cfg.http.public_url:
+            service.dashboard_url = cfg.http.public_url
+        elif cfg.http.host not in ("0.0.0.0", "::"):
+            service.dashboard_url = http_url + "/"
 
     endpoint = (zen.listen[0] if zen.listen else None) if zen.mode is ZenohMode.PEER or zen.listen else None
     endpoint = endpoint or (zen.connect[0] if zen.connect else "-")

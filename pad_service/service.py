@@ -137,6 +137,7 @@ class PadService:
         self._wake: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stopping = False
+        self.dashboard_url: str | None = None  # advertised in PadInfo (the fleet page links to it)
 
     # ---- snapshots for other threads ------------------------------------------------------------
     def latest_status(self) -> PadStatus:
@@ -150,6 +151,8 @@ class PadService:
                                   "contrast_target_k": self.controls.contrast_target_k or self._info_base.contrast_target_k}
         if self.fw_info is not None:
             update["firmware_version"] = self.fw_info.version
+        if self.dashboard_url and self._info_base.dashboard_url is None:
+            update["dashboard_url"] = self.dashboard_url
         return self._info_base.model_copy(update=update)
 
     def link_health(self) -> LinkHealth:

@@ -44,6 +44,7 @@ def status(pad) -> PadStatus:
 def test_info_and_status_are_protocol_messages(pad):
     info = parse(PadInfo, get(pad, "/api/info"))
     assert info.pad_id == "pad-http"
+    assert info.dashboard_url == pad.http_url + "/"  # the fleet page links there
     st = status(pad)
     assert st.pad_id == "pad-http" and len(st.markers) == len(info.markers)
 
