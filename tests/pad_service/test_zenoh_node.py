@@ -67,12 +67,19 @@ def test_status_queryable_and_publisher(sim_pad, zsession):
     st = parse(PadStatus, oks[0].payload.to_bytes())
     assert st.pad_id == sim_pad.pad_id
     got: list[PadStatus] = []
-    sub = zsession.declare_subscriber(keys.pad_status(sim_pad.pad_id), lambda s: got.append(parse(PadStatus, s.payload.to_bytes())))
+    times: list[float] = []
+
+    def on(sample):
+        got.append(parse(PadStatus, sample.payload.to_bytes()))
+        times.append(time.monotonic())
+    sub = zsession.declare_subscriber(keys.pad_status(sim_pad.pad_id), on)
     try:
-        time.sleep(2.2)
+        time.sleep(3.0)
     finally:
         sub.undeclare()
-    assert len(got) >= 4, f"only {len(got)} statuses in 2.2 s (>= 2 Hz expected)"
+    assert len(got) >= 4
+    rate_hz = (len(times) - 1) / (times[-1] - times[0])
+    assert rate_hz >= 2.0, f"{rate_hz:.2f} statuses per second (>= 2 Hz expected)"
     seqs = [s.seq for s in got]
     assert seqs == sorted(seqs)
 
