@@ -23,6 +23,7 @@ pixel of every third row, so it costs far less than a frame copy.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -52,14 +53,17 @@ class AttitudeBiasConfig:
     enabled: bool = True
     min_height_m: float = 1.2
     max_height_m: float = 4.5
-    min_points: int = 6
+    min_points: int = 7
+    """The whole default pad: 4 ArUco corners and 3 blobs (with fewer, PnP's tilt is poorly held)."""
     max_reproj_px: float = 0.6
     min_separation_px: float = 0.3
+    max_sigma_rad: float = math.radians(1.2)
+    """PnP's own roll/pitch sigma (from ``EstimatorNoise.sigma_px`` and geometry) must be below this."""
     """The second planar PnP solution must reproject at least this badly (and 10x the best)."""
     gain: float = 0.05
     gate_rad: float = 0.01
     max_bias_rad: float = 0.035
-    min_updates: int = 20
+    min_updates: int = 10
     every_n_frames: int = 5
     """Once the first estimate stands, PnP runs for it on every n-th frame only (it costs ~0.3 ms)."""
 
@@ -166,6 +170,8 @@ class Perception:
         rms = pnp.extra.get("reproj_px", 1e9)
         if rms > bc.max_reproj_px or pnp.extra.get("second_reproj_px", 0.0) < max(10.0 * rms, bc.min_separation_px):
             return  # the other planar solution is not clearly worse: PnP's attitude is not trustworthy
+        if max(pnp.extra.get("sigma_roll_rad", 1.0), pnp.extra.get("sigma_pitch_rad", 1.0)) > bc.max_sigma_rad:
+            return  # too few or too close points: PnP's tilt is not known well enough
         d = np.array([roll_rad - pnp.roll_rad, pitch_rad - pnp.pitch_rad])  # error of the autopilot's attitude
         if np.any(np.abs(d) > bc.max_bias_rad):
             return

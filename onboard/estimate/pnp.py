@@ -106,19 +106,24 @@ def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNois
         return None
     theta0 = np.concatenate([rvec, tvec])
 
+    def g6(theta: np.ndarray) -> np.ndarray:
+        b, r, p, y = _body_pose(camera, theta[:3], theta[3:])
+        return np.array([b[0], b[1], b[2], y, r, p])
+
     def g(theta: np.ndarray) -> np.ndarray:
-        b, _, _, y = _body_pose(camera, theta[:3], theta[3:])
-        return np.array([b[0], b[1], b[2], y])
+        return g6(theta)[:4]
 
     g0 = g(theta0)
-    G = np.zeros((4, 6))
+    G = np.zeros((6, 6))
     for k in range(6):
         d = np.zeros(6)
         d[k] = 1e-6
-        diff = g(theta0 + d) - g(theta0 - d)
-        diff[3] = wrap_pi(diff[3])
+        diff = g6(theta0 + d) - g6(theta0 - d)
+        diff[3:] = wrap_pi(diff[3:])
         G[:, k] = diff / 2e-6
-    cov = G @ S_theta @ G.T
+    cov6 = G @ S_theta @ G.T
+    cov = cov6[:4, :4]
+    sigma_roll, sigma_pitch = float(np.sqrt(max(cov6[4, 4], 0.0))), float(np.sqrt(max(cov6[5, 5], 0.0)))
     # The planar ambiguity: when the other IPPE solution explains the pixels nearly as well
     # (within AMBIGUITY_PX of the best, or 3x its rms), the fix may be the wrong one of the two:
     # widen the covariance to cover the other solution.
@@ -142,5 +147,6 @@ def estimate_pnp(detection: Detection, camera: CameraModel, noise: EstimatorNois
         roll_rad=roll,
         pitch_rad=pitch,
         extra={"reproj_px": rms, "solutions": float(len(sols)), "ambiguous": float(ambiguous),
-               "second_reproj_px": sols[1][2] if len(sols) > 1 else float("inf")},
+               "second_reproj_px": sols[1][2] if len(sols) > 1 else float("inf"),
+               "sigma_roll_rad": sigma_roll, "sigma_pitch_rad": sigma_pitch},
     )
