@@ -58,13 +58,15 @@ def test_own_guidance_full_takeoff_and_landing(world, zenoh_peer, autopilot, rad
     assert max(-r["z_m"] for r in rows) == pytest.approx(TAKEOFF_M + 0.15, abs=0.5)
 
 
-def test_ardupilot_precision_landing_with_landing_target(world):
-    fc, ob, rc = fly(world, "ardupilot", "autopilot")
+@pytest.mark.parametrize("autopilot, land_mode", [("ardupilot", "mode LAND"), ("px4", "mode AUTO.PRECLAND")])
+def test_autopilot_precision_landing_with_landing_target(world, autopilot, land_mode):
+    """LANDING_TARGET in each autopilot's form: ArduPilot BODY_FRD relative, PX4 LOCAL_NED absolute."""
+    fc, ob, rc = fly(world, autopilot, "autopilot")
     res = ob.result()
     assert rc == 0 and res["outcome"] == "landed", res
     assert res["sent"].get("LANDING_TARGET", 0) > 10
     exit_ev = [e for e in fc.events if e["event"] == "exit"][0]
-    assert exit_ev["landing_targets"] > 10  # the simulated ArduPilot accepted them (BODY_FRD, position_valid)
-    assert any(e["event"] == "command" and e["command"] == "mode LAND" for e in ob.events)
+    assert exit_ev["landing_targets"] > 10  # the simulated autopilot accepted them (right frame, position_valid)
+    assert any(e["event"] == "command" and e["command"] == land_mode and e["result"] == "accepted" for e in ob.events)
     td = [e for e in fc.events if e["event"] == "touchdown"]
     assert len(td) == 1 and td[0]["error_m"] < 0.10, td
