@@ -201,7 +201,8 @@ class Demo:
         fc = self.start("sim-fc", [*_tland(), "sim-fc", "--autopilot", a.autopilot, "--speed", f"{a.speed:g}",
                                    "--mavlink", f"udpin:127.0.0.1:{port}", "--pad-id", a.pad_id, "--vehicle-id", a.vehicle_id,
                                    "--zenoh-connect", self.pad_zenoh, "--truth-log", str(self.out / "truth.jsonl"),
-                                   "--seed", str(a.seed), "--wind", a.wind, "--gust-std", f"{a.gust_std:g}"])
+                                   "--seed", str(a.seed), "--wind", a.wind, "--gust-std", f"{a.gust_std:g}",
+                                   "--ffc-every-s", "30"])
         deadline = time.monotonic() + 60.0
         while not any(line.startswith("tland-sim-fc ready") for line in fc.lines):
             self.check_alive()

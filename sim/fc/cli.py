@@ -41,6 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gust-std", type=float, default=0.0, help="gust standard deviation in m/s")
     p.add_argument("--loss-action", choices=[a.value for a in LossAction], default="hold",
                    help="what the vehicle does when the companion's setpoints stop (PX4 COM_OBL_RC_ACT)")
+    p.add_argument("--ffc-every-s", type=float, default=0.0, help="simulate the Boson's flat-field correction: freeze "
+                   "the image for --ffc-s every this many simulated seconds (default 0: never)")
+    p.add_argument("--ffc-s", type=float, default=0.5)
     p.add_argument("--truth-log", help="write the true state at 10 Hz as JSON lines to this file")
     p.add_argument("--radar-pty", action="store_true", help="emulate a TI IWR6843 data port on a pseudo-terminal")
     p.add_argument("--drop-link-below-m", type=float, help="inject a MAVLink outage once descending below this height")
@@ -66,7 +69,7 @@ def main(argv: list[str]) -> int:
             camera_hz=a.camera_hz, camera_file=a.camera_file, pad_file=a.pad_file, start_xy_m=_pair(a.start, "--start"),
             start_yaw_rad=math.radians(a.start_yaw_deg), heading_deg=a.heading_deg, wind_mps=_pair(a.wind, "--wind"),
             gust_std_mps=a.gust_std, truth_log=a.truth_log, radar_pty=a.radar_pty, drop_link_below_m=a.drop_link_below_m,
-            drop_link_for_s=a.drop_link_for_s, max_duration_s=a.duration,
+            drop_link_for_s=a.drop_link_for_s, max_duration_s=a.duration, ffc_every_s=a.ffc_every_s, ffc_s=a.ffc_s,
             fc=FcConfig(loss_action=LossAction(a.loss_action)))
     except ValueError as exc:
         print(f"tland sim-fc: {exc}", file=sys.stderr)

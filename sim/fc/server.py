@@ -66,6 +66,9 @@ class SimFcConfig:
     camera_file: str | None = None
     truth_log: str | None = None
     radar_pty: bool = False
+    ffc_every_s: float = 0.0
+    """Flat-field correction: every this many seconds the camera repeats its last frame for ffc_s (0: never)."""
+    ffc_s: float = 0.5
     drop_link_below_m: float | None = None
     drop_link_for_s: float = math.inf
     wind_mps: tuple[float, float] = (0.0, 0.0)
@@ -133,6 +136,8 @@ class FcServer:
         self._plant: dict | None = None
         self._plant_lock = threading.Lock()
         self._frame_index = 0
+        self._last_img = None
+        self.ffc_frames = 0
         self._renderer = None
         self._publisher = None
         self._conn = None
@@ -255,7 +260,8 @@ class FcServer:
         self._stop.set()
 
     def close(self) -> None:
-        self.emit("exit", touchdown=self.touchdown, sent=self.counts, landing_targets=self.logic.landing_targets)
+        self.emit("exit", touchdown=self.touchdown, sent=self.counts, landing_targets=self.logic.landing_targets,
+                  ffc_frames=self.ffc_frames)
         if self._truth_file:
             self._truth_file.close()
             self._truth_file = None
@@ -411,6 +417,13 @@ class FcServer:
         from sim.render import VehiclePose
 
         tr = self.truth
+        cfg = self.cfg
+        if cfg.ffc_every_s > 0 and self._last_img is not None and (t % cfg.ffc_every_s) < cfg.ffc_s and t > cfg.ffc_every_s:
+            # a Boson freezes its output during FFC: the same pixels again, with a new frame number
+            self._frame_index += 1
+            self._publisher.put(encode_frame_message(self._last_img, index=self._frame_index, t_exposure_s=t))
+            self.ffc_frames += 1
+            return
         with self._plant_lock:
             plant = self._plant
         if plant is None:
@@ -421,6 +434,7 @@ class FcServer:
         img = self._renderer.render(VehiclePose(x_m=p[0], y_m=p[1], z_m=p[2], roll_rad=tr.roll_rad,
                                                 pitch_rad=tr.pitch_rad, yaw_rad=tr.yaw_rad), faces, background)
         self._frame_index += 1
+        self._last_img = img
         try:
             self._publisher.put(encode_frame_message(img, index=self._frame_index, t_exposure_s=t))
         except Exception as exc:  # noqa: BLE001 - zenoh errors must not stop the flight

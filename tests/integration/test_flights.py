@@ -13,8 +13,8 @@ from protocol.messages import VehicleState, parse
 TAKEOFF_M = 3.0
 
 
-def fly(world, autopilot: str, mode: str, radar: str = "mavlink"):
-    fc = world.sim_fc(autopilot, *(["--radar-pty"] if radar == "ti" else []))
+def fly(world, autopilot: str, mode: str, radar: str = "mavlink", ffc: bool = False):
+    fc = world.sim_fc(autopilot, *(["--radar-pty"] if radar == "ti" else []), *(["--ffc-every-s", "6"] if ffc else []))
     ob = world.onboard(fc, "--mode", mode, "--takeoff-height", str(TAKEOFF_M), "--hover-s", "1",
                        "--radar", fc.radar_pty if radar == "ti" else "mavlink")
     rc = ob.wait_exit(150)
@@ -35,7 +35,7 @@ def test_own_guidance_full_takeoff_and_landing(world, zenoh_peer, autopilot, rad
             phases.add(st.phase.value)
 
     sub = zenoh_peer.declare_subscriber(keys.vehicle_state("uav-01"), on_state)
-    fc, ob, rc = fly(world, autopilot, "own", radar)
+    fc, ob, rc = fly(world, autopilot, "own", radar, ffc=True)
     sub.undeclare()
     res = ob.result()
     assert rc == 0 and res["outcome"] == "landed", res
@@ -54,6 +54,10 @@ def test_own_guidance_full_takeoff_and_landing(world, zenoh_peer, autopilot, rad
     assert lat["setpoint_rate_sim_hz"] >= 10.0 and lat["fused_fixes"] > 20
     with lock:
         assert {"takeoff", "approach", "refine", "touchdown"} <= phases
+    # the camera froze for flat-field corrections: those frames gave no fix, and the flight went on
+    exit_ev = [e for e in fc.events if e["event"] == "exit"][0]
+    assert exit_ev["ffc_frames"] >= 3
+    assert sum(n for reason, n in res["vision_reasons"].items() if "repeated" in reason) >= 2, res["vision_reasons"]
     rows = fc.truth()
     assert max(-r["z_m"] for r in rows) == pytest.approx(TAKEOFF_M + 0.15, abs=0.5)
 
