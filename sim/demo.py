@@ -360,15 +360,21 @@ class Demo:
 
 
 def _phase_durations(ob_events: list[dict]) -> dict[str, float]:
-    """Simulated seconds spent in each guidance phase (summed over visits), in order of first visit."""
-    phases = [e for e in ob_events if e["event"] == "phase"]
+    """Simulated seconds spent in each phase (summed over visits), in order of first visit: the
+    guidance's phases, and the autopilot's precision landing when it flies the landing."""
+    marks = []
+    for e in ob_events:
+        if e["event"] == "phase":
+            marks.append((e["t_s"], "hover (handover)" if e["to"] == "handover" else e["to"]))
+        elif e["event"] == "landing_start" and e.get("mode") == "autopilot":
+            marks.append((e["t_s"], "precision landing (autopilot)"))
     end = next((e["t_s"] for e in ob_events if e["event"] in ("ground_contact", "result")), None)
     out: dict[str, float] = {}
-    for i, e in enumerate(phases):
-        t_next = phases[i + 1]["t_s"] if i + 1 < len(phases) else end
+    for i, (t, name) in enumerate(marks):
+        t_next = marks[i + 1][0] if i + 1 < len(marks) else end
         if t_next is None:
             continue
-        out[e["to"]] = out.get(e["to"], 0.0) + max(0.0, t_next - e["t_s"])
+        out[name] = out.get(name, 0.0) + max(0.0, t_next - t)
     return out
 
 
