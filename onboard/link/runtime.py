@@ -654,6 +654,23 @@ class OnboardApp:
                 return
             time.sleep(0.05)
 
+    def _take_over_in_flight(self) -> None:
+        """``--mission land``: the vehicle arrives airborne (from a mission or a pilot); tland takes over."""
+        link = self.link
+        tel = link.telemetry()
+        if not tel.armed:
+            raise MissionAbort(Outcome.REFUSED, "the vehicle is not armed and flying: use --mission takeoff-land")
+        self._flying_own = True
+        if self.cfg.fly_mode is FlyMode.OWN:
+            with self._guidance_lock:
+                self.guidance.hold_at(self._height() or self.guidance.config.hold_height_m)
+            self.clock.sleep(1.0)  # the hold streams setpoints: PX4 needs them before OFFBOARD
+            ap = link.autopilot
+            self._command(f"mode {mode_name(ap, FlightMode.OFFBOARD)}", lambda: link.set_mode(FlightMode.OFFBOARD))
+            self._offboard_since = self.clock()
+            self._expect_offboard = True
+        self.emit("takeover", height_m=self._height())
+
     def run_mission(self) -> Outcome:
         from protocol.messages import Intent
 
@@ -672,6 +689,8 @@ class OnboardApp:
             self._wait("hover", lambda: self.clock() - t_h >= cfg.hover_s, cfg.hover_s + 10.0)
             self.pad.release()
             self.emit("session", released=True, intent="takeoff")
+        else:
+            self._take_over_in_flight()
         self._reserve(Intent.LANDING)
         self._wait_ready()
         self._land_t0 = self.clock()

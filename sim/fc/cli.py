@@ -36,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pad", dest="pad_file", help="PadInfo JSON (default: ask the pad over Zenoh, else the paper pad)")
     p.add_argument("--start", default="0.03,-0.02", help="start position X,Y on the pad in metres (pad frame)")
     p.add_argument("--start-yaw-deg", type=float, default=20.0)
+    p.add_argument("--start-height", type=float, default=0.0, help="start airborne at this height, armed, holding (for --mission land)")
     p.add_argument("--heading-deg", type=float, help="local-frame heading offset (default: the pad's site heading)")
     p.add_argument("--wind", default="0,0", help="mean wind north,east in m/s")
     p.add_argument("--gust-std", type=float, default=0.0, help="gust standard deviation in m/s")
@@ -66,7 +67,7 @@ def main(argv: list[str]) -> int:
         cfg = SimFcConfig(
             flavour=Autopilot(a.autopilot), mavlink_url=a.mavlink, speed=a.speed, seed=a.seed, vehicle_id=a.vehicle_id,
             pad_id=a.pad_id, zenoh_connect=tuple(a.zenoh_connect), camera=not a.no_camera and bool(a.zenoh_connect or a.pad_file),
-            camera_hz=a.camera_hz, camera_file=a.camera_file, pad_file=a.pad_file, start_xy_m=_pair(a.start, "--start"),
+            camera_hz=a.camera_hz, camera_file=a.camera_file, pad_file=a.pad_file, start_xy_m=_pair(a.start, "--start"), start_height_m=a.start_height,
             start_yaw_rad=math.radians(a.start_yaw_deg), heading_deg=a.heading_deg, wind_mps=_pair(a.wind, "--wind"),
             gust_std_mps=a.gust_std, truth_log=a.truth_log, radar_pty=a.radar_pty, drop_link_below_m=a.drop_link_below_m,
             drop_link_for_s=a.drop_link_for_s, max_duration_s=a.duration, ffc_every_s=a.ffc_every_s, ffc_s=a.ffc_s,

@@ -59,6 +59,8 @@ class SimFcConfig:
     camera_hz: float = 10.0
     physics_hz: float = 100.0
     start_xy_m: tuple[float, float] = (0.03, -0.02)
+    start_height_m: float = 0.0
+    """> 0: start airborne, armed and holding position there (a vehicle arriving over the pad)."""
     start_yaw_rad: float = math.radians(20.0)
     heading_deg: float | None = None
     """Local heading offset; None = the pad's site heading."""
@@ -124,9 +126,11 @@ class FcServer:
         params = MulticopterParams(local_heading_offset_rad=self.heading_rad,
                                    wind=WindConfig(mean_north_mps=cfg.wind_mps[0], mean_east_mps=cfg.wind_mps[1],
                                                    gust_std_mps=cfg.gust_std_mps))
-        start = (cfg.start_xy_m[0], cfg.start_xy_m[1], 0.0)
+        start = (cfg.start_xy_m[0], cfg.start_xy_m[1], -cfg.start_height_m if cfg.start_height_m > 0 else 0.0)
         self.vehicle = Multicopter(params, seed=cfg.seed, position_m=start, yaw_rad=cfg.start_yaw_rad)
-        self.p_boot_P = np.array(start)
+        self.p_boot_P = np.array([start[0], start[1], 0.0])  # the local frame's origin: the boot point on the ground
+        if cfg.start_height_m > 0:
+            self.logic.armed = True  # arrived from a mission: armed, holding position
         rng = np.random.default_rng(cfg.seed + 1)
         self.imu = Imu(ImuConfig(rate_hz=100.0), rng)
         self.att = AutopilotAttitude(AttitudeConfig(), rng)

@@ -74,3 +74,17 @@ def test_autopilot_precision_landing_with_landing_target(world, autopilot, land_
     assert any(e["event"] == "command" and e["command"] == land_mode and e["result"] == "accepted" for e in ob.events)
     td = [e for e in fc.events if e["event"] == "touchdown"]
     assert len(td) == 1 and td[0]["error_m"] < 0.10, td
+
+
+def test_arriving_vehicle_is_taken_over_in_flight_and_landed(world):
+    fc = world.sim_fc("px4", "--start-height", "6", "--start", "0.8,-0.6")
+    ob = world.onboard(fc, "--mission", "land")
+    rc = ob.wait_exit(120)
+    fc.stop()
+    res = ob.result()
+    assert rc == 0 and res["outcome"] == "landed", res
+    assert [s.get("intent") for s in ob.events if s["event"] == "session"] == ["landing", "landing"]
+    assert any(e["event"] == "takeover" for e in ob.events)
+    assert not any(e["event"] == "command" and e["command"].startswith("takeoff") for e in ob.events)
+    td = [e for e in fc.events if e["event"] == "touchdown"]
+    assert len(td) == 1 and td[0]["error_m"] < 0.10, td  # from a 1 m offset at 6 m to the landing point
