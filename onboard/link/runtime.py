@@ -15,7 +15,8 @@ Missions (``mission``):
 
     takeoff-land   reserve for takeoff -> wait READY -> arm -> climb to takeoff_height_m -> hover
                    hover_s -> release -> reserve for landing -> wait READY -> land -> disarm -> release
-    land           (airborne) reserve for landing -> wait READY -> land -> disarm -> release
+    land           (arriving: airborne and armed) hold, switch to OFFBOARD/GUIDED -> reserve for landing ->
+                   wait READY -> land -> disarm -> release
     none           estimate and publish only
 
 Flying modes: ``own`` = tland's guidance through PX4 OFFBOARD / ArduPilot GUIDED velocity
