@@ -160,7 +160,8 @@ class PadfwSim:
     def command(self) -> list[str]:
         binary = self._binary or build_padfw()
         cmd = [str(binary), "--time-scale", repr(float(self.time_scale)), "--ambient-c", repr(float(self.ambient_c))]
-        cmd += ["--seed", str(int(self.seed))]
+        # Dies with us even if we are SIGKILLed, so no padfw-sim outlives its supervisor.
+        cmd += ["--seed", str(int(self.seed)), "--exit-with-parent"]
         if self.attach_port:
             cmd += ["--port", self.attach_port]
         if self.emulate_line:

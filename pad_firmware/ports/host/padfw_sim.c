@@ -1,7 +1,7 @@
 /* padfw-sim: the pad firmware's core on the plant model, Modbus RTU on a pseudo-terminal.
  *
  *   padfw-sim [--time-scale N] [--ambient-c T] [--port DEV] [--baud B] [--seed S]
- *             [--emulate-line]
+ *             [--emulate-line] [--exit-with-parent]
  *
  * Prints the serial device path as the FIRST line of stdout (flushed), then runs until SIGTERM
  * or SIGINT and exits 0. Simulated time runs N times faster than real time; Modbus timing and
@@ -61,13 +61,14 @@ static int make_raw(int fd, uint32_t baud) {
 
 static void usage(FILE *f) {
     fprintf(f, "usage: padfw-sim [--time-scale N] [--ambient-c T] [--port DEV] [--baud B] [--seed S] "
-               "[--emulate-line]\n"
+               "[--emulate-line] [--exit-with-parent]\n"
                "  Runs the tland pad firmware on a Peltier plant model; Modbus RTU (unit 1) on a new\n"
                "  pseudo-terminal whose path is the first line of stdout, or on DEV with --port.\n"
                "  --time-scale N   simulated seconds per real second (0.1..1000, default 1)\n"
                "  --ambient-c T    air and ground temperature at start, degC (default 20)\n"
                "  --baud B         line speed for RTU timing (default 115200)\n"
                "  --emulate-line   delay replies by their time on a real line at B baud\n"
+               "  --exit-with-parent  stop when the process that started us dies (even by SIGKILL)\n"
                "  Stops cleanly on SIGTERM / SIGINT.\n");
 }
 
@@ -78,6 +79,7 @@ int main(int argc, char **argv) {
     uint32_t baud = 115200;
     uint32_t seed = 1;
     int emulate_line = 0;
+    int exit_with_parent = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
@@ -86,6 +88,8 @@ int main(int argc, char **argv) {
             return 0;
         } else if (strcmp(a, "--emulate-line") == 0) {
             emulate_line = 1;
+        } else if (strcmp(a, "--exit-with-parent") == 0) {
+            exit_with_parent = 1;
         } else if (v != NULL && strcmp(a, "--time-scale") == 0) {
             time_scale = strtod(v, NULL);
             i++;
@@ -163,8 +167,16 @@ int main(int argc, char **argv) {
     fprintf(stderr, "padfw-sim: firmware %s on %s, unit %u, time scale %.1f, ambient %.1f C\n", h.pad.ident.revision,
             path, (unsigned)h.pad.mb.unit, time_scale, (double)ambient_c);
 
+    /* A supervisor killed with SIGKILL cannot stop us; its death shows as a new parent pid.
+     * Polled in the loop (which wakes at least every 20 ms) rather than PR_SET_PDEATHSIG, which
+     * fires when the forking *thread* exits and so would kill us under a threaded supervisor. */
+    const pid_t parent_pid = getppid();
     double last = mono_s();
     while (!g_stop) {
+        if (exit_with_parent && getppid() != parent_pid) {
+            fprintf(stderr, "padfw-sim: parent %ld is gone, stopping\n", (long)parent_pid);
+            break;
+        }
         /* Sleep until bytes arrive, a frame's t3.5 expires, or the next control tick is due. */
         const uint32_t now_us = h.hal.bus_clock_us(h.hal.arg);
         double wait_s = 0.02;
