@@ -95,3 +95,21 @@ def test_pad_not_ready_mid_approach_stops_the_descent(fresh_world):
     heights = [-row["z_m"] for row in fc.truth()[n0:]]
     assert heights and min(heights) > 4.5  # hold height 5 m: no descent towards a pad that is not ready
     assert not any(e["event"] == "touchdown" for e in fc.events)
+
+
+def test_pad_not_ready_during_the_autopilots_precision_landing_puts_it_in_hold(fresh_world):
+    w, pad = fresh_world, fresh_world.pad
+    fc = w.sim_fc("ardupilot")
+    ob = w.onboard(fc, "--mode", "autopilot", "--takeoff-height", "8", "--hover-s", "1")
+    ob.wait_event(lambda e: e["event"] == "command" and e["command"] == "mode LAND" and e["result"] == "accepted", 120)
+    time.sleep(1.0)  # descending under the autopilot's precision landing
+    r = httpx.post(f"{pad.http_url}/api/control/heating", json={"on": False},
+                   headers={"Authorization": f"Bearer {pad.operator_token}"}, timeout=5)
+    assert r.status_code == 200, r.text
+    ob.wait_event(lambda e: e["event"] == "hold", 10)
+    brake = fc.wait_event(lambda e: e["event"] == "mode" and e["mode"] == "BRAKE", 10)
+    n0 = len(fc.truth())
+    time.sleep(2.0)  # 4 simulated seconds in BRAKE
+    heights = [-row["z_m"] for row in fc.truth()[n0:]]
+    assert heights and min(heights) > brake["height_m"] - 0.5  # stopped: no blind descent
+    assert not any(e["event"] == "touchdown" for e in fc.events)
