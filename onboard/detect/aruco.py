@@ -91,50 +91,52 @@ def refine_corners_by_edges(img: np.ndarray, corners: np.ndarray, inner_px: floa
     centre = c.mean(axis=0)
     r = float(np.clip(0.8 * min(inner_px, outer_px), 0.8, 3.0))
     offs = np.arange(-r, r + 1e-9, 0.25)
-    lines: list[tuple[np.ndarray, np.ndarray] | None] = []
-    for i in range(4):
-        a, b = c[i], c[(i + 1) % 4]
-        d = b - a
-        length = float(np.hypot(*d))
-        if length < 4.0:
-            return c
-        d /= length
-        n = np.array([-d[1], d[0]])
-        if np.dot(n, 0.5 * (a + b) - centre) < 0:
-            n = -n  # outwards
-        ts = np.linspace(0.15, 0.85, int(np.clip(length / 2.0, 4, 32)))
-        pts = a + ts[:, None] * (b - a)
-        samp = pts[:, None, :] + offs[None, :, None] * n
-        prof = cv2.remap(img, samp[..., 0].astype(np.float32), samp[..., 1].astype(np.float32), cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
-        inner = prof[:, :2].mean(axis=1)
-        outer = prof[:, -2:].mean(axis=1)
-        contrast = outer - inner
-        good = np.abs(contrast) > min_contrast
-        s = (prof - 0.5 * (inner + outer)[:, None]) * np.sign(contrast)[:, None]
-        cross = (s[:, :-1] < 0) & (s[:, 1:] >= 0)
-        ok = good & (cross.sum(axis=1) == 1)  # one clean crossing per profile
-        if ok.sum() < 3:
-            return c
-        j = np.argmax(cross[ok], axis=1)
-        rows = s[ok]
-        s0 = rows[np.arange(len(j)), j]
-        s1 = rows[np.arange(len(j)), j + 1]
+    a, b = c, np.roll(c, -1, axis=0)                 # side i runs from corner i to corner i+1
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    if np.any(length < 4.0):
+        return c
+    d = d / length[:, None]
+    n = np.column_stack([-d[:, 1], d[:, 0]])
+    flip = np.sum(n * (0.5 * (a + b) - centre), axis=1) < 0
+    n[flip] *= -1.0                                  # outwards
+    m = int(np.clip(length.min() / 2.0, 4, 32))
+    ts = np.linspace(0.15, 0.85, m)
+    pts = a[:, None, :] + ts[None, :, None] * (b - a)[:, None, :]            # (4, m, 2)
+    samp = pts[:, :, None, :] + offs[None, None, :, None] * n[:, None, None, :]  # (4, m, k, 2)
+    k = len(offs)
+    prof = cv2.remap(img, samp[..., 0].reshape(4 * m, k).astype(np.float32),
+                     samp[..., 1].reshape(4 * m, k).astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE).astype(np.float64).reshape(4, m, k)
+    inner = prof[..., :2].mean(axis=-1)
+    outer = prof[..., -2:].mean(axis=-1)
+    contrast = outer - inner
+    sgn = (prof - 0.5 * (inner + outer)[..., None]) * np.sign(contrast)[..., None]
+    cross = (sgn[..., :-1] < 0) & (sgn[..., 1:] >= 0)
+    ok = (np.abs(contrast) > min_contrast) & (cross.sum(axis=-1) == 1)   # one clean crossing per profile
+    if np.any(ok.sum(axis=1) < 3):
+        return c
+    j = np.argmax(cross, axis=-1)
+    s0 = np.take_along_axis(sgn, j[..., None], axis=-1)[..., 0]
+    s1 = np.take_along_axis(sgn, (j + 1)[..., None], axis=-1)[..., 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
         off = offs[j] + s0 / (s0 - s1) * (offs[1] - offs[0])
-        e = pts[ok] + off[:, None] * n
-        m = e.mean(axis=0)
-        _, _, vt = np.linalg.svd(e - m)
-        lines.append((m, vt[0]))
-    out = c.copy()
-    for i in range(4):
-        l1, l2 = lines[i - 1], lines[i]
-        assert l1 is not None and l2 is not None
-        (p1, d1), (p2, d2) = l1, l2
-        A = np.column_stack([d1, -d2])
-        if abs(np.linalg.det(A)) < 1e-6:
-            return c
-        t = np.linalg.solve(A, p2 - p1)
-        q = p1 + t[0] * d1
-        if np.hypot(*(q - c[i])) <= max_shift_px:
-            out[i] = q
-    return out
+    e = pts + np.where(ok, off, 0.0)[..., None] * n[:, None, :]            # edge points (4, m, 2)
+    w = ok.astype(np.float64)
+    cnt = w.sum(axis=1)
+    mean = (e * w[..., None]).sum(axis=1) / cnt[:, None]
+    dev = (e - mean[:, None, :]) * w[..., None]
+    cov = np.einsum("smi,smj->sij", dev, e - mean[:, None, :]) / cnt[:, None, None]
+    _, vecs = np.linalg.eigh(cov)
+    dirs = vecs[:, :, 1]                                                   # principal direction per side
+    # corner i is where side i-1 meets side i
+    p1, d1 = np.roll(mean, 1, axis=0), np.roll(dirs, 1, axis=0)
+    p2, d2 = mean, dirs
+    det = d1[:, 0] * (-d2[:, 1]) - (-d2[:, 0]) * d1[:, 1]
+    if np.any(np.abs(det) < 1e-6):
+        return c
+    rhs = p2 - p1
+    t1 = (rhs[:, 0] * (-d2[:, 1]) - (-d2[:, 0]) * rhs[:, 1]) / det
+    q = p1 + t1[:, None] * d1
+    moved = np.hypot(*(q - c).T)
+    return np.where((moved <= max_shift_px)[:, None], q, c)
