@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from onboard.link.modes import Autopilot
-from onboard.link.runtime import FlyMode, Mission, OnboardApp, OnboardConfig
+from onboard.link.runtime import FlyMode, Mission, OnboardApp, OnboardConfig, PadLostPolicy
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,6 +45,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, default=1.0, help="clock speed factor; must match tland sim-fc --speed")
     p.add_argument("--ready-timeout", type=float, default=600.0, help="wall seconds to wait for the pad to be READY")
     p.add_argument("--status-max-age", type=float, default=2.0, help="a pad status older than this (s) counts as none")
+    p.add_argument("--on-pad-lost", choices=[m.value for m in PadLostPolicy], default="hold",
+                   help="when the pad refuses the landing or is not ready: hold over it (default), or divert: after "
+                        "--divert-after seconds ask the fleet registry (reached through --zenoh-connect) for the "
+                        "nearest ready pad, climb back to the mission height and hand over to the mission with it "
+                        "(exit code 3, the new pad in the result line)")
+    p.add_argument("--divert-after", type=float, default=20.0, help="seconds (simulated) of an unavailable pad before diverting")
+    p.add_argument("--divert-radius", type=float, default=5000.0, help="metres around this pad to look for another")
     p.add_argument("--vision-position", action="store_true", help="also send VISION_POSITION_ESTIMATE")
     p.add_argument("--no-status-line", action="store_true")
     p.add_argument("-v", "--verbose", action="store_true")
@@ -65,7 +72,8 @@ def config_from_args(a: argparse.Namespace) -> OnboardConfig:
         zenoh_connect=tuple(a.zenoh_connect), zenoh_listen=tuple(a.zenoh_listen or ["tcp/127.0.0.1:0"]), fleet_key=key, speed=a.speed,
         takeoff_height_m=a.takeoff_height, hover_s=a.hover_s, ready_timeout_s=a.ready_timeout,
         status_max_age_s=a.status_max_age, camera_file=a.camera_model, vision_position=a.vision_position,
-        status_line=not a.no_status_line)
+        status_line=not a.no_status_line, on_pad_lost=PadLostPolicy(a.on_pad_lost), divert_after_s=a.divert_after,
+        divert_radius_m=a.divert_radius)
 
 
 def main(argv: list[str]) -> int:

@@ -25,6 +25,16 @@ AUTO.PRECLAND / ArduPilot LAND) fed with LANDING_TARGET. In both, the approach i
 a granted session and a fresh READY status; when either goes away the guidance holds (own) or the
 autopilot is put in hold (autopilot mode) - never a blind descent.
 
+When the pad cannot take the landing (it refuses the session because another vehicle holds it,
+it is not READY, or it stops being ready mid-approach) ``on_pad_lost`` decides: ``hold`` waits over
+the pad (never descending below the hold height) until it is ready or ``ready_timeout_s`` runs out;
+``divert`` waits ``divert_after_s`` and then asks the fleet registry for the nearest ready pad that
+nobody else holds (:func:`onboard.pad.divert.choose_divert_pad`). With one, the vehicle climbs back
+to the mission height, releases its session and hands over to the mission with the new pad's id and
+position (outcome ``divert``): the leg between sites is flown by the mission, on GNSS at height,
+and the landing there by ``tland onboard --mission land --pad NEW``. Without one (no registry, no
+ready pad in ``divert_radius_m``) it says why and keeps holding.
+
 Failures are reported, not swallowed: a refused command, a refused session, link loss (the
 flight controller's own failsafe then flies: PX4 falls back from OFFBOARD, ArduPilot stops after
 its GUIDED timeout), the autopilot leaving OFFBOARD. Events go to ``events`` as JSON lines
@@ -58,6 +68,11 @@ class Mission(enum.Enum):
     NONE = "none"
 
 
+class PadLostPolicy(enum.Enum):
+    HOLD = "hold"
+    DIVERT = "divert"
+
+
 class FlyMode(enum.Enum):
     OWN = "own"
     AUTOPILOT = "autopilot"
@@ -68,6 +83,7 @@ class Outcome(enum.Enum):
     FAILSAFE = "failsafe"
     LINK_LOST = "link_lost"
     HANDOVER = "handover"
+    DIVERT = "divert"
     REFUSED = "refused"
     ERROR = "error"
     STOPPED = "stopped"
@@ -107,9 +123,17 @@ class OnboardConfig:
     vision_position: bool = False
     status_line: bool = True
     max_mission_s: float = 900.0
+    on_pad_lost: PadLostPolicy = PadLostPolicy.HOLD
+    divert_after_s: float = 20.0
+    """Simulated seconds the pad may stay unavailable during a landing before ``divert`` acts."""
+    divert_radius_m: float = 5000.0
 
     def __post_init__(self) -> None:
         problems = []
+        if not self.divert_after_s >= 0:
+            problems.append(f"divert_after_s must be >= 0, got {self.divert_after_s}")
+        if not self.divert_radius_m > 0:
+            problems.append(f"divert_radius_m must be > 0, got {self.divert_radius_m}")
         if not self.speed > 0:
             problems.append(f"speed must be > 0, got {self.speed}")
         if not self.setpoint_hz >= 10.0:
@@ -187,6 +211,8 @@ class OnboardApp:
         self._phase_name = "idle"
         self._last_status_wall = 0.0
         self._gate_reason = ""
+        self._gate_closed_since: float | None = None
+        self.divert_target: dict | None = None
         self.frames = 0
         self.fixes = 0
         self.vision_reasons: dict[str, int] = {}
@@ -341,6 +367,11 @@ class OnboardApp:
         if gate is not None and gate.reason != self._gate_reason:
             self._gate_reason = gate.reason
             self.emit("gate", ok=gate.ok, reason=gate.reason)
+        if gate is not None:
+            if gate.ok:
+                self._gate_closed_since = None
+            elif self._gate_closed_since is None:
+                self._gate_closed_since = t
         session_ok = self.pad is not None and self.pad.session_ok().ok
         yaw_local = tel.attitude.yaw_rad if tel.attitude is not None else None
         with self._guidance_lock:
@@ -547,17 +578,22 @@ class OnboardApp:
 
     def _reserve(self, intent) -> None:
         from onboard.pad import PadClientError
+        from protocol.messages import Intent
 
         try:
             g = self.pad.reserve(intent)
         except PadClientError as exc:
             self.emit("session", granted=False, intent=intent.value, reason=str(exc))
+            if intent is Intent.LANDING and self.cfg.on_pad_lost is PadLostPolicy.DIVERT:
+                self._divert(f"pad {self.cfg.pad_id} refused the landing: {exc}")
             raise MissionAbort(Outcome.REFUSED, str(exc)) from exc
         self.emit("session", granted=True, intent=intent.value, session_id=g.session_id, lease_s=g.lease_s)
 
-    def _wait_ready(self) -> None:
+    def _wait_ready(self, *, landing: bool = False) -> None:
         t0 = time.monotonic()
+        t0_sim = self.clock()
         last = ""
+        divert_tried = False
         while True:
             g = self.pad.ready_fresh()
             if g.ok:
@@ -566,6 +602,10 @@ class OnboardApp:
             if g.reason != last:
                 last = g.reason
                 self.emit("pad_waiting", reason=g.reason)
+            if (landing and not divert_tried and self.cfg.on_pad_lost is PadLostPolicy.DIVERT
+                    and self.clock() - t0_sim >= self.cfg.divert_after_s):
+                divert_tried = True
+                self._divert(f"pad {self.cfg.pad_id} not READY for {self.cfg.divert_after_s:g} s: {g.reason}")
             self.pad.tick()
             self._check_link()
             if self._stop.is_set():
@@ -576,6 +616,47 @@ class OnboardApp:
 
     def _phase(self):
         return self.guidance.phase
+
+    def _pad_lost_too_long(self) -> bool:
+        """``divert`` policy, during a landing: the pad has been unavailable for ``divert_after_s``."""
+        since = self._gate_closed_since
+        return (self.cfg.on_pad_lost is PadLostPolicy.DIVERT and since is not None
+                and self.clock() - since >= self.cfg.divert_after_s)
+
+    def _divert(self, why: str) -> None:
+        """Find another pad and hand over to the mission with it (raises MissionAbort(DIVERT));
+        returns, having said why, when there is none, so the caller keeps holding."""
+        from onboard.pad.divert import DivertConfig, choose_divert_pad
+
+        site = self.pad.info.site
+        choice = choose_divert_pad(self._zenoh, site.lat_deg, site.lon_deg, current_pad_id=self.cfg.pad_id,
+                                   vehicle_id=self.cfg.vehicle_id, config=DivertConfig(radius_m=self.cfg.divert_radius_m))
+        if choice.pad is None:
+            self.emit("divert", ok=False, why=why, reason=f"{choice.reason}: holding over {self.cfg.pad_id}")
+            return
+        target = choice.pad
+        tsite = target.info.site
+        self.divert_target = {"pad_id": target.pad_id, "name": target.info.name, "lat_deg": tsite.lat_deg,
+                              "lon_deg": tsite.lon_deg, "alt_m": tsite.alt_m, "distance_m": target.distance_m}
+        self.emit("divert", ok=True, why=why, **self.divert_target,
+                  alternatives=[p.pad_id for p in choice.alternatives])
+        tel = self.link.telemetry() if self.link is not None else None
+        if tel is not None and tel.armed and self._flying_own:
+            # Back up to the mission height over this pad before the mission flies the leg.
+            h = self.cfg.takeoff_height_m
+            with self._guidance_lock:
+                self.guidance.hold_at(h)
+            self._wait(f"climb to {h:g} m before diverting", lambda: (self._height() or 0.0) >= h - 0.5, h * 4 + 30.0)
+        elif tel is not None and tel.armed:
+            ap = self.link.autopilot
+            self._precland_active = False
+            self._command(f"mode {mode_name(ap, FlightMode.HOLD)}", lambda: self.link.set_mode(FlightMode.HOLD))
+        if self.pad.grant is not None:
+            self.pad.release()
+            self.emit("session", released=True, intent="landing")
+        d = f"{target.distance_m:.0f} m away" if target.distance_m is not None else "distance unknown"
+        raise MissionAbort(Outcome.DIVERT, f"diverting to pad {target.pad_id} ({d}, {tsite.lat_deg:.6f}, "
+                                           f"{tsite.lon_deg:.6f}): {why}")
 
     # ------------------------------------------------------------------ missions
     def _arm_and_takeoff(self) -> None:
@@ -618,8 +699,14 @@ class OnboardApp:
         with self._guidance_lock:
             self.guidance.start_landing()
         self._landing = True
-        self._wait("landing", lambda: self._phase() in (GuidancePhase.LANDED, GuidancePhase.FAILSAFE)
-                   or self._ground_contact_t is not None, timeout_s=self.cfg.max_mission_s)
+        while True:
+            self._wait("landing", lambda: self._phase() in (GuidancePhase.LANDED, GuidancePhase.FAILSAFE)
+                       or self._ground_contact_t is not None or self._pad_lost_too_long(), timeout_s=self.cfg.max_mission_s)
+            if self._ground_contact_t is not None or not self._pad_lost_too_long():
+                break
+            self._divert(f"pad {self.cfg.pad_id} unavailable for {self.cfg.divert_after_s:g} s mid-approach: "
+                         f"{self._gate_reason}")
+            self._gate_closed_since = self.clock()  # no pad to divert to: hold, and ask again later
         if self._ground_contact_t is None and self._phase() is GuidancePhase.FAILSAFE:
             raise MissionAbort(Outcome.FAILSAFE, self.guidance.failsafe_reason or self.guidance.reason)
         self._expect_offboard = False
@@ -653,6 +740,10 @@ class OnboardApp:
                 self._command(f"mode {mode_name(ap, target)}", lambda: link.set_mode(target))
             if not tel.armed and tel.landed is LandedState.ON_GROUND and self.clock() > self._land_t0 + 2.0:
                 return
+            if held and self._pad_lost_too_long():
+                self._divert(f"pad {self.cfg.pad_id} unavailable for {self.cfg.divert_after_s:g} s during the "
+                             f"precision landing: {gate.reason}")
+                self._gate_closed_since = self.clock()
             time.sleep(0.05)
 
     def _take_over_in_flight(self) -> None:
@@ -693,7 +784,7 @@ class OnboardApp:
         else:
             self._take_over_in_flight()
         self._reserve(Intent.LANDING)
-        self._wait_ready()
+        self._wait_ready(landing=True)
         self._land_t0 = self.clock()
         self.emit("landing_start", mode=cfg.fly_mode.value)
         if cfg.fly_mode is FlyMode.OWN:
@@ -726,12 +817,15 @@ class OnboardApp:
                     pass  # keep the session while the vehicle is still in the air under the autopilot's control
             except KeyboardInterrupt:
                 self.outcome, self.outcome_reason = Outcome.STOPPED, "interrupted"
+            if self.outcome is Outcome.DIVERT:
+                return 3
             return 0 if self.outcome in (Outcome.LANDED, Outcome.STOPPED) else 1
         finally:
             self._stop.set()
             for th in threads:
                 th.join(timeout=2.0)
             self.emit("result", outcome=(self.outcome or Outcome.ERROR).value, reason=self.outcome_reason,
+                      divert=self.divert_target,
                       latency=self.latency.summary(self.cfg.speed), frames=self.frames, fixes=self.fixes,
                       vision_reasons=self.vision_reasons,
                       sent=dict(self.link.sent_counts) if self.link else {})

@@ -182,3 +182,23 @@ def fresh_world(tmp_path):
         w = World(tmp_path, pad)
         yield w
         w.stop_all()
+
+
+@pytest.fixture
+def make_world(tmp_path):
+    """``make_world(pad)``: a World around a pad the test started itself (several pads, a registry)."""
+    worlds: list[World] = []
+
+    def make(pad) -> World:
+        w = World(tmp_path, pad)
+        worlds.append(w)
+        return w
+
+    yield make
+    for w in worlds:
+        w.stop_all()
+
+
+@pytest.fixture
+def pad_time_scale() -> float:
+    return PAD_TIME_SCALE
