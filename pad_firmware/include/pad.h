@@ -143,6 +143,11 @@ void pad_tick(pad_t *pad);
 /* Register access, the same path Modbus uses (mb_regs_ops_t contract). */
 pad_err_t pad_regs_read(pad_t *pad, mb_table_t table, uint16_t addr, uint16_t count, uint16_t *out);
 pad_err_t pad_regs_write(pad_t *pad, uint16_t addr, uint16_t count, const uint16_t *values);
+/* All-or-nothing validation of a multi-register write: ``check`` is called for each word; the
+ * first PAD_ERR_MB_ILLEGAL_ADDRESS (02) is returned at once, else any other error (03), else OK.
+ * Shared by the core's holding block and a port's extension blocks (ext_write). */
+pad_err_t pad_regs_check_all(uint16_t addr, uint16_t count, const uint16_t *values,
+                             pad_err_t (*check)(uint16_t addr, uint16_t value));
 
 /* Set the power limit (mW, clamped to 10 W). A lower limit takes effect at once: outputs are
  * scaled down before this returns, so no later measurement exceeds it. */

@@ -256,6 +256,21 @@ static void holding_apply(pad_t *pad, uint16_t addr, uint16_t v) {
     }
 }
 
+pad_err_t pad_regs_check_all(uint16_t addr, uint16_t count, const uint16_t *values,
+                             pad_err_t (*check)(uint16_t addr, uint16_t value)) {
+    pad_err_t worst = PAD_OK;
+    for (uint16_t k = 0; k < count; k++) {
+        const pad_err_t err = check((uint16_t)(addr + k), values[k]);
+        if (err == PAD_ERR_MB_ILLEGAL_ADDRESS) {
+            return err;
+        }
+        if (err != PAD_OK) {
+            worst = err;
+        }
+    }
+    return worst;
+}
+
 pad_err_t pad_regs_write(pad_t *pad, uint16_t addr, uint16_t count, const uint16_t *values) {
     if (!in_range(addr, count, REGMAP_HR_BLOCK_CONFIG_START, HR_CONFIG_END)) {
         if (pad->hal->ext_write != NULL) {
@@ -264,18 +279,9 @@ pad_err_t pad_regs_write(pad_t *pad, uint16_t addr, uint16_t count, const uint16
         return PAD_ERR_MB_ILLEGAL_ADDRESS;
     }
     /* All or nothing: every word is checked before any is applied. 02 wins over 03. */
-    pad_err_t worst = PAD_OK;
-    for (uint16_t k = 0; k < count; k++) {
-        const pad_err_t err = holding_check((uint16_t)(addr + k), values[k]);
-        if (err == PAD_ERR_MB_ILLEGAL_ADDRESS) {
-            return err;
-        }
-        if (err != PAD_OK) {
-            worst = err;
-        }
-    }
-    if (worst != PAD_OK) {
-        return worst;
+    const pad_err_t err = pad_regs_check_all(addr, count, values, holding_check);
+    if (err != PAD_OK) {
+        return err;
     }
     for (uint16_t k = 0; k < count; k++) {
         holding_apply(pad, (uint16_t)(addr + k), values[k]);

@@ -116,18 +116,9 @@ pad_err_t sim_regs_write(void *arg, uint16_t addr, uint16_t count, const uint16_
     if (addr < REGMAP_HR_BLOCK_SIM_CONTROL_START || (uint32_t)addr + count > HR_SIM_END) {
         return PAD_ERR_MB_ILLEGAL_ADDRESS;
     }
-    pad_err_t worst = PAD_OK;
-    for (uint16_t k = 0; k < count; k++) {
-        const pad_err_t err = sim_check((uint16_t)(addr + k), values[k]);
-        if (err == PAD_ERR_MB_ILLEGAL_ADDRESS) {
-            return err;
-        }
-        if (err != PAD_OK) {
-            worst = err;
-        }
-    }
-    if (worst != PAD_OK) {
-        return worst;
+    const pad_err_t err = pad_regs_check_all(addr, count, values, sim_check);
+    if (err != PAD_OK) {
+        return err;
     }
     plant_t *pl = &h->plant;
     for (uint16_t k = 0; k < count; k++) {
