@@ -278,5 +278,8 @@ class ReadinessTracker:
         result, _ = assess(inputs, self._memory, self.config)
         return result
 
-    def reset(self) -> None:
-        self._memory = ReadinessMemory()
+    def reset(self, *, keep_was_ready: bool = False) -> None:
+        """Forget every marker's history. With ``keep_was_ready`` a pad that was READY stays
+        DEGRADED (contrast lost) until its markers are at contrast again: a polarity flip forced
+        by a warmer ground is a loss of contrast, not a warm-up from cold."""
+        self._memory = ReadinessMemory(was_ready=keep_was_ready and self._memory.was_ready)

@@ -291,7 +291,7 @@ class PadService:
             old, self.polarity = self.polarity, plan.polarity
             est = ", ".join(f"{k} {v:.1f} W" for k, v in plan.estimated_power_w.items())
             self.event("polarity", f"marker polarity {old.value} -> {plan.polarity.value} (estimated {est})", Severity.WARNING)
-            self.readiness.reset()
+            self.readiness.reset(keep_was_ready=True)
         return plan
 
     def _fresh_background(self) -> float | None:

@@ -62,6 +62,22 @@ def test_losing_contrast_after_ready_is_degraded():
     assert any("marker 1" in r for r in out[-1].reasons)
 
 
+def test_a_polarity_flip_after_ready_stays_degraded_until_the_new_polarity_is_at_contrast():
+    tr = ReadinessTracker(CFG)
+    out = [tr.update(snap(i * DT_S, [BG_C + 8.0] * 4)) for i in range(10)]
+    assert out[-1].state is PadState.READY
+    tr.reset(keep_was_ready=True)  # the ground warmed: the service turns the markers cold
+    t0 = 5.0 + DT_S
+    cooling = [tr.update(snap(t0 + i * DT_S, [BG_C + 2.0 - 1.5 * i] * 4, polarity=Polarity.COLD)) for i in range(8)]
+    assert cooling[0].state is PadState.DEGRADED
+    assert any(r.startswith("lost contrast") for r in cooling[0].reasons)
+    at = [tr.update(snap(t0 + (8 + i) * DT_S, [BG_C - 8.0] * 4, polarity=Polarity.COLD)) for i in range(10)]
+    assert at[0].state is PadState.WARMING  # at contrast, holding
+    assert at[-1].state is PadState.READY
+    tr.reset()  # a plain reset forgets READY: the next shortfall is a warm-up, not a loss
+    assert tr.update(snap(20.0, [BG_C + 2.0] * 4)).state is PadState.WARMING
+
+
 def test_power_disagreement_is_degraded_with_the_reason():
     out = run([snap(i * DT_S, [BG_C + 8.0] * 4, supply_w=7.5, fw_w=5.0) for i in range(10)])
     assert out[-1].state is PadState.DEGRADED

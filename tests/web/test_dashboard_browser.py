@@ -274,7 +274,9 @@ def test_warm_ground_degrades_the_pad_then_cold_markers_make_it_ready(sim_pad, p
     r = httpx.post(sim_pad.http_url + "/api/sim/world", json={"background_c": ground_c + 6.0}, timeout=5)
     assert r.status_code == 200, r.text
     try:
-        page.wait_for_function("document.getElementById('state').dataset.state === 'DEGRADED'", timeout=10_000)
+        # the pad stays DEGRADED (contrast lost) until its cold markers are at contrast; the
+        # recorder keeps the state even if the page has moved on by the time this polls
+        page.wait_for_function("window.__seen.states.includes('DEGRADED')", timeout=20_000)
         page.screenshot(path=str(screenshot_dir / "13-ground-warmer-degraded.png"), full_page=False)
         wait_until(lambda: "cold" in page.inner_text("#marker-tiles"), 15, "cold markers in the tiles")
         wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY with cold markers")
