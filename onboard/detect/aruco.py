@@ -21,6 +21,11 @@ import numpy as np
 
 from protocol.messages import Marker
 
+try:  # the optional C kernel (setup.py builds it); the numpy code is the reference and fallback
+    from onboard.detect import _edges
+except ImportError:
+    _edges = None
+
 ARUCO_BORDER_BITS = 1
 
 
@@ -77,8 +82,32 @@ def hot_centroid_m(marker: Marker, mask_fraction: float = 0.0) -> np.ndarray:
 
 
 def refine_corners_by_edges(img: np.ndarray, corners: np.ndarray, inner_px: float, outer_px: float,
-                            min_contrast: float, max_shift_px: float = 1.5) -> np.ndarray:
+                            min_contrast: float, max_shift_px: float = 1.5, *,
+                            native: bool | None = None) -> np.ndarray:
     """Corners (4, 2) re-estimated from the marker's four outer edges.
+
+    The method is :func:`_refine_corners_by_edges_py`'s (the reference). ``native``: None runs the
+    C kernel ``onboard.detect._edges`` when it is built and ``img`` is a 2-D float32 array (the
+    same result to ~1e-9 px, some 30x faster), else the numpy code; True insists on the kernel
+    (RuntimeError when it is not built; the kernel raises TypeError/ValueError for arguments it
+    does not take); False always runs the numpy code.
+    """
+    if native is None:
+        native = _edges is not None and isinstance(img, np.ndarray) and img.dtype == np.float32 and img.ndim == 2
+    if not native:
+        return _refine_corners_by_edges_py(img, corners, inner_px, outer_px, min_contrast, max_shift_px)
+    if _edges is None:
+        raise RuntimeError("the native kernel onboard.detect._edges is not built "
+                           "(pip install -e . compiles it; python -m onboard.detect.native reports it)")
+    c = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+    res = _edges.refine(np.ascontiguousarray(img), np.ascontiguousarray(c), float(inner_px), float(outer_px),
+                        float(min_contrast), float(max_shift_px))
+    return c if res is None else np.array(res).reshape(4, 2)
+
+
+def _refine_corners_by_edges_py(img: np.ndarray, corners: np.ndarray, inner_px: float, outer_px: float,
+                                min_contrast: float, max_shift_px: float = 1.5) -> np.ndarray:
+    """Corners (4, 2) re-estimated from the marker's four outer edges (numpy; the reference).
 
     OpenCV's corner refinement looks at a small window around each corner, where blur pulls an
     L-shaped corner inwards by a few tenths of a pixel. Here each side is sampled along its whole
