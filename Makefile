@@ -37,7 +37,8 @@ system-deps:
 	  else echo "== missing Debian packages (not root, install by hand):$$missing"; fi; \
 	fi
 
-$(VENV)/.installed: pyproject.toml
+# setup.py builds the detector's native kernels (onboard/detect/_native/*.c) into the tree.
+$(VENV)/.installed: pyproject.toml setup.py $(wildcard onboard/detect/_native/*.c)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	@echo "== installing tland and its Python packages into $(VENV)"
 	@$(PIP) install -q --upgrade pip >/dev/null
@@ -85,4 +86,4 @@ demo: setup firmware
 	@$(TLAND) demo
 
 clean:
-	rm -rf build out artifacts
+	rm -rf build out artifacts onboard/detect/_*.so

@@ -47,6 +47,11 @@ from onboard.detect.aruco import corners_p, hot_centroid_m, marker_bits, refine_
 from onboard.estimate.projection import C_s_b, project_to_plane
 from protocol.messages import MarkerKind, PadInfo, Polarity
 
+try:  # the native stage 4 (onboard/detect/_native/blobs.c); the Python path below gives the same blobs
+    from onboard.detect import _blobs as _native_blobs
+except ImportError:  # pragma: no cover - a machine without a C compiler at install time
+    _native_blobs = None
+
 
 class DetectionMode(enum.Enum):
     NONE = "none"      # no valid height: nothing was tried
@@ -110,6 +115,8 @@ class DetectorConfig:
     """Re-fit the corners from the marker's whole outer edges (see onboard.detect.aruco)."""
     aruco_square_tolerance: float = 0.04
     """Sides and diagonals of the ArUco corners on the plane may differ by this fraction."""
+    native: bool = True
+    """Use the native kernels (onboard/detect/_native) when they are built; False = the Python path."""
     max_saturated_fraction: float = 0.5
     mask_fraction: float = 0.1
     """Share of the plate excess that its mask cells show (for the plate's hot centroid)."""
@@ -171,6 +178,13 @@ class _Blob:
     box: tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive)
     edge_px: int
     mass: float
+
+
+def _median(a: np.ndarray) -> float:
+    """Median of a 1-D array (the upper one of the two middle values for an even count): a
+    partial sort, far cheaper than np.median on the few hundred pixels the detector samples."""
+    k = len(a) // 2
+    return float(np.partition(a, k)[k])
 
 
 def _num(v: object) -> float:
@@ -474,7 +488,7 @@ class PadDetector:
         """Temporal + fixed-pattern noise sigma of the frame from a sparse grid (MAD of neighbour differences)."""
         g = img[3::12, 5::12].astype(np.float32)
         d = (g[:, 1:] - g[:, :-1]).ravel()
-        mad = float(np.median(np.abs(d - np.median(d))))
+        mad = _median(np.abs(d - _median(d)))
         return max(1.4826 * mad / math.sqrt(2.0), 0.3)
 
     def _signal(self, sub: np.ndarray, local: bool, sigma: float | None = None,
@@ -488,21 +502,30 @@ class PadDetector:
             bg = cv2.resize(small, (ww, hh), interpolation=cv2.INTER_LINEAR)
             diff = cv2.subtract(sub, bg) if self._sign > 0 else cv2.subtract(bg, sub)
         else:
-            step = max(1, int(math.sqrt(hh * ww / 2000)))
-            med = float(np.median(sub[::step, ::step]))
+            step = max(1, int(math.sqrt(hh * ww / 1000)))
+            med = _median(sub[::step, ::step].ravel())
             diff = cv2.subtract(sub, (med, 0.0, 0.0, 0.0)) if self._sign > 0 else cv2.subtract((med, 0.0, 0.0, 0.0), sub)
         if sigma is not None:
             return diff, sigma
         # noise: MAD of about 1500 pixels (hot markers are a small share of them)
         step = max(1, int(math.sqrt(hh * ww / 1500)))
         s = diff[1::step, 1::step].ravel()
-        med = float(np.median(s))
-        sigma = 1.4826 * float(np.median(np.abs(s - med)))
+        med = _median(s)
+        sigma = 1.4826 * _median(np.abs(s - med))
         return diff, max(sigma, 0.3)
 
     # ---- 4. components ---------------------------------------------------------------------
     def _components(self, sig: np.ndarray, thr: float, wthr: float, x0: int, y0: int, max_edge_px: float | None,
                     centroids: bool = True) -> list[_Blob]:
+        if self.config.native and _native_blobs is not None:
+            found = _native_blobs.components(sig, float(thr), float(wthr), float(max_edge_px or 0.0), centroids,
+                                             self.config.max_components)
+            return [_Blob(u + x0, v + y0, (bx0 + x0, by0 + y0, bx1 + x0, by1 + y0), e, m)
+                    for u, v, bx0, by0, bx1, by1, e, m in found]
+        return self._components_py(sig, thr, wthr, x0, y0, max_edge_px, centroids)
+
+    def _components_py(self, sig: np.ndarray, thr: float, wthr: float, x0: int, y0: int, max_edge_px: float | None,
+                       centroids: bool = True) -> list[_Blob]:
         binary = cv2.compare(sig, (float(thr), 0.0, 0.0, 0.0), cv2.CMP_GT)
         # outer contours only: a connected blob's box, and the plate's inner cells (inside its heated
         # margin ring) are not separate candidates; much cheaper than a full labelling
@@ -527,8 +550,10 @@ class PadDetector:
             x, y, w, h = int(bx[k]), int(by[k]), int(bw[k]), int(bh[k])
             e = max(w, h)
             cx, cy = x + 0.5 * w, y + 0.5 * h
-            # small components inside a much larger one's box are the plate's inner cells
-            if any(be > 2 * e and bx0 <= cx <= bx1 and by0 <= cy <= by1 for bx0, by0, bx1, by1, be in boxes):
+            # components inside a larger one's box, or small ones with their centre in a much larger
+            # one's box, are the plate's inner cells
+            if any((be > e and bx0 <= x and x + w <= bx1 and by0 <= y and y + h <= by1)
+                   or (be > 2 * e and bx0 <= cx <= bx1 and by0 <= cy <= by1) for bx0, by0, bx1, by1, be in boxes):
                 continue
             boxes.append((x, y, x + w, y + h, e))
             if not centroids:
