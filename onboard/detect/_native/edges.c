@@ -21,10 +21,9 @@
  * float32 (no INTER_TAB_SIZE quantisation: the new warp kernels interpolate with the exact
  * fraction, checked numerically against the installed cv2), then
  *     v0 = fma(fx, p01 - p00, p00); v1 = fma(fx, p11 - p10, p10); v = fma(fy, v1 - v0, v0)
- * in float32, the fused multiply-add of OpenCV's AVX2 path. fma32() below forms it in double,
- * which is exact for the product and differs from a true fma only when the double sum lands on a
- * float32 rounding tie (about 2^-29 of cases); on a CPU where OpenCV takes a non-FMA path the
- * profiles differ in the last float bit, far below the 1e-4 px the results are held to.
+ * in float32, with the fused multiply-add of OpenCV's AVX2/AVX-512 path (bit-identical samples on
+ * such a CPU, checked against the installed cv2); where OpenCV takes a non-FMA SIMD path its
+ * samples differ from these in the last float bit, far below the 1e-4 px the results are held to.
  * Everything after sampling is double precision, in numpy's order of operations.
  */
 #define PY_SSIZE_T_CLEAN
@@ -38,7 +37,7 @@
 
 static float fma32(float a, float b, float c)
 {
-    return (float)((double)a * (double)b + (double)c);
+    return fmaf(a, b, c); /* C99 fused multiply-add: one rounding, the hardware instruction via libm */
 }
 
 static Py_ssize_t clamp_index(Py_ssize_t i, Py_ssize_t n)
@@ -53,13 +52,26 @@ static float sample(const float *img, Py_ssize_t rows, Py_ssize_t cols, float x,
 {
     if (!(x >= -1.0f)) x = -1.0f; else if (x > (float)cols) x = (float)cols;
     if (!(y >= -1.0f)) y = -1.0f; else if (y > (float)rows) y = (float)rows;
-    float xf = floorf(x), yf = floorf(y);
-    Py_ssize_t ix = (Py_ssize_t)xf, iy = (Py_ssize_t)yf;
-    float ax = x - xf, ay = y - yf;
-    Py_ssize_t x0 = clamp_index(ix, cols), x1 = clamp_index(ix + 1, cols);
-    Py_ssize_t y0 = clamp_index(iy, rows), y1 = clamp_index(iy + 1, rows);
-    float p00 = img[y0 * cols + x0], p01 = img[y0 * cols + x1];
-    float p10 = img[y1 * cols + x0], p11 = img[y1 * cols + x1];
+    /* floor without a libm call (floorf is not inlined for baseline x86-64) */
+    Py_ssize_t ix = (Py_ssize_t)x, iy = (Py_ssize_t)y;
+    ix -= (float)ix > x;
+    iy -= (float)iy > y;
+    float ax = x - (float)ix, ay = y - (float)iy;
+    float p00, p01, p10, p11;
+    if (ix >= 0 && ix < cols - 1 && iy >= 0 && iy < rows - 1) {
+        const float *row = img + iy * cols + ix;
+        p00 = row[0];
+        p01 = row[1];
+        p10 = row[cols];
+        p11 = row[cols + 1];
+    } else {
+        Py_ssize_t x0 = clamp_index(ix, cols), x1 = clamp_index(ix + 1, cols);
+        Py_ssize_t y0 = clamp_index(iy, rows), y1 = clamp_index(iy + 1, rows);
+        p00 = img[y0 * cols + x0];
+        p01 = img[y0 * cols + x1];
+        p10 = img[y1 * cols + x0];
+        p11 = img[y1 * cols + x1];
+    }
     float v0 = fma32(ax, p01 - p00, p00);
     float v1 = fma32(ax, p11 - p10, p10);
     return fma32(ay, v1 - v0, v0);
