@@ -15,11 +15,19 @@ exercised as in flight. Each frame is then timed single-threaded (``cv2.setNumTh
 Each frame's wall time and this thread's CPU time are both recorded: on a shared machine the
 wall time includes waiting for a core, the CPU time is the work itself.
 
+Then one whole landing (:func:`landing_heights`: the guidance's default descent from 15 m, the
+refine hover and the touchdown, 10 Hz) goes through both pipelines frame by frame, in flight order,
+so the lock is carried as in flight; the sums of CPU time give the speed-up per landing. The naive
+baseline is cheap close to the pad (a small, clean scene) and expensive above 4 m, where its
+full-frame ArUco search finds hundreds of candidates in the ground noise; tland spends most of
+its time close to the pad (sub-pixel edge refinement, the estimator). So both figures are
+printed: per mode at p50, and per landing, which is what a flight costs.
+
 Then a 300-frame recording is written to a temporary directory and ``tland replay`` is run on
 it as a child process; its peak resident set size (``ru_maxrss`` of the child) is reported.
 
-Targets (issue 5): blobs p50 <= 2 ms, mixed p50 <= 4 ms, >= 5x faster than the baseline,
-replay peak RSS <= 250 MB.
+Targets (issue 5): blobs p50 <= 2 ms, mixed p50 <= 4 ms, >= 5x faster than the baseline (checked
+per landing; the per-mode figure is printed beside it), replay peak RSS <= 250 MB.
 """
 
 from __future__ import annotations
@@ -40,21 +48,48 @@ import numpy as np
 
 from onboard.camera.model import boson640
 from onboard.estimate.measurement import EstimateMethod
+from onboard.guidance.machine import GuidanceConfig
 from onboard.perception import Perception
 from protocol.messages import default_pad_info
 from sim.render.renderer import RenderConfig, ThermalRenderer, VehiclePose, agc_8bit
 from sim.scenarios import BACKGROUND_C, make_scenario, marker_temps, write_recording
 
 MODES = (("aruco", 0.6), ("mixed", 2.5), ("blobs", 10.0))
+FRAME_RATE_HZ = 10.0
 
 
-def _frames(height_m: float, n: int, seed: int) -> list[tuple[np.ndarray, float, float, float]]:
+def landing_heights(g: GuidanceConfig | None = None, rate_hz: float = FRAME_RATE_HZ) -> list[float]:
+    """Radar heights of the camera frames of one landing as the guidance flies it (its defaults):
+    descent at ``max_descent_mps`` from ``takeoff_height_m`` to ``refine_height_m``, the refine
+    hover at ``refine_hover_height_m`` (``refine_settle_s`` plus 1 s to settle), then the touchdown
+    at ``touchdown_speed_mps`` down to ``ground_height_m`` + 0.1 m (below that the landing is committed)."""
+    g = g or GuidanceConfig()
+    dt = 1.0 / rate_hz
+    out: list[float] = []
+    h = g.takeoff_height_m
+    while h > g.refine_height_m:
+        out.append(h)
+        h -= g.max_descent_mps * dt
+    while h > g.refine_hover_height_m:
+        out.append(h)
+        h -= g.touchdown_speed_mps * dt
+    out += [g.refine_hover_height_m] * int(round((g.refine_settle_s + 1.0) * rate_hz))
+    h = g.refine_hover_height_m
+    while h > g.ground_height_m + g.touchdown_commit_m:
+        out.append(h)
+        h -= g.touchdown_speed_mps * dt
+    return out
+
+
+def _frames(height_m: float | list[float], n: int, seed: int) -> list[tuple[np.ndarray, float, float, float]]:
+    """``n`` frames at one height, or one frame per height of a list (``n`` ignored)."""
     cam = boson640()
     pad = default_pad_info()
     r = ThermalRenderer(cam, pad, RenderConfig(), seed=seed)
     temps = marker_temps(pad)
+    heights = list(height_m) if isinstance(height_m, (list, tuple)) else [float(height_m)] * n
     out = []
-    for k in range(n):
+    for k, height_m in enumerate(heights):
         t = 0.1 * k
         roll = math.radians(2.0) * math.sin(1.3 * t)
         pitch = math.radians(1.5) * math.cos(0.9 * t)
@@ -166,6 +201,34 @@ def bench_modes(n: int, seed: int) -> dict[str, Any]:
     return res
 
 
+def bench_landing(seed: int, guidance: GuidanceConfig | None = None) -> dict[str, Any]:
+    """Every frame of one landing (:func:`landing_heights`), in flight order, through both pipelines."""
+    cam = boson640()
+    pad = default_pad_info()
+    fr = _frames(landing_heights(guidance), 0, seed)
+    perc = Perception(cam, pad, EstimateMethod.IMU)
+    base = NaiveBaseline()
+    for img, hh, r, p in fr[:3]:
+        perc.process(img, 0.0, hh, r, p)
+        base.process(img)
+    perc.reset()
+    ours, naive, modes, ok = [], [], [], 0
+    for k, (img, hh, r, p) in enumerate(fr):
+        c0 = time.thread_time()
+        out = perc.process(img, 0.1 * k, hh, r, p)
+        ours.append(time.thread_time() - c0)
+        ok += out.measurement is not None
+        modes.append(out.detection.mode.value)
+    for img, *_ in fr:
+        c0 = time.thread_time()
+        base.process(img)
+        naive.append(time.thread_time() - c0)
+    per_mode = {m: sum(1 for x in modes if x == m) for m in ("blobs", "mixed", "aruco")}
+    return {"frames": len(fr), "flight_s": len(fr) / FRAME_RATE_HZ, "detected": ok, "frames_per_mode": per_mode,
+            "cpu_total_ms": 1e3 * sum(ours), "baseline_cpu_total_ms": 1e3 * sum(naive),
+            "cpu_max_ms": 1e3 * max(ours), "speedup": sum(naive) / max(sum(ours), 1e-12)}
+
+
 def bench_replay_rss(n_frames: int, seed: int) -> dict[str, Any]:
     cam = boson640()
     with tempfile.TemporaryDirectory(prefix="tland-bench-") as tmp:
@@ -225,7 +288,15 @@ def main(argv: list[str]) -> int:
     print(f"all modes: tland mean {overall['mean_ms']:.2f} ms; naive mean {overall['baseline_linear_mean_ms']:.2f} ms "
           f"(linear AGC, {overall['speedup_linear_mean']:.1f}x), {overall['baseline_camera_agc_mean_ms']:.2f} ms "
           f"(camera AGC, {overall['speedup_camera_agc_mean']:.1f}x)")
-    result: dict[str, Any] = {"modes": modes, "overall": overall, "load_average": os.getloadavg()[0]}
+    landing = bench_landing(args.seed)
+    fpm = landing["frames_per_mode"]
+    print(f"one landing ({landing['flight_s']:.1f} s of flight from {GuidanceConfig().takeoff_height_m:g} m at "
+          f"{FRAME_RATE_HZ:g} Hz: {landing['frames']} frames, {fpm['blobs']} blobs / {fpm['mixed']} mixed / "
+          f"{fpm['aruco']} aruco, {landing['detected']} fixes): tland {landing['cpu_total_ms']:.0f} ms CPU in all "
+          f"(worst frame {landing['cpu_max_ms']:.1f} ms), naive-lin {landing['baseline_cpu_total_ms']:.0f} ms: "
+          f"{landing['speedup']:.1f}x")
+    result: dict[str, Any] = {"modes": modes, "overall": overall, "landing": landing,
+                              "load_average": os.getloadavg()[0]}
     if args.replay_frames > 0:
         rss = bench_replay_rss(args.replay_frames, args.seed)
         result["replay"] = rss
@@ -234,6 +305,7 @@ def main(argv: list[str]) -> int:
               f"({rss['replay_measurements']} measurements)")
     t = {"blobs_p50_le_2ms": modes["blobs"]["p50_ms"] <= 2.0, "mixed_p50_le_4ms": modes["mixed"]["p50_ms"] <= 4.0,
          "blobs_cpu_p50_le_2ms": modes["blobs"]["cpu_p50_ms"] <= 2.0, "mixed_cpu_p50_le_4ms": modes["mixed"]["cpu_p50_ms"] <= 4.0,
+         "speedup_ge_5x_linear_agc_landing": landing["speedup"] >= 5.0,
          "speedup_ge_5x_linear_agc_every_mode": all(r["speedup_p50"] >= 5.0 for r in modes.values()),
          "speedup_ge_5x_camera_agc_every_mode": all(r["speedup_camera_agc_p50"] >= 5.0 for r in modes.values())}
     if "replay" in result:

@@ -84,11 +84,14 @@ def frame_signature(frame: np.ndarray) -> np.ndarray:
 
 
 def frames_identical(a: np.ndarray | None, b: np.ndarray) -> bool:
-    """Same signature (see :func:`frame_signature`); ``a`` is a previous signature."""
+    """Same signature (see :func:`frame_signature`); ``a`` is a previous signature. Two real
+    exposures differ within the first rows, so the whole signature is compared only when those agree."""
     if a is None or not isinstance(b, np.ndarray) or b.ndim != 2 or a.dtype != b.dtype:
         return False
     sb = b[1::3, 1::3]
-    return a.shape == sb.shape and bool(np.array_equal(a, sb))
+    if a.shape != sb.shape or not np.array_equal(a[:4], sb[:4]):
+        return False
+    return bool(np.array_equal(a, sb))
 
 
 class Perception:

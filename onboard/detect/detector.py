@@ -109,7 +109,8 @@ class DetectorConfig:
     aruco_min_crop_px: int = 72
     """Small crops are upscaled to at least this edge before ArUco runs on them."""
     aruco_max_crop_px: int = 128
-    """Large crops (a plate close to the camera) are downscaled to this edge for the ArUco search."""
+    """Large crops (a plate close to the camera) are decimated by an integer factor to at most this
+    edge for the ArUco search."""
     aruco_full_frame_fallback: bool = True
     aruco_edge_refine: bool = True
     """Re-fit the corners from the marker's whole outer edges (see onboard.detect.aruco)."""
@@ -612,8 +613,11 @@ class PadDetector:
             scale = float(math.ceil(c.aruco_min_crop_px / edge))
             img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
         elif edge > 1.5 * c.aruco_max_crop_px:
-            scale = c.aruco_max_crop_px / edge
-            img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+            # an integer decimation: OpenCV's area resize has a fast path for it (about 30x faster)
+            n = int(math.ceil(edge / c.aruco_max_crop_px))
+            hh, ww = (crop.shape[0] // n) * n, (crop.shape[1] // n) * n
+            scale = 1.0 / n
+            img = cv2.resize(u8[:hh, :ww], (ww // n, hh // n), interpolation=cv2.INTER_AREA)
         else:
             img = u8
         corners, ids, _ = self._aruco.detectMarkers(img)
