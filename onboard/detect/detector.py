@@ -109,8 +109,8 @@ class DetectorConfig:
     aruco_min_crop_px: int = 72
     """Small crops are upscaled to at least this edge before ArUco runs on them."""
     aruco_max_crop_px: int = 128
-    """Large crops (a plate close to the camera) are decimated by an integer factor to at most this
-    edge for the ArUco search."""
+    """Large crops (a plate close to the camera) are decimated by an integer factor (at least 2) to
+    about this edge for the ArUco search."""
     aruco_full_frame_fallback: bool = True
     aruco_edge_refine: bool = True
     """Re-fit the corners from the marker's whole outer edges (see onboard.detect.aruco)."""
@@ -614,7 +614,7 @@ class PadDetector:
             img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
         elif edge > 1.5 * c.aruco_max_crop_px:
             # an integer decimation: OpenCV's area resize has a fast path for it (about 30x faster)
-            n = int(math.ceil(edge / c.aruco_max_crop_px))
+            n = max(2, int(round(edge / c.aruco_max_crop_px)))
             hh, ww = (crop.shape[0] // n) * n, (crop.shape[1] // n) * n
             scale = 1.0 / n
             img = cv2.resize(u8[:hh, :ww], (ww // n, hh // n), interpolation=cv2.INTER_AREA)
@@ -642,7 +642,8 @@ class PadDetector:
                 cell_px = float(np.mean(np.hypot(*(pts - np.roll(pts, 1, axis=0)).T))) / marker_bits(self._plate).shape[0]
                 margin_px = cell_px * marker_bits(self._plate).shape[0] * self._plate.margin_m / self._plate.size_m
                 contrast = 0.2 * (hi - lo)
-                pts = refine_corners_by_edges(crop, pts, cell_px, margin_px if margin_px > 0 else cell_px, contrast)
+                pts = refine_corners_by_edges(crop, pts, cell_px, margin_px if margin_px > 0 else cell_px, contrast,
+                                              max_shift_px=max(1.5, 1.5 / scale), native=None if c.native else False)
             return pts + np.array([ox, oy])
         return None
 
