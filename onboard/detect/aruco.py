@@ -88,7 +88,7 @@ def refine_corners_by_edges(img: np.ndarray, corners: np.ndarray, inner_px: floa
 
     The method is :func:`_refine_corners_by_edges_py`'s (the reference). ``native``: None runs the
     C kernel ``onboard.detect._edges`` when it is built and ``img`` is a 2-D float32 array (the
-    same result to ~1e-9 px, some 30x faster), else the numpy code; True insists on the kernel
+    same corners to ~1e-13 px, 10-20x faster per call), else the numpy code; True insists on the kernel
     (RuntimeError when it is not built; the kernel raises TypeError/ValueError for arguments it
     does not take); False always runs the numpy code.
     """
