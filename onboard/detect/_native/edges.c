@@ -45,13 +45,15 @@ static Py_ssize_t clamp_index(Py_ssize_t i, Py_ssize_t n)
     return i < 0 ? 0 : (i >= n ? n - 1 : i);
 }
 
-/* One bilinear sample with replicated borders. Coordinates outside [-1, n] give the same value as
- * the clamped coordinate (both neighbours are the border pixel), so clamping first only keeps the
- * integer conversion defined. */
-static float sample(const float *img, Py_ssize_t rows, Py_ssize_t cols, float x, float y)
+/* One bilinear sample with replicated borders at the float32 rounding of (xd, yd), as cv2.remap
+ * reads a float32 map. Coordinates outside [-1, n] give the same value as the clamped coordinate
+ * (both neighbours are the border pixel), so clamping first (in double, before the conversion to
+ * float) only keeps every conversion defined. */
+static float sample(const float *img, Py_ssize_t rows, Py_ssize_t cols, double xd, double yd)
 {
-    if (!(x >= -1.0f)) x = -1.0f; else if (x > (float)cols) x = (float)cols;
-    if (!(y >= -1.0f)) y = -1.0f; else if (y > (float)rows) y = (float)rows;
+    if (!(xd >= -1.0)) xd = -1.0; else if (xd > (double)cols) xd = (double)cols;
+    if (!(yd >= -1.0)) yd = -1.0; else if (yd > (double)rows) yd = (double)rows;
+    float x = (float)xd, y = (float)yd;
     /* floor without a libm call (floorf is not inlined for baseline x86-64) */
     Py_ssize_t ix = (Py_ssize_t)x, iy = (Py_ssize_t)y;
     ix -= (float)ix > x;
@@ -195,9 +197,7 @@ static PyObject *refine_impl(const float *img, Py_ssize_t rows, Py_ssize_t cols,
             double px = a[0] + ts[i] * ddx[s], py = a[1] + ts[i] * ddy[s];
             double prof[MAX_K], sgn[MAX_K];
             for (int j = 0; j < k; j++) {
-                float sx = (float)(px + offs[j] * nx[s]);
-                float sy = (float)(py + offs[j] * ny[s]);
-                prof[j] = (double)sample(img, rows, cols, sx, sy);
+                prof[j] = (double)sample(img, rows, cols, px + offs[j] * nx[s], py + offs[j] * ny[s]);
             }
             double inner = (prof[0] + prof[1]) / 2.0;
             double outer = (prof[k - 2] + prof[k - 1]) / 2.0;

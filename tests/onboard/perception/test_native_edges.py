@@ -306,3 +306,15 @@ def test_wrapper_native_true_requires_the_kernel(edges, monkeypatch):
         refine_corners_by_edges(img, truth, 3.0, 3.0, 2.0, native=True)
     assert np.array_equal(refine_corners_by_edges(img, truth, 3.0, 3.0, 2.0),
                           _refine_corners_by_edges_py(img, truth, 3.0, 3.0, 2.0))
+
+
+@pytest.mark.parametrize("scale", [1e6, 1e30, 1e300])
+def test_corners_far_off_the_image_and_odd_pixels_never_crash(edges, scale):
+    img = np.array([[0.0, np.inf], [-np.inf, np.nan]], np.float32)
+    c = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]) * scale
+    for im in (img, np.ones((1, 1), np.float32), np.ones((1, 300), np.float32)):
+        out = edges.refine(im, c, 2.0, 2.0, 0.0, 1.5)
+        assert out is None or (isinstance(out, tuple) and len(out) == 8)
+    # a tall, one-pixel-wide image reads its single column everywhere: no edges, no crossings
+    assert edges.refine(np.arange(64, dtype=np.float32).reshape(64, 1), np.array([[0.0, 10.0], [0.0, 30.0],
+                        [-20.0, 30.0], [-20.0, 10.0]]), 2.0, 2.0, 0.5, 1.5) is None
