@@ -111,6 +111,9 @@ class DetectorConfig:
     aruco_max_crop_px: int = 128
     """Large crops (a plate close to the camera) are decimated by an integer factor (at least 2) to
     about this edge for the ArUco search."""
+    aruco_threshold_window_px: int = 7
+    """The one adaptive-threshold window of the ArUco search on the normalised crop (odd, >= 3;
+    with ``aruco_edge_refine`` only, else OpenCV's default scales)."""
     aruco_full_frame_fallback: bool = True
     aruco_edge_refine: bool = True
     """Re-fit the corners from the marker's whole outer edges (see onboard.detect.aruco)."""
@@ -134,6 +137,8 @@ class DetectorConfig:
             problems.append("threshold_sigma and weight_sigma must be > 0")
         if self.size_tolerance < 1.0:
             problems.append("size_tolerance must be >= 1")
+        if self.aruco_threshold_window_px < 3 or self.aruco_threshold_window_px % 2 == 0:
+            problems.append("aruco_threshold_window_px must be odd and >= 3")
         if self.min_outer_blobs < 1:
             problems.append("min_outer_blobs must be >= 1")
         if problems:
@@ -229,6 +234,13 @@ class PadDetector:
             params = cv2.aruco.DetectorParameters()
             params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
             params.cornerRefinementWinSize = 3
+            if self.config.aruco_edge_refine:
+                # the crops are normalised (72..~190 px, the marker a bit over half of it, so 6-20 px
+                # cells): one adaptive-threshold scale finds it; OpenCV's default tries 3, 13 and 23 px
+                # and costs 2-3x as much. Without the edge refinement OpenCV's corners are the result,
+                # and its several scales give better ones.
+                params.adaptiveThreshWinSizeMin = self.config.aruco_threshold_window_px
+                params.adaptiveThreshWinSizeMax = self.config.aruco_threshold_window_px
             params.detectInvertedMarker = self._plate.polarity is Polarity.COLD
             self._aruco = cv2.aruco.ArucoDetector(dictionary, params)
             self._plate_world = hot_centroid_m(self._plate, self.config.mask_fraction)
