@@ -17,8 +17,8 @@ Repeated frames: a thermal camera freezes its output during flat-field correctio
 0.5 s on a Boson) and a stalled driver may hand out the last frame again. A frame identical to
 the previous one gives no measurement (reason "repeated frame ...") and ``repeated=True``, so the
 EKF does not count the same exposure twice. (A perfectly noise-free synthetic camera at rest
-would also be flagged; a real sensor always has temporal noise.) The comparison uses every third
-pixel of every third row, so it costs far less than a frame copy.
+would also be flagged; a real sensor always has temporal noise.) The comparison uses every 7th
+pixel of every 7th row, so it costs far less than a frame copy.
 """
 
 from __future__ import annotations
@@ -79,8 +79,9 @@ class PerceptionResult:
 
 
 def frame_signature(frame: np.ndarray) -> np.ndarray:
-    """A strided sample of about 1/9 of the pixels: with temporal noise, two exposures never share it."""
-    return np.ascontiguousarray(frame[1::3, 1::3])
+    """A strided sample of about 1/49 of the pixels (6,700 of a 640 x 512 frame): with temporal
+    noise, two exposures never share it."""
+    return np.ascontiguousarray(frame[1::7, 1::7])
 
 
 def frames_identical(a: np.ndarray | None, b: np.ndarray) -> bool:
@@ -88,7 +89,7 @@ def frames_identical(a: np.ndarray | None, b: np.ndarray) -> bool:
     exposures differ within the first rows, so the whole signature is compared only when those agree."""
     if a is None or not isinstance(b, np.ndarray) or b.ndim != 2 or a.dtype != b.dtype:
         return False
-    sb = b[1::3, 1::3]
+    sb = b[1::7, 1::7]
     if a.shape != sb.shape or not np.array_equal(a[:4], sb[:4]):
         return False
     return bool(np.array_equal(a, sb))

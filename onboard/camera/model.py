@@ -27,6 +27,7 @@ JSON file format (``camera.json`` in a recording)::
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -139,7 +140,7 @@ class CameraModel:
         n = self.undistort_px(edge)
         return float(math.degrees(math.atan(abs(n[0, 0])) + math.atan(abs(n[1, 0]))))
 
-    @property
+    @functools.cached_property
     def is_distorted(self) -> bool:
         return bool(np.any(self.dist != 0.0))
 

@@ -203,11 +203,20 @@ def _num(v: object) -> float:
 
 def _yaw_fit(a: np.ndarray, b: np.ndarray) -> float:
     """Yaw psi with b ~ R(psi) a (2-D Kabsch on centred point sets)."""
-    a = a - a.mean(axis=0)
-    b = b - b.mean(axis=0)
-    s = float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
-    c = float(np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
-    return math.atan2(s, c)
+    m = (a - a.mean(axis=0)).T @ (b - b.mean(axis=0))
+    return math.atan2(float(m[0, 1] - m[1, 0]), float(m[0, 0] + m[1, 1]))
+
+
+# corner index pairs of the four sides and the two diagonals of a quadrilateral, and the factors
+# that make them all equal for a square
+_SQUARE_PAIRS = np.array([[0, 3], [1, 0], [2, 1], [3, 2], [0, 2], [1, 3]])
+_SQUARE_SCALE = np.array([1.0, 1.0, 1.0, 1.0, 1.0 / math.sqrt(2.0), 1.0 / math.sqrt(2.0)])
+
+
+def _side_lengths(pts: np.ndarray) -> np.ndarray:
+    """Lengths of the four sides of a (4, 2) quadrilateral."""
+    d = pts - pts[[3, 0, 1, 2]]
+    return np.sqrt((d * d).sum(axis=1))
 
 
 def _R2(psi: float) -> np.ndarray:
@@ -640,9 +649,9 @@ class PadDetector:
                 continue
             pts = cs.reshape(4, 2).astype(np.float64)
             pts = (pts + 0.5) / scale - 0.5  # back to crop pixel centres
+            sides = _side_lengths(pts)
             if scale < 1.0:
-                side = float(np.min(np.hypot(*(pts - np.roll(pts, 1, axis=0)).T)))
-                win = int(max(2, min(8, side / 12)))
+                win = int(max(2, min(8, float(sides.min()) / 12)))
                 p32 = pts.astype(np.float32).reshape(-1, 1, 2)
                 cv2.cornerSubPix(u8, p32, (win, win), (-1, -1),
                                  (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
@@ -650,9 +659,11 @@ class PadDetector:
                 # a refinement that wandered off (to an inner cell's corner) keeps the coarse corner
                 moved = np.hypot(*(refined - pts).T)
                 pts = np.where((moved < 1.0 / scale)[:, None], refined, pts)
+                sides = _side_lengths(pts)
             if c.aruco_edge_refine:
-                cell_px = float(np.mean(np.hypot(*(pts - np.roll(pts, 1, axis=0)).T))) / marker_bits(self._plate).shape[0]
-                margin_px = cell_px * marker_bits(self._plate).shape[0] * self._plate.margin_m / self._plate.size_m
+                n_cells = marker_bits(self._plate).shape[0]
+                cell_px = float(sides.mean()) / n_cells
+                margin_px = cell_px * n_cells * self._plate.margin_m / self._plate.size_m
                 contrast = 0.2 * (hi - lo)
                 pts = refine_corners_by_edges(crop, pts, cell_px, margin_px if margin_px > 0 else cell_px, contrast,
                                               max_shift_px=max(1.5, 1.5 / scale), native=None if c.native else False)
@@ -672,14 +683,15 @@ class PadDetector:
             return Detection(status=DetectStatus.NOT_FOUND, reason="ArUco corners do not meet the pad plane", **base)
         # the four corners must form a square on the plane (one corner refined onto an inner cell,
         # or a false marker, does not)
-        sides = np.hypot(*(pc[:, :2] - np.roll(pc[:, :2], 1, axis=0)).T)
-        diags = np.array([np.hypot(*(pc[0, :2] - pc[2, :2])), np.hypot(*(pc[1, :2] - pc[3, :2]))]) / math.sqrt(2.0)
-        both = np.concatenate([sides, diags])
-        if np.max(np.abs(both / both.mean() - 1.0)) > self.config.aruco_square_tolerance:
+        # four sides and the two diagonals / sqrt(2): all equal on a square
+        d = pc[_SQUARE_PAIRS[:, 0], :2] - pc[_SQUARE_PAIRS[:, 1], :2]
+        both = np.sqrt((d * d).sum(axis=1)) * _SQUARE_SCALE
+        mean = float(both.mean())
+        if float(np.abs(both / mean - 1.0).max()) > self.config.aruco_square_tolerance:
             return Detection(status=DetectStatus.NOT_FOUND, reason="ArUco corners are not a square on the pad plane", **base)
-        if abs(both.mean() / self._plate.size_m - 1.0) > 0.3:
+        if abs(mean / self._plate.size_m - 1.0) > 0.3:
             return Detection(status=DetectStatus.NOT_FOUND,
-                             reason=f"ArUco marker is {both.mean() * 100:.1f} cm, not {self._plate.size_m * 100:.0f} cm", **base)
+                             reason=f"ArUco marker is {mean * 100:.1f} cm, not {self._plate.size_m * 100:.0f} cm", **base)
         world_c = self._plate_corners
         psi = _yaw_fit(pc[:, :2], world_c[:, :2])
         R_inv = _R2(-psi)

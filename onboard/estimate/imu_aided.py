@@ -56,9 +56,8 @@ def yaw_from_points(a_s: np.ndarray, w_p: np.ndarray) -> float:
     """Yaw of S relative to P from matched 2-D points (circular mean of eq. 8, Kabsch form)."""
     a = a_s - a_s.mean(axis=0)
     w = w_p - w_p.mean(axis=0)
-    s = float(np.sum(a[:, 0] * w[:, 1] - a[:, 1] * w[:, 0]))
-    c = float(np.sum(a[:, 0] * w[:, 0] + a[:, 1] * w[:, 1]))
-    return math.atan2(s, c)
+    m = a.T @ w                  # [[sum ax wx, sum ax wy], [sum ay wx, sum ay wy]]
+    return math.atan2(float(m[0, 1] - m[1, 0]), float(m[0, 0] + m[1, 1]))
 
 
 def position_from_points(a_s: np.ndarray, w_p: np.ndarray, yaw_rad: float) -> np.ndarray:
@@ -80,14 +79,18 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
     uv = detection.image_points_px
     kinds = [getattr(k, "value", k) for k in detection.point_kinds]
     corner = np.array([k == "aruco_corner" for k in kinds], dtype=bool)
-    if len(corner) == len(a) and corner.sum() == 4 and (~corner).sum() >= 2:
+    n_corner = int(corner.sum())
+    if len(corner) == len(a) and n_corner == 4 and len(a) - n_corner >= 2:
         # With blobs in view, the ArUco plate enters as its centre (mean of the corners): corner
         # refinement pulls corners slightly inwards, which cancels in the mean but would bias the
         # pattern scale; the corners' short baselines add nothing to yaw next to the blobs.
-        a = np.vstack([a[corner].mean(axis=0), a[~corner]])
-        w = np.vstack([w[corner].mean(axis=0), w[~corner]])
-        uv = np.vstack([uv[corner].mean(axis=0), uv[~corner]])
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(w))):
+        # One matrix product: row 0 the corners' mean, then the other points.
+        others = np.flatnonzero(~corner)
+        M = np.zeros((1 + len(others), len(a)))
+        M[0, corner] = 0.25
+        M[np.arange(1, 1 + len(others)), others] = 1.0
+        a, w, uv = M @ a, M @ w, M @ uv
+    if not (np.isfinite(a).all() and np.isfinite(w).all()):
         return None
     spread = float(np.sum((a - a.mean(0)) ** 2))
     if spread < 1e-8:

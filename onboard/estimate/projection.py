@@ -44,8 +44,11 @@ def rot_z(a_rad: float) -> np.ndarray:
 
 
 def C_s_b(roll_rad: float, pitch_rad: float) -> np.ndarray:
-    """Body -> stabilized frame: roll and pitch only."""
-    return rot_y(pitch_rad) @ rot_x(roll_rad)
+    """Body -> stabilized frame: roll and pitch only, ``rot_y(pitch) @ rot_x(roll)`` written out
+    (it is needed several times per frame)."""
+    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
+    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
+    return np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
 
 
 def C_n_b(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
@@ -63,6 +66,9 @@ def euler_from_C_n_b(C: np.ndarray) -> tuple[float, float, float]:
 
 def wrap_pi(a_rad: float | np.ndarray) -> float | np.ndarray:
     """Wrap to (-pi, pi]."""
+    if isinstance(a_rad, (float, int)):
+        w_s = math.remainder(float(a_rad), 2.0 * math.pi)   # [-pi, pi]
+        return math.pi if w_s <= -math.pi else w_s
     w = np.mod(np.asarray(a_rad) + math.pi, 2.0 * math.pi) - math.pi
     w = np.where(w <= -math.pi, w + 2.0 * math.pi, w)
     return float(w) if np.ndim(w) == 0 else w
@@ -71,9 +77,8 @@ def wrap_pi(a_rad: float | np.ndarray) -> float | np.ndarray:
 def rays_s(camera: CameraModel, uv_px: np.ndarray, roll_rad: float, pitch_rad: float) -> np.ndarray:
     """Unit-free ray directions d_s (N, 3) of pixels in the stabilized frame (eq. 2 and 4)."""
     n = camera.undistort_px(uv_px)
-    d_c = np.column_stack([n, np.ones(len(n))])
     R = C_s_b(roll_rad, pitch_rad) @ camera.C_b_c
-    return d_c @ R.T
+    return n @ R[:, :2].T + R[:, 2]   # R [x, y, 1]
 
 
 def project_to_plane(camera: CameraModel, uv_px: np.ndarray, height_m: float, roll_rad: float,
@@ -84,15 +89,17 @@ def project_to_plane(camera: CameraModel, uv_px: np.ndarray, height_m: float, ro
     camera is invalid (its row is NaN).
     """
     uv = np.asarray(uv_px, dtype=np.float64).reshape(-1, 2)
-    d = rays_s(camera, uv, roll_rad, pitch_rad)
-    r = C_s_b(roll_rad, pitch_rad) @ camera.r_b_c_m
+    Csb = C_s_b(roll_rad, pitch_rad)
+    R = Csb @ camera.C_b_c
+    d = camera.undistort_px(uv) @ R[:, :2].T + R[:, 2]   # eq. 2 and 4: d_s = C_s_b C_b_c [x, y, 1]
+    r = Csb @ camera.r_b_c_m
     dz = d[:, 2]
-    ok = dz > 1e-6
-    t = np.full(len(uv), np.nan)
-    t[ok] = (height_m - r[2]) / dz[ok]
-    ok &= t > 0
-    p = r[None, :] + t[:, None] * d
-    p[~ok] = np.nan
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (height_m - r[2]) / dz
+    ok = (dz > 1e-6) & (t > 0)
+    p = r + t[:, None] * d
+    if not ok.all():
+        p[~ok] = np.nan
     return p, ok
 
 
