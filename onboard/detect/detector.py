@@ -415,15 +415,16 @@ class PadDetector:
     def _update_lock(self, det: Detection) -> None:
         pts = det.image_points_px
         W, H = self.camera.width_px, self.camera.height_px
-        span = float(np.max(np.ptp(pts, axis=0))) if len(pts) > 1 else 0.0
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        span = float((hi - lo).max())
         # room for motion between frames, and, when markers are missing, for the rest of the pad
         pad_px = max(self.pad_info.size_x_m, self.pad_info.size_y_m) * self.camera.focal_px / max(det.height_m, 0.1)
         missing = len(set(det.marker_ids.tolist())) < len(self.pad_info.markers)
         m = int(self.config.roi_margin_px + 0.1 * span + (0.5 * pad_px if missing and det.mode is not DetectionMode.ARUCO else 0))
-        x0 = max(0, int(pts[:, 0].min()) - m)
-        y0 = max(0, int(pts[:, 1].min()) - m)
-        x1 = min(W, int(pts[:, 0].max()) + m + 1)
-        y1 = min(H, int(pts[:, 1].max()) + m + 1)
+        x0 = max(0, int(lo[0]) - m)
+        y0 = max(0, int(lo[1]) - m)
+        x1 = min(W, int(hi[0]) + m + 1)
+        y1 = min(H, int(hi[1]) + m + 1)
         if (x1 - x0) * (y1 - y0) > 0.6 * W * H:
             self._lock_box = None  # no gain from a window that big
         else:
@@ -432,14 +433,16 @@ class PadDetector:
         self._lock_marker_boxes = None
         if not missing and det.mode is not DetectionMode.ARUCO:
             f = self.camera.focal_px / max(det.height_m, 0.1)
+            extent: dict[int, list[float]] = {}   # marker id -> [u_min, v_min, u_max, v_max]
+            for mid, (u, v) in zip(det.marker_ids.tolist(), pts.tolist()):
+                e = extent.setdefault(mid, [u, v, u, v])
+                e[0], e[1], e[2], e[3] = min(e[0], u), min(e[1], v), max(e[2], u), max(e[3], v)
             boxes = []
-            for mid in sorted(set(det.marker_ids.tolist())):
-                sel = det.marker_ids == mid
-                pu, pv = det.image_points_px[sel, 0], det.image_points_px[sel, 1]
+            for mid in sorted(extent):
+                u0, v0, u1, v1 = extent[mid]
                 half = 0.5 * self.pad_info.marker(mid).outer_size_m * f * self.config.size_tolerance
                 mm = int(self.config.roi_margin_px * 0.6 + half) + 3
-                boxes.append((max(0, int(pu.min()) - mm), max(0, int(pv.min()) - mm),
-                              min(W, int(pu.max()) + mm + 1), min(H, int(pv.max()) + mm + 1)))
+                boxes.append((max(0, int(u0) - mm), max(0, int(v0) - mm), min(W, int(u1) + mm + 1), min(H, int(v1) + mm + 1)))
             if sum((b[2] - b[0]) * (b[3] - b[1]) for b in boxes) < 0.5 * (x1 - x0) * (y1 - y0):
                 self._lock_marker_boxes = boxes
 
@@ -703,14 +706,16 @@ class PadDetector:
         world = [world_c]
         ps = [pc]
         used: set[int] = set()
+        cands = [(j, float(p_s[j, 0]), float(p_s[j, 1])) for j in range(len(blobs)) if is_blob[j] and valid[j]]
         for m in self._blobs:
             pred = centre_s + R_inv @ (np.array([m.x_m, m.y_m]) - centre_w)
-            tol = self._tol(h, float(np.hypot(m.x_m - centre_w[0], m.y_m - centre_w[1])))
+            px, py = float(pred[0]), float(pred[1])
+            tol = self._tol(h, math.hypot(m.x_m - centre_w[0], m.y_m - centre_w[1]))
             best, best_d = -1, tol
-            for j in range(len(blobs)):
-                if j in used or not is_blob[j] or not valid[j]:
+            for j, x, y in cands:
+                if j in used:
                     continue
-                d = float(np.hypot(*(p_s[j, :2] - pred)))
+                d = math.hypot(x - px, y - py)
                 if d < best_d:
                     best, best_d = j, d
             if best >= 0:
