@@ -92,10 +92,16 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
         a, w, uv = M @ a, M @ w, M @ uv
     if not (np.isfinite(a).all() and np.isfinite(w).all()):
         return None
-    spread = float(np.sum((a - a.mean(0)) ** 2))
+    # centred point sets and their 2x2 cross moment: yaw (Kabsch), pattern scale and spread all follow
+    abar, wbar = a.mean(axis=0), w.mean(axis=0)
+    ac, wc = a - abar, w - wbar
+    spread = float((ac * ac).sum())
     if spread < 1e-8:
         return None
-    psi = yaw_from_points(a, w)
+    m = ac.T @ wc
+    dot, cross = float(m[0, 0] + m[1, 1]), float(m[0, 1] - m[1, 0])
+    psi = math.atan2(cross, dot)                                        # = yaw_from_points(a, w)
+    c, s = math.cos(psi), math.sin(psi)
     h_radar = detection.height_m
     h = h_radar
     n = len(a)
@@ -105,11 +111,7 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
     if fuse_pattern_scale and n >= 2:
         # The pattern's size in S scales with the height used for the projection: a second, independent
         # height from pixels (least-squares scale k of the pad pattern, w' ~ k R a'), fused with the radar.
-        c0, s0 = math.cos(psi), math.sin(psi)
-        R0 = np.array([[c0, -s0], [s0, c0]])
-        ac0 = a - a.mean(axis=0)
-        wc0 = w - w.mean(axis=0)
-        k = float(np.sum(wc0 * (ac0 @ R0.T))) / spread
+        k = (c * dot + s * cross) / spread                              # sum w'.(R a') / sum |a'|^2
         r_s = C_s_b(detection.roll_rad, detection.pitch_rad) @ camera.r_b_c_m   # camera in S
         r_z = float(r_s[2])
         if 0.5 < k < 2.0 and h_radar - r_z > 0.05:
@@ -121,22 +123,21 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
             sh = math.sqrt(1.0 / (wr + wv))
             # p_s,xy - r_s,xy is proportional to (h - r_z): re-project with the fused height
             scale = (h - r_z) / (h_radar - r_z)
-            a = r_s[:2] + (a - r_s[:2]) * scale
-            spread = float(np.sum((a - a.mean(0)) ** 2))
-    xy = position_from_points(a, w, psi)
-
-    # covariance
-    J = ground_jacobian_px(camera, uv, h, detection.roll_rad, detection.pitch_rad)
-    S = np.einsum("nij,nkj->nik", J, J) * noise.sigma_px ** 2          # (n, 2, 2) per-point ground cov
-    ac = a - a.mean(axis=0)
-    t = np.column_stack([-ac[:, 1], ac[:, 0]])
-    var_psi = float(np.einsum("ni,nij,nj->", t, S, t)) / spread ** 2
-    c, s = math.cos(psi), math.sin(psi)
+            abar = r_s[:2] + (abar - r_s[:2]) * scale
+            ac = ac * scale
+            spread *= scale * scale
     R = np.array([[c, -s], [s, c]])
-    dR = np.array([[-s, -c], [c, -s]])
-    abar = a.mean(axis=0)
-    lever = dR @ abar                                                   # d p / d psi = -dR abar
-    P_xy = R @ (S.sum(axis=0) / n ** 2) @ R.T + np.outer(lever, lever) * var_psi
+    xy = wbar - R @ abar                                                # eq. 9-10: mean of w_i - R a_i
+
+    # covariance: per-point ground covariance S_i = J_i J_i^T sigma_px^2
+    J = ground_jacobian_px(camera, uv, h, detection.roll_rad, detection.pitch_rad)
+    sp2 = noise.sigma_px ** 2
+    t = np.column_stack([-ac[:, 1], ac[:, 0]])                          # perpendicular of a'_i
+    Jt = np.einsum("nji,nj->ni", J, t)                                  # J_i^T t_i
+    var_psi = sp2 * float((Jt * Jt).sum()) / spread ** 2                # sum t^T S t / spread^2
+    S_sum = sp2 * np.einsum("nij,nkj->ik", J, J)                        # sum_i S_i
+    lever = np.array([-s * abar[0] - c * abar[1], c * abar[0] - s * abar[1]])   # dR/dpsi abar; d p / d psi = -lever
+    P_xy = R @ (S_sum / n ** 2) @ R.T + np.outer(lever, lever) * var_psi
     P_xy += np.eye(2) * (h * noise.sigma_att_rad) ** 2
     g = R @ abar / max(h, 1e-3)
     P_xy += np.outer(g, g) * sh ** 2
