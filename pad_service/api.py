@@ -16,6 +16,8 @@ Read endpoints (no authentication):
     GET  /api/session              {"current": SessionSummary | null, "recent": [{session_id,
                                    vehicle_id, intent, granted_s, ended_s, end}]}
     GET  /api/health               link and sensor health: {link: {...}, sensors: {...}}
+    GET  /api/controls             the operator settings now: {heating_on, standby,
+                                   contrast_target_k, contrast_target_is_default}
     WS   /api/live                 pushes {"type": "status", "status": PadStatus} for every status
                                    and {"type": "event", "event": {...event...}} for every event
 
@@ -189,6 +191,10 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
                 "plan": None if service.plan is None else {"reason": service.plan.reason, "limit_w": service.plan.power_limit_w,
                                                            "band": service.plan.band.value if service.plan.band else None,
                                                            "polarity": service.plan.polarity.value}}
+
+    @app.get("/api/controls")
+    def controls() -> dict[str, Any]:
+        return service.controls_state()
 
     @app.get("/api/auth/check")
     def auth_check(authorization: str | None = Header(None)) -> dict[str, Any]:

@@ -270,6 +270,12 @@ class PadService:
     def contrast_target_k(self) -> float:
         return self.controls.contrast_target_k or self.config.readiness.contrast_target_k
 
+    def controls_state(self) -> dict[str, Any]:
+        """The operator settings now (what the dashboard's controls show)."""
+        return {"heating_on": self.controls.heating_on, "standby": self.controls.standby,
+                "contrast_target_k": self.contrast_target_k(),
+                "contrast_target_is_default": self.controls.contrast_target_k is None}
+
     def _heating_allowed(self) -> tuple[bool, str]:
         if self.controls.standby:
             return False, "pad in standby (operator)"

@@ -84,6 +84,26 @@ def test_heating_off_turns_the_pad_off_and_on_again(pad):
     assert kinds == {"control"}
 
 
+def test_controls_endpoint_reports_the_settings_as_they_change(pad):
+    before = get(pad, "/api/controls")
+    assert before == {"heating_on": True, "standby": False, "contrast_target_k": before["contrast_target_k"],
+                      "contrast_target_is_default": True}
+    try:
+        assert post(pad, "/api/control/heating", {"on": False}).json()["ok"]
+        assert get(pad, "/api/controls")["heating_on"] is False
+        assert post(pad, "/api/control/standby", {"on": True}).json()["ok"]
+        assert get(pad, "/api/controls")["standby"] is True
+        assert post(pad, "/api/control/contrast", {"contrast_k": 7.5}).json()["ok"]
+        c = get(pad, "/api/controls")
+        assert c["contrast_target_k"] == 7.5 and c["contrast_target_is_default"] is False
+    finally:
+        post(pad, "/api/control/standby", {"on": False})
+        post(pad, "/api/control/heating", {"on": True})
+        post(pad, "/api/control/contrast", {"contrast_k": before["contrast_target_k"]})
+    after = get(pad, "/api/controls")
+    assert after["heating_on"] is True and after["standby"] is False
+
+
 def test_contrast_target_reaches_the_status(pad):
     assert post(pad, "/api/control/contrast", {"contrast_k": 6.5}).json()["ok"]
     wait_for(lambda: all(m.target_contrast_k == 6.5 for m in status(pad).markers), 3, "new contrast target")

@@ -164,6 +164,14 @@ def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
         .map((e) => e.outerHTML)""")
     assert not unnamed, f"controls without an accessible name: {unnamed}"
     assert not page.is_visible("#token-input")
+    # each control shows the pad's current setting; the button that would change nothing is disabled
+    page.wait_for_function("document.getElementById('heating-setting').dataset.on === 'true'")
+    assert page.inner_text("#heating-setting") == "(now on)" and page.is_disabled("#heating-on")
+    assert not page.is_disabled("#heating-off")
+    assert page.inner_text("#standby-setting") == "(now not in standby)" and page.is_disabled("#standby-off")
+    controls = httpx.get(sim_pad.http_url + "/api/controls", timeout=5).json()
+    assert controls["heating_on"] is True and controls["standby"] is False
+    assert f"now {controls['contrast_target_k']:.1f} K" in page.inner_text("#contrast-setting")
 
     # by keyboard alone: Tab reaches "Heating off", Enter asks, the dialog opens on Cancel, Escape cancels
     # and a cancelled confirmation sends nothing
@@ -187,6 +195,9 @@ def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
     page.wait_for_function("document.getElementById('control-result').textContent.startsWith('✔')")
     wait_until(lambda: shown_state(page) == "OFF", 10, "OFF after heating off")
     assert api_status(sim_pad)["state"] == "OFF"
+    page.wait_for_function("document.getElementById('heating-setting').dataset.on === 'false'")
+    assert page.inner_text("#heating-setting") == "(now off)" and page.is_disabled("#heating-off")
+    assert httpx.get(sim_pad.http_url + "/api/controls", timeout=5).json()["heating_on"] is False
     page.wait_for_timeout(500)
     page.screenshot(path=str(screenshot_dir / "06-heating-off.png"), full_page=True)
 
@@ -196,6 +207,8 @@ def test_operator_controls_work_after_login(sim_pad, page, screenshot_dir):
     confirm_action(page, "#standby-on")
     wait_until(lambda: shown_state(page) == "OFF", 10, "OFF in standby")
     assert "standby" in page.inner_text("#reasons").lower()
+    page.wait_for_function("document.getElementById('standby-setting').dataset.on === 'true'")
+    assert page.inner_text("#standby-setting") == "(now in standby)" and page.is_disabled("#standby-on")
     confirm_action(page, "#standby-off")
     wait_until(lambda: shown_state(page) in ("WARMING", "READY"), 10, "out of standby")
 

@@ -1,8 +1,12 @@
 // Operator login and controls. The token lives in sessionStorage only (gone when the tab
 // closes). Controls are not in the page at all until the pad has accepted the token
 // (GET /api/auth/check); every action asks for confirmation and shows the pad's answer.
+// While logged in, each control shows the pad's current setting (GET /api/controls, after
+// every action and every few seconds, since another operator may change it), and the button
+// that would set what is already set is disabled.
 
 const TOKEN_KEY = 'tland.operatorToken';
+const CONTROLS_POLL_MS = 3000;
 
 export class Operator {
   constructor({ api, form, input, loginResult, slot, template, result, dialog, onAction, getStatus }) {
@@ -38,6 +42,8 @@ export class Operator {
 
   logout({ keepMessage = false } = {}) {
     this.token = null;
+    clearInterval(this._poll);
+    this._poll = null;
     sessionStorage.removeItem(TOKEN_KEY);
     this.slot.replaceChildren();
     this.form.hidden = false;
@@ -70,6 +76,40 @@ export class Operator {
       this.act('contrast', { contrast_k: k }, `Set the contrast target of every marker to ${k.toFixed(1)} K? ` +
         'The pad may leave READY while the markers settle.');
     });
+    this.refreshControls();
+    clearInterval(this._poll);
+    this._poll = setInterval(() => this.refreshControls(), CONTROLS_POLL_MS);
+  }
+
+  // The pad's current settings into the controls (a failed fetch leaves them as they were,
+  // marked as not current).
+  async refreshControls() {
+    const root = this.slot;
+    if (!this.token || !root.querySelector('#controls')) return;
+    let c;
+    try {
+      c = await this.api.get('/api/controls');
+    } catch (exc) {
+      for (const el of root.querySelectorAll('.setting')) el.dataset.stale = 'true';
+      return;
+    }
+    const show = (what, on, onText, offText) => {
+      const el = root.querySelector(`#${what}-setting`);
+      el.dataset.on = String(on);
+      el.dataset.stale = 'false';
+      el.textContent = `(now ${on ? onText : offText})`;
+      for (const b of root.querySelectorAll(`button[data-control="${what}"]`)) {
+        const same = (b.dataset.on === 'true') === on;
+        b.disabled = same;
+        b.title = same ? `already ${on ? onText : offText}` : '';
+      }
+    };
+    show('heating', c.heating_on, 'on', 'off');
+    show('standby', c.standby, 'in standby', 'not in standby');
+    const k = root.querySelector('#contrast-setting');
+    k.dataset.stale = 'false';
+    k.dataset.k = String(c.contrast_target_k);
+    k.textContent = `(now ${Number(c.contrast_target_k).toFixed(1)} K${c.contrast_target_is_default ? ', the default' : ''})`;
   }
 
   _fromButton(b) {
@@ -113,6 +153,7 @@ export class Operator {
       this.loginResult.textContent = '✖ The pad no longer accepts this token. Log in again.';
     }
     this._show(r.ok, r.ok ? `✔ ${what}: ${r.message}` : `✖ ${what} refused: ${r.message}`);
+    this.refreshControls();
     this.onAction?.(what, r);
   }
 
