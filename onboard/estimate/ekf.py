@@ -23,6 +23,11 @@ Updates (all with a chi-square gate on the normalised innovation squared, NIS = 
 
 - vision (paper eq. 8-10, or PnP): z = [p_x, p_y, p_z, psi] with the measurement's own 4x4
   covariance (floored), yaw innovation wrapped to (-pi, pi]; gate chi2(4, 0.999) = 18.47.
+  The IMU-aided fix's height fuses the radar reading of that frame with the pattern's scale
+  (onboard.estimate.imu_aided). While the filter takes the radar itself (an accepted radar update
+  within ``radar_recent_s``), that fix's p_z is replaced by its radar-free part, the pattern
+  height with its own sigma, or carries no height at all when the fix has none, so the radar is
+  not counted twice.
 - radar: z = height = -p_z (the caller passes the tilt-corrected vertical height); noise
   ``radar_noise_m + radar_noise_fraction * h``; gate chi2(1, 0.999) = 10.83.
 
@@ -62,7 +67,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from onboard.estimate.ekf_math import GRAVITY_MPS2, c_n_b, wrap_pi, yaw_rate_from_body
-from onboard.estimate.measurement import PoseMeasurement
+from onboard.estimate.measurement import EstimateMethod, PoseMeasurement
 
 N_STATES = 11
 IP, IV, IYAW, IBA, IBR = slice(0, 3), slice(3, 6), 6, slice(7, 10), 10
@@ -92,6 +97,8 @@ class EkfConfig:
     vision_yaw_std_floor_rad: float = math.radians(0.1)
     radar_noise_m: float = 0.02
     radar_noise_fraction: float = 0.01
+    radar_recent_s: float = 1.0
+    """A radar update this recent means the filter has the radar: vision heights leave it out."""
     camera_delay_s: float = 0.08
     """Expected exposure-to-arrival delay of a vision fix; used by :meth:`Ekf.exposure_time`."""
     history_s: float = 0.5
@@ -247,6 +254,9 @@ class _Slot:
     x: np.ndarray
     P: np.ndarray
     u: tuple[np.ndarray, np.ndarray, float, float] | None  # input that led from the previous slot
+    updates: list[tuple[np.ndarray, np.ndarray, np.ndarray, bool]] = field(default_factory=list)
+    """Measurements fused at this slot, (z, H, R, wrap yaw row 3): re-applied when an older,
+    late measurement makes the history be propagated again."""
 
 
 class Ekf:
@@ -258,6 +268,7 @@ class Ekf:
         self._hist: deque[_Slot] = deque()
         self._hist.append(_Slot(t0_s, np.zeros(N_STATES), self._initial_P(np.eye(4) * 1e2), None))
         self._last_vision_exposure_s = -math.inf
+        self._last_radar_s = -math.inf
         self._last_frame_index: int | None = None
         self._consecutive_rejections = 0
         self._candidates: deque[tuple[float, np.ndarray]] = deque(maxlen=16)
@@ -321,10 +332,25 @@ class Ekf:
         return 0
 
     def _repropagate(self, start: int) -> None:
+        """Propagate the history again after slot ``start`` changed: the IMU inputs and every
+        measurement fused at a later slot (a radar reading newer than a late vision fix) again."""
         for k in range(start + 1, len(self._hist)):
             prev, cur = self._hist[k - 1], self._hist[k]
             assert cur.u is not None  # every slot after the first has its input
             cur.x, cur.P = predict(prev.x, prev.P, *cur.u, cur.t_s - prev.t_s, self.config)
+            for z, H, R, wrap in cur.updates:
+                y = z - H @ cur.x
+                if wrap:
+                    y[3] = wrap_pi(y[3])
+                cur.x, cur.P, _ = update(cur.x, cur.P, y, H, R, math.inf, "replay", cur.t_s, force=True)
+
+    def _fuse_at(self, idx: int, z: np.ndarray, H: np.ndarray, R: np.ndarray, wrap: bool, x: np.ndarray,
+                 P: np.ndarray) -> None:
+        """Keep an accepted update at slot ``idx`` (its result ``x``, ``P``) and propagate it forward."""
+        slot = self._hist[idx]
+        slot.x, slot.P = x, P
+        slot.updates.append((z, H, R, wrap))
+        self._repropagate(idx)
 
     # -- updates -------------------------------------------------------------------------------
     def update_vision(self, meas: PoseMeasurement) -> Innovation:
@@ -354,13 +380,15 @@ class Ekf:
             inn = Innovation(sensor="vision", t_s=t_m, residual=np.zeros(4), nis=0.0, gate=c.vision_gate_chi2,
                              status=status)
         else:
-            y = z - H_VISION @ slot.x
+            z_u, R_u = z, R
+            if meas.method is EstimateMethod.IMU and t_m - self._last_radar_s <= c.radar_recent_s:
+                z_u, R_u = _radar_free_height(meas, z, R, c.vision_pos_std_floor_m)
+            y = z_u - H_VISION @ slot.x
             y[3] = wrap_pi(y[3])
-            x, P, inn = update(slot.x, slot.P, y, H_VISION, R, c.vision_gate_chi2, "vision", t_m)
+            x, P, inn = update(slot.x, slot.P, y, H_VISION, R_u, c.vision_gate_chi2, "vision", t_m)
             if inn.accepted:
-                slot.x, slot.P = x, P
                 self._consecutive_rejections = 0
-                self._repropagate(idx)
+                self._fuse_at(idx, z_u, H_VISION, R_u, True, x, P)
             else:
                 self._consecutive_rejections += 1
                 if self._consecutive_rejections >= c.reset_after_rejections and self._confirmed(t_m, z):
@@ -397,6 +425,7 @@ class Ekf:
             P[IBA, IBA] = slot.P[IBA, IBA]
             P[IBR, IBR] = slot.P[IBR, IBR]
         slot.x, slot.P = x, P
+        slot.updates.clear()  # the state is replaced: what was fused here is gone with it
         self._initialised = True
         self._consecutive_rejections = 0
         self._candidates.clear()
@@ -418,8 +447,8 @@ class Ekf:
         y = np.array([height_m + slot.x[2]])
         x, P, inn = update(slot.x, slot.P, y, H_RADAR, R, c.radar_gate_chi2, "radar", t_s)
         if inn.accepted:
-            slot.x, slot.P = x, P
-            self._repropagate(idx)
+            self._last_radar_s = max(self._last_radar_s, t_s)
+            self._fuse_at(idx, np.array([height_m]), H_RADAR, R, False, x, P)
         return self._record(inn)
 
     def _record(self, inn: Innovation) -> Innovation:
@@ -450,3 +479,24 @@ class Ekf:
             innovations=dict(self._innovations), counters=dict(self.counters),
             accel_bias_mps2=slot.x[IBA].copy(),
         )
+
+
+NO_HEIGHT_VAR_M2 = 1e4
+"""Variance given to the height of a vision fix that has no radar-free height (100 m sigma: none)."""
+
+
+def _radar_free_height(meas: PoseMeasurement, z: np.ndarray, R: np.ndarray,
+                       floor_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The fix with its height from the pattern's scale alone (``extra["height_vision_m"]`` and
+    ``extra["sigma_height_vision_m"]``), or with no height information when it has none."""
+    z, R = z.copy(), R.copy()
+    hv = float(meas.extra.get("height_vision_m", math.nan))
+    sv = float(meas.extra.get("sigma_height_vision_m", math.nan))
+    R[2, :] = 0.0
+    R[:, 2] = 0.0
+    if math.isfinite(hv) and math.isfinite(sv) and sv > 0:
+        z[2] = -hv
+        R[2, 2] = max(sv, floor_m) ** 2
+    else:
+        R[2, 2] = NO_HEIGHT_VAR_M2
+    return z, R

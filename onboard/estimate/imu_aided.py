@@ -23,7 +23,9 @@ second height measurement from pixels, ``h_v = r_z + k (h - r_z)``, with varianc
 and the pattern's spread. It is fused with the radar reading by inverse variance (close to the pad
 the pattern is far better than the radar's 2 cm + 1 %, far away the radar wins), and the points
 are re-projected with the fused height. z = ``-h``. ``fuse_pattern_scale=False`` gives the
-paper's radar-only z.
+paper's radar-only z. ``extra`` carries the radar-free part (``height_vision_m``,
+``sigma_height_vision_m``) so that a filter taking the radar as well does not count it twice
+(onboard.estimate.ekf).
 
 Covariance, first order: each point's ground error from pixel noise is ``J_i J_i^T sigma_px^2``
 (J_i = d p_s / d pixel from the projection); yaw variance ``sum t_i^T S_i t_i / (sum |a'_i|^2)^2``
@@ -108,6 +110,7 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
     sh_radar = noise.sigma_height_at(h_radar)
     sh = sh_radar
     h_vision = math.nan
+    sv = math.nan
     if fuse_pattern_scale and n >= 2:
         # The pattern's size in S scales with the height used for the projection: a second, independent
         # height from pixels (least-squares scale k of the pad pattern, w' ~ k R a'), fused with the radar.
@@ -156,5 +159,6 @@ def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: Estimat
         frame_index=frame_index,
         roll_rad=None,
         pitch_rad=None,
-        extra={"sigma_yaw_rad": math.sqrt(var_psi), "height_radar_m": h_radar, "height_vision_m": h_vision},
+        extra={"sigma_yaw_rad": math.sqrt(var_psi), "height_radar_m": h_radar, "height_vision_m": h_vision,
+               "sigma_height_vision_m": sv},
     )

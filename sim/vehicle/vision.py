@@ -84,5 +84,7 @@ class GeometricVision:
         pos = truth.position_m + sys_p + std * noise[:3]
         yaw = wrap_pi(truth.yaw_rad + c.yaw_noise_rad * noise[3])
         cov = np.diag(np.concatenate([std ** 2, [c.yaw_noise_rad ** 2]]))
+        # the height here is the pattern's alone (no radar in it), as onboard.estimate.imu_aided reports it
         return PoseMeasurement(t_exposure_s=t_exposure_s, position_m=pos, yaw_rad=yaw, cov=cov,
-                               method=EstimateMethod.IMU, n_points=4, frame_index=self._frame)
+                               method=EstimateMethod.IMU, n_points=4, frame_index=self._frame,
+                               extra={"height_vision_m": float(-pos[2]), "sigma_height_vision_m": float(std[2])})

@@ -189,6 +189,77 @@ def test_radar_update_pulls_the_height() -> None:
     assert abs(ekf.output().height_m - 2.3) < 0.05
 
 
+def _hover_with_radar(ekf: Ekf, h_m: float, t0: float, n: int, radar: bool = True) -> float:
+    for k in range(1, n + 1):
+        t = t0 + k * DT_S
+        ekf.predict_imu(t, HOVER_ACCEL_B, np.zeros(3), 0.0, 0.0)
+        if radar and k % 5 == 0:
+            assert ekf.update_radar(t, h_m).accepted
+    return t0 + n * DT_S
+
+
+def _fused_fix(t_s: float, h_fused: float, h_vision: float, sigma_vision: float, method=EstimateMethod.IMU) -> PoseMeasurement:
+    """A fix whose height fused the radar (h_fused, tight) with the pattern's scale (h_vision)."""
+    return PoseMeasurement(t_exposure_s=t_s, position_m=np.array([0.0, 0.0, -h_fused]), yaw_rad=0.0,
+                           cov=np.diag([0.01 ** 2, 0.01 ** 2, 0.005 ** 2, math.radians(0.5) ** 2]), method=method,
+                           n_points=4, extra={"height_vision_m": h_vision, "sigma_height_vision_m": sigma_vision})
+
+
+def test_with_the_radar_in_the_filter_a_vision_fix_brings_only_its_pattern_height() -> None:
+    # the radar says 2.00 m; the fix's height fused that same reading (2.00) with a pattern height of 2.10
+    ekf = Ekf(EkfConfig(confirm_fixes=1), 0.0)
+    ekf.predict_imu(0.01, HOVER_ACCEL_B, np.zeros(3), 0.0, 0.0)
+    ekf.update_vision(_fused_fix(0.01, 2.0, 2.0, 0.5))
+    t = _hover_with_radar(ekf, 2.0, 0.01, 100)
+    pz_var_before = ekf.output().cov[2, 2]
+    for _ in range(5):
+        t = _hover_with_radar(ekf, 2.0, t, 10)
+        assert ekf.update_vision(_fused_fix(t, 2.0, 2.10, 0.02)).accepted
+    h = ekf.output().height_m
+    assert 2.02 < h < 2.10  # pulled towards the pattern height, not pinned to the radar's copy in the fix
+    # a fix with no radar-free height adds no height information
+    ekf2 = Ekf(EkfConfig(confirm_fixes=1), 0.0)
+    ekf2.predict_imu(0.01, HOVER_ACCEL_B, np.zeros(3), 0.0, 0.0)
+    ekf2.update_vision(_fused_fix(0.01, 2.0, 2.0, 0.5))
+    t = _hover_with_radar(ekf2, 2.0, 0.01, 100)
+    assert abs(ekf2.output().cov[2, 2] - pz_var_before) < 1e-12
+    var0 = ekf2.output().cov[2, 2]
+    assert ekf2.update_vision(_fused_fix(t + DT_S * 0, 2.0, math.nan, math.nan)).accepted
+    assert ekf2.output().cov[2, 2] > 0.9 * var0
+
+
+def test_without_the_radar_or_for_pnp_the_fix_height_is_taken_as_it_is() -> None:
+    for method, radar in ((EstimateMethod.IMU, False), (EstimateMethod.PNP, True)):
+        ekf = Ekf(EkfConfig(confirm_fixes=1), 0.0)
+        ekf.predict_imu(0.01, HOVER_ACCEL_B, np.zeros(3), 0.0, 0.0)
+        ekf.update_vision(_fused_fix(0.01, 2.0, 2.0, 0.5, method))
+        t = _hover_with_radar(ekf, 2.0, 0.01, 100, radar=radar)
+        for _ in range(5):
+            t = _hover_with_radar(ekf, 2.0, t, 10, radar=radar)
+            assert ekf.update_vision(_fused_fix(t, 2.03, 2.10, 0.02, method)).accepted
+        assert 2.02 < ekf.output().height_m < 2.04, method  # the fix's own (tight) height, not the pattern's
+
+
+def test_a_late_vision_fix_keeps_the_radar_readings_fused_after_its_exposure() -> None:
+    ekf = Ekf(EkfConfig(confirm_fixes=1), 0.0)
+    ekf.predict_imu(0.01, HOVER_ACCEL_B, np.zeros(3), 0.0, 0.0)
+    ekf.update_vision(_fused_fix(0.01, 2.0, math.nan, math.nan))      # initialised at 2 m, no radar yet
+    t = _hover_with_radar(ekf, 2.0, 0.01, 100)
+    exposure = t - 0.05
+    # the radar jumps to 2.08 m after the exposure of a fix that is still on its way
+    for k in range(1, 5):
+        ekf.predict_imu(exposure + 0.05 + k * DT_S, HOVER_ACCEL_B, np.zeros(3), 0.0, 0.0)
+    for k in range(1, 5):
+        assert ekf.update_radar(exposure + 0.05 + k * DT_S, 2.08).accepted
+    before = ekf.output()
+    assert before.height_m > 2.02
+    # the late fix brings no height of its own: the height must stay where the radar put it
+    assert ekf.update_vision(_fused_fix(exposure, 2.0, math.nan, math.nan)).accepted
+    after = ekf.output()
+    assert abs(after.height_m - before.height_m) < 0.01
+    assert after.cov[2, 2] <= before.cov[2, 2] * 1.01
+
+
 def test_yaw_innovation_wraps_across_pi() -> None:
     ekf = Ekf(EkfConfig(confirm_fixes=1), 0.0)
     ekf.predict_imu(0.01, HOVER_ACCEL_B, np.zeros(3), 0.0, 0.0)
