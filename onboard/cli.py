@@ -52,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(exit code 3, the new pad in the result line)")
     p.add_argument("--divert-after", type=float, default=20.0, help="seconds (simulated) of an unavailable pad before diverting")
     p.add_argument("--divert-radius", type=float, default=5000.0, help="metres around this pad to look for another")
+    p.add_argument("--landing-yaw", default="auto", metavar="auto|keep|DEG",
+                   help="yaw to land with: auto (default) turns the camera above the ArUco plate so it stays in "
+                        "view to touchdown; keep = the yaw the landing began with; or degrees from the pad's x axis")
     p.add_argument("--vision-position", action="store_true", help="also send VISION_POSITION_ESTIMATE")
     p.add_argument("--no-status-line", action="store_true")
     p.add_argument("-v", "--verbose", action="store_true")
@@ -73,7 +76,7 @@ def config_from_args(a: argparse.Namespace) -> OnboardConfig:
         takeoff_height_m=a.takeoff_height, hover_s=a.hover_s, ready_timeout_s=a.ready_timeout,
         status_max_age_s=a.status_max_age, camera_file=a.camera_model, vision_position=a.vision_position,
         status_line=not a.no_status_line, on_pad_lost=PadLostPolicy(a.on_pad_lost), divert_after_s=a.divert_after,
-        divert_radius_m=a.divert_radius)
+        divert_radius_m=a.divert_radius, landing_yaw=a.landing_yaw)
 
 
 def main(argv: list[str]) -> int:

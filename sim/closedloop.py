@@ -40,7 +40,7 @@ import numpy as np
 from onboard.estimate.ekf import Ekf, EkfConfig, EkfOutput
 from onboard.estimate.ekf_math import wrap_pi
 from onboard.estimate.measurement import EstimateMethod, PoseMeasurement
-from onboard.guidance import Guidance, GuidanceConfig, GuidanceOutput, GuidancePhase
+from onboard.guidance import Guidance, GuidanceConfig, GuidanceOutput, GuidancePhase, camera_over_plate_yaw_rad
 from protocol.messages import PadInfo, default_pad_info
 from sim.vehicle import (
     AttitudeConfig,
@@ -74,6 +74,9 @@ class SimConfig:
     attitude: AttitudeConfig = field(default_factory=AttitudeConfig)
     ekf: EkfConfig = field(default_factory=EkfConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    landing_yaw_camera_over_plate: bool = True
+    """With the guidance's ``landing_yaw_pad_rad`` unset and a camera model: land with the yaw that
+    keeps the plate in view (onboard.guidance.landing_yaw); False keeps the yaw the landing began with."""
     vision: VisionKind = VisionKind.RENDERED
     geometric: GeometricVisionConfig = field(default_factory=GeometricVisionConfig)
     estimate_method: EstimateMethod = EstimateMethod.IMU
@@ -339,7 +342,10 @@ class ClosedLoop:
                                          int(s_render.generate_state(1)[0]), self.marker_temps, shadow_method)
         self.camera = camera
         self.ekf = Ekf(c.ekf, t0_s)
-        self.guidance = Guidance(c.guidance, t0_s)
+        g = c.guidance
+        if g.landing_yaw_pad_rad is None and c.landing_yaw_camera_over_plate and camera is not None:
+            g = dataclasses.replace(g, landing_yaw_pad_rad=camera_over_plate_yaw_rad(self.pad_info, camera))
+        self.guidance = Guidance(g, t0_s)
         self.faults = Faults()
         self.pad_ready = True
         self.session_ok = True

@@ -3,7 +3,10 @@
     Guidance(config: GuidanceConfig, t0_s).start_takeoff() / .start_landing() / .hold_at(h)
     Guidance.step(t_s, est: EkfOutput, height_m, pad_ready, session_ok, yaw_local_rad) -> GuidanceOutput
     Guidance.transitions: list[Transition]   (every phase change with its reason)
+    camera_over_plate_yaw_rad(pad_info, camera) -> the landing yaw that keeps the plate in view
 """
+
+from onboard.guidance.landing_yaw import camera_over_plate_yaw_rad
 
 from onboard.guidance.machine import (
     FailsafeAction,
@@ -16,5 +19,5 @@ from onboard.guidance.machine import (
     Transition,
 )
 
-__all__ = ["FailsafeAction", "Guidance", "GuidanceConfig", "GuidanceConfigError", "GuidanceOutput",
+__all__ = ["camera_over_plate_yaw_rad", "FailsafeAction", "Guidance", "GuidanceConfig", "GuidanceConfigError", "GuidanceOutput",
            "GuidancePhase", "HoldCause", "Transition"]

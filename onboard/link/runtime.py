@@ -52,7 +52,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
@@ -60,6 +60,10 @@ from onboard.link.clock import ScaledClock
 from onboard.link.errors import CommandRejectedError, CommandTimeoutError, LinkError, LinkLostError
 from onboard.link.mavlink import LinkState, MavLink
 from onboard.link.modes import Autopilot, FlightMode, mode_name
+
+if TYPE_CHECKING:
+    from onboard.camera import CameraModel
+    from protocol.messages import PadInfo
 
 
 class Mission(enum.Enum):
@@ -127,9 +131,27 @@ class OnboardConfig:
     divert_after_s: float = 20.0
     """Simulated seconds the pad may stay unavailable during a landing before ``divert`` acts."""
     divert_radius_m: float = 5000.0
+    landing_yaw: str = "auto"
+    """Yaw to land with: "auto" puts the camera above the plate (onboard.guidance.landing_yaw),
+    "keep" keeps the yaw the landing began with, a number is degrees from the pad's x axis."""
+
+    def landing_yaw_pad_rad(self, pad_info: PadInfo, camera: CameraModel) -> float | None:
+        if self.landing_yaw == "auto":
+            from onboard.guidance import camera_over_plate_yaw_rad
+
+            return camera_over_plate_yaw_rad(pad_info, camera)
+        if self.landing_yaw == "keep":
+            return None
+        return math.radians(float(self.landing_yaw))
 
     def __post_init__(self) -> None:
         problems = []
+        if self.landing_yaw not in ("auto", "keep"):
+            try:
+                if not math.isfinite(float(self.landing_yaw)):
+                    raise ValueError
+            except ValueError:
+                problems.append(f"landing_yaw must be auto, keep or degrees, got {self.landing_yaw!r}")
         if not self.divert_after_s >= 0:
             problems.append(f"divert_after_s must be >= 0, got {self.divert_after_s}")
         if not self.divert_radius_m > 0:
@@ -256,7 +278,8 @@ class OnboardApp:
         self.perception = Perception(camera, info)
         self.camera_model = camera
         self.ekf = Ekf(EkfConfig(), self.clock())
-        self.guidance = Guidance(GuidanceConfig(takeoff_height_m=cfg.takeoff_height_m), self.clock())
+        self.guidance = Guidance(GuidanceConfig(takeoff_height_m=cfg.takeoff_height_m,
+                                                landing_yaw_pad_rad=cfg.landing_yaw_pad_rad(info, camera)), self.clock())
         self.link = MavLink(cfg.mavlink_url, clock=self.clock, autopilot=cfg.autopilot)
         self.link.add_listener(self._on_mavlink)
         self.link.start()
