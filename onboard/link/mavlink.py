@@ -116,6 +116,8 @@ class Telemetry:
     imu: Imu | None = None
     distance: Distance | None = None
     local_position: LocalPosition | None = None
+    home_amsl_m: float | None = None
+    """Home altitude above mean sea level (HOME_POSITION), None until the autopilot reported it."""
     counts: dict[str, int] = field(default_factory=dict)
 
 
@@ -311,6 +313,8 @@ class MavLink:
             upd = dict(local_position=LocalPosition(t_s=self._ap_time_s(ms=msg.time_boot_ms),
                                                     position_ned_m=np.array([msg.x, msg.y, msg.z]),
                                                     velocity_ned_mps=np.array([msg.vx, msg.vy, msg.vz])))
+        elif mtype == "HOME_POSITION":
+            upd = dict(home_amsl_m=msg.altitude * 1e-3)  # mm AMSL
         elif mtype == "EXTENDED_SYS_STATE":
             try:
                 upd = dict(landed=LandedState(msg.landed_state))
@@ -431,12 +435,39 @@ class MavLink:
         _, main, sub = encode_mode(ap, mode)
         self.command(mavlink.MAV_CMD_DO_SET_MODE, [float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)])
 
-    def takeoff(self, altitude_m: float, *, home_amsl_m: float | None = None) -> None:
-        """MAV_CMD_NAV_TAKEOFF. ArduPilot (GUIDED) reads param7 as metres above home; PX4 reads it as
-        AMSL, so pass ``home_amsl_m`` (from HOME_POSITION) for a real PX4 - without it the relative
-        height is sent, which tland sim-fc accepts."""
-        alt = float(altitude_m) + (home_amsl_m or 0.0 if self.autopilot is Autopilot.PX4 else 0.0)
+    def takeoff(self, altitude_m: float, *, home_amsl_m: float | None = None, home_wait_s: float = 1.0) -> float:
+        """MAV_CMD_NAV_TAKEOFF to ``altitude_m`` above home; returns the param7 it sent.
+
+        ArduPilot (GUIDED) reads param7 as metres above home. PX4 reads it as metres above mean sea
+        level: home's altitude comes from ``home_amsl_m`` or HOME_POSITION (asked for with
+        MAV_CMD_REQUEST_MESSAGE and awaited ``home_wait_s`` when none has come). Without a home (no
+        global position: GNSS denied) PX4 gets NaN and climbs to its MIS_TAKEOFF_ALT instead."""
+        rel = float(altitude_m)
+        if self.autopilot is not Autopilot.PX4:
+            alt = rel
+        else:
+            home = home_amsl_m if home_amsl_m is not None else self._home_amsl(home_wait_s)
+            alt = rel + home if home is not None else math.nan
+            if home is None:
+                self._event("command", "no HOME_POSITION from PX4: takeoff altitude NaN (PX4 uses MIS_TAKEOFF_ALT)")
         self.command(mavlink.MAV_CMD_NAV_TAKEOFF, [0.0, 0.0, 0.0, math.nan, math.nan, math.nan, alt])
+        return alt
+
+    def _home_amsl(self, wait_s: float) -> float | None:
+        home = self.telemetry().home_amsl_m
+        if home is not None or wait_s <= 0:
+            return home
+        try:
+            self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, [float(mavlink.MAVLINK_MSG_ID_HOME_POSITION)], retries=1)
+        except (CommandRejectedError, CommandTimeoutError):
+            return None
+        t_end = self._clock() + wait_s
+        while self._clock() < t_end:
+            home = self.telemetry().home_amsl_m
+            if home is not None:
+                return home
+            self._sleep(0.02)
+        return None
 
     def land(self) -> None:
         self.command(mavlink.MAV_CMD_NAV_LAND, [0.0, 0.0, 0.0, math.nan, math.nan, math.nan, 0.0])

@@ -13,8 +13,9 @@ PX4-like (flavour PX4):
     * Arming in OFFBOARD needs the stream as well; AUTO.LAND / AUTO.PRECLAND descend at
       ``land_speed_mps`` and disarm ``disarm_after_land_s`` after touchdown. AUTO.PRECLAND steers to
       the LANDING_TARGET (MAV_FRAME_LOCAL_NED absolute position).
-PX4's NAV_TAKEOFF switches to AUTO.TAKEOFF and climbs to param7 (``default_takeoff_alt_m`` if NaN),
-    then AUTO.LOITER.
+PX4's NAV_TAKEOFF switches to AUTO.TAKEOFF and climbs to param7, an altitude above mean sea
+    level (``home_amsl_m`` is home's, reported in HOME_POSITION), then AUTO.LOITER; with param7 NaN,
+    or at or below home + 0.5 m, it climbs to ``default_takeoff_alt_m`` (MIS_TAKEOFF_ALT) instead.
 
 ArduPilot-like (flavour ARDUPILOT):
     * GUIDED accepts SET_POSITION_TARGET_LOCAL_NED at any time; while landed it ignores them until
@@ -62,6 +63,8 @@ class FcConfig:
     land_slow_below_m: float = 4.0
     takeoff_speed_mps: float = 1.0
     default_takeoff_alt_m: float = 2.5
+    home_amsl_m: float = 488.0
+    """Home's altitude above mean sea level (PX4 SITL's default home), sent in HOME_POSITION."""
     disarm_after_land_s: float = 1.0
     precland_gain_per_s: float = 0.8
     precland_max_speed_mps: float = 1.0
@@ -254,7 +257,10 @@ class AutopilotLogic:
     def _px4_takeoff(self, t_s: float, cmd: int, alt_param: float) -> Ack:
         if not self.armed:
             return Ack(cmd, mavlink.MAV_RESULT_DENIED, "not armed")
-        alt = alt_param if math.isfinite(alt_param) and alt_param > 0 else self.cfg.default_takeoff_alt_m
+        rel = alt_param - self.cfg.home_amsl_m if math.isfinite(alt_param) else math.nan
+        alt = rel if math.isfinite(rel) and rel > 0.5 else self.cfg.default_takeoff_alt_m
+        if math.isfinite(alt_param) and not rel > 0.5:
+            self._say(t_s, mavlink.MAV_SEVERITY_WARNING, f"Takeoff alt {alt_param:.0f} m AMSL below home")
         self._takeoff_alt_m = alt
         self._set_mode(t_s, FlightMode.TAKEOFF, f"to {alt:.1f} m")
         return Ack(cmd, mavlink.MAV_RESULT_ACCEPTED)

@@ -156,7 +156,7 @@ class FcServer:
         self._was_airborne = False
         self.counts: dict[str, int] = {}
         self.rates = {k: _Rate(hz) for k, hz in (("hb", 1.0), ("att", 50.0), ("imu", 100.0), ("lpos", 30.0), ("dist", 20.0),
-                                                 ("ext", 5.0), ("log", 10.0), ("cam", cfg.camera_hz),
+                                                 ("ext", 5.0), ("home", 0.5), ("log", 10.0), ("cam", cfg.camera_hz),
                                                  ("radar", 20.0))}
 
     # ------------------------------------------------------------------ setup
@@ -318,6 +318,8 @@ class FcServer:
                 ack = self.logic.on_command(now, msg)
                 self._send(self._conn.mav.command_ack_encode(ack.command, ack.result, 0, 0,
                                                               msg.get_srcSystem(), msg.get_srcComponent()))
+                if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE and int(msg.param1) == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
+                    self._send_home()
                 self.emit("command", command=_cmd_name(ack.command), result=_result_name(ack.result), reason=ack.reason)
             elif mtype == "SET_POSITION_TARGET_LOCAL_NED":
                 self.logic.on_setpoint(now, msg)
@@ -326,6 +328,12 @@ class FcServer:
             elif mtype == "TIMESYNC":
                 if msg.tc1 == 0:
                     self._send(self._conn.mav.timesync_encode(int(now * 1e9), msg.ts1))
+
+    def _send_home(self) -> None:
+        """HOME_POSITION: PX4 SITL's default home (47.397742 N, 8.545594 E) at ``home_amsl_m``, the
+        local origin (where the vehicle booted)."""
+        self._send(self._conn.mav.home_position_encode(473977420, 85455940, int(round(self.logic.cfg.home_amsl_m * 1000)),
+                                                       0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0))
 
     def _local_pos(self, p_P: np.ndarray) -> np.ndarray:
         return self.C_L_P @ (p_P - self.p_boot_P)
@@ -392,6 +400,8 @@ class FcServer:
                 cm = int(round(max(0.0, s.range_m) * 100))
                 self._send(mav.distance_sensor_encode(ms, 5, 4000, cm, mavlink.MAV_DISTANCE_SENSOR_RADAR, 0,
                                                       mavlink.MAV_SENSOR_ROTATION_PITCH_270, 255))
+        if r["home"].due(t):
+            self._send_home()
         if r["ext"].due(t):
             if not self.logic.armed or tr.on_ground:
                 landed = mavlink.MAV_LANDED_STATE_ON_GROUND

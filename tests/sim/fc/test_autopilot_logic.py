@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -81,6 +83,20 @@ def test_px4_hold_keeps_the_position_where_the_failsafe_hit():
     out = lg.step(view(t + 2.1, z=-6.9, on_ground=False, xy=(1.0, 2.0)))
     assert out.position_ned_m is not None
     assert out.position_ned_m == pytest.approx([1.0, 2.0, -7.0])
+
+
+def test_px4_takeoff_altitude_is_above_mean_sea_level():
+    home = FcConfig().home_amsl_m
+    for param7, expected_alt in ((home + 4.0, 4.0), (math.nan, FcConfig().default_takeoff_alt_m),
+                                 (3.0, FcConfig().default_takeoff_alt_m)):   # 3 m AMSL: below home
+        lg = AutopilotLogic(Autopilot.PX4)
+        lg.step(view(0.0))
+        lg.on_command(0.0, cmd(*ARM))
+        assert lg.on_command(0.1, cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, param7)).result == A
+        assert lg.mode is FlightMode.TAKEOFF
+        assert lg._takeoff_alt_m == pytest.approx(expected_alt)
+        texts = [t for _, t in lg.take_texts()]
+        assert any("below home" in t for t in texts) == (param7 == 3.0)
 
 
 def test_px4_arming_in_offboard_needs_the_stream():

@@ -64,6 +64,20 @@ def test_px4_like_offboard_takeoff_and_failsafe_hold_on_stream_loss(px4):
     assert link.state is LinkState.OK
 
 
+def test_px4_takeoff_adds_home_altitude_from_home_position(px4):
+    fc, link, clock = px4
+    assert wait_until(lambda: link.telemetry().home_amsl_m is not None, 2.0 / SPEED + 2.0)  # 0.5 Hz
+    home = link.telemetry().home_amsl_m
+    assert home == pytest.approx(488.0)
+    link.arm()
+    sent = link.takeoff(3.0)
+    assert sent == pytest.approx(home + 3.0)  # AMSL, as PX4 reads param7
+    assert wait_until(lambda: link.telemetry().local_position is not None
+                      and -link.telemetry().local_position.position_ned_m[2] > 2.8, 10.0)
+    clock.sleep(2.0)
+    assert -link.telemetry().local_position.position_ned_m[2] == pytest.approx(3.0, abs=0.3)
+
+
 def test_ardupilot_like_guided_takeoff_then_velocity_control_and_land(start_sim_fc):
     fc = start_sim_fc("--autopilot", "ardupilot", "--speed", str(SPEED), "--no-camera")
     clock = ScaledClock(SPEED)
