@@ -99,6 +99,8 @@ def test_killing_padfw_sim_is_stale_within_a_second_and_its_restart_recovers(pad
     wait_for(lambda: status(pad).state is PadState.READY, WARM_TIMEOUT_S, "READY before the kill", 0.2)
     watch = StatusWatch(pad)
     try:
+        # the subscription is live once a status has come through it (on a loaded machine that takes a while)
+        wait_for(lambda: watch.first(lambda s: True, 0.0), 10, "a status through the new subscription")
         pid = int((pad.data_dir / "padfw-sim.pid").read_text())
         t_kill = time.monotonic()
         os.kill(pid, signal.SIGKILL)
