@@ -397,6 +397,8 @@ class Registry:
             e.last_seen_s = max(e.last_seen_s, now)
             e.rebuild()
             online, status, rx = e.online, e.status, e.last_seen_s
+            # statuses that came before the info were kept but not sampled: the history starts now
+            sample_ = self._history_sample(e, now, force=True) if status is not None else None
         log.info("pad %s: info %r at %.6f,%.6f", pad_id, info.name, info.site.lat_deg, info.site.lon_deg)
 
         def op(st: RecordStore) -> None:
@@ -404,6 +406,8 @@ class Registry:
             st.set_online(pad_id, online, now)
             if status is not None:
                 st.update_status(pad_id, status, rx)
+            if sample_ is not None:
+                st.append_history(pad_id, sample_)
 
         self._write(op)
 

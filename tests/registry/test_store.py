@@ -142,3 +142,21 @@ def test_prune_history_deletes_only_old_samples(tmp_path):
             st.append_history("a", StatusSample(stamp_s=t, state=PadState.READY, ready=True))
         assert st.prune_history(25.0) == 2
         assert [s.stamp_s for s in st.history("a")] == [30.0]
+
+
+def test_statuses_before_the_info_start_the_history_when_the_info_comes(tmp_path):
+    """A pad's statuses can arrive before its geometry: the history must start with the state the
+    pad was in when the registry learned it, not with the next change (a READY pad that faults at
+    once would otherwise have a history of FAULT alone)."""
+    from registry.service import Registry, RegistryConfig
+
+    with SqliteStore(tmp_path / "r.db") as st:
+        reg = Registry(RegistryConfig(), st)
+        reg._apply_status(_status("a", 1))            # no info yet: kept, not sampled
+        reg._drain_writes()
+        assert st.history("a", None, 10) == []
+        reg._set_info(default_pad_info("a"))
+        reg._apply_status(_status("a", 2, PadState.FAULT))
+        reg._drain_writes()
+        states = [s.state for s in st.history("a", None, 10)]
+    assert states == [PadState.READY, PadState.FAULT]
