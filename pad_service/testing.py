@@ -129,12 +129,35 @@ def start_sim_pad(tmp_path: Path | str, pad_id: str = "pad-01", site: tuple[floa
                   fleet_key_file: Path | str | None = None, operator_token: str | None = None,
                   ambient_c: float | None = None, start_timeout_s: float = DEFAULT_START_TIMEOUT_S,
                   env: dict[str, str] | None = None) -> SimPadProcess:
-    """Start ``tland pad --sim`` with its data under ``tmp_path/<pad_id>`` and wait until ready."""
+    """Start ``tland pad --sim`` with its data under ``tmp_path/<pad_id>`` and wait until ready.
+
+    Ports left to this function are picked free just before the start; another process can take
+    one in between (common when test suites run side by side), so a start that fails with
+    "Address already in use" is retried on fresh ports, up to ``PORT_RETRIES`` times."""
+    for attempt in range(PORT_RETRIES + 1):
+        try:
+            return _start_sim_pad_once(tmp_path, pad_id, site, time_scale, extra_args, name=name,
+                                       zenoh_port=zenoh_port or _free_port(), http_port=http_port or _free_port(),
+                                       fleet_key_file=fleet_key_file, operator_token=operator_token,
+                                       ambient_c=ambient_c, start_timeout_s=start_timeout_s, env=env)
+        except SimPadError as exc:
+            ours = zenoh_port is None or http_port is None
+            if not (ours and "Address already in use" in str(exc) and attempt < PORT_RETRIES):
+                raise
+    raise AssertionError("unreachable")
+
+
+PORT_RETRIES = 3
+
+
+def _start_sim_pad_once(tmp_path: Path | str, pad_id: str, site: tuple[float, float] | None, time_scale: float,
+                        extra_args: Sequence[str], *, name: str | None, zenoh_port: int, http_port: int,
+                        fleet_key_file: Path | str | None, operator_token: str | None, ambient_c: float | None,
+                        start_timeout_s: float, env: dict[str, str] | None) -> SimPadProcess:
     base = Path(tmp_path) / pad_id
     data_dir = base / "data"
     data_dir.mkdir(parents=True, exist_ok=True)
-    zport = zenoh_port or _free_port()
-    hport = http_port or _free_port()
+    zport, hport = zenoh_port, http_port
     extra = list(extra_args)
     cmd = [*tland_command(), "pad", "--sim", "--pad-id", pad_id, "--data-dir", str(data_dir), "--time-scale", f"{time_scale:g}"]
     # extra_args may bring their own endpoints (e.g. a tls/ listener); then the defaults stay out
