@@ -29,6 +29,16 @@ static size_t seal(mb_server_t *s, size_t len) {
     return len + 2u;
 }
 
+/* A response that repeats the first n bytes of the request PDU (write acknowledgements, the
+ * diagnostics loopback). */
+static size_t echo(mb_server_t *s, const uint8_t *pdu, size_t n) {
+    s->tx[0] = s->unit;
+    for (size_t i = 0; i < n; i++) {
+        s->tx[1u + i] = pdu[i];
+    }
+    return seal(s, 1u + n);
+}
+
 static size_t exception(mb_server_t *s, uint8_t fc, pad_err_t err) {
     const uint8_t code = PAD_ERR_IS_MB_EXCEPTION(err) ? (uint8_t)err : (uint8_t)PAD_ERR_MB_DEVICE_FAILURE;
     s->tx[0] = s->unit;
@@ -81,11 +91,7 @@ static size_t do_write_single(mb_server_t *s, const uint8_t *pdu, size_t n) {
     if (err != PAD_OK) {
         return exception(s, pdu[0], err);
     }
-    s->tx[0] = s->unit;
-    for (size_t i = 0; i < 5u; i++) {
-        s->tx[1u + i] = pdu[i];
-    }
-    return seal(s, 6);
+    return echo(s, pdu, 5u);
 }
 
 static size_t do_write_multiple(mb_server_t *s, const uint8_t *pdu, size_t n) {
@@ -108,11 +114,7 @@ static size_t do_write_multiple(mb_server_t *s, const uint8_t *pdu, size_t n) {
     if (err != PAD_OK) {
         return exception(s, pdu[0], err);
     }
-    s->tx[0] = s->unit;
-    for (size_t i = 0; i < 5u; i++) {
-        s->tx[1u + i] = pdu[i];
-    }
-    return seal(s, 6);
+    return echo(s, pdu, 5u);
 }
 
 static size_t do_diagnostics(mb_server_t *s, const uint8_t *pdu, size_t n) {
@@ -123,11 +125,7 @@ static size_t do_diagnostics(mb_server_t *s, const uint8_t *pdu, size_t n) {
         return exception(s, pdu[0], PAD_ERR_MB_ILLEGAL_FUNCTION);
     }
     /* Echo the whole request PDU. n <= 253 so it fits with address and CRC. */
-    s->tx[0] = s->unit;
-    for (size_t i = 0; i < n; i++) {
-        s->tx[1u + i] = pdu[i];
-    }
-    return seal(s, 1u + n);
+    return echo(s, pdu, n);
 }
 
 static const char *ident_object(const mb_ident_t *id, uint8_t object) {
