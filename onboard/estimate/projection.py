@@ -26,34 +26,14 @@ import math
 import numpy as np
 
 from onboard.camera.model import CameraModel
+from onboard.estimate.ekf_math import c_n_b, c_s_b, wrap_pi as _wrap_pi_scalar
 
 
-def rot_x(a_rad: float) -> np.ndarray:
-    c, s = math.cos(a_rad), math.sin(a_rad)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rot_y(a_rad: float) -> np.ndarray:
-    c, s = math.cos(a_rad), math.sin(a_rad)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def rot_z(a_rad: float) -> np.ndarray:
-    c, s = math.cos(a_rad), math.sin(a_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def C_s_b(roll_rad: float, pitch_rad: float) -> np.ndarray:
-    """Body -> stabilized frame: roll and pitch only, ``rot_y(pitch) @ rot_x(roll)`` written out
-    (it is needed several times per frame)."""
-    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
-    return np.array([[cp, sp * sr, sp * cr], [0.0, cr, -sr], [-sp, cp * sr, cp * cr]])
-
-
-def C_n_b(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
-    """Body -> pad frame P (ZYX Euler)."""
-    return rot_z(yaw_rad) @ rot_y(pitch_rad) @ rot_x(roll_rad)
+# The rotations are those of onboard.estimate.ekf_math (closed form), under the names used here.
+C_s_b = c_s_b
+"""Body -> stabilized frame: roll and pitch only, ``Ry(pitch) @ Rx(roll)``."""
+C_n_b = c_n_b
+"""Body -> pad frame P (ZYX Euler), ``Rz(yaw) @ Ry(pitch) @ Rx(roll)``."""
 
 
 def euler_from_C_n_b(C: np.ndarray) -> tuple[float, float, float]:
@@ -67,8 +47,7 @@ def euler_from_C_n_b(C: np.ndarray) -> tuple[float, float, float]:
 def wrap_pi(a_rad: float | np.ndarray) -> float | np.ndarray:
     """Wrap to (-pi, pi]."""
     if isinstance(a_rad, (float, int)):
-        w_s = math.remainder(float(a_rad), 2.0 * math.pi)   # [-pi, pi]
-        return math.pi if w_s <= -math.pi else w_s
+        return _wrap_pi_scalar(float(a_rad))
     w = np.mod(np.asarray(a_rad) + math.pi, 2.0 * math.pi) - math.pi
     w = np.where(w <= -math.pi, w + 2.0 * math.pi, w)
     return float(w) if np.ndim(w) == 0 else w
