@@ -44,6 +44,7 @@ import numpy as np
 
 from onboard.camera.model import CameraModel
 from onboard.detect.aruco import corners_p, hot_centroid_m, marker_bits, refine_corners_by_edges
+from onboard.estimate.imu_aided import yaw_from_points
 from onboard.estimate.projection import C_s_b, project_to_plane
 from protocol.messages import MarkerKind, PadInfo, Polarity
 
@@ -199,12 +200,6 @@ def _num(v: object) -> float:
         return float(v)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         return math.nan
-
-
-def _yaw_fit(a: np.ndarray, b: np.ndarray) -> float:
-    """Yaw psi with b ~ R(psi) a (2-D Kabsch on centred point sets)."""
-    m = (a - a.mean(axis=0)).T @ (b - b.mean(axis=0))
-    return math.atan2(float(m[0, 1] - m[1, 0]), float(m[0, 0] + m[1, 1]))
 
 
 # corner index pairs of the four sides and the two diagonals of a quadrilateral, and the factors
@@ -696,7 +691,7 @@ class PadDetector:
             return Detection(status=DetectStatus.NOT_FOUND,
                              reason=f"ArUco marker is {mean * 100:.1f} cm, not {self._plate.size_m * 100:.0f} cm", **base)
         world_c = self._plate_corners
-        psi = _yaw_fit(pc[:, :2], world_c[:, :2])
+        psi = yaw_from_points(pc[:, :2], world_c[:, :2])
         R_inv = _R2(-psi)
         centre_s = pc[:, :2].mean(axis=0)
         centre_w = world_c[:, :2].mean(axis=0)
@@ -800,7 +795,7 @@ class PadDetector:
                         idx = [i] + [a for a in assign if a >= 0]
                         wpts = np.vstack([cw] + [self._outer_xy[m] for m in range(K) if assign[m] >= 0])
                         spts = xy[idx]
-                        psi_f = _yaw_fit(spts, wpts)
+                        psi_f = yaw_from_points(spts, wpts)
                         Rf = _R2(psi_f)
                         pred_w = (spts - spts.mean(0)) @ Rf.T + wpts.mean(0)
                         rms = float(np.sqrt(np.mean(np.sum((pred_w - wpts) ** 2, axis=1))))

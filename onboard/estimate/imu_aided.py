@@ -62,13 +62,6 @@ def yaw_from_points(a_s: np.ndarray, w_p: np.ndarray) -> float:
     return math.atan2(float(m[0, 1] - m[1, 0]), float(m[0, 0] + m[1, 1]))
 
 
-def position_from_points(a_s: np.ndarray, w_p: np.ndarray, yaw_rad: float) -> np.ndarray:
-    """Eq. (9-10): mean of w_i - R(psi) a_i, (2,)."""
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    R = np.array([[c, -s], [s, c]])
-    return np.mean(w_p - a_s @ R.T, axis=0)
-
-
 def estimate_imu_aided(detection: Detection, camera: CameraModel, noise: EstimatorNoise | None = None,
                        frame_index: int = -1, t_exposure_s: float | None = None,
                        fuse_pattern_scale: bool = True) -> PoseMeasurement | None:
