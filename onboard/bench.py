@@ -40,6 +40,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -150,6 +151,43 @@ def _pct(v: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(v) * 1e3, q))
 
 
+@dataclass
+class _Timed:
+    """Per-frame wall and CPU seconds of both pipelines over the same frames, and tland's outputs."""
+
+    ours: list[float]
+    ours_cpu: list[float]
+    naive: list[float]
+    naive_cpu: list[float]
+    detected: int
+    modes: list[str]
+
+
+def _time_both(perc: Perception, base: NaiveBaseline, fr: list[tuple[np.ndarray, float, float, float]]) -> _Timed:
+    """Warm both up (allocations, first ArUco call) outside the timing, then time every frame:
+    tland in order (its lock carried from frame to frame as in flight), then the baseline."""
+    for img, hh, r, p in fr[:3]:
+        perc.process(img, 0.0, hh, r, p)
+        base.process(img)
+    perc.reset()
+    t = _Timed([], [], [], [], 0, [])
+    for k, (img, hh, r, p) in enumerate(fr):
+        c0 = time.thread_time()
+        t0 = time.perf_counter()
+        out = perc.process(img, 0.1 * k, hh, r, p)
+        t.ours.append(time.perf_counter() - t0)
+        t.ours_cpu.append(time.thread_time() - c0)
+        t.detected += out.measurement is not None
+        t.modes.append(out.detection.mode.value)
+    for img, *_ in fr:
+        c0 = time.thread_time()
+        t0 = time.perf_counter()
+        base.process(img)
+        t.naive.append(time.perf_counter() - t0)
+        t.naive_cpu.append(time.thread_time() - c0)
+    return t
+
+
 def bench_modes(n: int, seed: int) -> dict[str, Any]:
     cam = boson640()
     pad = default_pad_info()
@@ -157,36 +195,15 @@ def bench_modes(n: int, seed: int) -> dict[str, Any]:
     res: dict[str, Any] = {}
     for mode, h in MODES:
         fr = _frames(h, n, seed)
-        perc = Perception(cam, pad, EstimateMethod.IMU)
-        # warm-up (allocations, first ArUco call) outside the timing
-        for img, hh, r, p in fr[:3]:
-            perc.process(img, 0.0, hh, r, p)
-            base.process(img)
-        perc.reset()
-        ours, naive, ok, modes = [], [], 0, set()
-        ours_cpu, naive_cpu = [], []
-        for k, (img, hh, r, p) in enumerate(fr):
-            c0 = time.thread_time()
-            t0 = time.perf_counter()
-            out = perc.process(img, 0.1 * k, hh, r, p)
-            t1 = time.perf_counter()
-            ours_cpu.append(time.thread_time() - c0)
-            ours.append(t1 - t0)
-            ok += out.measurement is not None
-            modes.add(out.detection.mode.value)
-        for img, *_ in fr:
-            c0 = time.thread_time()
-            t0 = time.perf_counter()
-            base.process(img)
-            naive.append(time.perf_counter() - t0)
-            naive_cpu.append(time.thread_time() - c0)
+        t = _time_both(Perception(cam, pad, EstimateMethod.IMU), base, fr)
+        ours, naive, ours_cpu, naive_cpu = t.ours, t.naive, t.ours_cpu, t.naive_cpu
         cam8 = [camera_agc_8bit(img) for img, *_ in fr]
         naive_cam = []
         for u8 in cam8:
             t0 = time.perf_counter()
             base.process(u8)
             naive_cam.append(time.perf_counter() - t0)
-        res[mode] = {"height_m": h, "frames": n, "detected": ok, "modes_seen": sorted(modes),
+        res[mode] = {"height_m": h, "frames": n, "detected": t.detected, "modes_seen": sorted(set(t.modes)),
                      "p50_ms": _pct(ours, 50), "p99_ms": _pct(ours, 99),
                      "baseline_p50_ms": _pct(naive, 50), "baseline_p99_ms": _pct(naive, 99),
                      "speedup_p50": _pct(naive, 50) / max(_pct(ours, 50), 1e-9),
@@ -203,30 +220,12 @@ def bench_modes(n: int, seed: int) -> dict[str, Any]:
 
 def bench_landing(seed: int, guidance: GuidanceConfig | None = None) -> dict[str, Any]:
     """Every frame of one landing (:func:`landing_heights`), in flight order, through both pipelines."""
-    cam = boson640()
-    pad = default_pad_info()
     fr = _frames(landing_heights(guidance), 0, seed)
-    perc = Perception(cam, pad, EstimateMethod.IMU)
-    base = NaiveBaseline()
-    for img, hh, r, p in fr[:3]:
-        perc.process(img, 0.0, hh, r, p)
-        base.process(img)
-    perc.reset()
-    ours, naive, modes, ok = [], [], [], 0
-    for k, (img, hh, r, p) in enumerate(fr):
-        c0 = time.thread_time()
-        out = perc.process(img, 0.1 * k, hh, r, p)
-        ours.append(time.thread_time() - c0)
-        ok += out.measurement is not None
-        modes.append(out.detection.mode.value)
-    for img, *_ in fr:
-        c0 = time.thread_time()
-        base.process(img)
-        naive.append(time.thread_time() - c0)
-    per_mode = {m: sum(1 for x in modes if x == m) for m in ("blobs", "mixed", "aruco")}
-    return {"frames": len(fr), "flight_s": len(fr) / FRAME_RATE_HZ, "detected": ok, "frames_per_mode": per_mode,
-            "cpu_total_ms": 1e3 * sum(ours), "baseline_cpu_total_ms": 1e3 * sum(naive),
-            "cpu_max_ms": 1e3 * max(ours), "speedup": sum(naive) / max(sum(ours), 1e-12)}
+    t = _time_both(Perception(boson640(), default_pad_info(), EstimateMethod.IMU), NaiveBaseline(), fr)
+    per_mode = {m: t.modes.count(m) for m in ("blobs", "mixed", "aruco")}
+    return {"frames": len(fr), "flight_s": len(fr) / FRAME_RATE_HZ, "detected": t.detected, "frames_per_mode": per_mode,
+            "cpu_total_ms": 1e3 * sum(t.ours_cpu), "baseline_cpu_total_ms": 1e3 * sum(t.naive_cpu),
+            "cpu_max_ms": 1e3 * max(t.ours_cpu), "speedup": sum(t.naive_cpu) / max(sum(t.ours_cpu), 1e-12)}
 
 
 def bench_replay_rss(n_frames: int, seed: int) -> dict[str, Any]:
