@@ -66,7 +66,7 @@ def config_from_args(a: argparse.Namespace) -> OnboardConfig:
     if a.fleet_key_file:
         key = Path(a.fleet_key_file).read_bytes().strip()
     elif a.dev_fleet_key:
-        from pad_service.config import DEV_FLEET_KEY
+        from protocol.devkeys import DEV_FLEET_KEY
 
         key = DEV_FLEET_KEY
     return OnboardConfig(

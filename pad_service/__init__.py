@@ -7,7 +7,7 @@ Test fixtures of other packages use :func:`pad_service.testing.start_sim_pad`.
 
 from pad_service.budget import BudgetConfig, BudgetPlan, HeightBand, IdleMode, plan_budget
 from pad_service.clock import Clock, ManualClock, ScaledClock, SystemClock
-from pad_service.config import DEV_FLEET_KEY, DEV_OPERATOR_TOKEN, ServiceConfig, load_config
+from pad_service.config import DEV_OPERATOR_TOKEN, ServiceConfig, load_config
 from pad_service.errors import (
     ConfigError,
     PadLinkError,
@@ -23,7 +23,7 @@ from pad_service.readiness import Readiness, ReadinessConfig, ReadinessInputs, R
 from pad_service.sessions import SessionConfig, SessionManager
 
 __all__ = [
-    "BudgetConfig", "BudgetPlan", "Clock", "ConfigError", "DEV_FLEET_KEY", "DEV_OPERATOR_TOKEN", "HeightBand",
+    "BudgetConfig", "BudgetPlan", "Clock", "ConfigError", "DEV_OPERATOR_TOKEN", "HeightBand",
     "IdleMode", "INA226", "ManualClock", "MLX90614", "PadLinkError", "PadServiceError", "Readiness",
     "ReadinessConfig", "ReadinessInputs", "ReadinessTracker", "ScaledClock", "SensorBusError", "SensorDataError",
     "SensorError", "ServiceConfig", "SessionConfig", "SessionManager", "SessionRefused", "StoreError",

@@ -21,7 +21,6 @@ from pathlib import Path
 from pad_service.config import (
     DEFAULT_HTTP,
     DEFAULT_ZENOH_LISTEN,
-    DEV_FLEET_KEY,
     DEV_OPERATOR_TOKEN,
     REPO_WEB_DIR,
     ServiceConfig,
@@ -33,6 +32,7 @@ from pad_service.config import (
     read_key_file,
 )
 from pad_service.errors import ConfigError, PadServiceError
+from protocol.devkeys import DEV_FLEET_KEY
 from protocol.errors import InvalidIdError
 from protocol.keys import validate_id
 from protocol.messages import Site

@@ -11,7 +11,7 @@ endpoints, an optional zenoh JSON5 file for TLS/ACL), ``[http]`` (bind, operator
 web dir), ``[store]`` (data dir, telemetry period, retention), ``[sim]`` (``--sim`` only).
 
 Development keys (``tland pad --sim`` uses them unless told otherwise; never on a field pad):
-:data:`DEV_FLEET_KEY` and :data:`DEV_OPERATOR_TOKEN`.
+:data:`protocol.devkeys.DEV_FLEET_KEY` and :data:`DEV_OPERATOR_TOKEN`.
 """
 
 from __future__ import annotations
@@ -27,11 +27,11 @@ from pad_service.budget import BudgetConfig, IdleMode
 from pad_service.errors import ConfigError
 from pad_service.readiness import ReadinessConfig
 from pad_service.sessions import SessionConfig
+from protocol.devkeys import DEV_FLEET_KEY
 from protocol.errors import InvalidIdError, MessageValidationError
 from protocol.keys import validate_id
 from protocol.messages import PadInfo, Site, default_pad_info, parse
 
-DEV_FLEET_KEY = b"tland-dev-fleet-key-NOT-FOR-FIELD-USE"
 DEV_OPERATOR_TOKEN = "tland-dev-operator"
 DEFAULT_ZENOH_LISTEN = "tcp/127.0.0.1:7447"
 DEFAULT_HTTP = "127.0.0.1:8080"

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from pad_service.config import DEV_FLEET_KEY, load_config
+from pad_service.config import load_config
 from pad_service.errors import ConfigError
+from protocol.devkeys import DEV_FLEET_KEY
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "pad_service" / "examples" / "pad.toml"
 
