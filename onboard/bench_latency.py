@@ -34,7 +34,7 @@ def _free_udp_port() -> int:
 def run(*, speed: float, height_m: float, autopilot: str, hover_s: float) -> dict:
     from onboard.link.runtime import Mission, OnboardApp, OnboardConfig
     from pad_service.config import DEV_FLEET_KEY
-    from pad_service.testing import start_sim_pad, tland_command
+    from sim.testing.pad import start_sim_pad, tland_command
 
     tmp = Path(tempfile.mkdtemp(prefix="tland-bench-latency-"))
     with start_sim_pad(tmp, pad_id="pad-bench", time_scale=60.0) as pad:

@@ -2,7 +2,7 @@
 thermal readiness, landing sessions over Zenoh, a persistent log and the HTTP API.
 
 Run it with ``tland pad --sim`` (simulated hardware) or ``tland pad --config pad.toml``.
-Test fixtures of other packages use :func:`pad_service.testing.start_sim_pad`.
+Test fixtures of other packages use :func:`sim.testing.pad.start_sim_pad`.
 """
 
 from pad_service.budget import BudgetConfig, BudgetPlan, HeightBand, IdleMode, plan_budget

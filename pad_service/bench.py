@@ -22,9 +22,9 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from pad_service.testing import start_sim_pad
 from protocol import keys
 from protocol.messages import Intent, PadState, PadStatus, PlantState, SessionAction, SessionReply, SessionRequest, parse
+from sim.testing.pad import start_sim_pad
 
 WARM_TIMEOUT_S = 120.0
 

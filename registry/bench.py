@@ -33,8 +33,8 @@ import httpx
 
 from protocol import keys
 from protocol.messages import RegistryAnswer, parse
-from registry.testing import TLAND, free_endpoint, start_registry
 from registry.zenoh_config import ZenohSettings, open_session
+from sim.testing.registry import TLAND, free_endpoint, start_registry
 
 CENTER = (48.0803, 11.6380)
 

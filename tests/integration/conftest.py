@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pytest
 
-from pad_service.testing import start_sim_pad
+from sim.testing.pad import start_sim_pad
 
 TLAND = str(Path(sys.executable).with_name("tland"))
 SPEED = 2.0

@@ -9,9 +9,9 @@ import time
 import httpx
 
 from onboard.pad import PadClient, open_session
-from pad_service.testing import start_sim_pad
 from protocol.messages import Intent
-from registry.testing import start_registry
+from sim.testing.pad import start_sim_pad
+from sim.testing.registry import start_registry
 
 MISSION_HEIGHT_M = 4.0
 SECOND_SITE = (48.0850, 11.6400)  # about 0.5 km from the default site of the first pad

@@ -11,9 +11,9 @@ from collections.abc import Callable, Iterator
 import pytest
 import zenoh
 
-from pad_service.testing import SimPadProcess, start_sim_pad
 from protocol import keys
 from protocol.messages import Intent, SessionAction, SessionRequest
+from sim.testing.pad import SimPadProcess, start_sim_pad
 
 # padfw-sim runs the plant this many times faster than real time, so a cold start takes seconds.
 TIME_SCALE = 50.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 
-from pad_service.testing import tland_command
+from sim.testing.pad import tland_command
 
 
 def run(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess[str]:

@@ -10,8 +10,8 @@ import httpx
 import pytest
 import websockets
 
-from pad_service.testing import start_sim_pad
 from protocol.messages import PadInfo, PadState, PadStatus, parse
+from sim.testing.pad import start_sim_pad
 from tests.pad_service.conftest import TIME_SCALE, wait_for
 
 TOKEN = "http-test-operator-token"

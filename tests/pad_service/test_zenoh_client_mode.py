@@ -6,9 +6,9 @@ import json
 
 import zenoh
 
-from pad_service.testing import start_sim_pad
 from protocol import keys
 from protocol.messages import PadInfo, parse
+from sim.testing.pad import start_sim_pad
 from tests.conftest import free_tcp_port
 from tests.pad_service.conftest import TIME_SCALE, wait_for, zenoh_client
 

@@ -27,7 +27,7 @@ LEASE_S = 2.0
 
 @pytest.fixture(scope="module")
 def sim_pad(tmp_path_factory):
-    from pad_service.testing import start_sim_pad
+    from sim.testing.pad import start_sim_pad
     pad = start_sim_pad(tmp_path_factory.mktemp("zpad"), pad_id="pad-zen", time_scale=50.0, extra_args=["--lease-s", str(LEASE_S)])
     try:
         yield pad

@@ -14,9 +14,9 @@ import subprocess
 import pytest
 import zenoh
 
-from pad_service.testing import start_sim_pad
 from protocol import keys
 from protocol.messages import PadInfo, parse
+from sim.testing.pad import start_sim_pad
 from tests.conftest import free_tcp_port
 
 OPENSSL = shutil.which("openssl")

@@ -1,5 +1,5 @@
 """Fixtures of the registry tests: Zenoh on loopback only (multicast scouting off, explicit
-tcp/127.0.0.1 endpoints on free ports), real processes through registry.testing."""
+tcp/127.0.0.1 endpoints on free ports), real processes through sim.testing.registry."""
 
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 from registry.service import Registry, RegistryConfig
 from registry.simpad import SimPadFleet, fleet_infos
 from registry.store import SqliteStore
-from registry.testing import free_endpoint
 from registry.zenoh_config import ZenohSettings, open_session
+from sim.testing.registry import free_endpoint
 
 HOME = (48.0803, 11.6380)
 

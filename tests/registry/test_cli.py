@@ -11,7 +11,7 @@ import pytest
 
 from protocol.messages import default_pad_info
 from registry.store import SqliteStore
-from registry.testing import TLAND, start_registry
+from sim.testing.registry import TLAND, start_registry
 
 
 @pytest.mark.parametrize("argv, words", [
@@ -70,7 +70,7 @@ def test_benchmark_prints_figures_and_json(tmp_path):
 
 
 def test_zenoh_config_file_supplies_the_endpoints(tmp_path, fleet_factory):
-    from registry.testing import RegistryProcess, free_endpoint
+    from sim.testing.registry import RegistryProcess, free_endpoint
 
     ep = free_endpoint()
     cfg = tmp_path / "zenoh.json5"

@@ -9,8 +9,8 @@ import pytest
 from onboard.pad.divert import RegistryRefused, RegistryUnavailable, nearest_ready_pads
 from protocol.messages import PadState
 from registry.geo import great_circle_m
-from registry.testing import free_endpoint
 from registry.zenoh_config import ZenohSettings
+from sim.testing.registry import free_endpoint
 
 from .conftest import HOME, wait_until
 

@@ -7,7 +7,7 @@ import pytest
 
 from protocol.messages import ErrorReply, PadState, RegistryAnswer, RegistryPadHistory
 from registry.geo import great_circle_m
-from registry.testing import start_registry
+from sim.testing.registry import start_registry
 
 from .conftest import HOME, wait_until
 

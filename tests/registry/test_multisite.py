@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import httpx
 
-from registry.testing import start_registry, start_router
+from sim.testing.registry import start_registry, start_router
 
 from .conftest import wait_until
 

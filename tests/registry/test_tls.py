@@ -13,8 +13,8 @@ import httpx
 import pytest
 
 from registry.simpad import SimPadFleet, fleet_infos
-from registry.testing import TLAND, RegistryProcess
 from registry.zenoh_config import ZenohSettings
+from sim.testing.registry import TLAND, RegistryProcess
 
 from .conftest import wait_until
 

@@ -10,10 +10,10 @@ from pathlib import Path
 import httpx
 import pytest
 
-from pad_service.testing import start_sim_pad
 from protocol.messages import PadInfo, RegistryAnswer, RegistryPadHistory
 from registry.geo import great_circle_m
-from registry.testing import start_registry
+from sim.testing.pad import start_sim_pad
+from sim.testing.registry import start_registry
 
 from .conftest import wait_until
 

@@ -15,7 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))  # for `import dashkit`
 
 from dashkit import CHROMIUM, CHROMIUM_ARGS, DESKTOP, SCREENSHOTS, start_pad  # noqa: E402
 
-from pad_service.testing import SimPadProcess  # noqa: E402
+from sim.testing.pad import SimPadProcess  # noqa: E402
 
 
 @pytest.fixture(scope="session")

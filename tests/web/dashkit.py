@@ -6,7 +6,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from pad_service.testing import SimPadProcess, start_sim_pad
+from sim.testing.pad import SimPadProcess, start_sim_pad
 
 REPO = Path(__file__).resolve().parents[2]
 SCREENSHOTS = REPO / "artifacts" / "screenshots"

@@ -7,8 +7,8 @@ import time
 import pytest
 
 from onboard.pad import PadClient, PadInfoError, SessionError, check_geometry, open_session
-from pad_service.testing import start_sim_pad
 from protocol.messages import Intent, Marker, MarkerKind, PadState, VehiclePhase, default_pad_info
+from sim.testing.pad import start_sim_pad
 
 
 @pytest.fixture(scope="module")

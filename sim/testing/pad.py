@@ -1,6 +1,6 @@
 """Test-fixture helper: run a real ``tland pad --sim`` process on loopback.
 
-    from pad_service.testing import start_sim_pad
+    from sim.testing.pad import start_sim_pad
 
     with start_sim_pad(tmp_path, pad_id="pad-a", site=(48.1, 11.6), time_scale=50) as pad:
         httpx.get(pad.http_url + "/api/status")
@@ -10,7 +10,7 @@ The process listens for Zenoh on a free ``tcp/127.0.0.1`` port and serves HTTP o
 ``start_sim_pad`` returns once the service printed its ``tland-pad ready ...`` line (or raises
 :class:`SimPadError` with the process's stderr tail). ``stop()`` sends SIGINT and waits
 (SIGKILL after ``timeout_s``); ``kill()`` kills at once. The sim pad signs sessions with
-:data:`pad_service.config.DEV_FLEET_KEY` unless ``fleet_key_file`` is given, and accepts the
+:data:`protocol.devkeys.DEV_FLEET_KEY` unless ``fleet_key_file`` is given, and accepts the
 operator token :data:`pad_service.config.DEV_OPERATOR_TOKEN` unless ``operator_token`` is given.
 """
 
@@ -28,7 +28,8 @@ from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 
-from pad_service.config import DEV_FLEET_KEY, DEV_OPERATOR_TOKEN
+from pad_service.config import DEV_OPERATOR_TOKEN
+from protocol.devkeys import DEV_FLEET_KEY
 
 READY_RE = re.compile(r"^tland-pad ready http=(\S+) zenoh=(\S+) pad_id=(\S+)")
 DEFAULT_START_TIMEOUT_S = 60.0

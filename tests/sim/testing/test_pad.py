@@ -7,7 +7,7 @@ import socket
 import httpx
 import pytest
 
-import pad_service.testing as T
+import sim.testing.pad as T
 
 
 def test_a_port_taken_before_the_pad_binds_it_is_retried_on_a_fresh_one(tmp_path, monkeypatch):
