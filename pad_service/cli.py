@@ -16,7 +16,9 @@ import argparse
 import dataclasses
 import logging
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pad_service.config import (
     DEFAULT_HTTP,
@@ -36,6 +38,9 @@ from protocol.devkeys import DEV_FLEET_KEY
 from protocol.errors import InvalidIdError
 from protocol.keys import validate_id
 from protocol.messages import Site
+
+if TYPE_CHECKING:
+    from pad_service.runner import Hardware
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -187,7 +192,9 @@ def config_from_args(args: argparse.Namespace) -> ServiceConfig:
                                sessions=sessions)
 
 
-def main(argv: list[str]) -> int:
+def main(argv: list[str], *, sim_hardware: Callable[[ServiceConfig, bool], Hardware] | None = None) -> int:
+    """``sim_hardware(cfg, attach_port)`` makes the simulated hardware ``--sim`` runs on; the
+    simulator passes it (``tland pad --sim`` runs :func:`sim.padrun.main`), this package cannot."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -203,9 +210,13 @@ def main(argv: list[str]) -> int:
         from pad_service.config import to_json
         print(to_json(cfg))
         return 0
-    from pad_service.runner import run
+    from pad_service.runner import PadHardware, run
+    if args.sim and sim_hardware is None:
+        print("tland pad: --sim needs the simulator (sim.padrun), which `tland pad --sim` runs", file=sys.stderr)
+        return 2
     try:
-        return run(cfg, sim=args.sim, attach_port=args.firmware_port is not None)
+        hardware = sim_hardware(cfg, args.firmware_port is not None) if sim_hardware and args.sim else PadHardware()
+        return run(cfg, hardware=hardware)
     except PadServiceError as exc:
         print(f"tland pad: {exc}", file=sys.stderr)
         return 1

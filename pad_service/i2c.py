@@ -22,7 +22,7 @@ value is 0.02 K/LSB; bit 15 set is the error flag. PEC is CRC-8 (polynomial x^8+
 over the whole transaction: address+W, command, address+R, LSB, MSB.
 
 The drivers take any object with smbus2.SMBus's ``read_i2c_block_data`` and
-``write_i2c_block_data`` (the real bus, or :class:`pad_service.simbus.SimSMBus`), and raise only
+``write_i2c_block_data`` (the real bus, or :class:`sim.padbus.SimSMBus`), and raise only
 :class:`~pad_service.errors.SensorBusError` / :class:`~pad_service.errors.SensorDataError`.
 """
 

@@ -1,4 +1,9 @@
-"""Assembles and runs the whole service in one asyncio loop (see :mod:`pad_service.cli`)."""
+"""Assembles and runs the whole service in one asyncio loop (see :mod:`pad_service.cli`).
+
+The hardware is injected: :class:`PadHardware` is the real pad (the configured serial port and
+I2C bus); ``tland pad --sim`` passes :class:`sim.padrun.SimHardware` (padfw-sim on a pty,
+simulated I2C chips), so this package never imports the simulator.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +15,8 @@ import logging
 import signal
 import socket
 import sys
-from collections.abc import Generator
+from collections.abc import Callable, Coroutine, Generator
+from typing import Any, Protocol
 
 import uvicorn
 
@@ -22,7 +28,6 @@ from pad_service.errors import ConfigError, PadLinkError, PadServiceError
 from pad_service.modbus import FirmwareLink
 from pad_service.node import PadNode, zenoh_config
 from pad_service.service import PadService
-from pad_service.simrun import SIM_QUIESCENT_W, PadfwSupervisor, make_sim_bus
 from pad_service.store import Severity, Store
 
 log = logging.getLogger("tland.pad")
@@ -36,42 +41,59 @@ class _Server(uvicorn.Server):
         yield
 
 
-def run(cfg: ServiceConfig, *, sim: bool, attach_port: bool = False) -> int:
-    return asyncio.run(_main(cfg, sim=sim, attach_port=attach_port))
+class Hardware(Protocol):
+    """What the service runs on. Methods are called in this order: :meth:`start` (blocking, in a
+    worker thread) may start things and returns the configuration to use; :meth:`open_bus` gives
+    the I2C bus (``service()`` is the running :class:`PadService`, or ``None`` before it exists);
+    :meth:`background` is an optional task that runs as long as the service (it ends only on a
+    bug); :meth:`stop` undoes :meth:`start`, on every way out."""
+
+    simulated: bool  # the firmware is padfw-sim: read its plant state, offer the /api/sim controls
+
+    def start(self, cfg: ServiceConfig) -> ServiceConfig: ...
+    def open_bus(self, cfg: ServiceConfig, service: Callable[[], PadService | None]) -> Any: ...
+    def background(self, event: Callable[[str], None]) -> Coroutine[Any, Any, None] | None: ...
+    def stop(self) -> None: ...
 
 
-def _open_bus(cfg: ServiceConfig):
-    try:
-        import smbus2
-        return smbus2.SMBus(cfg.i2c.bus)
-    except (OSError, ImportError) as exc:
-        log.error("I2C bus %d cannot be opened (%s): running without supply and background sensors", cfg.i2c.bus, exc)
+class PadHardware:
+    """The real pad: the configured serial port and the I2C bus through smbus2."""
+
+    simulated = False
+
+    def start(self, cfg: ServiceConfig) -> ServiceConfig:
+        return cfg
+
+    def open_bus(self, cfg: ServiceConfig, service: Callable[[], PadService | None]) -> Any:
+        if not cfg.i2c.enabled:
+            return None
+        try:
+            import smbus2
+            return smbus2.SMBus(cfg.i2c.bus)
+        except (OSError, ImportError) as exc:
+            log.error("I2C bus %d cannot be opened (%s): running without supply and background sensors", cfg.i2c.bus, exc)
+            return None
+
+    def background(self, event: Callable[[str], None]) -> None:
         return None
 
+    def stop(self) -> None:
+        pass
 
-async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
+
+def run(cfg: ServiceConfig, *, hardware: Hardware | None = None) -> int:
+    return asyncio.run(_main(cfg, hardware or PadHardware()))
+
+
+async def _main(cfg: ServiceConfig, hardware: Hardware) -> int:
     clock = SystemClock()
     store = Store(cfg.store.data_dir, retention_s=cfg.store.retention_s)
-    supervisor: PadfwSupervisor | None = None
-    if sim and not attach_port:
-        s = cfg.sim
-        assert s is not None
-        supervisor = PadfwSupervisor(cfg.store.data_dir, time_scale=s.time_scale, ambient_c=s.ambient_c)
-        port = await asyncio.to_thread(supervisor.start)
-        cfg = dataclasses.replace(cfg, firmware=dataclasses.replace(cfg.firmware, port=str(port)))
-    if sim:
-        cfg = dataclasses.replace(cfg, i2c=dataclasses.replace(cfg.i2c, quiescent_w=max(cfg.i2c.quiescent_w, SIM_QUIESCENT_W)))
+    sim = hardware.simulated
+    cfg = await asyncio.to_thread(hardware.start, cfg)
     link = FirmwareLink(port=cfg.firmware.port, baudrate=cfg.firmware.baudrate, device_id=cfg.firmware.device_id,
                         timeout_s=cfg.firmware.timeout_s)
     holder: dict[str, PadService] = {}
-    if sim:
-        bus, _, _ = make_sim_bus(lambda: holder["s"].plant if "s" in holder else None,
-                                 lambda: holder["s"].fw_status.supply_v if "s" in holder and holder["s"].fw_status else 12.0,
-                                 extra_load_w=lambda: holder["s"].sim_extra_load_w if "s" in holder else 0.0,
-                                 ina_address=cfg.i2c.ina226_address, mlx_address=cfg.i2c.mlx90614_address,
-                                 shunt_ohm=cfg.i2c.shunt_ohm, ambient_c=cfg.sim.ambient_c if cfg.sim else 20.0)
-    else:
-        bus = _open_bus(cfg) if cfg.i2c.enabled else None
+    bus = hardware.open_bus(cfg, lambda: holder.get("s"))
     service = PadService(cfg, link=link, bus=bus, clock=clock, store=store, sim=sim)
     holder["s"] = service
     service.event("config", f"pad service starting ({'simulation' if sim else 'hardware'}) from {cfg.source}",
@@ -83,8 +105,7 @@ async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
     try:
         node.open()
     except ConfigError:
-        if supervisor:
-            supervisor.stop()
+        hardware.stop()
         raise
 
     hub = LiveHub()
@@ -100,8 +121,7 @@ async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
             sock.bind((cfg.http.host, cfg.http.port))
         except OSError as exc:
             node.close()
-            if supervisor:
-                supervisor.stop()
+            hardware.stop()
             raise ConfigError("command line", "--http", f"cannot bind {cfg.http.host}:{cfg.http.port}: {exc.strerror}") from None
         sock.listen(64)
         sock.setblocking(False)
@@ -130,9 +150,9 @@ async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
     tasks = [asyncio.create_task(service.status_loop(), name="status"),
              asyncio.create_task(service.firmware_loop(), name="firmware"),
              asyncio.create_task(service.sensor_loop(), name="sensors")]
-    if supervisor is not None:
-        tasks.append(asyncio.create_task(
-            supervisor.supervise(lambda m: service.event("sim", m, Severity.WARNING)), name="padfw-sim"))
+    background = hardware.background(lambda m: service.event("sim" if sim else "hardware", m, Severity.WARNING))
+    if background is not None:
+        tasks.append(asyncio.create_task(background, name="hardware"))
     print(f"tland-pad ready http={http_url} zenoh={endpoint} pad_id={service.pad_id}", flush=True)
     service.event("service", f"pad {service.pad_id} serving: http {http_url}, zenoh {endpoint}")
 
@@ -157,8 +177,7 @@ async def _main(cfg: ServiceConfig, *, sim: bool, attach_port: bool) -> int:
         server.force_exit = True
         with contextlib.suppress(Exception):
             await asyncio.wait_for(server.shutdown(), timeout=3.0)
-    if supervisor is not None:
-        supervisor.stop()
+    hardware.stop()
     store.close()
     sys.stdout.flush()
     return rc

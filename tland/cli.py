@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "protocol": ("protocol.cli:main", "the contract: register map header, JSON schemas, validation"),
     "firmware-sim": ("sim.padfw:main", "build (if needed) and run padfw-sim, the pad firmware on a plant model"),
-    "pad": ("pad_service.cli:main", "run the pad service (--sim for simulated hardware)"),
+    "pad": ("tland.cli:pad_main", "run the pad service (--sim for simulated hardware)"),
     "registry": ("registry.cli:main", "run the fleet landing-site registry"),
     "onboard": ("onboard.cli:main", "run the onboard landing system next to a flight controller"),
     "sim-fc": ("sim.fc.cli:main", "run the MAVLink flight-controller simulator (PX4-like or ArduPilot-like)"),
@@ -85,6 +85,22 @@ def _dispatch(prog: str, table: dict[str, tuple[str, str]], what: str, argv: Seq
         print(f"{prog} {name}: not available: {exc}", file=sys.stderr)
         return 2
     return int(func(rest) or 0)
+
+
+# `tland pad` runs the pad service; with --sim the simulator's entry point, which runs the same
+# command line on simulated hardware (pad_service itself never imports sim).
+PAD = "pad_service.cli:main"
+PAD_SIM = "sim.padrun:main"
+
+
+def pad_main(argv: list[str]) -> int:
+    target = PAD_SIM if "--sim" in argv else PAD
+    try:
+        func = _resolve(target)
+    except CommandUnavailable as exc:
+        print(f"tland pad: not available: {exc}", file=sys.stderr)
+        return 2
+    return int(func(list(argv)) or 0)
 
 
 def experiment_main(argv: list[str]) -> int:

@@ -114,7 +114,7 @@ class SimPadProcess:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait(5)
-        from pad_service.simrun import kill_stale_padfw
+        from sim.padrun import kill_stale_padfw
         kill_stale_padfw(self.data_dir / "padfw-sim.pid")
 
     def __enter__(self) -> SimPadProcess:

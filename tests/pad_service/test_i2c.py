@@ -8,7 +8,7 @@ import pytest
 
 from pad_service.errors import SensorBusError, SensorDataError
 from pad_service.i2c import INA226, MLX90614, crc8_smbus, ina226_calibration
-from pad_service.simbus import SimINA226, SimMLX90614, SimSMBus
+from sim.padbus import SimINA226, SimMLX90614, SimSMBus
 
 SHUNT_OHM = 0.01
 MAX_CURRENT_A = 4.0

@@ -11,8 +11,8 @@ from pad_service.clock import ManualClock
 from pad_service.config import load_config
 from pad_service.modbus import ChannelReading, FirmwareLink, FirmwareStatus
 from pad_service.service import POWER_MISMATCH_PERSIST_S, PadService
-from pad_service.simbus import SimINA226, SimMLX90614, SimSMBus
 from protocol.messages import PadState
+from sim.padbus import SimINA226, SimMLX90614, SimSMBus
 
 BG_C = 15.0
 AMB_C = 18.0

@@ -12,9 +12,9 @@ import time
 import httpx
 import pytest
 
-from pad_service.simrun import PadfwSupervisor
 from protocol import keys
 from protocol.messages import PadState, PadStatus, PhaseHint, PlantState, SessionAction, SessionReply, VehiclePhase, parse
+from sim.padrun import PadfwSupervisor
 from sim.testing.pad import start_sim_pad
 from tests.pad_service.conftest import TIME_SCALE, signed_request, wait_for, zenoh_client
 from tests.pad_service.ptyproxy import PtyProxy

@@ -14,7 +14,7 @@ import time
 import httpx
 import pytest
 
-from pad_service.simrun import kill_stale_padfw
+from sim.padrun import kill_stale_padfw
 
 from dashkit import OPERATOR_TOKEN, PHONE, TestVehicle, start_pad, wait_until
 

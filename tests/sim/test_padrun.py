@@ -8,8 +8,8 @@ import time
 
 from pad_service.i2c import INA226, MLX90614
 from pad_service.modbus import SimPlant
-from pad_service.simrun import SIM_QUIESCENT_W, kill_stale_padfw, make_sim_bus
 from sim.padfw import PadfwSim
+from sim.padrun import SIM_QUIESCENT_W, kill_stale_padfw, make_sim_bus
 
 
 def test_a_left_behind_padfw_sim_is_killed(tmp_path):

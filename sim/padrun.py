@@ -1,4 +1,8 @@
-"""``tland pad --sim`` plumbing: padfw-sim under supervision, and the simulated I2C chips.
+"""``tland pad --sim``: the pad service on simulated hardware.
+
+:func:`main` is ``tland pad --sim`` (``tland`` sends a ``pad`` command line that has ``--sim``
+here): the same parser and options as :func:`pad_service.cli.main`, run on :class:`SimHardware`,
+which the service's runner takes by injection (so :mod:`pad_service` never imports the simulator).
 
 :class:`PadfwSupervisor` starts padfw-sim (built on demand by :mod:`sim.padfw`) on a fresh
 pseudo-terminal, points the stable symlink ``<data_dir>/padfw.tty`` at it, writes its pid to
@@ -7,7 +11,7 @@ limit, so a crash is always visible as STALE) whenever it exits
 (killed by a test, crashed): the service keeps opening the symlink and so recovers on its own.
 ``TLAND_PADFW_SIM=/path/to/padfw-sim`` uses a prebuilt executable instead of building one.
 
-:func:`make_sim_bus` wires a :class:`~pad_service.simbus.SimSMBus` whose INA226 measures the
+:func:`make_sim_bus` wires a :class:`~sim.padbus.SimSMBus` whose INA226 measures the
 plant's true electrical power (plus ``quiescent_w`` of electronics) at the supply voltage, and
 whose MLX90614 sees the plant's true ground temperature, both with seeded sensor noise.
 """
@@ -15,16 +19,24 @@ whose MLX90614 sees the plant's true ground temperature, both with seeded sensor
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import os
 import random
 import signal
-from collections.abc import Callable
+from collections.abc import Callable, Coroutine
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+from pad_service import cli as pad_cli
+from pad_service.config import ServiceConfig
 from pad_service.errors import PadServiceError
 from pad_service.modbus import SimPlant
-from pad_service.simbus import SimINA226, SimMLX90614, SimSMBus
+from sim.padbus import SimINA226, SimMLX90614, SimSMBus
+from sim.padfw import PadfwBuildError, PadfwSim, PadfwSimError, build_padfw
+
+if TYPE_CHECKING:
+    from pad_service.service import PadService
 
 log = logging.getLogger("tland.pad.sim")
 
@@ -34,22 +46,12 @@ MLX_NOISE_K = 0.05
 INA_NOISE_A = 0.002
 
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-MAKE_BUILD = REPO_ROOT / "build" / "fw" / "padfw-sim"  # where `make firmware` puts it
-
-
 def find_padfw_sim() -> Path:
     """The padfw-sim executable: ``$TLAND_PADFW_SIM``, else :func:`sim.padfw.build_padfw` (builds
-    if needed), else the one ``make firmware`` built."""
+    if needed)."""
     override = os.environ.get(PADFW_ENV)
     if override:
         return Path(override)
-    try:
-        from sim.padfw import PadfwBuildError, build_padfw
-    except ImportError as exc:
-        if MAKE_BUILD.exists():
-            return MAKE_BUILD
-        raise PadServiceError(f"padfw-sim is not available ({exc}); run `make firmware`") from exc
     try:
         return Path(build_padfw())
     except PadfwBuildError as exc:
@@ -87,17 +89,13 @@ class PadfwSupervisor:
         self.restart_delay_s = restart_delay_s
         self.link_path = self.data_dir / "padfw.tty"
         self.pid_path = self.data_dir / "padfw-sim.pid"
-        self.sim = None
+        self.sim: PadfwSim | None = None
         self.starts = 0
         self._stopping = False
         self._exe: Path | None = None
 
     def start(self) -> Path:
         """Start padfw-sim and return the stable symlink to its pty."""
-        try:
-            from sim.padfw import PadfwBuildError, PadfwSim, PadfwSimError
-        except ImportError as exc:
-            raise PadServiceError(f"padfw-sim is not available in this build: {exc}") from exc
         self.data_dir.mkdir(parents=True, exist_ok=True)
         if self.sim is None:
             kill_stale_padfw(self.pid_path)
@@ -167,3 +165,55 @@ def make_sim_bus(plant: Callable[[], SimPlant | None], supply_v: Callable[[], fl
     ina = SimINA226(supply, address=ina_address, shunt_ohm=shunt_ohm)
     mlx = SimMLX90614(ir, address=mlx_address)
     return SimSMBus([ina, mlx]), ina, mlx
+
+
+class SimHardware:
+    """The pad's hardware for :func:`pad_service.runner.run`: padfw-sim under a
+    :class:`PadfwSupervisor` (unless ``attach_port``: then the configured firmware port, e.g. a
+    padfw-sim someone else runs) and the simulated I2C bus of :func:`make_sim_bus`."""
+
+    simulated = True
+
+    def __init__(self, cfg: ServiceConfig, attach_port: bool = False):
+        self.supervisor: PadfwSupervisor | None = None
+        if not attach_port:
+            s = cfg.sim
+            if s is None:
+                raise PadServiceError("simulated hardware needs the [sim] configuration (load_config(..., sim=True))")
+            self.supervisor = PadfwSupervisor(cfg.store.data_dir, time_scale=s.time_scale, ambient_c=s.ambient_c)
+
+    def start(self, cfg: ServiceConfig) -> ServiceConfig:
+        if self.supervisor is not None:
+            port = self.supervisor.start()
+            cfg = dataclasses.replace(cfg, firmware=dataclasses.replace(cfg.firmware, port=str(port)))
+        return dataclasses.replace(cfg, i2c=dataclasses.replace(cfg.i2c, quiescent_w=max(cfg.i2c.quiescent_w, SIM_QUIESCENT_W)))
+
+    def open_bus(self, cfg: ServiceConfig, service: Callable[[], PadService | None]) -> SimSMBus:
+        def plant() -> SimPlant | None:
+            s = service()
+            return s.plant if s is not None else None
+
+        def supply_v() -> float:
+            s = service()
+            return s.fw_status.supply_v if s is not None and s.fw_status else 12.0
+
+        def extra_load_w() -> float:
+            s = service()
+            return s.sim_extra_load_w if s is not None else 0.0
+
+        bus, _, _ = make_sim_bus(plant, supply_v, extra_load_w=extra_load_w, ina_address=cfg.i2c.ina226_address,
+                                 mlx_address=cfg.i2c.mlx90614_address, shunt_ohm=cfg.i2c.shunt_ohm,
+                                 ambient_c=cfg.sim.ambient_c if cfg.sim else 20.0)
+        return bus
+
+    def background(self, event: Callable[[str], None]) -> Coroutine[Any, Any, None] | None:
+        return self.supervisor.supervise(event) if self.supervisor is not None else None
+
+    def stop(self) -> None:
+        if self.supervisor is not None:
+            self.supervisor.stop()
+
+
+def main(argv: list[str]) -> int:
+    """``tland pad --sim ...``: :func:`pad_service.cli.main` on :class:`SimHardware`."""
+    return pad_cli.main(argv, sim_hardware=SimHardware)
