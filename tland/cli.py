@@ -29,21 +29,21 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 EXPERIMENTS: dict[str, tuple[str, str]] = {
-    "perception": ("onboard.experiments:perception_main", "open-loop perception errors on a scenario vs the paper"),
-    "step-takeoff": ("sim.experiments:step_takeoff_main", "closed-loop stepwise takeoff (paper Fig. 10a)"),
-    "circle": ("sim.experiments:circle_main", "closed-loop 8 m circle with yaw through 360 deg (paper Fig. 10b)"),
-    "hover-mocap": ("sim.experiments:hover_mocap_main", "30 s hover at 0.5-2 m (paper Table 2)"),
-    "takeoff-landing": ("sim.experiments:takeoff_landing_main", "from the pad to 15 m and back"),
-    "landing-mc": ("sim.experiments:landing_mc_main", "Monte Carlo landings from 15 m"),
-    "faults": ("sim.experiments:faults_main", "fault scenarios: not-ready pad, dropouts, outliers, frozen camera"),
+    "perception": ("sim.experiments.perception:perception_main", "open-loop perception errors on a scenario vs the paper"),
+    "step-takeoff": ("sim.experiments.accuracy:step_takeoff_main", "closed-loop stepwise takeoff (paper Fig. 10a)"),
+    "circle": ("sim.experiments.accuracy:circle_main", "closed-loop 8 m circle with yaw through 360 deg (paper Fig. 10b)"),
+    "hover-mocap": ("sim.experiments.accuracy:hover_mocap_main", "30 s hover at 0.5-2 m (paper Table 2)"),
+    "takeoff-landing": ("sim.experiments.takeoff_landing:takeoff_landing_main", "from the pad to 15 m and back"),
+    "landing-mc": ("sim.experiments.monte_carlo:landing_mc_main", "Monte Carlo landings from 15 m"),
+    "faults": ("sim.experiments.faults:faults_main", "fault scenarios: not-ready pad, dropouts, outliers, frozen camera"),
 }
 
 BENCHES: dict[str, tuple[str, str]] = {
-    "firmware": ("sim.padfw_bench:main", "pad firmware: warm-up vs bound, power cap, fault reaction, Modbus RTT, fuzz"),
-    "pad": ("pad_service.bench:main", "pad service: time to READY, Zenoh query/session latency, publish latency"),
-    "perception": ("onboard.bench:main", "detector + estimator per-frame time vs a naive baseline, replay RSS"),
-    "registry": ("registry.bench:main", "registry under 200 simulated pads: query latency p50/p99"),
-    "latency": ("onboard.bench_latency:main", "onboard real-time path: frame-to-setpoint latency and setpoint rate"),
+    "firmware": ("sim.bench.firmware:main", "pad firmware: warm-up vs bound, power cap, fault reaction, Modbus RTT, fuzz"),
+    "pad": ("sim.bench.pad:main", "pad service: time to READY, Zenoh query/session latency, publish latency"),
+    "perception": ("sim.bench.perception:main", "detector + estimator per-frame time vs a naive baseline, replay RSS"),
+    "registry": ("sim.bench.registry:main", "registry under 200 simulated pads: query latency p50/p99"),
+    "latency": ("sim.bench.latency:main", "onboard real-time path: frame-to-setpoint latency and setpoint rate"),
 }
 
 

@@ -13,13 +13,13 @@ import cv2
 import numpy as np
 import pytest
 
-from onboard.bench import _frames
 from onboard.camera import boson640
 from onboard.detect import PadDetector, aruco
 from onboard.detect import detector as detector_mod
 from onboard.detect.aruco import _refine_corners_by_edges_py, refine_corners_by_edges
 from onboard.detect.native import available
 from protocol.messages import default_pad_info
+from sim.bench.perception import _frames
 
 TOL_PX = 1e-4
 

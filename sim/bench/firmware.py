@@ -29,9 +29,8 @@ import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-from sim.padfw import BUILD_DIR, PadfwSim, build_padfw
+from sim.padfw import BUILD_DIR, FIRMWARE_DIR, PadfwSim, build_padfw
 
 BAUD = 115200
 STATUS_REQUEST_BYTES = 8
@@ -96,7 +95,7 @@ def _fuzz() -> dict:
         return {"execs": None, "crashes": None, "source": "no fuzz_modbus (needs clang)"}
     corpus = BUILD_DIR / "fuzz-corpus"
     corpus.mkdir(exist_ok=True)
-    seeds = Path(__file__).resolve().parent.parent / "pad_firmware" / "tests" / "fuzz_seeds"
+    seeds = FIRMWARE_DIR / "tests" / "fuzz_seeds"
     proc = subprocess.run([str(fuzzer), f"-max_total_time={FUZZ_SECONDS_NOW}", "-print_final_stats=1",
                            f"-artifact_prefix={BUILD_DIR}/", str(corpus), str(seeds)],
                           capture_output=True, text=True, timeout=FUZZ_SECONDS_NOW + 120)

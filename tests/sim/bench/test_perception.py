@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from onboard.bench import FRAME_RATE_HZ, bench_landing, landing_heights
 from onboard.guidance.machine import GuidanceConfig
+from sim.bench.perception import FRAME_RATE_HZ, bench_landing, landing_heights
 
 
 def test_a_landing_descends_through_every_mode_as_the_guidance_flies_it():

@@ -1,7 +1,7 @@
 """``tland bench latency``: the onboard real-time path, frame to setpoint.
 
 Runs a real flight on loopback - ``tland pad --sim`` and ``tland sim-fc`` as processes, the onboard
-runtime (:class:`onboard.link.runtime.OnboardApp`) in this process - and measures, in wall time:
+runtime (:class:`onboard.mission.OnboardApp`) in this process - and measures, in wall time:
 
     frame -> measurement   exposure stamp (the simulator's clock mapped through TIMESYNC) until
                            perception's PoseMeasurement is queued for the EKF
@@ -32,8 +32,8 @@ def _free_udp_port() -> int:
 
 
 def run(*, speed: float, height_m: float, autopilot: str, hover_s: float) -> dict:
-    from onboard.link.runtime import Mission, OnboardApp, OnboardConfig
-    from pad_service.config import DEV_FLEET_KEY
+    from onboard.mission import Mission, OnboardApp, OnboardConfig
+    from protocol.devkeys import DEV_FLEET_KEY
     from sim.testing.pad import start_sim_pad, tland_command
 
     tmp = Path(tempfile.mkdtemp(prefix="tland-bench-latency-"))

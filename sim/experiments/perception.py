@@ -35,6 +35,7 @@ from onboard.estimate.measurement import EstimateMethod
 from onboard.estimate.projection import project_pad_points
 from onboard.perception import AttitudeBiasConfig, Perception, PerceptionResult
 from protocol.messages import PadInfo
+from sim.experiments import common as PAPER
 from sim.scenarios import (
     ARUCO_RANGE_SIZES_M,
     PAPER_ARUCO_RANGE_M,
@@ -46,8 +47,10 @@ from sim.scenarios import (
 )
 
 WRONG_ASSOCIATION_PX = 4.0  # or a quarter of the smallest marker's image size, if larger
-PAPER_TABLE2 = {"pnp": (0.05, 0.02, 0.01, 1.67), "imu": (0.02, 0.03, 0.03, 0.59)}
-PAPER_CIRCLE = {"norm_mean_m": 0.13, "norm_max_m": 0.4, "yaw_mean_deg": 0.35, "yaw_max_deg": 2.0}
+# the paper's figures, keyed as this experiment's rows
+PAPER_TABLE2 = {"pnp": PAPER.PAPER_TABLE2["PnP"], "imu": PAPER.PAPER_TABLE2["IMU"]}
+PAPER_CIRCLE = {"norm_mean_m": PAPER.PAPER_CIRCLE["pos_mean_m"], "norm_max_m": PAPER.PAPER_CIRCLE["pos_max_m"],
+                "yaw_mean_deg": PAPER.PAPER_CIRCLE["yaw_mean_deg"], "yaw_max_deg": PAPER.PAPER_CIRCLE["yaw_max_deg"]}
 EXPERIMENTS = ("hover", "step", "circle", "range", "clutter", "aruco-range", "ffc")
 
 
