@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from onboard.link.modes import Autopilot
-from onboard.link.runtime import FlyMode, Mission, OnboardApp, OnboardConfig, PadLostPolicy
+from onboard.mission import DEFAULT_MAVLINK_URL, ExitAction, FlyMode, Mission, OnboardApp, OnboardConfig, PadLostPolicy
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "once a second; events and the final result are JSON lines on stdout.",
         epilog="example (simulation): tland onboard --mavlink udpout:127.0.0.1:14550 --camera sim:uav-01 "
                "--radar mavlink --pad pad-01 --zenoh-connect tcp/127.0.0.1:7447 --dev-fleet-key")
-    p.add_argument("--mavlink", default="udpout:127.0.0.1:14550",
+    p.add_argument("--mavlink", default=DEFAULT_MAVLINK_URL,
                    help="flight controller: udp:|udpin:|udpout:|tcp:HOST:PORT or serial:/dev/ttyACM0:921600")
     p.add_argument("--camera", default="sim:uav-01",
                    help="v4l2:/dev/videoN (Boson Y16), replay:DIR (16-bit PNGs), zenoh:KEY, or sim:VEHICLE_ID")
@@ -34,7 +34,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle-id", default="uav-01")
     p.add_argument("--mode", choices=[m.value for m in FlyMode], default="own",
                    help="own: tland's guidance via OFFBOARD/GUIDED setpoints; autopilot: its precision landing via LANDING_TARGET")
-    p.add_argument("--mission", choices=[m.value for m in Mission], default="takeoff-land")
+    p.add_argument("--mission", choices=[m.value for m in Mission], default="none",
+                   help="none (default): estimate and publish only, nothing is armed or commanded; takeoff-land: "
+                        "arm on the pad, climb to --takeoff-height, hover, land; land: take over a vehicle that "
+                        "arrives airborne and land it")
+    p.add_argument("--max-height", type=float, metavar="M",
+                   help="ceiling in metres: no climb is commanded above it, nor without a fresh radar height "
+                        "(default: --takeoff-height + 5)")
+    p.add_argument("--on-exit", choices=[m.value for m in ExitAction], default="hold",
+                   help="what tland commands when it stops before landing (Ctrl-C, SIGTERM, an error, a failsafe) "
+                        "while the vehicle is armed: hold (position hold), land, or none (the autopilot's own "
+                        "companion-loss failsafe acts); on the ground it disarms")
     p.add_argument("--autopilot", choices=[a.value for a in Autopilot], help="expected flavour (default: from HEARTBEAT)")
     p.add_argument("--takeoff-height", type=float, default=15.0, help="metres (default 15)")
     p.add_argument("--hover-s", type=float, default=5.0, help="hover time at the top, simulated seconds")
@@ -73,7 +83,7 @@ def config_from_args(a: argparse.Namespace) -> OnboardConfig:
         mavlink_url=a.mavlink, camera=a.camera, radar=a.radar, radar_cli=a.radar_cli, radar_cfg=a.radar_cfg, pad_id=a.pad, vehicle_id=a.vehicle_id,
         fly_mode=FlyMode(a.mode), mission=Mission(a.mission), autopilot=Autopilot(a.autopilot) if a.autopilot else None,
         zenoh_connect=tuple(a.zenoh_connect), zenoh_listen=tuple(a.zenoh_listen or ["tcp/127.0.0.1:0"]), fleet_key=key, speed=a.speed,
-        takeoff_height_m=a.takeoff_height, hover_s=a.hover_s, ready_timeout_s=a.ready_timeout,
+        takeoff_height_m=a.takeoff_height, hover_s=a.hover_s, max_height_m=a.max_height, on_exit=ExitAction(a.on_exit), ready_timeout_s=a.ready_timeout,
         status_max_age_s=a.status_max_age, camera_file=a.camera_model, vision_position=a.vision_position,
         status_line=not a.no_status_line, on_pad_lost=PadLostPolicy(a.on_pad_lost), divert_after_s=a.divert_after,
         divert_radius_m=a.divert_radius, landing_yaw=a.landing_yaw)
@@ -89,5 +99,5 @@ def main(argv: list[str]) -> int:
         print(f"tland onboard: {exc}", file=sys.stderr)
         return 2
     app = OnboardApp(cfg)
-    signal.signal(signal.SIGTERM, lambda *_: app.stop())
+    signal.signal(signal.SIGTERM, lambda *_: app.stop("SIGTERM"))
     return app.run()

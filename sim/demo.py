@@ -212,7 +212,7 @@ class Demo:
         ob = self.start("onboard", [*_tland(), "onboard", "--mavlink", f"udpout:127.0.0.1:{port}", "--pad", a.pad_id,
                                     "--vehicle-id", a.vehicle_id, "--camera", f"sim:{a.vehicle_id}", "--radar", "mavlink",
                                     "--zenoh-connect", self.pad_zenoh, "--dev-fleet-key", "--speed", f"{a.speed:g}",
-                                    "--mode", a.mode, "--takeoff-height", f"{a.height:g}", "--hover-s", f"{a.hover_s:g}",
+                                    "--mode", a.mode, "--mission", "takeoff-land", "--takeoff-height", f"{a.height:g}", "--hover-s", f"{a.hover_s:g}",
                                     "--no-status-line"])
         return fc, ob
 

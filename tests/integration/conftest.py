@@ -138,7 +138,9 @@ class World:
         p = Proc(f"onboard-{vehicle_id}", [TLAND, "onboard", "--mavlink", fc.mavlink_out, "--pad", self.pad.pad_id,
                                            "--vehicle-id", vehicle_id, "--camera", f"sim:{vehicle_id}",
                                            "--zenoh-connect", self.pad.zenoh_endpoint, "--dev-fleet-key",
-                                           "--speed", str(SPEED), "--no-status-line", *extra], self.tmp)
+                                           "--speed", str(SPEED), "--no-status-line",
+                                           *(() if "--mission" in extra else ("--mission", "takeoff-land")), *extra],
+                 self.tmp)
         self.procs.append(p)
         return p
 

@@ -11,7 +11,7 @@ import pytest
 from onboard.camera import boson640
 from onboard.estimate.projection import project_pad_points
 from onboard.guidance import camera_over_plate_yaw_rad
-from onboard.link.runtime import Mission, OnboardConfig
+from onboard.mission import Mission, OnboardConfig
 from protocol.messages import Marker, default_pad_info
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from onboard.cli import build_parser, config_from_args
-from onboard.link.runtime import FlyMode, LatencyStats, Mission, OnboardConfig
+from onboard.mission import FlyMode, LatencyStats, Mission, OnboardConfig
 
 
 def test_setpoint_rate_below_10_hz_is_refused():

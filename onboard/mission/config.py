@@ -1,0 +1,178 @@
+"""What ``tland onboard`` is asked to do: the mission, the flying mode, the safety limits.
+
+Every field has a default that runs in simulation without hardware, and a default that moves
+nothing: the mission is ``none`` (estimate and publish only) unless one is chosen explicitly.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from onboard.camera import CameraModel
+    from protocol.messages import PadInfo
+
+DEFAULT_MAVLINK_URL = "udpin:0.0.0.0:14540"
+"""PX4's offboard (companion) link: the autopilot sends to UDP 14540 on the companion computer."""
+CEILING_MARGIN_M = 5.0
+"""The default ceiling is this far above the mission's own top height (takeoff or take-over)."""
+
+
+class Mission(enum.Enum):
+    TAKEOFF_LAND = "takeoff-land"
+    LAND = "land"
+    NONE = "none"
+
+
+class PadLostPolicy(enum.Enum):
+    HOLD = "hold"
+    DIVERT = "divert"
+
+
+class FlyMode(enum.Enum):
+    OWN = "own"
+    AUTOPILOT = "autopilot"
+
+
+class ExitAction(enum.Enum):
+    """What tland commands when it ends before a landing (Ctrl-C, SIGTERM, an error, a failsafe)
+    while the vehicle is armed: ``hold`` puts the autopilot in its position hold (PX4 AUTO.LOITER,
+    ArduPilot BRAKE), ``land`` in its LAND mode, ``none`` commands nothing (the autopilot's own
+    failsafe for a lost companion then acts: PX4 COM_OBL_RC_ACT, ArduPilot GUID_TIMEOUT)."""
+
+    HOLD = "hold"
+    LAND = "land"
+    NONE = "none"
+
+
+class Outcome(enum.Enum):
+    LANDED = "landed"
+    FAILSAFE = "failsafe"
+    LINK_LOST = "link_lost"
+    HANDOVER = "handover"
+    DIVERT = "divert"
+    REFUSED = "refused"
+    ERROR = "error"
+    STOPPED = "stopped"
+
+
+@dataclass(frozen=True, kw_only=True)
+class OnboardConfig:
+    mavlink_url: str = DEFAULT_MAVLINK_URL
+    camera: str = "sim:uav-01"
+    radar: str = "mavlink"
+    """A serial device / pty of the TI radar's data port, or ``mavlink`` (the autopilot's DISTANCE_SENSOR)."""
+    radar_cli: str | None = None
+    radar_cfg: str | None = None
+    """The radar's CLI port and a TI .cfg profile typed into it at start (None: already configured)."""
+    pad_id: str = "pad-01"
+    vehicle_id: str = "uav-01"
+    fly_mode: FlyMode = FlyMode.OWN
+    mission: Mission = Mission.NONE
+    autopilot: object | None = None
+    """The expected autopilot flavour (:class:`onboard.link.Autopilot`), None: from its HEARTBEAT."""
+    zenoh_connect: tuple[str, ...] = ()
+    zenoh_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
+    """Listening (even on an ephemeral loopback port) lets Zenoh gossip connect peers that share the pad."""
+    fleet_key: bytes = b""
+    speed: float = 1.0
+    takeoff_height_m: float = 15.0
+    hover_s: float = 5.0
+    liftoff_height_m: float = 1.0
+    """The autopilot's own vertical takeoff ends here; tland's guidance takes over (the plate fills the
+    view from the ground)."""
+    max_height_m: float | None = None
+    """Ceiling: no climb is ever commanded above it, nor while the radar is not fresh (None:
+    ``takeoff_height_m`` + :data:`CEILING_MARGIN_M`)."""
+    on_exit: ExitAction = ExitAction.HOLD
+    ready_timeout_s: float = 600.0
+    """Wall seconds to wait for the pad to become READY before giving up."""
+    heartbeat_timeout_s: float = 20.0
+    """Simulated seconds to wait for the autopilot's first HEARTBEAT."""
+    stream_timeout_s: float = 5.0
+    """Simulated seconds for every requested telemetry message to arrive once."""
+    armable_timeout_s: float = 90.0
+    """Simulated seconds to wait for the autopilot's pre-arm checks before arming."""
+    liftoff_timeout_s: float = 30.0
+    radar_wait_s: float = 5.0
+    """A take-over waits this long (simulated) for a radar height before it refuses."""
+    max_blind_s: float = 30.0
+    """A flight phase whose estimate is unhealthy or blind this long (simulated) ends the mission in
+    the exit action (a commanded hold or land), never in a climb."""
+    landing_timeout_s: float = 240.0
+    """The autopilot's own landing (``--mode autopilot``) must end disarmed on the ground within this."""
+    disarm_timeout_s: float = 15.0
+    """After touchdown, disarm is retried until the autopilot's land detector agrees, this long."""
+    control_hz: float = 50.0
+    setpoint_hz: float = 20.0
+    status_max_age_s: float = 2.0
+    link_lost_giveup_s: float = 10.0
+    camera_file: str | None = None
+    vision_position: bool = False
+    status_line: bool = True
+    max_mission_s: float = 900.0
+    on_pad_lost: PadLostPolicy = PadLostPolicy.HOLD
+    divert_after_s: float = 20.0
+    """Simulated seconds the pad may stay unavailable during a landing before ``divert`` acts."""
+    divert_radius_m: float = 5000.0
+    landing_yaw: str = "auto"
+    """Yaw to land with: "auto" puts the camera above the plate (onboard.guidance.landing_yaw),
+    "keep" keeps the yaw the landing began with, a number is degrees from the pad's x axis."""
+
+    @property
+    def ceiling_m(self) -> float:
+        return self.max_height_m if self.max_height_m is not None else self.takeoff_height_m + CEILING_MARGIN_M
+
+    def landing_yaw_pad_rad(self, pad_info: PadInfo, camera: CameraModel) -> float | None:
+        if self.landing_yaw == "auto":
+            from onboard.guidance import camera_over_plate_yaw_rad
+
+            return camera_over_plate_yaw_rad(pad_info, camera)
+        if self.landing_yaw == "keep":
+            return None
+        return math.radians(float(self.landing_yaw))
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.landing_yaw not in ("auto", "keep"):
+            try:
+                if not math.isfinite(float(self.landing_yaw)):
+                    raise ValueError
+            except ValueError:
+                problems.append(f"landing_yaw must be auto, keep or degrees, got {self.landing_yaw!r}")
+        if not self.divert_after_s >= 0:
+            problems.append(f"divert_after_s must be >= 0, got {self.divert_after_s}")
+        if not self.divert_radius_m > 0:
+            problems.append(f"divert_radius_m must be > 0, got {self.divert_radius_m}")
+        if not self.speed > 0:
+            problems.append(f"speed must be > 0, got {self.speed}")
+        if not self.setpoint_hz >= 10.0:
+            problems.append(f"setpoint_hz must be >= 10 (OFFBOARD/GUIDED need a stream), got {self.setpoint_hz}")
+        if not 0.5 <= self.takeoff_height_m <= 100:
+            problems.append(f"takeoff_height_m must be in [0.5, 100], got {self.takeoff_height_m}")
+        if self.max_height_m is not None and not (math.isfinite(self.max_height_m) and self.max_height_m > 0):
+            problems.append(f"max_height_m must be > 0, got {self.max_height_m}")
+        elif self.mission is Mission.TAKEOFF_LAND and self.takeoff_height_m > self.ceiling_m:
+            problems.append(f"takeoff_height_m ({self.takeoff_height_m:g}) is above the ceiling max_height_m "
+                            f"({self.ceiling_m:g})")
+        for name in ("heartbeat_timeout_s", "stream_timeout_s", "armable_timeout_s", "liftoff_timeout_s",
+                     "max_blind_s", "landing_timeout_s", "disarm_timeout_s", "ready_timeout_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                problems.append(f"{name} must be > 0, got {v}")
+        if self.mission is not Mission.NONE and not self.fleet_key:
+            problems.append("a mission needs the fleet key (--fleet-key-file, or --dev-fleet-key in simulation)")
+        if problems:
+            raise ValueError("onboard: " + "; ".join(problems))
+
+
+class MissionAbort(Exception):
+    """Ends the mission with an outcome and a reason (raised from anywhere in the sequence)."""
+
+    def __init__(self, outcome: Outcome, reason: str) -> None:
+        self.outcome = outcome
+        self.reason = reason
+        super().__init__(reason)

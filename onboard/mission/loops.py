@@ -1,0 +1,346 @@
+"""The real-time part of ``tland onboard``: the camera thread and the control loop.
+
+- camera thread: newest frame -> ``Perception.process`` with the attitude and height at exposure
+  -> PoseMeasurement queued for the EKF; and, while the autopilot's precision landing flies, one
+  LANDING_TARGET per fix at once (the autopilot does not use tland's EKF, so nothing of it may
+  gate or delay what the autopilot's own estimator gets);
+- IMU and attitude samples arrive from the MAVLink receive thread (``MavLink.add_imu_listener`` /
+  ``add_attitude_listener``) and are queued for the EKF;
+- control loop (``control_hz``, 50 Hz): IMU queue -> ``Ekf.predict_imu``; radar ->
+  ``update_radar``; measurements -> ``update_vision``; every ``setpoint_hz`` (and at once after a
+  fused fix): the pad gate, ``Guidance.step``, the safety limits (:mod:`onboard.mission.safety`)
+  and one SET_POSITION_TARGET_LOCAL_NED while tland flies; VehicleState on Zenoh (5 Hz), phase
+  hints to the pad (1 Hz), the status line (1 Hz wall).
+
+Setpoints are sent only while ``_stream_setpoints`` is set by the mission: never while the
+autopilot flies its own takeoff (a setpoint ends ArduCopter's GUIDED takeoff), never in mission
+``none``. The watchdog here records, and the mission acts on, an estimate that has been unhealthy
+or blind for ``max_blind_s`` while tland flies.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+
+import numpy as np
+
+from onboard.link.errors import LinkError
+from onboard.link.mavlink import LinkState
+from onboard.link.modes import Autopilot
+from onboard.mission.safety import limit_climb
+from onboard.mission.status import status_line
+
+RADAR_MAX_AGE_S = 0.5
+BLIND_WARNING_S = 5.0
+
+
+def attitude_at(hist: deque, t: float) -> tuple[float, float, float] | None:
+    """Roll, pitch, yaw (local) of the attitude sample nearest to t (50 Hz: within 10 ms)."""
+    snap = tuple(hist)  # one C-level copy: the receive thread appends concurrently
+    if not snap:
+        return None
+    best = min(snap, key=lambda a: abs(a[0] - t))
+    return best[1], best[2], best[3]
+
+
+class RealtimeLoops:
+    """Mixed into :class:`onboard.mission.app.OnboardApp`; the state it uses is set up there."""
+
+    # ------------------------------------------------------------------ inputs
+    def _on_imu(self, imu) -> None:
+        self._imu_q.append(imu)
+
+    def _on_attitude(self, a) -> None:
+        self._att_hist.append((a.t_s, a.roll_rad, a.pitch_rad, a.yaw_rad))
+
+    def _height(self) -> float | None:
+        """The radar's tilt-corrected height, None when it is not fresh (older than 0.5 s)."""
+        now = self.clock()
+        if self.radar is None:
+            tel = self.link.telemetry()
+            d, att = tel.distance, tel.attitude
+            if d is None or not d.valid or now - d.t_s > RADAR_MAX_AGE_S:
+                return None
+            tilt = math.cos(att.roll_rad) * math.cos(att.pitch_rad) if att is not None else 1.0
+            return d.distance_m * tilt
+        if now - self._radar_t > RADAR_MAX_AGE_S:
+            return None
+        return self._radar_h
+
+    # ------------------------------------------------------------------ camera thread
+    def _camera_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                frame = self.source.read(timeout_s=0.2)
+            except Exception as exc:  # noqa: BLE001 - a camera failure is reported, the loop goes on
+                self.emit("camera_error", message=str(exc))
+                self._stop.wait(0.5)
+                continue
+            if frame is None:
+                continue
+            self.frames += 1
+            self._last_frame_t = self.clock()
+            att = attitude_at(self._att_hist, frame.t_capture_s)
+            h = self._height()
+            if att is None or h is None:
+                self._count_reason("no attitude or height yet")
+                continue
+            res = self.perception.process(frame.image, frame.t_capture_s, max(h, 0.05), att[0], att[1],
+                                          frame_index=frame.index)
+            if res.measurement is None:
+                self._count_reason((res.reason or "no fix").split(":")[0][:60])
+                continue
+            self.fixes += 1
+            self.latency.frame_to_measurement_s.append(self.clock() - frame.t_capture_s)
+            if self._precland_active:
+                self._send_landing_target(frame.t_capture_s, res.measurement, att)
+            self._meas_q.append((frame.t_capture_s, res.measurement, att))
+            self._wake.set()  # the control loop fuses and acts on it now
+
+    def _count_reason(self, key: str) -> None:
+        self.vision_reasons[key] = self.vision_reasons.get(key, 0) + 1
+
+    def _send_landing_target(self, t_cap: float, meas, att) -> None:
+        """The pad's centre relative to the vehicle, as each autopilot takes it: ArduPilot in
+        MAV_FRAME_BODY_FRD, PX4 in its LOCAL_NED frame (vehicle position + rotated offset)."""
+        from onboard.estimate.ekf_math import c_n_b
+
+        link = self.link
+        if link.state is not LinkState.OK:
+            return
+        p = np.asarray(meas.position_m, dtype=float)  # vehicle in the pad frame P
+        try:
+            if link.autopilot is Autopilot.ARDUPILOT:
+                C_P_b = c_n_b(att[0], att[1], meas.yaw_rad)
+                link.send_landing_target(t_exposure_s=t_cap, target_rel_body_frd_m=C_P_b.T @ (-p))
+            else:
+                lp = link.telemetry().local_position
+                if lp is None:
+                    self._count_reason("no LOCAL_POSITION_NED for LANDING_TARGET")
+                    return
+                off = att[2] - meas.yaw_rad
+                c, s = math.cos(off), math.sin(off)
+                C_L_P = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+                link.send_landing_target(t_exposure_s=t_cap, target_local_ned_m=lp.position_ned_m + C_L_P @ (-p),
+                                         vehicle_local_ned_m=lp.position_ned_m)
+        except LinkError as exc:
+            self._count_reason(f"LANDING_TARGET not sent: {exc}"[:60])
+            return
+        self.latency.frame_to_landing_target_s.append(self.clock() - t_cap)
+
+    # ------------------------------------------------------------------ control
+    def _fuse(self, t: float):
+        """Everything measured since the last step into the EKF; returns the newest fix."""
+        while self._imu_q:
+            imu = self._imu_q.popleft()
+            att = attitude_at(self._att_hist, imu.t_s)
+            if att is not None:
+                self.ekf.predict_imu(imu.t_s, imu.accel_b_mps2, imu.gyro_b_rps, att[0], att[1])
+        if self.radar is not None:
+            try:
+                for r in self.radar.poll():
+                    if r.valid:
+                        self._radar_h, self._radar_t = r.height_m, r.t_s
+                        self.ekf.update_radar(r.t_s, r.height_m)
+            except LinkError as exc:
+                self.emit("radar_error", message=str(exc))
+        else:
+            d = self.link.telemetry().distance
+            if d is not None and d.valid and d.t_s > self._radar_t:
+                h = self._height()
+                if h is not None:
+                    self._radar_h, self._radar_t = h, d.t_s
+                    self.ekf.update_radar(d.t_s, h)
+        new_fix = None
+        while self._meas_q:
+            t_cap, meas, att = self._meas_q.popleft()
+            inn = self.ekf.update_vision(meas)
+            if inn.accepted:
+                self._pending_fix_t.append(t_cap)
+            new_fix = (t_cap, meas, att)
+        return new_fix
+
+    def _control_step(self, t: float, send_setpoint: bool) -> None:
+        link = self.link
+        new_fix = self._fuse(t)
+        # a freshly fused fix is acted on at once, not at the next cadence tick (latency)
+        if not send_setpoint and not self._pending_fix_t:
+            return
+        tel = link.telemetry()
+        est = self.ekf.output(t)
+        gate = self.pad.approach_allowed() if self.pad is not None else None
+        pad_ready = gate is not None and gate.ok
+        if gate is not None and gate.reason != self._gate_reason:
+            self._gate_reason = gate.reason
+            self.emit("gate", ok=gate.ok, reason=gate.reason)
+        if gate is not None:
+            if gate.ok:
+                self._gate_closed_since = None
+            elif self._gate_closed_since is None:
+                self._gate_closed_since = t
+        session_ok = self.pad is not None and self.pad.session_ok().ok
+        yaw_local = tel.attitude.yaw_rad if tel.attitude is not None else None
+        height = self._height()
+        with self._guidance_lock:
+            out = self.guidance.step(t, est, height, pad_ready=pad_ready, session_ok=session_ok,
+                                     yaw_local_rad=yaw_local)
+        self._record_transitions()
+        self._phase_name = out.phase.value
+        if not self._flying_own:
+            self._phase_name = "precland" if self._precland_active else "hold"
+        self._last_out = out
+        self._watch_estimate(t, est, out)
+        self._check_ground_contact(tel, out)
+        if link.state is not LinkState.OK or not self._stream_setpoints:
+            return
+        if self._ground_contact_t is not None:
+            # on the ground by the autopilot's land detector: keep pressing down until disarmed
+            link.send_velocity_ned((0.0, 0.0, 0.3), yaw_rate_rps=0.0)
+        else:
+            v, why = limit_climb(out.velocity_sp_local_ned_mps, radar_height_m=height, ceiling_m=self._ceiling_m)
+            if why.split(":")[0].split(" (")[0] != self._safety_note.split(":")[0].split(" (")[0]:
+                self._safety_note = why
+                if why:
+                    self.emit("safety", limit=why, phase=out.phase.value, height_m=height)
+            link.send_velocity_ned(v, yaw_rad=out.yaw_sp_rad, yaw_rate_rps=out.yaw_rate_sp_rps)
+        t_sent = self.clock()
+        self.latency.setpoint_times_s.append(t_sent)
+        for t_cap in self._pending_fix_t:
+            self.latency.frame_to_setpoint_s.append(t_sent - t_cap)
+        self._pending_fix_t.clear()
+        if self.cfg.vision_position and new_fix is not None:
+            t_cap, meas, att = new_fix
+            link.send_vision_position(t_exposure_s=t_cap, position_m=meas.position_m, roll_rad=att[0], pitch_rad=att[1],
+                                      yaw_rad=meas.yaw_rad)
+
+    def _record_transitions(self) -> None:
+        for tr in self.guidance.transitions[len(self.transitions):]:
+            rec = {"n": len(self.transitions) + 1, "t_s": round(tr.t_s, 3), "from": tr.from_phase.value,
+                   "to": tr.to_phase.value, "reason": tr.reason}
+            self.transitions.append(rec)
+            self.emit("phase", **{k: v for k, v in rec.items() if k != "n"})
+
+    def _watch_estimate(self, t: float, est, out) -> None:
+        """While tland flies the vehicle: warn when the estimate has been blind for a few seconds,
+        and record (for the mission to act on) when it has been unhealthy or blind too long."""
+        from onboard.guidance import GuidancePhase
+
+        flying = (self._stream_setpoints and self._flying_own and self._ground_contact_t is None
+                  and out.phase not in (GuidancePhase.IDLE, GuidancePhase.LANDED))
+        bad = (not est.initialised) or (not est.healthy) or est.blind_s > BLIND_WARNING_S
+        if not flying or not bad:
+            self._bad_estimate_since = None
+            self._blind_warned = False
+            return
+        if self._bad_estimate_since is None:
+            self._bad_estimate_since = t
+        dur = t - self._bad_estimate_since
+        why = ("no estimate yet" if not est.initialised else
+               f"estimate unhealthy, blind for {est.blind_s:.1f} s" if not est.healthy else
+               f"blind for {est.blind_s:.1f} s")
+        last_frame = self._last_frame_t
+        frames = "no camera frames" if last_frame is None or t - last_frame > 2.0 else f"{self.frames} frames, {self.fixes} fixes"
+        if dur >= BLIND_WARNING_S and not self._blind_warned:
+            self._blind_warned = True
+            self.emit("warning", message=f"waiting for a healthy estimate: {why} ({frames})", phase=out.phase.value)
+        if dur >= self.cfg.max_blind_s and self._safety_abort is None:
+            self._safety_abort = f"{why} for {dur:.0f} s in {out.phase.value} ({frames})"
+
+    def _check_ground_contact(self, tel, out) -> None:
+        """The autopilot's land detector (EXTENDED_SYS_STATE ON_GROUND) ends a landing that the vision
+        can no longer see: below ~0.5 m the plate overfills the view and the EKF coasts, so the
+        guidance's own land detection may come late or not at all."""
+        from onboard.guidance import GuidancePhase
+        from onboard.link.mavlink import LandedState
+
+        if not self._landing or self._ground_contact_t is not None:
+            return
+        h = self._height()
+        low = h is not None and h < self.guidance.config.ground_height_m + 0.2
+        if (tel.landed is LandedState.ON_GROUND and low and out.phase in (
+                GuidancePhase.TOUCHDOWN, GuidancePhase.HOLD, GuidancePhase.CLIMB, GuidancePhase.REFINE, GuidancePhase.LANDED)):
+            self._ground_contact_t = self.clock()
+            self.emit("ground_contact", phase=out.phase.value, height_m=h, source="autopilot land detector")
+
+    def _control_loop(self) -> None:
+        period = 1.0 / self.cfg.control_hz
+        sp_every = max(1, round(self.cfg.control_hz / self.cfg.setpoint_hz))
+        k = 0
+        next_t = self.clock()
+        next_pub = next_hint = 0.0
+        while not self._stop.is_set():
+            t = self.clock()
+            try:
+                self._control_step(t, send_setpoint=(k % sp_every == 0))
+            except Exception as exc:  # noqa: BLE001 - the loop must keep the vehicle commanded
+                self.emit("control_error", message=f"{type(exc).__name__}: {exc}")
+            k += 1
+            if t >= next_pub:
+                next_pub = t + 0.2
+                self._publish_state(t)
+            if t >= next_hint:
+                next_hint = t + 1.0
+                self._phase_hint()
+            if self.cfg.status_line and time.monotonic() - self._last_status_wall >= 1.0:
+                self._last_status_wall = time.monotonic()
+                self._print_status(t)
+            if self._wake.is_set():
+                self._wake.clear()
+                continue  # a fix arrived while stepping: handle it without sleeping
+            next_t += period
+            self._wake.wait(max(0.0, self.clock.wall_s(next_t - self.clock())))
+            if self._wake.is_set():
+                self._wake.clear()
+                next_t -= period  # an extra iteration for the fix; keep the cadence
+            if self.clock() - next_t > 1.0:
+                next_t = self.clock()
+
+    # ------------------------------------------------------------------ outputs besides MAVLink
+    def _vehicle_phase(self):
+        from protocol.messages import VehiclePhase
+
+        out = self._last_out
+        phase = out.vehicle_phase if out is not None else VehiclePhase.IDLE
+        if not self._flying_own:  # the autopilot's precision landing flies
+            phase = VehiclePhase.APPROACH if self._precland_active else VehiclePhase.HOLD
+        return phase
+
+    def _publish_state(self, t: float) -> None:
+        from protocol.messages import VehicleState
+
+        est = self.ekf.output(t)
+        out = self._last_out
+        g = self.pad.grant if self.pad is not None else None
+        pos = est.position_m if est.initialised else None
+        try:
+            msg = VehicleState(vehicle_id=self.cfg.vehicle_id, stamp_s=time.time(), phase=self._vehicle_phase(),
+                               pad_id=self.cfg.pad_id, session_id=g.session_id if g else None,
+                               x_m=float(pos[0]) if pos is not None else None, y_m=float(pos[1]) if pos is not None else None,
+                               z_m=float(pos[2]) if pos is not None else None,
+                               yaw_rad=float(est.yaw_rad) if est.initialised else None, height_m=self._height(),
+                               estimate_healthy=bool(est.healthy), blind_s=min(float(est.blind_s), 1e6),
+                               reason=(out.reason if out is not None else None) or None)
+            self._state_pub.put(msg.to_bytes())
+        except Exception as exc:  # noqa: BLE001 - a dashboard problem must not stop the flight
+            self.emit("state_publish_error", message=str(exc))
+
+    def _phase_hint(self) -> None:
+        if self._last_out is not None and self.pad is not None:
+            self.pad.tick()
+            self.pad.send_phase(self._vehicle_phase(), self._height())
+
+    def _print_status(self, t: float) -> None:
+        from onboard.link.modes import mode_name
+
+        tel = self.link.telemetry()
+        st, age = self.pad.status() if self.pad is not None else (None, None)
+        ap = tel.autopilot
+        line = status_line(t_s=t, phase=self._phase_name, height_m=self._height(), est=self.ekf.output(t),
+                           pad_state=f"{st.state.value}/{age:.1f}s" if st is not None else "none",
+                           session="ok" if self.pad is not None and self.pad.session_ok().ok else "none",
+                           link_state=self.link.state.value, fc_mode=mode_name(ap, tel.mode) if ap else "?",
+                           armed=tel.armed, fixes=self.fixes, frames=self.frames)
+        self.err.write(line + "\n")
+        self.err.flush()

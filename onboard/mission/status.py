@@ -1,0 +1,85 @@
+"""What ``tland onboard`` tells its operator: JSON events, the one-line status, latency figures.
+
+Events are one JSON object per line (NaN and infinities written as null, so every line parses);
+the status line is for a person and goes to the error stream once a second.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from dataclasses import dataclass, field
+from typing import TextIO
+
+import numpy as np
+
+
+def _finite(value: object) -> object:
+    """JSON has no NaN: non-finite floats become None, recursively."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+class Reporter:
+    """Writes events as JSON lines; safe to call from any thread."""
+
+    def __init__(self, out: TextIO, clock) -> None:
+        self.out = out
+        self._clock = clock
+        self._lock = threading.Lock()
+
+    def emit(self, event: str, **fields: object) -> None:
+        rec = _finite({"event": event, "t_s": round(self._clock(), 3), **fields})
+        line = json.dumps(rec, default=str, allow_nan=False)
+        with self._lock:
+            self.out.write(line + "\n")
+            self.out.flush()
+
+
+@dataclass
+class LatencyStats:
+    """Frame capture -> the first command that used the fix (seconds of the process clock): the
+    velocity setpoint (own guidance) or the LANDING_TARGET (the autopilot's precision landing)."""
+
+    frame_to_setpoint_s: list[float] = field(default_factory=list)
+    frame_to_measurement_s: list[float] = field(default_factory=list)
+    frame_to_landing_target_s: list[float] = field(default_factory=list)
+    setpoint_times_s: list[float] = field(default_factory=list)
+
+    def summary(self, speed: float) -> dict[str, float]:
+        def pct(v: list[float], q: float) -> float:
+            return float(np.percentile(np.asarray(v) / speed, q)) if v else float("nan")
+
+        rate = float("nan")
+        ts = self.setpoint_times_s
+        if len(ts) > 10:
+            dts = np.diff(np.asarray(ts)) / speed
+            rate = float(1.0 / np.mean(dts))
+        return {
+            "frame_to_setpoint_p50_ms": 1e3 * pct(self.frame_to_setpoint_s, 50),
+            "frame_to_setpoint_p99_ms": 1e3 * pct(self.frame_to_setpoint_s, 99),
+            "frame_to_measurement_p50_ms": 1e3 * pct(self.frame_to_measurement_s, 50),
+            "frame_to_measurement_p99_ms": 1e3 * pct(self.frame_to_measurement_s, 99),
+            "frame_to_landing_target_p50_ms": 1e3 * pct(self.frame_to_landing_target_s, 50),
+            "frame_to_landing_target_p99_ms": 1e3 * pct(self.frame_to_landing_target_s, 99),
+            "landing_targets": float(len(self.frame_to_landing_target_s)),
+            "setpoint_rate_wall_hz": rate,
+            "setpoint_rate_sim_hz": rate / speed if rate == rate else rate,
+            "fused_fixes": float(len(self.frame_to_setpoint_s)),
+        }
+
+
+def status_line(*, t_s: float, phase: str, height_m: float | None, est, pad_state: str, session: str,
+                link_state: str, fc_mode: str, armed: bool, fixes: int, frames: int) -> str:
+    """One line a person can read at a glance (``est`` is an EkfOutput)."""
+    xy = f"({est.position_m[0]:+.2f},{est.position_m[1]:+.2f})" if est.initialised else "(----)"
+    h = f"{height_m:6.2f}" if height_m is not None else "  ----"
+    return (f"[{t_s:7.1f}s] {phase.upper():9s} h={h}m xy={xy} est={'ok' if est.healthy else 'no'} "
+            f"blind={min(est.blind_s, 99):4.1f}s pad={pad_state} session={session} link={link_state} "
+            f"fc={fc_mode}{' armed' if armed else ''} fixes={fixes}/{frames}")

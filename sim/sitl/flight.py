@@ -1,0 +1,449 @@
+"""One whole flight of ``tland onboard`` against an autopilot, ending in one JSON report.
+
+    python -m sim.sitl.flight --autopilot arducopter-sitl --mode own --wind 3 --start 3,1.5 --json
+    report = fly(FlightSpec(...), workdir)           # in a private network namespace
+
+The parts, each a real process or connection: ``tland pad --sim`` (the pad), the autopilot
+(ArduCopter SITL, or ``tland sim-fc`` as its stand-in), :class:`sim.sitl.bridge.SitlBridge`
+(truth -> rendered camera frames; SITL only), and ``tland onboard --mission takeoff-land``. Scripted
+events, each on the truth or on tland's own events:
+
+- ``cut_link_below_m``: once the landing has begun and the true height is below it, tland's
+  MAVLink link goes silent both ways for ``cut_link_for_s`` (a radio out of range);
+- ``pad_off_in_approach``: when the approach starts (own: guidance phase ``approach``; autopilot:
+  the switch to its landing mode) the pad's heating is switched off through its HTTP API;
+- ``interrupt_above_m``: SIGINT to tland once the true height passes it during the climb.
+
+The report: tland's exit code, outcome and reason; touchdown error from the simulator's truth
+(horizontal distance of the vehicle from the pad centre once disarmed on the ground); landing
+duration and the largest descent speed (truth); the autopilot's STATUSTEXT and mode sequence with
+its times; tland's commands and events; frame-to-command latency; the autopilot's real speed-up.
+
+Under ``unshare -n`` (as root) everything runs inside its own network namespace: SITL binds its
+ports on every interface, and parallel runs must not meet. :func:`main` re-executes itself there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+NETNS_ENV = "TLAND_IN_NETNS"
+BACKENDS = ("arducopter-sitl", "sim-fc-ardupilot", "sim-fc-px4")
+COMPANION_PROXY_PORT = 15762
+SETTLE_AFTER_EXIT_S = 3.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlightSpec:
+    autopilot: str = "arducopter-sitl"
+    mode: str = "own"
+    takeoff_height_m: float = 5.0
+    hover_s: float = 2.0
+    start_north_east_m: tuple[float, float] = (0.0, 0.0)
+    """Where the vehicle stands at the start, relative to the pad centre."""
+    start_yaw_deg: float = 20.0
+    wind_mps: float = 0.0
+    wind_from_deg: float = 90.0
+    wind_turbulence: float = 0.0
+    speed: float = 1.0
+    """tland's clock and the autopilot's simulation run this much faster than real time."""
+    boot_speedup: float = 5.0
+    """The autopilot boots (sensors, EKF, pre-arm checks) this much faster before the flight."""
+    cut_link_below_m: float | None = None
+    cut_link_for_s: float = 30.0
+    pad_off_in_approach: bool = False
+    interrupt_above_m: float | None = None
+    onboard_args: tuple[str, ...] = ()
+    params: dict[str, float] = field(default_factory=dict)
+    timeout_s: float = 300.0
+    """Wall seconds for the whole flight."""
+    observe_after_exit_s: float = SETTLE_AFTER_EXIT_S
+
+    def __post_init__(self) -> None:
+        if self.autopilot not in BACKENDS:
+            raise ValueError(f"autopilot must be one of {', '.join(BACKENDS)}, got {self.autopilot!r}")
+        if self.mode not in ("own", "autopilot"):
+            raise ValueError(f"mode must be own or autopilot, got {self.mode!r}")
+        if not self.speed > 0 or not self.boot_speedup > 0:
+            raise ValueError("speed and boot_speedup must be > 0")
+
+
+def _tland() -> list[str]:
+    exe = Path(sys.executable).with_name("tland")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "tland"]
+
+
+def _free_port(kind: int) -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _truth_rows(path: Path) -> list[dict]:
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except ValueError:
+            continue
+    return rows
+
+
+def _metrics(rows: list[dict]) -> dict:
+    """Touchdown error, landing duration and the largest descent speed from the truth rows."""
+    if not rows:
+        return {"truth_rows": 0}
+    hs = [-r["z_m"] for r in rows]
+    top_i = max(range(len(hs)), key=hs.__getitem__)
+    out: dict = {"truth_rows": len(rows), "max_height_m": round(hs[top_i], 3)}
+    dt = [(rows[i + 1]["t_s"] - rows[i]["t_s"]) for i in range(len(rows) - 1)]
+    descent = [(hs[i] - hs[i + 1]) / d for i, d in enumerate(dt) if i >= top_i and d > 0]
+    out["max_descent_mps"] = round(max(descent), 3) if descent else None
+    # landed: the last rows disarmed and low (the body origin stands a few cm above the ground)
+    rest = [r for r in rows[top_i:] if not r.get("armed", True) and -r["z_m"] < 0.4]
+    if rest:
+        last = rest[-5:]
+        x = sum(r["x_m"] for r in last) / len(last)
+        y = sum(r["y_m"] for r in last) / len(last)
+        out["touchdown_xy_m"] = [round(x, 4), round(y, 4)]
+        out["touchdown_error_m"] = round(math.hypot(x, y), 4)
+        below_top = next((r["t_s"] for r in rows[top_i:] if -r["z_m"] < hs[top_i] - 0.3), None)
+        t_down = next((r["t_s"] for r in rows[top_i:] if -r["z_m"] < 0.3), None)
+        if below_top is not None and t_down is not None:
+            out["descent_s"] = round(t_down - below_top, 2)
+    out["final"] = {k: rows[-1].get(k) for k in ("t_s", "x_m", "y_m", "z_m", "mode", "armed")}
+    return out
+
+
+class Flight:
+    """The processes of one flight; :meth:`run` returns the report."""
+
+    def __init__(self, spec: FlightSpec, workdir: Path) -> None:
+        self.spec = spec
+        self.dir = Path(workdir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.truth_path = self.dir / "truth.jsonl"
+        self.parts: list = []
+        self.bridge = None
+        self.proxy = None
+        self.sitl = None
+        self.fc = None
+        self.notes: list[str] = []
+        self.marks: dict[str, float] = {}
+
+    # ------------------------------------------------------------------ set-up
+    def _start_pad(self):
+        from sim.testing.pad import start_sim_pad
+
+        self.pad = start_sim_pad(self.dir / "pad", pad_id="pad-01", time_scale=60.0)
+        self.parts.append(self.pad)
+        from onboard.pad.client import fetch_pad_info
+        from onboard.pad.zsession import open_session
+
+        self.zenoh = open_session(mode="peer", connect=(self.pad.zenoh_endpoint,), listen=("tcp/127.0.0.1:0",))
+        self.pad_info = fetch_pad_info(self.zenoh, "pad-01", timeout_s=10.0)
+
+    def _start_arducopter(self) -> str:
+        from sim.sitl.arducopter import ArduCopterSitl
+        from sim.sitl.bridge import SitlBridge, TcpCutProxy, offset_geodetic
+
+        s = self.spec
+        site = self.pad_info.site
+        lat, lon = offset_geodetic(site, *s.start_north_east_m)
+        params = {"SIM_WIND_SPD": s.wind_mps, "SIM_WIND_DIR": s.wind_from_deg, "SIM_WIND_TURB": s.wind_turbulence,
+                  **s.params}
+        self.sitl = ArduCopterSitl(self.dir / "sitl", home=(lat, lon, site.alt_m, s.start_yaw_deg), params=params,
+                                   speedup=s.boot_speedup).start()
+        self.bridge = SitlBridge(self.sitl.gcs_url, pad_info=self.pad_info, zenoh_session=self.zenoh,
+                                 truth_log=self.truth_path).start()
+        self.bridge.wait_armable(120.0)
+        self.bridge.set_param("SIM_SPEEDUP", s.speed)
+        self.proxy = TcpCutProxy(self.sitl.companion_port, COMPANION_PROXY_PORT)
+        return self.proxy.url
+
+    def _start_sim_fc(self) -> str:
+        from sim.testing.proc import Proc
+
+        s = self.spec
+        flavour = self.spec.autopilot.rsplit("-", 1)[1]
+        port = _free_port(2)  # SOCK_DGRAM
+        wind = (-s.wind_mps * math.cos(math.radians(s.wind_from_deg)), -s.wind_mps * math.sin(math.radians(s.wind_from_deg)))
+        h = math.radians(self.pad_info.site.heading_deg)
+        n, e = s.start_north_east_m
+        x, y = n * math.cos(h) + e * math.sin(h), -n * math.sin(h) + e * math.cos(h)
+        cmd = [*_tland(), "sim-fc", "--autopilot", flavour, "--mavlink", f"udpin:127.0.0.1:{port}",
+               "--speed", f"{s.speed:g}", "--pad-id", "pad-01", "--zenoh-connect", self.pad.zenoh_endpoint,
+               "--truth-log", str(self.truth_path), "--start", f"{x:.3f},{y:.3f}", "--start-yaw-deg", f"{s.start_yaw_deg:g}",
+               "--wind", f"{wind[0]:.3f},{wind[1]:.3f}"]
+        if s.cut_link_below_m is not None:
+            cmd += ["--drop-link-below-m", f"{s.cut_link_below_m:g}", "--drop-link-for-s", f"{s.cut_link_for_s:g}"]
+        self.fc = Proc("sim-fc", cmd, self.dir)
+        self.parts.append(self.fc)
+        self.fc.wait_line("tland-sim-fc ready", 60)
+        return f"udpout:127.0.0.1:{port}"
+
+    def _start_onboard(self, url: str):
+        from sim.testing.proc import Proc
+
+        s = self.spec
+        cmd = [*_tland(), "onboard", "--mavlink", url, "--pad", "pad-01", "--vehicle-id", "uav-01",
+               "--camera", "sim:uav-01", "--radar", "mavlink", "--zenoh-connect", self.pad.zenoh_endpoint,
+               "--dev-fleet-key", "--speed", f"{s.speed:g}", "--mode", s.mode, "--mission", "takeoff-land",
+               "--takeoff-height", f"{s.takeoff_height_m:g}", "--hover-s", f"{s.hover_s:g}", *s.onboard_args]
+        self.onboard = Proc("onboard", cmd, self.dir)
+        self.parts.append(self.onboard)
+
+    # ------------------------------------------------------------------ the flight
+    def _truth_height(self) -> float | None:
+        if self.bridge is not None:
+            t = self.bridge.truth
+            return t.height_m if t is not None else None
+        rows = _truth_rows(self.truth_path)[-1:]
+        return -rows[0]["z_m"] if rows else None
+
+    def _script(self) -> None:
+        """The scripted events, checked every few tens of milliseconds."""
+        s, ob = self.spec, self.onboard
+        h = self._truth_height()
+        if (s.cut_link_below_m is not None and self.proxy is not None and "cut" not in self.marks and h is not None
+                and h < s.cut_link_below_m and ob.find(lambda e: e.get("event") == "landing_start")):
+            self.proxy.cut(s.cut_link_for_s / s.speed)
+            self.marks["cut"] = self._sim_now()
+            self.notes.append(f"link cut at {h:.2f} m for {s.cut_link_for_s:g} s")
+        if s.pad_off_in_approach and "pad_off" not in self.marks:
+            started = ob.find(lambda e: (e.get("event") == "phase" and e.get("to") == "approach") or
+                              (e.get("event") == "command" and e.get("command", "").startswith("mode ")
+                               and e.get("result") == "accepted" and ob.find(lambda x: x.get("event") == "landing_start")
+                               and e["_wall"] >= ob.find(lambda x: x.get("event") == "landing_start")["_wall"]))
+            if started is not None and time.monotonic() - started["_wall"] > 1.0 / s.speed:
+                import httpx
+
+                r = httpx.post(f"{self.pad.http_url}/api/control/heating", json={"on": False},
+                               headers={"Authorization": f"Bearer {self.pad.operator_token}"}, timeout=5)
+                self.marks["pad_off"] = self._sim_now()
+                self.notes.append(f"pad heating switched off at {h if h is not None else float('nan'):.2f} m "
+                                  f"(HTTP {r.status_code})")
+        if (s.interrupt_above_m is not None and "interrupt" not in self.marks and h is not None
+                and h > s.interrupt_above_m and not ob.find(lambda e: e.get("event") == "takeoff_done")):
+            ob.signal(signal.SIGINT)
+            self.marks["interrupt"] = self._sim_now()
+            self.marks["interrupt_height_m"] = h
+            self.notes.append(f"SIGINT to tland at {h:.2f} m during the climb")
+
+    def _sim_now(self) -> float:
+        if self.bridge is not None and self.bridge.t_boot_s is not None:
+            return self.bridge.t_boot_s
+        rows = _truth_rows(self.truth_path)[-1:]
+        return rows[0]["t_s"] if rows else 0.0
+
+    def run(self) -> dict:
+        s = self.spec
+        t0 = time.monotonic()
+        try:
+            self._start_pad()
+            url = self._start_arducopter() if s.autopilot == "arducopter-sitl" else self._start_sim_fc()
+            self._start_onboard(url)
+            deadline = t0 + s.timeout_s
+            while self.onboard.proc.poll() is None:
+                self._script()
+                if time.monotonic() > deadline:
+                    self.notes.append(f"flight timed out after {s.timeout_s:g} s wall: tland stopped with SIGINT")
+                    self.onboard.stop(20.0)
+                    break
+                time.sleep(0.03)
+            self.onboard.wait_exit(30)
+            t_exit = time.monotonic()
+            while time.monotonic() - t_exit < s.observe_after_exit_s:
+                time.sleep(0.1)
+            return self._report(time.monotonic() - t0)
+        finally:
+            self.close()
+
+    def _report(self, wall_s: float) -> dict:
+        ob = self.onboard
+        res = ob.find(lambda e: e.get("event") == "result") or {}
+        rows = _truth_rows(self.truth_path)
+        keep = ("command", "phase", "session", "exit_action", "safety", "warning", "error", "link", "hold",
+                "ground_contact", "takeover", "landing_start", "takeoff_done", "divert", "armable")
+        events = [{k: v for k, v in e.items() if k != "_wall"} for e in ob.events if e.get("event") in keep]
+        if self.bridge is not None:
+            statustexts = [{"t_s": round(t, 2), "text": text} for t, _, text in self.bridge.statustexts]
+            modes = [{"t_s": round(t, 2), "mode": m, "armed": a} for t, m, a in self.bridge.modes]
+        else:
+            statustexts = [{"t_s": e.get("t_s"), "text": e.get("message")} for e in self.fc.events if e.get("event") == "fc"]
+            modes = [{"t_s": e.get("t_s"), "mode": e.get("mode"), "armed": e.get("armed")}
+                     for e in self.fc.events if e.get("event") == "mode"]
+        land = next((e for e in ob.events if e.get("event") == "landing_start"), None)
+        end = next((e for e in ob.events if e.get("event") == "result"), None)
+        report = {
+            "spec": asdict(self.spec),
+            "exit_code": ob.proc.returncode,
+            "outcome": res.get("outcome"),
+            "reason": res.get("reason"),
+            "landed": res.get("outcome") == "landed",
+            "landing_s": round(end["t_s"] - land["t_s"], 2) if land and end else None,
+            **_metrics(rows),
+            "latency": res.get("latency"),
+            "frames": res.get("frames"), "fixes": res.get("fixes"), "vision_reasons": res.get("vision_reasons"),
+            "sent": res.get("sent"),
+            "statustexts": statustexts,
+            "modes": modes,
+            "events": events,
+            "marks": self.marks,
+            "notes": self.notes,
+            "wall_s": round(wall_s, 1),
+            "autopilot_speed": round(self.bridge.speed_ratio() or float("nan"), 3) if self.bridge else self.spec.speed,
+            "pad_session_released": self._pad_session_free(),
+            "onboard_stderr_tail": ob.stderr_tail(8),
+            "truth_after_exit": self._after_exit(rows),
+        }
+        return report
+
+    def _after_exit(self, rows: list[dict]) -> dict | None:
+        end = next((e for e in self.onboard.events if e.get("event") == "result"), None)
+        if not rows or end is None:
+            return None
+        tail = rows[-max(1, int(self.spec.observe_after_exit_s * 10 * self.spec.speed)):]
+        hs = [-r["z_m"] for r in tail]
+        return {"rows": len(tail), "min_height_m": round(min(hs), 3), "max_height_m": round(max(hs), 3),
+                "mode": tail[-1].get("mode"), "armed": tail[-1].get("armed")}
+
+    def _pad_session_free(self) -> bool | None:
+        try:
+            import httpx
+
+            st = httpx.get(f"{self.pad.http_url}/api/status", timeout=5).json()
+        except Exception:  # noqa: BLE001 - a report field, not a failure
+            return None
+        sess = st.get("session") if isinstance(st, dict) else None
+        return not sess or not sess.get("vehicle_id") if isinstance(sess, dict) else sess is None
+
+    def close(self) -> None:
+        for p in reversed(self.parts):
+            try:
+                p.stop()
+            except Exception:  # noqa: BLE001 - best effort on the way out
+                pass
+        for obj in (self.bridge, self.proxy, self.sitl):
+            if obj is not None:
+                try:
+                    (obj.close if hasattr(obj, "close") else obj.stop)()
+                except Exception:  # noqa: BLE001
+                    pass
+        if getattr(self, "zenoh", None) is not None:
+            try:
+                self.zenoh.close()
+            except Exception:  # noqa: BLE001
+                pass
+
+
+def fly(spec: FlightSpec, workdir: Path) -> dict:
+    return Flight(spec, workdir).run()
+
+
+# ---------------------------------------------------------------------- namespace and CLI
+def in_private_netns() -> bool:
+    return os.environ.get(NETNS_ENV) == "1"
+
+
+def netns_command(argv: list[str]) -> list[str]:
+    """``argv`` run inside a fresh network namespace with loopback up (needs root and unshare)."""
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        raise RuntimeError("running a SITL flight needs unshare(1) and ip(8) (util-linux, iproute2)")
+    if os.geteuid() != 0:
+        raise RuntimeError("running a SITL flight in its own network namespace needs root (unshare -n)")
+    return ["unshare", "-n", "--", "sh", "-c", f'ip link set lo up && {NETNS_ENV}=1 exec "$@"', "sh", *argv]
+
+
+def fly_isolated(spec: FlightSpec, workdir: Path, *, timeout_s: float | None = None) -> dict:
+    """:func:`fly` in a child process inside its own network namespace; returns its report."""
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    spec_path = workdir / "spec.json"
+    spec_path.write_text(json.dumps(asdict(spec)))
+    out = workdir / "report.json"
+    cmd = netns_command([sys.executable, "-m", "sim.sitl.flight", "--spec", str(spec_path), "--workdir", str(workdir),
+                         "--report", str(out)])
+    log = workdir / "flight.log"
+    with open(log, "w") as f:
+        proc = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                              timeout=timeout_s or spec.timeout_s + 120)
+    if not out.exists():
+        raise RuntimeError(f"the flight wrote no report (exit {proc.returncode}); log {log}:\n"
+                           + "\n".join(log.read_text(errors="replace").splitlines()[-40:]))
+    return json.loads(out.read_text())
+
+
+def spec_from_json(text: str) -> FlightSpec:
+    d = json.loads(text)
+    for k in ("start_north_east_m", "onboard_args"):
+        if k in d:
+            d[k] = tuple(d[k])
+    return FlightSpec(**d)
+
+
+def summary_line(r: dict) -> str:
+    s = r["spec"]
+    err = r.get("touchdown_error_m")
+    return (f"{s['autopilot']:16s} {s['mode']:9s} wind {s['wind_mps']:3.1f} m/s start "
+            f"({s['start_north_east_m'][0]:+.1f},{s['start_north_east_m'][1]:+.1f}) m: {r['outcome'] or 'no result':8s} "
+            f"touchdown error {'%.1f cm' % (100 * err) if err is not None else '-':>8s}  landing "
+            f"{r.get('landing_s') or '-'} s  max descent {r.get('max_descent_mps') or '-'} m/s  wall {r['wall_s']} s")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sim.sitl.flight", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--spec", help="FlightSpec JSON file (overrides the options below)")
+    p.add_argument("--autopilot", choices=BACKENDS, default="arducopter-sitl")
+    p.add_argument("--mode", choices=("own", "autopilot"), default="own")
+    p.add_argument("--height", type=float, default=5.0, help="takeoff height [m]")
+    p.add_argument("--wind", type=float, default=0.0, help="wind speed [m/s], from --wind-from")
+    p.add_argument("--wind-from", type=float, default=90.0, help="wind direction it blows from [deg]")
+    p.add_argument("--start", default="0,0", help="start position north,east of the pad centre [m]")
+    p.add_argument("--speed", type=float, default=1.0, help="simulation speed-up (tland and the autopilot)")
+    p.add_argument("--workdir", help="folder for logs (default: a new temporary folder)")
+    p.add_argument("--report", help="write the JSON report here")
+    p.add_argument("--json", action="store_true", help="print the JSON report on stdout (the summary goes to stderr)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    if a.spec:
+        spec = spec_from_json(Path(a.spec).read_text())
+    else:
+        n, e = (float(v) for v in a.start.split(","))
+        spec = FlightSpec(autopilot=a.autopilot, mode=a.mode, takeoff_height_m=a.height, wind_mps=a.wind,
+                          wind_from_deg=a.wind_from, start_north_east_m=(n, e), speed=a.speed)
+    workdir = Path(a.workdir) if a.workdir else Path(tempfile.mkdtemp(prefix="tland-flight-"))
+    print(f"flight logs in {workdir}", file=sys.stderr)
+    if in_private_netns() or spec.autopilot.startswith("sim-fc"):
+        report = fly(spec, workdir)
+    else:
+        report = fly_isolated(spec, workdir)
+    if a.report:
+        Path(a.report).write_text(json.dumps(report, indent=1))
+    print(summary_line(report), file=sys.stderr)
+    if a.json:
+        print(json.dumps(report))
+    return 0 if report.get("landed") else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
