@@ -159,6 +159,10 @@ class SitlBridge:
     def wait_armable(self, timeout_s: float) -> None:
         self.wait(lambda: self.prearm_ok, timeout_s, "the autopilot's pre-arm checks (SYS_STATUS)")
 
+    def reset_speed_probe(self) -> None:
+        """Measure the speed-up from now on (after a SIM_SPEEDUP change)."""
+        self._speed_probe = (self.t_boot_s, time.monotonic()) if self.t_boot_s is not None else None
+
     def speed_ratio(self) -> float | None:
         """Autopilot seconds per wall second since the first ATTITUDE (its real speed-up)."""
         if self._speed_probe is None or self.t_boot_s is None:

@@ -64,6 +64,8 @@ class FlightSpec:
     cut_link_for_s: float = 30.0
     pad_off_in_approach: bool = False
     interrupt_above_m: float | None = None
+    stop_after_pad_off_s: float | None = None
+    """SIGINT to tland this many simulated seconds after the pad was switched off."""
     onboard_args: tuple[str, ...] = ()
     params: dict[str, float] = field(default_factory=dict)
     timeout_s: float = 300.0
@@ -173,6 +175,7 @@ class Flight:
                                  truth_log=self.truth_path).start()
         self.bridge.wait_armable(120.0)
         self.bridge.set_param("SIM_SPEEDUP", s.speed)
+        self.bridge.reset_speed_probe()
         self.proxy = TcpCutProxy(self.sitl.companion_port, COMPANION_PROXY_PORT)
         return self.proxy.url
 
@@ -238,6 +241,11 @@ class Flight:
                 self.marks["pad_off"] = self._sim_now()
                 self.notes.append(f"pad heating switched off at {h if h is not None else float('nan'):.2f} m "
                                   f"(HTTP {r.status_code})")
+        if (s.stop_after_pad_off_s is not None and "pad_off" in self.marks and "stop" not in self.marks
+                and self._sim_now() - self.marks["pad_off"] >= s.stop_after_pad_off_s):
+            ob.signal(signal.SIGINT)
+            self.marks["stop"] = self._sim_now()
+            self.notes.append(f"SIGINT to tland {s.stop_after_pad_off_s:g} s after the pad went off")
         if (s.interrupt_above_m is not None and "interrupt" not in self.marks and h is not None
                 and h > s.interrupt_above_m and not ob.find(lambda e: e.get("event") == "takeoff_done")):
             ob.signal(signal.SIGINT)
@@ -404,6 +412,16 @@ def summary_line(r: dict) -> str:
             f"({s['start_north_east_m'][0]:+.1f},{s['start_north_east_m'][1]:+.1f}) m: {r['outcome'] or 'no result':8s} "
             f"touchdown error {'%.1f cm' % (100 * err) if err is not None else '-':>8s}  landing "
             f"{r.get('landing_s') or '-'} s  max descent {r.get('max_descent_mps') or '-'} m/s  wall {r['wall_s']} s")
+
+
+def explain(r: dict) -> str:
+    """What a failing assertion shows: the outcome, the autopilot's words and tland's events."""
+    lines = [summary_line(r), f"outcome {r['outcome']}: {r['reason']}", "autopilot STATUSTEXT:"]
+    lines += [f"  {s['t_s']:>8} {s['text']}" for s in r["statustexts"][-25:]]
+    lines += ["modes: " + ", ".join(f"{m['t_s']}:{m['mode']}{'*' if m['armed'] else ''}" for m in r["modes"])]
+    lines += ["tland events:"] + [f"  {json.dumps(e)[:220]}" for e in r["events"][-30:]]
+    lines += ["tland stderr:", r.get("onboard_stderr_tail") or ""]
+    return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,81 @@
+"""``tland onboard`` flying ArduCopter SITL (the real autopilot) and ``tland sim-fc`` (its stand-in)
+through the same flights: takeoff and landing in both flying modes, calm from the pad and in 3 m/s
+wind from 3.4 m off it, link loss mid-approach, the pad going off mid-approach, Ctrl-C in the climb.
+
+Touchdown error is the simulator's truth (the vehicle's resting position relative to the pad
+centre); parameters set for every flight are :data:`sim.sitl.arducopter.COMPANION_PARAMS`.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from sim.sitl.flight import explain
+
+BACKENDS = ["arducopter-sitl", "sim-fc-ardupilot"]
+TOUCHDOWN_TOL_M = 0.05
+OFFSET_START = (3.0, 1.5)  # 3.35 m from the pad centre
+WIND_MPS = 3.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("autopilot", BACKENDS)
+@pytest.mark.parametrize("mode", ["own", "autopilot"])
+def test_takeoff_and_landing_in_calm_air_from_the_pad(flight, autopilot, mode):
+    r = flight(autopilot=autopilot, mode=mode)
+    assert r["exit_code"] == 0 and r["landed"], explain(r)
+    assert r["touchdown_error_m"] is not None and r["touchdown_error_m"] <= TOUCHDOWN_TOL_M, explain(r)
+    assert r["max_height_m"] <= 5.0 + 5.0, explain(r)  # the default ceiling: takeoff height + 5 m
+    assert r["pad_session_released"], explain(r)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("autopilot", BACKENDS)
+@pytest.mark.parametrize("mode", ["own", "autopilot"])
+def test_takeoff_and_landing_in_wind_from_off_the_pad(flight, autopilot, mode):
+    r = flight(autopilot=autopilot, mode=mode, wind_mps=WIND_MPS, wind_from_deg=60.0, start_north_east_m=OFFSET_START)
+    assert r["exit_code"] == 0 and r["landed"], explain(r)
+    assert r["touchdown_error_m"] <= TOUCHDOWN_TOL_M, explain(r)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("autopilot", BACKENDS)
+def test_link_loss_mid_approach_leaves_the_vehicle_holding_not_descending(flight, autopilot):
+    r = flight(autopilot=autopilot, takeoff_height_m=6.0, cut_link_below_m=4.0, cut_link_for_s=60.0,
+               observe_after_exit_s=4.0)
+    assert r["exit_code"] == 1 and r["outcome"] == "link_lost", explain(r)
+    assert any(e["event"] == "link" and e.get("state") == "lost" for e in r["events"]), explain(r)
+    after = r["truth_after_exit"]
+    # the autopilot's own failsafe for a silent companion (GUIDED timeout) stops and holds: no blind descent
+    assert after["armed"] and after["min_height_m"] > 2.5, explain(r)
+    assert not r["landed"] and r.get("touchdown_error_m") is None, explain(r)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("autopilot", BACKENDS)
+def test_pad_going_off_mid_approach_stops_the_descent_and_the_exit_holds(flight, autopilot):
+    r = flight(autopilot=autopilot, takeoff_height_m=8.0, pad_off_in_approach=True, stop_after_pad_off_s=8.0,
+               observe_after_exit_s=3.0)
+    assert "pad_off" in r["marks"], explain(r)
+    holds = [e for e in r["events"] if e["event"] == "phase" and e["to"] == "hold"]
+    assert holds and ("not ready" in holds[-1]["reason"] or "session" in holds[-1]["reason"]), explain(r)
+    assert r["outcome"] == "stopped" and r["exit_code"] == 130, explain(r)
+    assert any(e["event"] == "exit_action" and e.get("action") == "hold" for e in r["events"]), explain(r)
+    after = r["truth_after_exit"]
+    assert after["armed"] and after["min_height_m"] > 4.5 and after["mode"] == "BRAKE", explain(r)
+    assert r["pad_session_released"], explain(r)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("autopilot", BACKENDS)
+def test_ctrl_c_mid_climb_commands_a_hold_and_releases_the_pad(flight, autopilot):
+    r = flight(autopilot=autopilot, takeoff_height_m=8.0, interrupt_above_m=3.0, observe_after_exit_s=4.0)
+    assert r["exit_code"] == 130 and r["outcome"] == "stopped", explain(r)
+    acts = [e for e in r["events"] if e["event"] == "exit_action"]
+    assert acts and acts[-1]["action"] == "hold" and acts[-1].get("result") != "failed", explain(r)
+    after = r["truth_after_exit"]
+    # held where it was: no climb on towards 8 m, no descent, still armed in the autopilot's hold
+    assert after["armed"] and after["mode"] == "BRAKE", explain(r)
+    assert after["max_height_m"] < r["marks"]["interrupt_height_m"] + 1.5, explain(r)
+    assert after["min_height_m"] > 2.0, explain(r)
+    assert r["pad_session_released"], explain(r)
