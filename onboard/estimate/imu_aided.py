@@ -39,14 +39,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from typing import TYPE_CHECKING
 
 from onboard.camera.model import CameraModel
 from onboard.estimate.covariance import EstimatorNoise, symmetrize
 from onboard.estimate.measurement import EstimateMethod, PoseMeasurement
-if TYPE_CHECKING:
-    from onboard.detect.detector import Detection
 from onboard.estimate.projection import C_s_b, ground_jacobian_px, wrap_pi
+from onboard.perception_types import Detection
 
 
 # The pattern-scale height assumes only pixel noise; model errors (centroid bias of the plate, blur)

@@ -19,14 +19,12 @@ import math
 
 import cv2
 import numpy as np
-from typing import TYPE_CHECKING
 
 from onboard.camera.model import CameraModel
 from onboard.estimate.covariance import EstimatorNoise, symmetrize
 from onboard.estimate.measurement import EstimateMethod, PoseMeasurement
-if TYPE_CHECKING:
-    from onboard.detect.detector import Detection
 from onboard.estimate.projection import euler_from_C_n_b, wrap_pi
+from onboard.perception_types import Detection
 
 
 AMBIGUITY_PX = 0.5

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
+from onboard.detect.blobs import components, components_py, signal_image
 from onboard.detect.detector import DetectorConfig, PadDetector
 from sim.render import RenderConfig, ThermalRenderer
 
@@ -31,15 +32,14 @@ def _key(blobs):
 @pytest.mark.parametrize("h_m", [0.6, 1.5, 2.5, 3.5, 6.0, 12.0, 20.0])
 @pytest.mark.parametrize("centroids", [True, False])
 def test_native_and_python_find_the_same_blobs_on_rendered_frames(native, camera, pad, temps, h_m, centroids):
-    det = PadDetector(camera, pad)
     r = ThermalRenderer(camera, pad, RenderConfig(), seed=7)
     for k in range(3):
         frame = r.render(pose(h_m, yaw_deg=30.0 * k), temps, BACKGROUND_C)
-        sig, sigma = det._signal(frame.astype(np.float32), local=h_m >= 1.0, tile_px=16)
+        sig, sigma = signal_image(frame.astype(np.float32), sign=1.0, local=h_m >= 1.0, tile_px=16)
         thr, wthr = max(7.0 * sigma, 2.0), max(2.0 * sigma, 1.0)
         max_edge = None if h_m < 1.0 else 400.0 / h_m
-        a = det._components(sig, thr, wthr, 11, 5, max_edge, centroids)
-        b = det._components_py(sig, thr, wthr, 11, 5, max_edge, centroids)
+        a = components(sig, thr, wthr, 11, 5, max_edge, centroids)
+        b = components_py(sig, thr, wthr, 11, 5, max_edge, centroids)
         assert len(a) >= 1
         ka, kb = _key(a), _key(b)
         assert [x[2:] for x in ka] == [x[2:] for x in kb]

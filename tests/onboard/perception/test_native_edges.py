@@ -15,7 +15,7 @@ import pytest
 
 from onboard.camera import boson640
 from onboard.detect import PadDetector, aruco
-from onboard.detect import detector as detector_mod
+from onboard.detect import aruco_search as aruco_search_mod
 from onboard.detect.aruco import _refine_corners_by_edges_py, refine_corners_by_edges
 from onboard.detect.native import available
 from protocol.messages import default_pad_info
@@ -97,16 +97,16 @@ def _detector_refine_calls(height_m: float, n: int, seed: int, monkeypatch) -> t
     """The arguments PadDetector's ArUco stage really passes to the refinement on rendered frames
     (recorded by a pass-through spy), and the detections."""
     calls: list[tuple] = []
-    real = detector_mod.refine_corners_by_edges
+    real = aruco_search_mod.refine_corners_by_edges
 
     def spy(*args, **kwargs):
         calls.append(tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(detector_mod, "refine_corners_by_edges", spy)
+    monkeypatch.setattr(aruco_search_mod, "refine_corners_by_edges", spy)
     det = PadDetector(boson640(), default_pad_info())
     detections = [det.detect(img, h, roll, pitch, 0.1 * k) for k, (img, h, roll, pitch) in enumerate(_frames(height_m, n, seed))]
-    monkeypatch.setattr(detector_mod, "refine_corners_by_edges", real)
+    monkeypatch.setattr(aruco_search_mod, "refine_corners_by_edges", real)
     return calls, detections
 
 

@@ -1,0 +1,124 @@
+"""Stage 5 of the pad detector: OpenCV's ``cv2.aruco.ArucoDetector`` on an 8-bit crop around the
+plate candidate (or the lock), restricted to the pad's dictionary and id, inverted markers enabled
+for cold polarity; corners re-fitted from the marker's whole outer edges (:mod:`onboard.detect.aruco`).
+Whether they are a square of the right size on the pad plane is the association's check
+(:mod:`onboard.detect.association`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from onboard.detect.aruco import marker_bits, refine_corners_by_edges
+from onboard.detect.blobs import Blob
+from onboard.detect.config import DetectorConfig
+from onboard.perception_types import DetectionMode
+from protocol.messages import Marker, Polarity
+
+
+def side_lengths(pts: np.ndarray) -> np.ndarray:
+    """Lengths of the four sides of a (4, 2) quadrilateral."""
+    d = pts - pts[[3, 0, 1, 2]]
+    return np.sqrt((d * d).sum(axis=1))
+
+
+class ArucoSearch:
+    """The ArUco search for one plate in frames of ``width_px`` x ``height_px``."""
+
+    def __init__(self, plate: Marker, config: DetectorConfig, width_px: int, height_px: int) -> None:
+        self.plate = plate
+        self.config = config
+        self.width_px, self.height_px = width_px, height_px
+        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, plate.aruco_dictionary))
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        params.cornerRefinementWinSize = 3
+        if config.aruco_edge_refine:
+            # the crops are normalised (72..~190 px, the marker a bit over half of it, so 6-20 px
+            # cells): one adaptive-threshold scale finds it; OpenCV's default tries 3, 13 and 23 px
+            # and costs 2-3x as much. Without the edge refinement OpenCV's corners are the result,
+            # and its several scales give better ones.
+            params.adaptiveThreshWinSizeMin = config.aruco_threshold_window_px
+            params.adaptiveThreshWinSizeMax = config.aruco_threshold_window_px
+        params.detectInvertedMarker = plate.polarity is Polarity.COLD
+        self._detector = cv2.aruco.ArucoDetector(dictionary, params)
+
+    def find(self, img: np.ndarray, blobs: list[Blob], is_plate: list[bool], mode: DetectionMode,
+             plate_edge: float) -> np.ndarray | None:
+        """The marker's corners (frame pixels, OpenCV's order) around the plate candidates (at
+        most two, heaviest first; in ArUco mode the largest blob, else the full frame), or None."""
+        c = self.config
+        W, H = self.width_px, self.height_px
+        boxes: list[tuple[int, int, int, int]] = []
+        plates = [b for b, p in zip(blobs, is_plate) if p]
+        if mode is DetectionMode.ARUCO:
+            plates = sorted(blobs, key=lambda b: -b.edge_px)[:1] if blobs else []
+        for b in sorted(plates, key=lambda b: -b.mass)[:2]:
+            bx0, by0, bx1, by1 = b.box
+            cx, cy = 0.5 * (bx0 + bx1), 0.5 * (by0 + by1)
+            half = 0.5 * c.aruco_crop_scale * max(bx1 - bx0, by1 - by0, plate_edge) + 4
+            boxes.append((max(0, int(cx - half)), max(0, int(cy - half)), min(W, int(cx + half) + 1), min(H, int(cy + half) + 1)))
+        if not boxes and mode is DetectionMode.ARUCO and c.aruco_full_frame_fallback:
+            boxes.append((0, 0, W, H))
+        for (bx0, by0, bx1, by1) in boxes:
+            crop = img[by0:by1, bx0:bx1].astype(np.float32)
+            corners = self.in_crop(crop, bx0, by0)
+            if corners is not None:
+                return corners
+        return None
+
+    def in_crop(self, crop: np.ndarray, ox: int, oy: int) -> np.ndarray | None:
+        """ArUco on one float32 crop whose top-left pixel is ``(ox, oy)``: small crops are
+        upscaled, large ones downscaled (speed), and the corners are then refined on the
+        full-resolution crop."""
+        c = self.config
+        if crop.size == 0:
+            return None
+        lo, hi = float(crop.min()), float(crop.max())
+        if hi - lo <= 0:
+            return None
+        u8 = cv2.convertScaleAbs(crop, alpha=255.0 / (hi - lo), beta=-lo * 255.0 / (hi - lo))
+        edge = max(crop.shape)
+        scale = 1.0
+        if edge < c.aruco_min_crop_px:
+            scale = float(math.ceil(c.aruco_min_crop_px / edge))
+            img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+        elif edge > 1.5 * c.aruco_max_crop_px:
+            # an integer decimation: OpenCV's area resize has a fast path for it (about 30x faster)
+            n = max(2, int(round(edge / c.aruco_max_crop_px)))
+            hh, ww = (crop.shape[0] // n) * n, (crop.shape[1] // n) * n
+            scale = 1.0 / n
+            img = cv2.resize(u8[:hh, :ww], (ww // n, hh // n), interpolation=cv2.INTER_AREA)
+        else:
+            img = u8
+        corners, ids, _ = self._detector.detectMarkers(img)
+        if ids is None:
+            return None
+        for cs, i in zip(corners, ids.ravel()):
+            if int(i) != self.plate.aruco_id:
+                continue
+            pts = cs.reshape(4, 2).astype(np.float64)
+            pts = (pts + 0.5) / scale - 0.5  # back to crop pixel centres
+            sides = side_lengths(pts)
+            if scale < 1.0:
+                win = int(max(2, min(8, float(sides.min()) / 12)))
+                p32 = pts.astype(np.float32).reshape(-1, 1, 2)
+                cv2.cornerSubPix(u8, p32, (win, win), (-1, -1),
+                                 (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+                refined = p32.reshape(4, 2).astype(np.float64)
+                # a refinement that wandered off (to an inner cell's corner) keeps the coarse corner
+                moved = np.hypot(*(refined - pts).T)
+                pts = np.where((moved < 1.0 / scale)[:, None], refined, pts)
+                sides = side_lengths(pts)
+            if c.aruco_edge_refine:
+                n_cells = marker_bits(self.plate).shape[0]
+                cell_px = float(sides.mean()) / n_cells
+                margin_px = cell_px * n_cells * self.plate.margin_m / self.plate.size_m
+                contrast = 0.2 * (hi - lo)
+                pts = refine_corners_by_edges(crop, pts, cell_px, margin_px if margin_px > 0 else cell_px, contrast,
+                                              max_shift_px=max(1.5, 1.5 / scale), native=None if c.native else False)
+            return pts + np.array([ox, oy])
+        return None
