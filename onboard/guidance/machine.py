@@ -282,7 +282,7 @@ class Guidance:
         """One guidance cycle.
 
         ``height_m``: the radar's tilt-corrected height (None when it has no return); the EKF
-        height is used when the filter is initialised. ``yaw_local_rad``: the autopilot's yaw in
+        height is used when the filter is initialised and healthy, the radar's otherwise. ``yaw_local_rad``: the autopilot's yaw in
         its local frame, needed to rotate pad-frame velocities into L (without it L = P).
         """
         c = self.config
@@ -296,7 +296,12 @@ class Guidance:
                 self._yaw_pad_target = c.landing_yaw_pad_rad if c.landing_yaw_pad_rad is not None else (
                     est.yaw_rad if est.initialised else None)
             self._go(phase, why, t_s)
-        h = est.height_m if est.initialised else (height_m if height_m is not None else 0.0)
+        # the EKF's height while it is healthy; otherwise the radar's (an unhealthy filter's height
+        # may be frozen or drifting: it must not drive a climb or a descent)
+        if est.initialised and (est.healthy or height_m is None):
+            h = est.height_m
+        else:
+            h = height_m if height_m is not None else 0.0
         lost = (not est.initialised) or est.blind_s > c.target_lost_after_s
         fresh = est.initialised and est.healthy and est.blind_s < 0.5 * c.target_lost_after_s
         pad_ok = pad_ready and session_ok
