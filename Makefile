@@ -18,12 +18,13 @@ DEB_PACKAGES := clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-ea
 FUZZ_SECONDS ?= 60
 
 .PHONY: help setup system-deps venv firmware firmware-test firmware-fuzz firmware-cross \
-        protocol-check pytest test demo clean
+        protocol-check check-layout pytest test demo clean
 
 help:
-	@echo "make demo   - set up, then run the whole system on simulated hardware"
-	@echo "make test   - set up, then run every test (C, fuzz, cross build, pytest)"
-	@echo "make clean  - remove build outputs (keeps .venv)"
+	@echo "make demo          - set up, then run the whole system on simulated hardware"
+	@echo "make test          - set up, then run every test (layers, C, fuzz, cross build, pytest)"
+	@echo "make check-layout  - print who imports whom; fails when a layer imports one above it"
+	@echo "make clean         - remove build outputs (keeps .venv)"
 
 setup: system-deps venv
 
@@ -48,27 +49,46 @@ $(VENV)/.installed: pyproject.toml setup.py $(wildcard onboard/detect/_native/*.
 venv: $(VENV)/.installed
 
 # ---- firmware (pad_firmware/, C11 + CMake) ---------------------------------------------------
-# Host build with ASan+UBSan; clang when present (it also builds the libFuzzer target).
+# Host build with ASan+UBSan; clang when present (it also builds the libFuzzer target), else cc.
+# The compiler is looked up when the recipe runs, after system-deps has installed clang (a
+# $(shell ...) here would be evaluated when make reads this file, before that). A build dir
+# configured with another compiler is configured afresh: the compiler and the options derived
+# from it (PADFW_FUZZ) are cached by CMake.
 # Long fuzz run: make firmware-fuzz FUZZ_SECONDS=3600 (log in $(FW_BUILD)/fuzz.log).
-FW_CC := $(shell command -v clang >/dev/null 2>&1 && echo -DCMAKE_C_COMPILER=clang)
 firmware: system-deps
-	@cmake -S pad_firmware -B $(FW_BUILD) -DCMAKE_BUILD_TYPE=Debug -DPADFW_SANITIZE=ON $(FW_CC) >/dev/null
-	@cmake --build $(FW_BUILD) -j2 >/dev/null
-	@echo "== firmware built in $(FW_BUILD)"
+	@cc="$$(command -v clang || command -v cc || true)"; \
+	if [ -z "$$cc" ]; then echo "error: no C compiler (clang or cc) on PATH" >&2; exit 1; fi; \
+	cached="$$(sed -n 's/^CMAKE_C_COMPILER:[A-Z]*=//p' $(FW_BUILD)/CMakeCache.txt 2>/dev/null || true)"; \
+	if [ -n "$$cached" ] && [ "$$cached" != "$$cc" ]; then \
+	  echo "== $(FW_BUILD) was configured with $$cached: configuring afresh with $$cc"; \
+	  rm -rf $(FW_BUILD)/CMakeCache.txt $(FW_BUILD)/CMakeFiles; \
+	fi; \
+	cmake -S pad_firmware -B $(FW_BUILD) -DCMAKE_BUILD_TYPE=Debug -DPADFW_SANITIZE=ON -DCMAKE_C_COMPILER="$$cc" >/dev/null; \
+	cmake --build $(FW_BUILD) -j2 >/dev/null; \
+	echo "== firmware built in $(FW_BUILD) with $$cc"
 
 firmware-test: firmware
 	@ctest --test-dir $(FW_BUILD) --output-on-failure
 
+# make test fails here, rather than skipping the fuzz run, when set-up left no clang behind.
 firmware-fuzz: firmware
-	@if [ -x $(FW_BUILD)/fuzz_modbus ]; then \
-	  mkdir -p $(FW_BUILD)/fuzz-corpus; \
-	  echo "== fuzzing the Modbus frame handler for $(FUZZ_SECONDS) s"; \
-	  $(FW_BUILD)/fuzz_modbus -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 -artifact_prefix=$(FW_BUILD)/ \
-	    $(FW_BUILD)/fuzz-corpus pad_firmware/tests/fuzz_seeds > $(FW_BUILD)/fuzz.log 2>&1 || { tail -n 40 $(FW_BUILD)/fuzz.log; exit 1; }; \
-	  grep -E "stat::number_of_executed_units|stat::peak_rss_mb" $(FW_BUILD)/fuzz.log; \
-	else echo "== no fuzz target built (needs clang)"; fi
+	@if [ ! -x $(FW_BUILD)/fuzz_modbus ]; then \
+	  echo "error: no fuzz target ($(FW_BUILD)/fuzz_modbus): it needs clang with libFuzzer" \
+	       "(Debian: clang libclang-rt-14-dev; make system-deps installs them when run as root)" >&2; \
+	  exit 1; \
+	fi
+	@mkdir -p $(FW_BUILD)/fuzz-corpus
+	@echo "== fuzzing the Modbus frame handler for $(FUZZ_SECONDS) s"
+	@$(FW_BUILD)/fuzz_modbus -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 -artifact_prefix=$(FW_BUILD)/ \
+	    $(FW_BUILD)/fuzz-corpus pad_firmware/tests/fuzz_seeds > $(FW_BUILD)/fuzz.log 2>&1 || { tail -n 40 $(FW_BUILD)/fuzz.log; exit 1; }
+	@grep -E "stat::number_of_executed_units|stat::peak_rss_mb" $(FW_BUILD)/fuzz.log
 
 firmware-cross: system-deps
+	@if ! command -v arm-none-eabi-gcc >/dev/null; then \
+	  echo "error: no Cortex-M cross compiler (arm-none-eabi-gcc)" \
+	       "(Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi; make system-deps installs them when run as root)" >&2; \
+	  exit 1; \
+	fi
 	@cmake -S pad_firmware -B $(FW_CROSS) -DCMAKE_TOOLCHAIN_FILE=cross/cortex-m0plus.cmake -DCMAKE_BUILD_TYPE=MinSizeRel >/dev/null
 	@cmake --build $(FW_CROSS) -j2 >/dev/null
 	@cmake --build $(FW_CROSS) --target padfw_size | grep -v -E "^\[|Built target|pad firmware core on|make\[|Leaving|Entering"
@@ -77,10 +97,14 @@ firmware-cross: system-deps
 protocol-check: venv
 	@$(TLAND) protocol regmap --check
 
+# Standard library only, so it runs before (and without) the set-up.
+check-layout:
+	@$(PYTHON) -m tland.layout
+
 pytest: venv firmware
 	@$(PY) -m pytest -q
 
-test: setup protocol-check firmware-test firmware-fuzz firmware-cross pytest
+test: check-layout setup protocol-check firmware-test firmware-fuzz firmware-cross pytest
 
 demo: setup firmware
 	@$(TLAND) demo
