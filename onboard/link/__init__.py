@@ -1,6 +1,6 @@
 """MAVLink link to PX4 / ArduPilot (pymavlink).
 
-    MavLink(url, clock=...)     connect, heartbeat, telemetry, setpoints, LANDING_TARGET, commands
+    MavLink(url, clock=...)     connect, heartbeat, telemetry requests and waits, setpoints, LANDING_TARGET, commands
     Autopilot, FlightMode       autopilot flavours and the modes tland uses
     ScaledClock(speed)          the clock everything runs on (simulation faster than real time)
     messages                    pure builders of the messages we send (see its docstring for the fields)
@@ -11,19 +11,29 @@ from onboard.link.clock import Clock, ScaledClock
 from onboard.link.errors import (
     CommandRejectedError,
     CommandTimeoutError,
+    DisarmTimeoutError,
+    LandedTimeoutError,
     LinkConnectError,
     LinkError,
     LinkLostError,
+    NotArmableError,
+    StreamTimeoutError,
+    WaitTimeoutError,
 )
 from onboard.link.mavlink import (
     Attitude,
+    Disarmed,
     Distance,
+    GlobalPosition,
     Imu,
     LandedState,
     LinkEvent,
     LinkState,
     LocalPosition,
     MavLink,
+    StatusText,
+    StreamStatus,
+    SysStatus,
     Telemetry,
     check_url,
 )
@@ -31,8 +41,9 @@ from onboard.link.modes import Autopilot, FlightMode, decode_mode, encode_mode, 
 from onboard.link.timesync import TimeSync
 
 __all__ = [
-    "messages", "Clock", "ScaledClock", "CommandRejectedError", "CommandTimeoutError", "LinkConnectError",
-    "LinkError", "LinkLostError", "Attitude", "Distance", "Imu", "LandedState", "LinkEvent", "LinkState",
-    "LocalPosition", "MavLink", "Telemetry", "check_url", "Autopilot", "FlightMode", "decode_mode",
-    "encode_mode", "mode_name", "TimeSync",
+    "messages", "Clock", "ScaledClock", "CommandRejectedError", "CommandTimeoutError", "DisarmTimeoutError",
+    "LandedTimeoutError", "LinkConnectError", "LinkError", "LinkLostError", "NotArmableError", "StreamTimeoutError",
+    "WaitTimeoutError", "Attitude", "Disarmed", "Distance", "GlobalPosition", "Imu", "LandedState", "LinkEvent",
+    "LinkState", "LocalPosition", "MavLink", "StatusText", "StreamStatus", "SysStatus", "Telemetry", "check_url",
+    "Autopilot", "FlightMode", "decode_mode", "encode_mode", "mode_name", "TimeSync",
 ]

@@ -2,18 +2,41 @@
 
     link = MavLink("udpout:127.0.0.1:14550", clock=ScaledClock())   # or udp:, tcp:, serial:/dev/ttyACM0:921600
     link.start(); link.wait_heartbeat(timeout_s=5)
+    link.request_streams(distance=True)    # ask for every message tland uses, at its rate
+    link.wait_streams(("ATTITUDE", "IMU", "EXTENDED_SYS_STATE"), timeout_s=5.0)   # or StreamTimeoutError
+    link.add_imu_listener(on_imu); link.add_attitude_listener(on_attitude)    # decoded, local clock
     link.set_mode(FlightMode.OFFBOARD)     # PX4 OFFBOARD / ArduPilot GUIDED, raises CommandRejectedError
-    link.arm(); link.send_velocity_ned((0, 0, -1.0), yaw_rad=0.0)   # stream at >= 10 Hz
-    tel = link.telemetry()                 # latest attitude, IMU, distance, local position, landed state
+    link.wait_armable(timeout_s=60); link.arm()
+    link.send_velocity_ned((0, 0, -1.0), yaw_rad=0.0)   # stream at >= 10 Hz
+    tel = link.telemetry()                 # latest attitude, IMU, distance, positions, landed/armed, SYS_STATUS
+    link.wait_landed(timeout_s=30); link.disarm_when_landed(timeout_s=10)
 
 One receive thread decodes what the autopilot sends into :class:`Telemetry`; one send thread keeps
 the companion HEARTBEAT (1 Hz) and TIMESYNC requests going. Everything is on the given clock, so a
 simulated flight controller and this link agree on rates at any ``--speed``.
 
+Telemetry is asked for, never assumed (:meth:`MavLink.request_streams`): MAV_CMD_SET_MESSAGE_INTERVAL
+per message, REQUEST_DATA_STREAM for the message's group when that is refused or unanswered
+(``messages.stream_plan`` lists what and how fast). ArduCopter streams nothing on its TCP/serial
+links until asked and sends EXTENDED_SYS_STATE only when asked for by id; PX4's offboard link
+streams a default set but not ATTITUDE. :meth:`MavLink.wait_streams` says which never came.
+
+The IMU comes from ONE source, the best that arrives (HIGHRES_IMU > RAW_IMU = SCALED_IMU >
+SCALED_IMU2 > SCALED_IMU3; a worse one only when the chosen one has been silent for
+``IMU_STALE_S``); two IMUs are never mixed into one stream. RAW_IMU is used only from ArduPilot,
+which scales it like SCALED_IMU (mG, mrad/s). A sample with zero acceleration on all axes is no
+sample (ArduCopter SITL sends SCALED_IMU3 all zero when there is no third IMU).
+
+Landed and armed state are what the autopilot says: EXTENDED_SYS_STATE ``landed_state`` and the
+HEARTBEAT armed flag; ready-to-arm is the SYS_STATUS pre-arm bit (MAV_SYS_STATUS_PREARM_CHECK).
+Every wait has a timeout and a :class:`~onboard.link.errors.WaitTimeoutError` that says what it
+waited for and the last value seen.
+
 Link health: :attr:`state` is CONNECTING until the first autopilot heartbeat, OK while heartbeats
-arrive within ``heartbeat_timeout_s``, LOST after that (and OK again when they come back). Every
-transition, every rejected command and every STATUSTEXT is kept as a :class:`LinkEvent` for the
-caller to report (:meth:`drain_events`); nothing is dropped silently.
+arrive within ``heartbeat_timeout_s``, LOST after that (and OK again when they come back, when the
+streams are asked for again in case the autopilot rebooted). Every transition, every rejected
+command and every STATUSTEXT (with its severity) is kept as a :class:`LinkEvent` for the caller to
+report (:meth:`drain_events`; the STATUSTEXTs also in :meth:`statustexts`); nothing is dropped silently.
 """
 
 from __future__ import annotations
@@ -21,10 +44,9 @@ from __future__ import annotations
 import enum
 import logging
 import math
-import re
 import threading
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -32,15 +54,36 @@ import numpy as np
 from onboard.link import messages as msgs
 from onboard.link._mav import mavlink, mavutil
 from onboard.link.clock import Clock
-from onboard.link.errors import CommandRejectedError, CommandTimeoutError, LinkConnectError, LinkLostError
+from onboard.link.errors import (
+    CommandRejectedError,
+    CommandTimeoutError,
+    DisarmTimeoutError,
+    LandedTimeoutError,
+    LinkConnectError,
+    LinkLostError,
+    NotArmableError,
+    StreamTimeoutError,
+)
 from onboard.link.modes import Autopilot, FlightMode, autopilot_of, decode_mode, encode_mode, mode_name
 from onboard.link.timesync import TimeSync
+from onboard.link.url import check_url, prepare_url  # noqa: F401 - check_url is re-exported
 
 log = logging.getLogger("tland.link")
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 DEFAULT_HEARTBEAT_TIMEOUT_S = 3.0  # three missed 1 Hz heartbeats
-_URL = re.compile(r"^(udp|udpin|udpout|tcp|tcpin|serial):(.+)$")
+IMU_STALE_S = 0.5
+"""An IMU source silent this long may be replaced by a worse one that is still arriving."""
+IMU_PRIORITY = {"HIGHRES_IMU": 0, "RAW_IMU": 1, "SCALED_IMU": 1, "SCALED_IMU2": 2, "SCALED_IMU3": 3}
+"""Lower is better. RAW_IMU and SCALED_IMU are the same IMU 0 on ArduPilot."""
+IMU = "IMU"
+"""The name :meth:`MavLink.wait_streams` takes for "an IMU, whichever message carries it"."""
+DEFAULT_REQUIRED = ("ATTITUDE", IMU, "EXTENDED_SYS_STATE")
+_MG_TO_MPS2 = 9.80665e-3
+_NOT_YET = frozenset({mavlink.MAV_RESULT_FAILED, mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RESULT_DENIED})
+"""Disarm answers that mean "not yet": ArduCopter FAILED until its land detector agrees, PX4 DENIED
+("Disarming denied: not landed"), TEMPORARILY_REJECTED for a busy autopilot."""
+_PREARM_PREFIXES = ("prearm", "arm:", "preflight", "arming denied", "arming refused")
 
 
 class LinkState(enum.Enum):
@@ -60,8 +103,38 @@ class LandedState(enum.Enum):
 @dataclass(frozen=True)
 class LinkEvent:
     t_s: float
-    kind: str  # "link", "command", "statustext", "mode"
+    kind: str  # "link", "command", "statustext", "mode", "streams"
     message: str
+    severity: int | None = None
+    """MAV_SEVERITY of a STATUSTEXT (0 EMERGENCY .. 7 DEBUG), None for the link's own events."""
+
+
+@dataclass(frozen=True)
+class StatusText:
+    """One STATUSTEXT from the autopilot (chunks joined), time on the local clock."""
+
+    t_s: float
+    severity: int
+    text: str
+
+    @property
+    def severity_name(self) -> str:
+        return msgs.severity_name(self.severity)
+
+
+@dataclass(frozen=True)
+class StreamStatus:
+    """How one message was asked for (:meth:`MavLink.request_streams`)."""
+
+    message: str
+    """The message that will come (the alternate, when the first choice was refused)."""
+    rate_hz: float
+    how: str
+    """e.g. "SET_MESSAGE_INTERVAL accepted", "SET_MESSAGE_INTERVAL MAV_RESULT_DENIED; REQUEST_DATA_STREAM EXTRA1 at 50 Hz"."""
+    accepted: bool
+    """The autopilot acknowledged the request (REQUEST_DATA_STREAM has no acknowledgement: False)."""
+    t_s: float
+    """When it was asked (local clock)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -78,6 +151,8 @@ class Imu:
     t_s: float
     accel_b_mps2: np.ndarray
     gyro_b_rps: np.ndarray
+    source: str = ""
+    """The message it came in (HIGHRES_IMU, RAW_IMU, SCALED_IMU, SCALED_IMU2, SCALED_IMU3)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -102,6 +177,43 @@ class LocalPosition:
 
 
 @dataclass(frozen=True, kw_only=True)
+class GlobalPosition:
+    t_s: float
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    relative_alt_m: float
+    velocity_ned_mps: np.ndarray
+
+
+@dataclass(frozen=True, kw_only=True)
+class SysStatus:
+    t_s: float
+    present: int
+    enabled: int
+    health: int
+
+    @property
+    def prearm_ok(self) -> bool | None:
+        """The pre-arm check passed (True/False), or None when the autopilot does not report it."""
+        if not self.present & mavlink.MAV_SYS_STATUS_PREARM_CHECK:
+            return None
+        return bool(self.health & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
+
+
+@dataclass(frozen=True)
+class Disarmed:
+    """How :meth:`MavLink.disarm_when_landed` ended."""
+
+    by_autopilot: bool
+    """The HEARTBEAT showed it disarmed before an accepted command (ArduPilot's LAND, PX4's auto-disarm)."""
+    attempts: int
+    waited_s: float
+    results: tuple[str, ...]
+    """The MAV_RESULT of every attempt, in order."""
+
+
+@dataclass(frozen=True, kw_only=True)
 class Telemetry:
     """The latest of everything, times on the local clock (converted through TIMESYNC)."""
 
@@ -112,28 +224,19 @@ class Telemetry:
     custom_mode: int = 0
     system_status: int = 0
     landed: LandedState = LandedState.UNDEFINED
+    landed_t_s: float | None = None
+    """When the last EXTENDED_SYS_STATE came (None: never; ``landed`` is then UNDEFINED)."""
     attitude: Attitude | None = None
     imu: Imu | None = None
     distance: Distance | None = None
     local_position: LocalPosition | None = None
+    global_position: GlobalPosition | None = None
+    sys_status: SysStatus | None = None
     home_amsl_m: float | None = None
     """Home altitude above mean sea level (HOME_POSITION), None until the autopilot reported it."""
     counts: dict[str, int] = field(default_factory=dict)
-
-
-def check_url(url: str) -> str:
-    """Accept ``udp:``/``udpin:``/``udpout:``/``tcp:``/``tcpin:HOST:PORT`` and ``serial:DEV[:BAUD]`` or a device path."""
-    if url.startswith("/dev/") or url.startswith("COM"):
-        return url
-    m = _URL.match(url)
-    if not m:
-        raise LinkConnectError(f"MAVLink URL {url!r}: expected udp:|udpin:|udpout:|tcp:|tcpin:HOST:PORT or serial:DEVICE[:BAUD]")
-    scheme, rest = m.groups()
-    if scheme != "serial":
-        host, _, port = rest.rpartition(":")
-        if not host or not port.isdigit() or not 0 < int(port) < 65536:
-            raise LinkConnectError(f"MAVLink URL {url!r}: expected {scheme}:HOST:PORT")
-    return url
+    first_t_s: dict[str, float] = field(default_factory=dict)
+    """When each message type first arrived (local clock)."""
 
 
 class MavLink:
@@ -141,7 +244,7 @@ class MavLink:
                  heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S, source_system: int = 1,
                  source_component: int = MAV_COMP_ID_ONBOARD_COMPUTER, timesync_period_s: float = 1.0,
                  sleep: Callable[[float], None] | None = None) -> None:
-        self.url = check_url(url)
+        self.url = prepare_url(url)
         self._clock = clock
         self._sleep = sleep or getattr(clock, "sleep", None) or (lambda s: threading.Event().wait(s))
         self._expected_ap = autopilot
@@ -170,6 +273,18 @@ class MavLink:
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._listeners: list[Callable[[object], None]] = []
+        self._imu_listeners: list[Callable[[Imu], None]] = []
+        self._att_listeners: list[Callable[[Attitude], None]] = []
+        self._imu_source: str | None = None
+        self._imu_source_t: float = -math.inf
+        self._imu_ignored: dict[str, int] = {}
+        self._statustexts: deque[StatusText] = deque(maxlen=2000)
+        self._chunks: dict[int, list[str]] = {}
+        self._streams: dict[str, StreamStatus] = {}
+        self._requested: tuple[msgs.StreamRequest, ...] = ()
+        self._data_streams: dict[int, float] = {}
+        self._resend_streams = False
+        self._prearm_since: float | None = None
         self.sent_counts: dict[str, int] = {}
 
     # ------------------------------------------------------------------ lifecycle
@@ -199,6 +314,20 @@ class MavLink:
         """``fn(msg)`` for every decoded message, on the receive thread (keep it short)."""
         self._listeners.append(fn)
 
+    def add_imu_listener(self, fn: Callable[[Imu], None]) -> None:
+        """``fn(imu)`` for every sample of the chosen IMU source, decoded to SI units and the local
+        clock, on the receive thread (keep it short). Samples of other IMUs never reach it."""
+        self._imu_listeners.append(fn)
+
+    def add_attitude_listener(self, fn: Callable[[Attitude], None]) -> None:
+        """``fn(attitude)`` for every ATTITUDE, times on the local clock, on the receive thread."""
+        self._att_listeners.append(fn)
+
+    @property
+    def imu_source(self) -> str | None:
+        """The message the IMU samples come from, None until one arrived."""
+        return self._imu_source
+
     # ------------------------------------------------------------------ state
     @property
     def autopilot(self) -> Autopilot | None:
@@ -219,8 +348,12 @@ class MavLink:
             out.append(self._events.popleft())
         return out
 
-    def _event(self, kind: str, message: str) -> None:
-        self._events.append(LinkEvent(self._clock(), kind, message))
+    def statustexts(self) -> list[StatusText]:
+        """Every STATUSTEXT received so far (the last 2000), oldest first, with local times."""
+        return list(self._statustexts)
+
+    def _event(self, kind: str, message: str, severity: int | None = None) -> None:
+        self._events.append(LinkEvent(self._clock(), kind, message, severity))
         log.info("%s: %s", kind, message)
 
     def _update_state(self) -> None:
@@ -235,6 +368,8 @@ class MavLink:
             was = self._state
             self._state = LinkState.OK
             self._event("link", "link up" if was is LinkState.CONNECTING else "link restored")
+            if was is LinkState.LOST and self._streams:
+                self._resend_streams = True  # the autopilot may have rebooted and forgotten them
 
     def wait_heartbeat(self, timeout_s: float = 10.0) -> Telemetry:
         t_end = self._clock() + timeout_s
@@ -277,6 +412,8 @@ class MavLink:
             return
         now = self._clock()
         upd: dict[str, object] = {}
+        imu: Imu | None = None
+        att: Attitude | None = None
         if mtype == "HEARTBEAT":
             ap = autopilot_of(msg.autopilot)
             if ap is None or msg.type in (mavlink.MAV_TYPE_GCS, mavlink.MAV_TYPE_ONBOARD_CONTROLLER):
@@ -292,17 +429,13 @@ class MavLink:
             upd = dict(autopilot=ap, heartbeat_t_s=now, armed=armed, mode=mode, custom_mode=msg.custom_mode,
                        system_status=msg.system_status)
         elif mtype == "ATTITUDE":
-            upd = dict(attitude=Attitude(t_s=self._ap_time_s(ms=msg.time_boot_ms), roll_rad=msg.roll, pitch_rad=msg.pitch,
-                                         yaw_rad=msg.yaw, rates_rps=(msg.rollspeed, msg.pitchspeed, msg.yawspeed)))
-        elif mtype == "HIGHRES_IMU":
-            upd = dict(imu=Imu(t_s=self._ap_time_s(us=msg.time_usec),
-                               accel_b_mps2=np.array([msg.xacc, msg.yacc, msg.zacc]),
-                               gyro_b_rps=np.array([msg.xgyro, msg.ygyro, msg.zgyro])))
-        elif mtype == "SCALED_IMU":
-            g = 9.80665e-3  # mG -> m/s^2
-            upd = dict(imu=Imu(t_s=self._ap_time_s(ms=msg.time_boot_ms),
-                               accel_b_mps2=np.array([msg.xacc, msg.yacc, msg.zacc]) * g,
-                               gyro_b_rps=np.array([msg.xgyro, msg.ygyro, msg.zgyro]) * 1e-3))
+            att = Attitude(t_s=self._ap_time_s(ms=msg.time_boot_ms), roll_rad=msg.roll, pitch_rad=msg.pitch,
+                           yaw_rad=msg.yaw, rates_rps=(msg.rollspeed, msg.pitchspeed, msg.yawspeed))
+            upd = dict(attitude=att)
+        elif mtype in IMU_PRIORITY:
+            imu = self._decode_imu(mtype, msg, now)
+            if imu is not None:
+                upd = dict(imu=imu)
         elif mtype == "DISTANCE_SENSOR":
             if msg.orientation != mavlink.MAV_SENSOR_ROTATION_PITCH_270:
                 return  # only a downward rangefinder is an altimeter
@@ -313,13 +446,32 @@ class MavLink:
             upd = dict(local_position=LocalPosition(t_s=self._ap_time_s(ms=msg.time_boot_ms),
                                                     position_ned_m=np.array([msg.x, msg.y, msg.z]),
                                                     velocity_ned_mps=np.array([msg.vx, msg.vy, msg.vz])))
+        elif mtype == "GLOBAL_POSITION_INT":
+            upd = dict(global_position=GlobalPosition(
+                t_s=self._ap_time_s(ms=msg.time_boot_ms), lat_deg=msg.lat * 1e-7, lon_deg=msg.lon * 1e-7,
+                alt_amsl_m=msg.alt * 1e-3, relative_alt_m=msg.relative_alt * 1e-3,
+                velocity_ned_mps=np.array([msg.vx, msg.vy, msg.vz]) * 0.01))
         elif mtype == "HOME_POSITION":
             upd = dict(home_amsl_m=msg.altitude * 1e-3)  # mm AMSL
         elif mtype == "EXTENDED_SYS_STATE":
             try:
-                upd = dict(landed=LandedState(msg.landed_state))
+                landed = LandedState(msg.landed_state)
             except ValueError:
-                upd = dict(landed=LandedState.UNDEFINED)
+                landed = LandedState.UNDEFINED
+            if landed is not self._tel.landed:
+                self._event("mode", f"landed state {landed.name}")
+            upd = dict(landed=landed, landed_t_s=now)
+        elif mtype == "SYS_STATUS":
+            st = SysStatus(t_s=now, present=msg.onboard_control_sensors_present,
+                           enabled=msg.onboard_control_sensors_enabled, health=msg.onboard_control_sensors_health)
+            ok, was = st.prearm_ok, (self._tel.sys_status.prearm_ok if self._tel.sys_status else None)
+            if ok and self._prearm_since is None:
+                self._prearm_since = now
+            elif not ok:
+                self._prearm_since = None
+            if ok is not None and ok != was:
+                self._event("mode", "pre-arm checks passed" if ok else "pre-arm checks not passed")
+            upd = dict(sys_status=st)
         elif mtype == "COMMAND_ACK":
             pending = self._acks.get(msg.command)
             if pending is not None and msg.result != mavlink.MAV_RESULT_IN_PROGRESS:
@@ -332,15 +484,73 @@ class MavLink:
             else:
                 self.timesync.on_reply(msg.tc1, msg.ts1, now_ns)
         elif mtype == "STATUSTEXT":
-            self._event("statustext", str(msg.text))
+            self._on_statustext(msg, now)
         with self._lock:
             counts = dict(self._tel.counts)
             counts[mtype] = counts.get(mtype, 0) + 1
-            self._tel = replace(self._tel, counts=counts, **upd)
+            first = self._tel.first_t_s
+            if mtype not in first:
+                first = {**first, mtype: now}
+            self._tel = replace(self._tel, counts=counts, first_t_s=first, **upd)
         if mtype == "HEARTBEAT":
             self._update_state()
         for fn in self._listeners:
-            fn(msg)
+            self._call(fn, msg)
+        if imu is not None:
+            for fn in self._imu_listeners:
+                self._call(fn, imu)
+        if att is not None:
+            for fn in self._att_listeners:
+                self._call(fn, att)
+
+    def _call(self, fn: Callable[[object], None], arg: object) -> None:
+        try:
+            fn(arg)
+        except Exception as exc:  # noqa: BLE001 - a listener's bug must not stop the receive thread
+            self._event("link", f"listener {getattr(fn, '__qualname__', fn)} failed: {exc!r}")
+
+    def _decode_imu(self, mtype: str, msg: object, now: float) -> Imu | None:
+        """The sample in SI units if it comes from the chosen IMU source (choosing one if due)."""
+        if mtype == "RAW_IMU" and self._tel.autopilot is not Autopilot.ARDUPILOT:
+            return self._ignore_imu(mtype, "RAW_IMU is raw sensor counts except on ArduPilot")
+        acc = np.array([msg.xacc, msg.yacc, msg.zacc], dtype=float)
+        if not np.any(acc):
+            return self._ignore_imu(mtype, "all-zero acceleration (no such IMU)")
+        cur = self._imu_source
+        if cur != mtype:
+            stale = cur is None or now - self._imu_source_t > IMU_STALE_S
+            if not (stale or IMU_PRIORITY[mtype] < IMU_PRIORITY[cur]):
+                self._imu_ignored[mtype] = self._imu_ignored.get(mtype, 0) + 1
+                return None
+            self._event("link", f"IMU from {mtype}" + (f" (was {cur})" if cur else ""))
+            self._imu_source = mtype
+        self._imu_source_t = now
+        gyro = np.array([msg.xgyro, msg.ygyro, msg.zgyro], dtype=float)
+        if mtype == "HIGHRES_IMU":
+            return Imu(t_s=self._ap_time_s(us=msg.time_usec), accel_b_mps2=acc, gyro_b_rps=gyro, source=mtype)
+        t_s = self._ap_time_s(us=msg.time_usec) if mtype == "RAW_IMU" else self._ap_time_s(ms=msg.time_boot_ms)
+        return Imu(t_s=t_s, accel_b_mps2=acc * _MG_TO_MPS2, gyro_b_rps=gyro * 1e-3, source=mtype)  # mG, mrad/s
+
+    def _ignore_imu(self, mtype: str, why: str) -> None:
+        n = self._imu_ignored.get(mtype, 0)
+        self._imu_ignored[mtype] = n + 1
+        if n == 0:
+            self._event("link", f"ignoring {mtype}: {why}")
+        return None
+
+    def _on_statustext(self, msg: object, now: float) -> None:
+        """MAVLink 2 splits texts over 50 characters into chunks with one ``id``; the last is shorter."""
+        text = str(msg.text).rstrip("\x00")
+        sid = getattr(msg, "id", 0) or 0
+        if sid:
+            parts = self._chunks.setdefault(sid, [])
+            parts.append(text)
+            if len(text) >= 50 and len(parts) < 8:
+                return
+            text = "".join(self._chunks.pop(sid))
+        st = StatusText(t_s=now, severity=int(msg.severity), text=text)
+        self._statustexts.append(st)
+        self._event("statustext", text, st.severity)
 
     # ------------------------------------------------------------------ send
     def _send(self, msg: object) -> None:
@@ -365,7 +575,23 @@ class MavLink:
                 self._send(self._conn.mav.timesync_encode(0, ns))
                 next_ts = now + self._timesync_period_s
             self._update_state()
+            if self._resend_streams:
+                self._resend_streams = False
+                self._ask_again()
             self._sleep(0.05)
+
+    def _ask_again(self) -> None:
+        """After a link loss: the same requests again, without waiting for acknowledgements (the
+        send thread must keep the heartbeat going)."""
+        for st in self._streams.values():
+            if st.how.startswith("SET_MESSAGE_INTERVAL accepted"):
+                self._send(msgs.command_long(target_system=self.target[0], target_component=self.target[1],
+                                             command=mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                             params=[float(msgs.message_id(st.message)), msgs.interval_us(st.rate_hz)]))
+        for sid, hz in self._data_streams.items():
+            self._send(msgs.request_data_stream(target_system=self.target[0], target_component=self.target[1],
+                                                stream_id=sid, rate_hz=hz))
+        self._event("streams", f"link restored: asked again for {len(self._streams)} message(s)")
 
     def time_boot_ms(self) -> int:
         return max(0, int(self.timesync.to_autopilot_s(self._clock()) * 1000))
@@ -399,6 +625,16 @@ class MavLink:
     def command(self, command: int, params: Sequence[float] = (), *, timeout_s: float = 1.0, retries: int = 3) -> None:
         """COMMAND_LONG and wait for its COMMAND_ACK; raise unless MAV_RESULT_ACCEPTED."""
         name = msgs.command_name(command)
+        result = self._command_result(command, params, timeout_s=timeout_s, retries=retries)
+        if result is None:
+            self._event("command", f"{name}: no acknowledgement")
+            raise CommandTimeoutError(name, retries)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            self._event("command", f"{name} rejected: {msgs.result_name(result)}")
+            raise CommandRejectedError(name, msgs.result_name(result))
+
+    def _command_result(self, command: int, params: Sequence[float], *, timeout_s: float, retries: int) -> int | None:
+        """Send up to ``retries`` times; the MAV_RESULT of the first COMMAND_ACK, None without one."""
         self.require_link()
         ev, results = threading.Event(), []
         self._acks[command] = (ev, results)
@@ -409,18 +645,229 @@ class MavLink:
                 t_end = self._clock() + timeout_s
                 while self._clock() < t_end:
                     if ev.is_set():
-                        break
+                        return results[-1]
                     self._sleep(0.01)
                 if ev.is_set():
-                    result = results[-1]
-                    if result != mavlink.MAV_RESULT_ACCEPTED:
-                        self._event("command", f"{name} rejected: {msgs.result_name(result)}")
-                        raise CommandRejectedError(name, msgs.result_name(result))
-                    return
-            self._event("command", f"{name}: no acknowledgement")
-            raise CommandTimeoutError(name, retries)
+                    return results[-1]
+            return None
         finally:
             self._acks.pop(command, None)
+
+    # ------------------------------------------------------------------ telemetry requests
+    def request_streams(self, *, distance: bool = True, rates_hz: Mapping[str, float] | None = None,
+                        ack_timeout_s: float = 0.5, retries: int = 2) -> dict[str, StreamStatus]:
+        """Ask for every message tland uses at the rate it needs (``messages.stream_plan``).
+
+        Per message MAV_CMD_SET_MESSAGE_INTERVAL; when that is refused, the request's alternate
+        (ArduPilot: SCALED_IMU2 for RAW_IMU) is tried; when it is still refused or unanswered,
+        REQUEST_DATA_STREAM for the message's group at the highest rate asked of that group
+        (HOME_POSITION, in no group: MAV_CMD_REQUEST_MESSAGE once). ``distance=False`` leaves
+        DISTANCE_SENSOR out (the radar is not the autopilot's rangefinder); ``rates_hz`` changes or
+        adds messages by name. Returns how each was asked, by the message asked for."""
+        ap = self.autopilot or self._expected_ap
+        if ap is None:
+            raise LinkLostError("autopilot flavour unknown: no heartbeat yet")
+        plan = msgs.stream_plan(ap, distance=distance, rates_hz=rates_hz)
+        out: dict[str, StreamStatus] = {}
+        fallback: dict[str, msgs.StreamRequest] = {}
+        for req in plan:
+            t = self._clock()
+            res = self._set_interval(req.message, req.rate_hz, ack_timeout_s, retries)
+            if res == mavlink.MAV_RESULT_ACCEPTED:
+                out[req.message] = StreamStatus(req.message, req.rate_hz, "SET_MESSAGE_INTERVAL accepted", True, t)
+                continue
+            why = f"SET_MESSAGE_INTERVAL {'unanswered' if res is None else msgs.result_name(res)}"
+            if req.alternate is not None:
+                res2 = self._set_interval(req.alternate, req.rate_hz, ack_timeout_s, retries)
+                if res2 == mavlink.MAV_RESULT_ACCEPTED:
+                    out[req.message] = StreamStatus(req.alternate, req.rate_hz,
+                                                    f"{why}; {req.alternate} instead: SET_MESSAGE_INTERVAL accepted", True, t)
+                    continue
+                why += f"; {req.alternate}: SET_MESSAGE_INTERVAL {'unanswered' if res2 is None else msgs.result_name(res2)}"
+            out[req.message] = StreamStatus(req.message, req.rate_hz, why, False, t)
+            fallback[req.message] = req
+        groups: dict[int, float] = {}
+        for name, req in fallback.items():
+            sid = msgs.ARDUPILOT_DATA_STREAM.get(name)
+            if sid is not None:
+                groups[sid] = max(groups.get(sid, 0.0), req.rate_hz)
+        for sid, hz in groups.items():
+            self._send(msgs.request_data_stream(target_system=self.target[0], target_component=self.target[1],
+                                                stream_id=sid, rate_hz=hz))
+            self._data_streams[sid] = hz
+        for name in fallback:
+            st = out[name]
+            sid = msgs.ARDUPILOT_DATA_STREAM.get(name)
+            if sid is not None:
+                how = f"{st.how}; REQUEST_DATA_STREAM {msgs.data_stream_name(sid)} at {groups[sid]:g} Hz"
+            elif name == "HOME_POSITION":
+                res = self._command_result(mavlink.MAV_CMD_REQUEST_MESSAGE, [float(msgs.message_id(name))],
+                                           timeout_s=ack_timeout_s, retries=1)
+                how = f"{st.how}; REQUEST_MESSAGE {'unanswered' if res is None else msgs.result_name(res)}"
+            else:
+                how = f"{st.how}; in no REQUEST_DATA_STREAM group"
+            out[name] = replace(st, how=how)
+        self._streams.update(out)
+        self._requested = plan
+        refused = [f"{n} ({st.how})" for n, st in out.items() if not st.accepted]
+        self._event("streams", f"asked for {len(out)} message(s)" + (f"; not accepted: {', '.join(refused)}" if refused else ""))
+        return out
+
+    def _set_interval(self, name: str, rate_hz: float, timeout_s: float, retries: int) -> int | None:
+        return self._command_result(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                    [float(msgs.message_id(name)), msgs.interval_us(rate_hz)],
+                                    timeout_s=timeout_s, retries=retries)
+
+    @property
+    def streams(self) -> dict[str, StreamStatus]:
+        """How each message was asked for so far (:meth:`request_streams`)."""
+        return dict(self._streams)
+
+    def wait_streams(self, required: Iterable[str] = DEFAULT_REQUIRED, *, timeout_s: float = 5.0) -> dict[str, float]:
+        """Return when each ``required`` message has arrived (``"IMU"``: any IMU message, the chosen
+        source); its first arrival time by name. Otherwise raise :class:`StreamTimeoutError` saying,
+        for each missing one, how long after asking and at what rate it was asked for and how."""
+        names = list(dict.fromkeys(required))
+        t_end = self._clock() + timeout_s
+        while True:
+            tel = self.telemetry()
+            got = {n: self._arrived(n, tel) for n in names}
+            if all(v is not None for v in got.values()):
+                return got  # type: ignore[return-value]
+            if self._clock() >= t_end:
+                break
+            self._sleep(0.02)
+        now = self._clock()
+        missing = {n: self._why_missing(n, now, timeout_s) for n, v in got.items() if v is None}
+        err = StreamTimeoutError(missing)
+        self._event("streams", str(err))
+        raise err
+
+    def _arrived(self, name: str, tel: Telemetry) -> float | None:
+        if name == IMU:
+            return None if tel.imu is None else tel.imu.t_s
+        if name in IMU_PRIORITY:  # an IMU message counts only once it is the chosen source
+            return tel.imu.t_s if tel.imu is not None and tel.imu.source == name else None
+        return tel.first_t_s.get(name)
+
+    def _why_missing(self, name: str, now: float, waited_s: float) -> str:
+        if name == IMU:
+            asked = [st for st in self._streams.values() if st.message in IMU_PRIORITY]
+            ignored = ", ".join(f"{k} x{v}" for k, v in self._imu_ignored.items())
+            if not asked:
+                return (f"no IMU (HIGHRES_IMU, RAW_IMU, SCALED_IMU, SCALED_IMU2/3) within {waited_s:.1f} s; "
+                        "none was asked for (request_streams)" + (f"; ignored {ignored}" if ignored else ""))
+            st = asked[0]
+            return (f"no IMU within {now - st.t_s:.1f} s of asking for {st.message} at {st.rate_hz:g} Hz ({st.how})"
+                    + (f"; ignored {ignored}" if ignored else ""))
+        st = self._streams.get(name)
+        if st is None:
+            return f"no {name} within {waited_s:.1f} s; it was never asked for (request_streams)"
+        alt = f" (asked for {st.message} instead)" if st.message != name else ""
+        return f"no {name} within {now - st.t_s:.1f} s of asking for it at {st.rate_hz:g} Hz ({st.how}){alt}"
+
+    # ------------------------------------------------------------------ state waits
+    def _describe(self, tel: Telemetry) -> str:
+        ap = tel.autopilot or self._expected_ap
+        mode = mode_name(ap, tel.mode) if ap is not None else "unknown mode"
+        if tel.landed_t_s is None:
+            landed = "landed state unknown (no EXTENDED_SYS_STATE; was it asked for? request_streams)"
+        else:
+            landed = f"landed {tel.landed.name} (EXTENDED_SYS_STATE {self._clock() - tel.landed_t_s:.1f} s ago)"
+        return f"{landed}, mode {mode}, {'armed' if tel.armed else 'disarmed'}"
+
+    def wait_landed(self, timeout_s: float = 30.0, *, fresh_s: float = 2.0) -> Telemetry:
+        """Return when the autopilot reports ON_GROUND (EXTENDED_SYS_STATE no older than ``fresh_s``),
+        else raise :class:`LandedTimeoutError` with the last landed state, mode and armed state."""
+        t_end = self._clock() + timeout_s
+        while True:
+            tel = self.telemetry()
+            if (tel.landed is LandedState.ON_GROUND and tel.landed_t_s is not None
+                    and self._clock() - tel.landed_t_s <= fresh_s):
+                return tel
+            if self._clock() >= t_end:
+                break
+            self._sleep(0.02)
+        err = LandedTimeoutError(f"waited {timeout_s:.1f} s for landed state ON_GROUND; last {self._describe(tel)}")
+        self._event("command", str(err))
+        raise err
+
+    def disarm_when_landed(self, timeout_s: float = 10.0, *, retry_s: float = 0.5) -> Disarmed:
+        """Disarm, retrying while the autopilot says "not yet" (ArduCopter MAV_RESULT_FAILED until its
+        land detector has confirmed the landing, PX4 DENIED "not landed", TEMPORARILY_REJECTED),
+        until it accepts or the HEARTBEAT shows disarmed (ArduPilot's LAND disarms by itself).
+        Raise :class:`DisarmTimeoutError` with the last result and landed state on timeout, and
+        :class:`CommandRejectedError` at once for any other refusal (UNSUPPORTED)."""
+        t0 = self._clock()
+        t_end = t0 + timeout_s
+        results: list[str] = []
+        while True:
+            tel = self.telemetry()
+            if not tel.armed and tel.heartbeat_t_s is not None:
+                self._event("command", f"disarmed by the autopilot after {len(results)} attempt(s)")
+                return Disarmed(True, len(results), self._clock() - t0, tuple(results))
+            if self._clock() >= t_end:
+                break
+            res = self._command_result(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [0.0, 0.0],
+                                       timeout_s=min(1.0, max(0.05, t_end - self._clock())), retries=1)
+            results.append("no COMMAND_ACK" if res is None else msgs.result_name(res))
+            if res == mavlink.MAV_RESULT_ACCEPTED:
+                self._event("command", f"disarm accepted after {len(results)} attempt(s), "
+                                       f"{self._clock() - t0:.1f} s ({', '.join(results[:-1]) or 'first try'})")
+                return Disarmed(False, len(results), self._clock() - t0, tuple(results))
+            if res is not None and res not in _NOT_YET:
+                self._event("command", f"disarm rejected: {results[-1]}")
+                raise CommandRejectedError(msgs.command_name(mavlink.MAV_CMD_COMPONENT_ARM_DISARM), results[-1])
+            t_next = min(t_end, self._clock() + retry_s)
+            while self._clock() < t_next and self.telemetry().armed:
+                self._sleep(0.02)
+        last = results[-1] if results else None
+        err = DisarmTimeoutError(f"disarm not accepted within {timeout_s:.1f} s ({len(results)} attempt(s), "
+                                 f"last {last or 'none sent'}); {self._describe(self.telemetry())}",
+                                 last_result=last, attempts=len(results))
+        self._event("command", str(err))
+        raise err
+
+    def wait_armable(self, timeout_s: float = 60.0, *, stable_s: float = 1.0) -> Telemetry:
+        """Return when the autopilot's pre-arm check has passed for ``stable_s`` (the SYS_STATUS
+        MAV_SYS_STATUS_PREARM_CHECK health bit; PX4 and ArduPilot both report it). An autopilot that
+        does not report the bit (not in ``present``) is not waited for: an event says so. Raise
+        :class:`NotArmableError` on timeout with the last PreArm reasons from its STATUSTEXTs."""
+        t_end = self._clock() + timeout_s
+        while True:
+            tel = self.telemetry()
+            st = tel.sys_status
+            if st is not None and st.prearm_ok is None:
+                self._event("mode", "the autopilot does not report its pre-arm check (no MAV_SYS_STATUS_PREARM_CHECK "
+                                    "in SYS_STATUS present): not waiting for it")
+                return tel
+            since = self._prearm_since
+            if st is not None and st.prearm_ok and since is not None and self._clock() - since >= stable_s:
+                return tel
+            if self._clock() >= t_end:
+                break
+            self._sleep(0.02)
+        reasons = self._prearm_reasons()
+        if st is None:
+            last = "no SYS_STATUS came (was it asked for? request_streams)"
+        elif st.prearm_ok:
+            last = f"passed for only {self._clock() - (self._prearm_since or self._clock()):.1f} s"
+        else:
+            last = "not passed"
+        said = "; ".join(reasons) if reasons else "no PreArm/Arm STATUSTEXT"
+        err = NotArmableError(f"waited {timeout_s:.1f} s for the pre-arm check (SYS_STATUS PREARM_CHECK bit): "
+                              f"last {last}; the autopilot said: {said}", reasons)
+        self._event("command", str(err))
+        raise err
+
+    def _prearm_reasons(self, n: int = 4) -> tuple[str, ...]:
+        out: list[str] = []
+        for st in reversed(self._statustexts):
+            if st.text.lower().startswith(_PREARM_PREFIXES) and st.text not in out:
+                out.append(st.text)
+                if len(out) >= n:
+                    break
+        return tuple(reversed(out))
 
     def arm(self, force: bool = False) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 21196.0 if force else 0.0])

@@ -16,12 +16,25 @@ LANDING_TARGET (the autopilot's own precision landing), in the form each autopil
 
 VISION_POSITION_ESTIMATE (optional): usec, x, y, z (m) and roll, pitch, yaw (rad) in the
     vision frame, covariance of the 6x6 upper triangle (NaN first element = unknown).
+
+Telemetry requests (what tland asks each autopilot for, :func:`stream_plan`):
+    MAV_CMD_SET_MESSAGE_INTERVAL: param1 = message id, param2 = interval in microseconds
+        (-1 stops the message, 0 restores the autopilot's default rate). ArduPilot answers
+        MAV_RESULT_DENIED for a message it cannot send (measured with ArduCopter 4.5.7 SITL:
+        HIGHRES_IMU, TIMESYNC) and streams nothing on its TCP/serial links until asked.
+    REQUEST_DATA_STREAM (deprecated, no COMMAND_ACK): a stream group at one rate in Hz. Used only
+        when SET_MESSAGE_INTERVAL is refused or unanswered; ArduCopter's groups are
+        :data:`ARDUPILOT_DATA_STREAM` (ArduCopter/GCS_Mavlink.cpp, STREAM_*_msgs).
+    The IMU: PX4 sends HIGHRES_IMU (SI units); ArduPilot never does and sends RAW_IMU (IMU 0,
+        scaled like SCALED_IMU: mG and mrad/s, time_usec since boot; GCS_Common.cpp
+        send_raw_imu) and SCALED_IMU2/3 for its other IMUs.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -119,3 +132,101 @@ def command_name(command: int) -> str:
 def result_name(result: int) -> str:
     e = mavlink.enums["MAV_RESULT"].get(result)
     return e.name if e is not None else f"MAV_RESULT {result}"
+
+
+# ---------------------------------------------------------------------- telemetry requests
+
+@dataclass(frozen=True)
+class StreamRequest:
+    """One message tland needs, at the rate it needs it; ``alternate`` is asked for instead when the
+    autopilot refuses ``message`` (e.g. ArduPilot's SCALED_IMU2 for its RAW_IMU)."""
+
+    message: str
+    rate_hz: float
+    alternate: str | None = None
+
+
+PX4_STREAMS: tuple[StreamRequest, ...] = (
+    StreamRequest("ATTITUDE", 50.0),
+    StreamRequest("HIGHRES_IMU", 100.0, alternate="SCALED_IMU"),
+    StreamRequest("DISTANCE_SENSOR", 20.0),
+    StreamRequest("LOCAL_POSITION_NED", 30.0),
+    StreamRequest("GLOBAL_POSITION_INT", 5.0),
+    StreamRequest("EXTENDED_SYS_STATE", 5.0),
+    StreamRequest("SYS_STATUS", 2.0),
+    StreamRequest("HOME_POSITION", 1.0),
+)
+ARDUPILOT_STREAMS: tuple[StreamRequest, ...] = (
+    StreamRequest("ATTITUDE", 50.0),
+    StreamRequest("RAW_IMU", 50.0, alternate="SCALED_IMU2"),
+    StreamRequest("DISTANCE_SENSOR", 20.0),
+    StreamRequest("LOCAL_POSITION_NED", 30.0),
+    StreamRequest("GLOBAL_POSITION_INT", 5.0),
+    StreamRequest("EXTENDED_SYS_STATE", 5.0),  # not in any stream group: ArduPilot sends it only when asked by id
+    StreamRequest("SYS_STATUS", 2.0),
+    StreamRequest("HOME_POSITION", 1.0),
+)
+
+ARDUPILOT_DATA_STREAM: dict[str, int] = {
+    "RAW_IMU": mavlink.MAV_DATA_STREAM_RAW_SENSORS,
+    "SCALED_IMU2": mavlink.MAV_DATA_STREAM_RAW_SENSORS,
+    "SCALED_IMU3": mavlink.MAV_DATA_STREAM_RAW_SENSORS,
+    "SYS_STATUS": mavlink.MAV_DATA_STREAM_EXTENDED_STATUS,
+    "GLOBAL_POSITION_INT": mavlink.MAV_DATA_STREAM_POSITION,
+    "LOCAL_POSITION_NED": mavlink.MAV_DATA_STREAM_POSITION,
+    "ATTITUDE": mavlink.MAV_DATA_STREAM_EXTRA1,
+    "VFR_HUD": mavlink.MAV_DATA_STREAM_EXTRA2,
+    "DISTANCE_SENSOR": mavlink.MAV_DATA_STREAM_EXTRA3,
+    "SYSTEM_TIME": mavlink.MAV_DATA_STREAM_EXTRA3,
+}
+"""Message -> the REQUEST_DATA_STREAM group that carries it on ArduCopter (messages in no group,
+such as EXTENDED_SYS_STATE and HOME_POSITION, can only be asked for by id)."""
+
+
+def stream_plan(autopilot: Autopilot, *, distance: bool = True,
+                rates_hz: Mapping[str, float] | None = None) -> tuple[StreamRequest, ...]:
+    """What tland asks ``autopilot`` for; ``distance=False`` leaves DISTANCE_SENSOR out (the radar is
+    not the autopilot's rangefinder); ``rates_hz`` changes or adds messages by name."""
+    base = PX4_STREAMS if autopilot is Autopilot.PX4 else ARDUPILOT_STREAMS
+    plan = {r.message: r for r in base if distance or r.message != "DISTANCE_SENSOR"}
+    for name, hz in (rates_hz or {}).items():
+        message_id(name)  # validates the name
+        if not (math.isfinite(hz) and hz > 0):
+            raise ValueError(f"rate for {name} must be > 0 Hz, got {hz}")
+        old = plan.get(name)
+        plan[name] = StreamRequest(name, float(hz), old.alternate if old else None)
+    return tuple(plan.values())
+
+
+def message_id(name: str) -> int:
+    """The common-dialect id of a message name (``"ATTITUDE"`` -> 30)."""
+    mid = getattr(mavlink, f"MAVLINK_MSG_ID_{name}", None)
+    if mid is None:
+        raise ValueError(f"unknown MAVLink message {name!r} (common dialect)")
+    return int(mid)
+
+
+def message_name(mid: int) -> str:
+    cls = mavlink.mavlink_map.get(int(mid))
+    return cls.msgname if cls is not None else f"message {mid}"
+
+
+def interval_us(rate_hz: float) -> float:
+    """SET_MESSAGE_INTERVAL's param2 for a rate: microseconds, -1 (stop) for rate <= 0."""
+    return 1e6 / rate_hz if rate_hz > 0 else -1.0
+
+
+def request_data_stream(*, target_system: int, target_component: int, stream_id: int, rate_hz: float,
+                        start: bool = True) -> mavlink.MAVLink_request_data_stream_message:
+    return _ENC.request_data_stream_encode(target_system, target_component, stream_id,
+                                           max(1, min(0xFFFF, round(rate_hz))), 1 if start else 0)
+
+
+def data_stream_name(stream_id: int) -> str:
+    e = mavlink.enums["MAV_DATA_STREAM"].get(stream_id)
+    return e.name.removeprefix("MAV_DATA_STREAM_") if e is not None else f"stream {stream_id}"
+
+
+def severity_name(severity: int) -> str:
+    e = mavlink.enums["MAV_SEVERITY"].get(severity)
+    return e.name.removeprefix("MAV_SEVERITY_") if e is not None else str(severity)

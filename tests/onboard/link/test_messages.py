@@ -169,3 +169,25 @@ def test_ardupilot_mode_numbers():
     assert decode_mode(Autopilot.ARDUPILOT, 4) is FlightMode.OFFBOARD
     with pytest.raises(ValueError):
         encode_mode(Autopilot.ARDUPILOT, FlightMode.TAKEOFF)
+
+
+def test_stream_plans_ask_each_autopilot_for_the_imu_it_sends():
+    from onboard.link.messages import stream_plan
+
+    ap = {r.message: r for r in stream_plan(Autopilot.ARDUPILOT)}
+    px4 = {r.message: r for r in stream_plan(Autopilot.PX4, distance=False)}
+    assert "HIGHRES_IMU" not in ap and ap["RAW_IMU"].rate_hz == 50.0 and ap["RAW_IMU"].alternate == "SCALED_IMU2"
+    assert px4["HIGHRES_IMU"].rate_hz == 100.0 and "DISTANCE_SENSOR" not in px4
+    assert ap["EXTENDED_SYS_STATE"].rate_hz == 5.0 and ap["ATTITUDE"].rate_hz == 50.0
+
+
+def test_stream_plan_overrides_are_validated():
+    from onboard.link.messages import interval_us, stream_plan
+
+    plan = {r.message: r.rate_hz for r in stream_plan(Autopilot.ARDUPILOT, rates_hz={"SYSTEM_TIME": 1.0, "ATTITUDE": 25.0})}
+    assert plan["SYSTEM_TIME"] == 1.0 and plan["ATTITUDE"] == 25.0
+    with pytest.raises(ValueError, match="unknown MAVLink message 'ATTITUDES'"):
+        stream_plan(Autopilot.PX4, rates_hz={"ATTITUDES": 1.0})
+    with pytest.raises(ValueError, match="rate for ATTITUDE must be > 0 Hz"):
+        stream_plan(Autopilot.PX4, rates_hz={"ATTITUDE": 0.0})
+    assert interval_us(50.0) == pytest.approx(20000.0) and interval_us(0.0) == -1.0
