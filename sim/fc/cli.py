@@ -15,9 +15,13 @@ from sim.fc.server import FcServer, SimFcConfig
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="tland sim-fc",
-        description="Simulated flight controller that behaves like PX4 (OFFBOARD: refused without a setpoint "
-                    "stream, failsafe on stream loss) or ArduPilot (GUIDED, 3 s setpoint timeout, LAND with "
-                    "precision landing), flying the closed-loop vehicle model. It speaks MAVLink 2 on UDP, "
+        description="Simulated flight controller that behaves like PX4 (offboard-link default streams, OFFBOARD "
+                    "refused without a setpoint stream, failsafe on stream loss, AUTO.PRECLAND on LOCAL_NED targets) "
+                    "or ArduCopter (streams only what is asked for, RAW_IMU/SCALED_IMU2, GUIDED takeoff ended by any "
+                    "setpoint, 3 s setpoint timeout, disarm refused until its land detector agrees, LAND with "
+                    "precision landing on BODY_FRD targets), both refusing to arm until their pre-arm checks pass "
+                    "(see sim/fc/autopilot.py for each behaviour and where the real autopilot does it), flying the "
+                    "closed-loop vehicle model. It speaks MAVLink 2 on UDP, "
                     "renders the thermal camera from the true pose and the pad's true marker temperatures and "
                     "publishes frames on Zenoh (tland/sim/vehicle/ID/camera). Prints one 'tland-sim-fc ready ...' "
                     "line, then JSON event lines.")
@@ -42,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gust-std", type=float, default=0.0, help="gust standard deviation in m/s")
     p.add_argument("--loss-action", choices=[a.value for a in LossAction], default="hold",
                    help="what the vehicle does when the companion's setpoints stop (PX4 COM_OBL_RC_ACT)")
+    p.add_argument("--prearm-s", type=float, default=FcConfig().prearm_s,
+                   help=f"pre-arm checks pass this many simulated seconds after start (SYS_STATUS pre-arm bit; arming "
+                        f"is refused before; default {FcConfig().prearm_s:g}; real SITL takes 20-40 s)")
     p.add_argument("--ffc-every-s", type=float, default=0.0, help="simulate the Boson's flat-field correction: freeze "
                    "the image for --ffc-s every this many simulated seconds (default 0: never)")
     p.add_argument("--ffc-s", type=float, default=0.5)
@@ -71,7 +78,7 @@ def main(argv: list[str]) -> int:
             start_yaw_rad=math.radians(a.start_yaw_deg), heading_deg=a.heading_deg, wind_mps=_pair(a.wind, "--wind"),
             gust_std_mps=a.gust_std, truth_log=a.truth_log, radar_pty=a.radar_pty, drop_link_below_m=a.drop_link_below_m,
             drop_link_for_s=a.drop_link_for_s, max_duration_s=a.duration, ffc_every_s=a.ffc_every_s, ffc_s=a.ffc_s,
-            fc=FcConfig(loss_action=LossAction(a.loss_action)))
+            fc=FcConfig(loss_action=LossAction(a.loss_action), prearm_s=a.prearm_s))
     except ValueError as exc:
         print(f"tland sim-fc: {exc}", file=sys.stderr)
         return 2

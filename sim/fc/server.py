@@ -6,9 +6,13 @@ One loop on a :class:`~onboard.link.clock.ScaledClock` (``speed`` x real time):
    SET_POSITION_TARGET_LOCAL_NED, LANDING_TARGET, TIMESYNC (answered with our boot clock);
 2. step :class:`sim.vehicle.Multicopter` (the closed-loop issue's dynamics and velocity controller)
    at ``physics_hz`` with what :class:`~sim.fc.autopilot.AutopilotLogic` commands;
-3. send telemetry at autopilot-like rates: HEARTBEAT 1 Hz, ATTITUDE 50 Hz and HIGHRES_IMU 100 Hz (from
-   the IMU and attitude sensor models), LOCAL_POSITION_NED 30 Hz, DISTANCE_SENSOR 20 Hz (radar model,
-   downward), EXTENDED_SYS_STATE 5 Hz, STATUSTEXT for failsafes;
+3. send telemetry the way the flavour's autopilot does (``sim.fc.streams``): HEARTBEAT 1 Hz and
+   STATUSTEXT always; everything else only as asked by SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM
+   (ArduPilot) or PX4's offboard default set plus what is asked (PX4; ATTITUDE only when asked).
+   The IMU is what each sends: PX4 HIGHRES_IMU (SI units); ArduPilot RAW_IMU and SCALED_IMU (IMU 0,
+   mG and mrad/s), SCALED_IMU2 (a second IMU model) and SCALED_IMU3 all zero (ArduCopter SITL has
+   two IMUs and sends the third as zeros, measured). MAV_CMD_REQUEST_MESSAGE sends one message now.
+   STATUSTEXT longer than 50 characters goes out in MAVLink 2 chunks (id, chunk_seq), like PX4's;
 4. render a thermal frame at ``camera_hz`` with :class:`sim.render.ThermalRenderer` from the true
    pose and the pad's TRUE marker temperatures (``tland/sim/pad/{pad_id}/plant``, published by
    ``tland pad --sim``) and publish it on ``tland/sim/vehicle/{vehicle_id}/camera``;
@@ -40,10 +44,18 @@ import numpy as np
 
 from onboard.link._mav import mavlink, mavutil
 from onboard.link.clock import ScaledClock
+from onboard.link.messages import message_name
 from onboard.link.modes import Autopilot, FlightMode, encode_mode, mav_autopilot_of, mode_name
 from sim.fc.autopilot import AutopilotLogic, FcConfig, VehicleView
+from sim.fc.streams import StreamTable
 
 GRAVITY_MPS2 = 9.80665
+HOME_LAT_DEG, HOME_LON_DEG = 47.397742, 8.545594  # PX4 SITL's default home
+EARTH_RADIUS_M = 6378137.0
+_MAG_MGAUSS = (212, 14, 436)  # what ArduCopter SITL reports at rest (measured), for the IMU messages
+_SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+            | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            | mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION | mavlink.MAV_SYS_STATUS_AHRS)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -115,7 +127,9 @@ class FcServer:
         self.out = out
         self.clock = ScaledClock(cfg.speed)
         self.flavour = cfg.flavour
-        self.logic = AutopilotLogic(cfg.flavour, cfg.fc)
+        fc_cfg = cfg.fc if cfg.start_height_m <= 0 else _replace(cfg.fc, prearm_s=0.0)  # arrived from a mission
+        self.logic = AutopilotLogic(cfg.flavour, fc_cfg)
+        self.streams = StreamTable(cfg.flavour)
         self._stop = threading.Event()
         self._zenoh = None
         self.pad_info = self._load_pad_info()
@@ -133,6 +147,9 @@ class FcServer:
             self.logic.armed = True  # arrived from a mission: armed, holding position
         rng = np.random.default_rng(cfg.seed + 1)
         self.imu = Imu(ImuConfig(rate_hz=100.0), rng)
+        self.imu2 = Imu(ImuConfig(rate_hz=100.0), np.random.default_rng(cfg.seed + 4))  # ArduPilot's second IMU
+        self._imu_samples: list = [None, None]
+        self._statustext_id = 0
         self.att = AutopilotAttitude(AttitudeConfig(), rng)
         self.radar = RadarAltimeter(RadarConfig(dropout_probability=0.0), rng)
         self._pos_noise_rng = np.random.default_rng(cfg.seed + 2)
@@ -155,9 +172,8 @@ class FcServer:
         self.touchdown: dict | None = None
         self._was_airborne = False
         self.counts: dict[str, int] = {}
-        self.rates = {k: _Rate(hz) for k, hz in (("hb", 1.0), ("att", 50.0), ("imu", 100.0), ("lpos", 30.0), ("dist", 20.0),
-                                                 ("ext", 5.0), ("home", 0.5), ("log", 10.0), ("cam", cfg.camera_hz),
-                                                 ("radar", 20.0))}
+        self.rates = {k: _Rate(hz) for k, hz in (("hb", 1.0), ("log", 10.0), ("cam", cfg.camera_hz), ("radar", 20.0))}
+        self._radar_sample = None
 
     # ------------------------------------------------------------------ setup
     def _load_pad_info(self):
@@ -315,12 +331,11 @@ class FcServer:
                     self._companion_seen = True
                     self.emit("companion", system=msg.get_srcSystem(), component=msg.get_srcComponent())
             elif mtype == "COMMAND_LONG":
-                ack = self.logic.on_command(now, msg)
-                self._send(self._conn.mav.command_ack_encode(ack.command, ack.result, 0, 0,
-                                                              msg.get_srcSystem(), msg.get_srcComponent()))
-                if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE and int(msg.param1) == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
-                    self._send_home()
-                self.emit("command", command=_cmd_name(ack.command), result=_result_name(ack.result), reason=ack.reason)
+                self._on_command(now, msg)
+            elif mtype == "REQUEST_DATA_STREAM":
+                names = self.streams.request_data_stream(msg.req_stream_id, msg.req_message_rate, bool(msg.start_stop))
+                self.emit("stream", request="REQUEST_DATA_STREAM", stream=msg.req_stream_id, rate_hz=msg.req_message_rate,
+                          start=bool(msg.start_stop), messages=names)
             elif mtype == "SET_POSITION_TARGET_LOCAL_NED":
                 self.logic.on_setpoint(now, msg)
             elif mtype == "LANDING_TARGET":
@@ -329,10 +344,28 @@ class FcServer:
                 if msg.tc1 == 0:
                     self._send(self._conn.mav.timesync_encode(int(now * 1e9), msg.ts1))
 
+    def _on_command(self, now: float, msg) -> None:
+        cmd = msg.command
+        if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self.streams.set_message_interval(int(msg.param1), msg.param2)
+            self.emit("stream", request="SET_MESSAGE_INTERVAL", message=message_name(int(msg.param1)),
+                      interval_us=msg.param2, result=_result_name(result))
+        elif cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            name = message_name(int(msg.param1))
+            result = mavlink.MAV_RESULT_ACCEPTED if name in self.streams.supported else mavlink.MAV_RESULT_DENIED
+        else:
+            ack = self.logic.on_command(now, msg)
+            result = ack.result
+            self.emit("command", command=_cmd_name(ack.command), result=_result_name(ack.result), reason=ack.reason)
+        self._send(self._conn.mav.command_ack_encode(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+        if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE and result == mavlink.MAV_RESULT_ACCEPTED:
+            self._send_stream(message_name(int(msg.param1)), now)
+
     def _send_home(self) -> None:
         """HOME_POSITION: PX4 SITL's default home (47.397742 N, 8.545594 E) at ``home_amsl_m``, the
         local origin (where the vehicle booted)."""
-        self._send(self._conn.mav.home_position_encode(473977420, 85455940, int(round(self.logic.cfg.home_amsl_m * 1000)),
+        self._send(self._conn.mav.home_position_encode(round(HOME_LAT_DEG * 1e7), round(HOME_LON_DEG * 1e7),
+                                                       int(round(self.logic.cfg.home_amsl_m * 1000)),
                                                        0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0))
 
     def _local_pos(self, p_P: np.ndarray) -> np.ndarray:
@@ -349,6 +382,13 @@ class FcServer:
             pos_sp = cmd.position_ned_m + self.C_L_P @ self.p_boot_P  # model's L shares P's origin
         self.truth = self.vehicle.step(dt, cmd.velocity_ned_mps, yaw_sp_rad=cmd.yaw_rad, yaw_rate_sp_rps=cmd.yaw_rate_rps,
                                        position_sp_local_ned_m=pos_sp, motors_off=cmd.motors_off)
+        for i, model in enumerate((self.imu, self.imu2)):
+            sample = model.sample(t, self.truth)
+            if sample is not None:
+                self._imu_samples[i] = sample
+        radar = self.radar.sample(t, self.truth)
+        if radar is not None:
+            self._radar_sample = radar
         state = (self.logic.mode, self.logic.armed)
         if state != getattr(self, "_last_state", None):
             self._last_state = state
@@ -369,7 +409,6 @@ class FcServer:
 
     def _telemetry(self, t: float) -> None:
         tr = self.truth
-        ms = int(t * 1000)
         mav = self._conn.mav
         r = self.rates
         if r["hb"].due(t):
@@ -380,38 +419,11 @@ class FcServer:
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.logic.armed else 0)
             status = mavlink.MAV_STATE_ACTIVE if self.logic.armed else mavlink.MAV_STATE_STANDBY
             self._send(mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mav_autopilot_of(self.flavour), base, custom, status))
-        if r["att"].due(t):
-            a = self.att.sample(t, tr)
-            w = tr.angular_rate_b_rps
-            self._send(mav.attitude_encode(ms, a.roll_rad, a.pitch_rad, a.yaw_local_rad, w[0], w[1], w[2]))
-        if r["imu"].due(t):
-            imu = self.imu.sample(t, tr)
-            if imu is not None:
-                acc, gyr = imu.accel_b_mps2, imu.gyro_b_rps
-                self._send(mav.highres_imu_encode(int(t * 1e6), acc[0], acc[1], acc[2], gyr[0], gyr[1], gyr[2],
-                                                  0.0, 0.0, 0.0, 1013.25, 0.0, 0.0, 25.0, 0x3F))
-        if r["lpos"].due(t):
-            p = self._local_pos(tr.position_m) + 0.005 * self._pos_noise_rng.standard_normal(3)
-            v = self.C_L_P @ tr.velocity_mps
-            self._send(mav.local_position_ned_encode(ms, p[0], p[1], p[2], v[0], v[1], v[2]))
-        if r["dist"].due(t):
-            s = self.radar.sample(t, tr)
-            if s is not None:
-                cm = int(round(max(0.0, s.range_m) * 100))
-                self._send(mav.distance_sensor_encode(ms, 5, 4000, cm, mavlink.MAV_DISTANCE_SENSOR_RADAR, 0,
-                                                      mavlink.MAV_SENSOR_ROTATION_PITCH_270, 255))
-        if r["home"].due(t):
-            self._send_home()
-        if r["ext"].due(t):
-            if not self.logic.armed or tr.on_ground:
-                landed = mavlink.MAV_LANDED_STATE_ON_GROUND
-            elif self.logic.mode in (FlightMode.LAND, FlightMode.PRECLAND):
-                landed = mavlink.MAV_LANDED_STATE_LANDING
-            else:
-                landed = mavlink.MAV_LANDED_STATE_IN_AIR
-            self._send(mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_MC, landed))
+        for name in self.streams.supported:
+            if self.streams.due(name, t):
+                self._send_stream(name, t)
         for severity, text in self.logic.take_texts():
-            self._send(mav.statustext_encode(severity, text.encode()[:50]))
+            self._send_statustext(severity, text)
         if r["log"].due(t) and self._truth_file:
             p = tr.position_m
             self._truth_file.write(json.dumps({
@@ -425,6 +437,82 @@ class FcServer:
             self._render(t)
         if self._radar_master is not None and r["radar"].due(t):
             self._radar_frame(t)
+
+    def _send_stream(self, name: str, t: float) -> None:
+        """One message of a stream, now."""
+        tr = self.truth
+        mav = self._conn.mav
+        ms = int(t * 1000) & 0xFFFFFFFF
+        if name == "ATTITUDE":
+            a = self.att.sample(t, tr)
+            w = tr.angular_rate_b_rps
+            self._send(mav.attitude_encode(ms, a.roll_rad, a.pitch_rad, a.yaw_local_rad, w[0], w[1], w[2]))
+        elif name == "HIGHRES_IMU":
+            imu = self._imu_samples[0]
+            if imu is not None:
+                acc, gyr = imu.accel_b_mps2, imu.gyro_b_rps
+                self._send(mav.highres_imu_encode(int(t * 1e6), acc[0], acc[1], acc[2], gyr[0], gyr[1], gyr[2],
+                                                  0.0, 0.0, 0.0, 1013.25, 0.0, 0.0, 25.0, 0x3F))
+        elif name in ("RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3"):
+            imu = None if name == "SCALED_IMU3" else self._imu_samples[1 if name == "SCALED_IMU2" else 0]
+            if imu is None and name != "SCALED_IMU3":
+                return
+            if imu is None:  # no third IMU: zeros, as ArduCopter SITL sends it
+                acc, gyr, temp = (0, 0, 0), (0, 0, 0), 0
+            else:
+                acc = tuple(_int16(v * 1000.0 / GRAVITY_MPS2) for v in imu.accel_b_mps2)  # mG
+                gyr = tuple(_int16(v * 1000.0) for v in imu.gyro_b_rps)  # mrad/s
+                temp = 2548
+            if name == "RAW_IMU":
+                self._send(mav.raw_imu_encode(int(t * 1e6), *acc, *gyr, *_MAG_MGAUSS, 0, temp))
+            else:
+                enc = {"SCALED_IMU": mav.scaled_imu_encode, "SCALED_IMU2": mav.scaled_imu2_encode,
+                       "SCALED_IMU3": mav.scaled_imu3_encode}[name]
+                self._send(enc(ms, *acc, *gyr, *_MAG_MGAUSS, temp))
+        elif name == "LOCAL_POSITION_NED":
+            p = self._local_pos(tr.position_m) + 0.005 * self._pos_noise_rng.standard_normal(3)
+            v = self.C_L_P @ tr.velocity_mps
+            self._send(mav.local_position_ned_encode(ms, p[0], p[1], p[2], v[0], v[1], v[2]))
+        elif name == "GLOBAL_POSITION_INT":
+            p = self._local_pos(tr.position_m)
+            v = self.C_L_P @ tr.velocity_mps
+            lat = HOME_LAT_DEG + math.degrees(p[0] / EARTH_RADIUS_M)
+            lon = HOME_LON_DEG + math.degrees(p[1] / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
+            hdg = round(math.degrees(tr.yaw_local_rad) % 360.0 * 100) % 36000
+            self._send(mav.global_position_int_encode(ms, round(lat * 1e7), round(lon * 1e7),
+                                                      round((self.logic.cfg.home_amsl_m - p[2]) * 1000), round(-p[2] * 1000),
+                                                      *(_int16(c * 100) for c in v), hdg))
+        elif name == "DISTANCE_SENSOR":
+            s = self._radar_sample
+            if s is not None:
+                cm = int(round(max(0.0, s.range_m) * 100))
+                self._send(mav.distance_sensor_encode(ms, 5, 4000, cm, mavlink.MAV_DISTANCE_SENSOR_RADAR, 0,
+                                                      mavlink.MAV_SENSOR_ROTATION_PITCH_270, 255))
+        elif name == "EXTENDED_SYS_STATE":
+            self._send(mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_MC, self.logic.landed_state()))
+        elif name == "SYS_STATUS":
+            present = _SENSORS | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+            health = _SENSORS | (mavlink.MAV_SYS_STATUS_PREARM_CHECK if self.logic.prearm_ok(t) else 0)
+            self._send(mav.sys_status_encode(present, present, health, 0, 12600, 0, 100, 0, 0, 0, 0, 0, 0))
+        elif name == "HOME_POSITION":
+            self._send_home()
+        elif name == "SYSTEM_TIME":
+            self._send(mav.system_time_encode(0, ms))
+        elif name == "TIMESYNC":  # PX4 asks the companion for its clock
+            self._send(mav.timesync_encode(0, int(t * 1e9)))
+
+    def _send_statustext(self, severity: int, text: str) -> None:
+        """One STATUSTEXT, or MAVLink 2 chunks of 50 characters with one id when longer (the last shorter)."""
+        data = text.encode()
+        if len(data) <= 50:
+            self._send(self._conn.mav.statustext_encode(severity, data))
+            return
+        self._statustext_id = self._statustext_id % 0xFFFF + 1
+        chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        for seq, chunk in enumerate(chunks):
+            self._send(self._conn.mav.statustext_encode(severity, chunk, self._statustext_id, seq))
 
     def _render(self, t: float) -> None:
         from onboard.camera.sources import encode_frame_message
@@ -475,10 +563,14 @@ class FcServer:
             pass  # nobody reading: the UART would drop bytes too
 
 
-def _replace(cfg: SimFcConfig, **kw: object) -> SimFcConfig:
+def _replace(cfg, **kw: object):
     import dataclasses
 
     return dataclasses.replace(cfg, **kw)
+
+
+def _int16(v: float) -> int:
+    return int(max(-32768, min(32767, round(v))))
 
 
 def _cmd_name(c: int) -> str:

@@ -35,13 +35,16 @@ def px4(start_sim_fc):
     clock = ScaledClock(SPEED)
     link = MavLink(fc.url, clock=clock).start()
     link.wait_heartbeat(10 * SPEED)
+    link.request_streams()
+    link.wait_streams(("ATTITUDE", "IMU", "LOCAL_POSITION_NED", "DISTANCE_SENSOR", "EXTENDED_SYS_STATE"), timeout_s=5.0)
+    link.wait_armable(timeout_s=10.0, stable_s=0.2)
     yield fc, link, clock
     link.close()
 
 
 def test_px4_like_offboard_takeoff_and_failsafe_hold_on_stream_loss(px4):
     fc, link, clock = px4
-    assert link.autopilot is Autopilot.PX4
+    assert link.autopilot is Autopilot.PX4 and link.imu_source == "HIGHRES_IMU"
     with pytest.raises(CommandRejectedError, match="TEMPORARILY_REJECTED"):
         link.set_mode(FlightMode.OFFBOARD)
     stream(link, clock, 1.0)
@@ -84,7 +87,11 @@ def test_ardupilot_like_guided_takeoff_then_velocity_control_and_land(start_sim_
     with MavLink(fc.url, clock=clock) as link:
         link.wait_heartbeat(10 * SPEED)
         assert link.autopilot is Autopilot.ARDUPILOT
+        link.request_streams()
+        link.wait_streams(("ATTITUDE", "IMU", "LOCAL_POSITION_NED", "EXTENDED_SYS_STATE", "SYS_STATUS"), timeout_s=5.0)
+        assert link.imu_source == "RAW_IMU"
         link.set_mode(FlightMode.OFFBOARD)  # GUIDED: no stream needed
+        link.wait_armable(timeout_s=10.0, stable_s=0.2)
         link.arm()
         link.takeoff(2.0)
         assert wait_until(lambda: link.telemetry().local_position is not None
@@ -92,7 +99,8 @@ def test_ardupilot_like_guided_takeoff_then_velocity_control_and_land(start_sim_
         stream(link, clock, 2.0, v=(0.5, 0.0, 0.0))
         assert link.telemetry().local_position.velocity_ned_mps[0] > 0.3
         link.land()
-        assert wait_until(lambda: not link.telemetry().armed, 15.0)
+        out = link.disarm_when_landed(timeout_s=30.0)  # LAND disarms by itself once its land detector agrees
+        assert out.by_autopilot
         assert link.telemetry().landed.name == "ON_GROUND"
     td = [e for e in fc.events if e["event"] == "touchdown"]
     assert td and td[0]["error_m"] < 3.0
@@ -107,6 +115,8 @@ def test_radar_pty_speaks_the_ti_demo_format_with_the_true_height(start_sim_fc):
     clock = ScaledClock(SPEED)
     with MavLink(fc.url, clock=clock) as link, SerialRadar(pty, clock=clock) as radar:
         link.wait_heartbeat(10 * SPEED)
+        link.request_streams(distance=False)
+        link.wait_armable(timeout_s=10.0, stable_s=0.2)
         readings = []
         t_end = time.monotonic() + 3.0
         while len(readings) < 10 and time.monotonic() < t_end:
