@@ -860,6 +860,10 @@ class MavLink:
         self._event("command", str(err))
         raise err
 
+    def prearm_reasons(self, n: int = 4) -> tuple[str, ...]:
+        """The autopilot's latest distinct Arm/PreArm STATUSTEXTs (oldest first)."""
+        return self._prearm_reasons(n)
+
     def _prearm_reasons(self, n: int = 4) -> tuple[str, ...]:
         out: list[str] = []
         for st in reversed(self._statustexts):

@@ -122,7 +122,7 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self.link.start()
         tel = self._wait_heartbeat(cfg.heartbeat_timeout_s)
         self.emit("link", state="up", autopilot=tel.autopilot.value, mode=mode_name(tel.autopilot, tel.mode))
-        self.link.request_streams()
+        self.link.request_streams(distance=self.radar is None)
         required = ["ATTITUDE", "IMU"] + (["DISTANCE_SENSOR"] if self.radar is None else [])
         if cfg.mission is not Mission.NONE:
             required.append("EXTENDED_SYS_STATE")
@@ -196,6 +196,7 @@ class OnboardApp(MissionSequence, RealtimeLoops):
                       divert=self.divert_target,
                       latency=self.latency.summary(self.cfg.speed), frames=self.frames, fixes=self.fixes,
                       vision_reasons=self.vision_reasons,
+                      ekf=dict(self.ekf.counters) if hasattr(self, "ekf") else None,
                       sent=dict(self.link.sent_counts) if self.link else {})
             self._close()
 

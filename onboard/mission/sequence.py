@@ -197,6 +197,33 @@ class MissionSequence:
             raise MissionAbort(Outcome.REFUSED, f"the autopilot is not ready to arm: {exc}") from exc
         self.emit("armable")
 
+    def _arm(self) -> None:
+        """Arm, retried while the autopilot refuses for a reason that clears by itself (a position
+        estimate still converging: ArduCopter's mode checks are not in the SYS_STATUS pre-arm bit,
+        PX4 does not report the bit at all), until ``armable_timeout_s``; the autopilot's own
+        reasons (its Arm/PreArm STATUSTEXT) are in the refusal events and the final error."""
+        t_end = self.clock() + self.cfg.armable_timeout_s
+        attempt = 0
+        while True:
+            attempt += 1
+            self._check()
+            try:
+                self.link.arm()
+                self._commanded = True
+                self.emit("command", command="arm", result="accepted", attempt=attempt)
+                return
+            except CommandRejectedError as exc:
+                said = "; ".join(self.link.prearm_reasons()) or "no reason given"
+                self.emit("command", command="arm", result="rejected", detail=f"{exc.result}: {said}", attempt=attempt)
+                if self.clock() + 1.0 > t_end:
+                    raise MissionAbort(Outcome.REFUSED, f"arming refused for {self.cfg.armable_timeout_s:g} s "
+                                                        f"({attempt} attempts, last {exc.result}); the autopilot said: "
+                                                        f"{said}") from exc
+                self.clock.sleep(1.0)
+            except (CommandTimeoutError, LinkLostError) as exc:
+                self.emit("command", command="arm", result="no-ack", detail=str(exc))
+                raise MissionAbort(Outcome.LINK_LOST if isinstance(exc, LinkLostError) else Outcome.ERROR, str(exc)) from exc
+
     def _arm_and_takeoff(self) -> None:
         from onboard.guidance import GuidancePhase
 
@@ -213,10 +240,10 @@ class MissionSequence:
             # nothing is streamed until it has lifted off.
             self._stream_setpoints = False
             self._command(f"mode {mode_name(ap, FlightMode.OFFBOARD)}", lambda: link.set_mode(FlightMode.OFFBOARD))
-            self._command("arm", link.arm)
+            self._arm()
             self._command(f"takeoff {h0:g} m (GUIDED)", lambda: link.takeoff(h0))
         else:
-            self._command("arm", link.arm)
+            self._arm()
             self._command(f"takeoff {h0:g} m (AUTO.TAKEOFF)", lambda: link.takeoff(h0))
         self._wait(f"lift-off to {h0:g} m", lambda: (self._height() or 0.0) > h0 - 0.1, cfg.liftoff_timeout_s)
         with self._guidance_lock:

@@ -1,13 +1,15 @@
 """What ``tland onboard`` tells its operator: JSON events, the one-line status, latency figures.
 
 Events are one JSON object per line (NaN and infinities written as null, so every line parses);
-the status line is for a person and goes to the error stream once a second.
+the status line is for a person and goes to the error stream once a second, and so do errors,
+warnings and a failed result, as plain lines (``tland onboard: error: ...``).
 """
 
 from __future__ import annotations
 
 import json
 import math
+import sys
 import threading
 from dataclasses import dataclass, field
 from typing import TextIO
@@ -26,20 +28,56 @@ def _finite(value: object) -> object:
     return value
 
 
-class Reporter:
-    """Writes events as JSON lines; safe to call from any thread."""
+_PROBLEM_OUTCOMES = {"error", "failsafe", "link_lost", "refused"}
 
-    def __init__(self, out: TextIO, clock) -> None:
+
+def readable(event: str, fields: dict) -> str | None:
+    """The stderr line for an event a person must see (errors, warnings, a failed result), else None."""
+    outcome = fields.get("outcome")
+    if event == "result":
+        if outcome not in _PROBLEM_OUTCOMES:
+            return None
+        return f"tland onboard: {outcome}: {fields.get('reason') or 'no reason given'}"
+    if event not in ("error", "warning") and not event.endswith("_error"):
+        return None
+    text = fields.get("message") or fields.get("reason") or fields.get("error")
+    if text is None:
+        text = ", ".join(f"{k}={v}" for k, v in fields.items() if k != "t_s")
+    kind = "warning" if event == "warning" else "error" if event == "error" else event.replace("_", " ")
+    return f"tland onboard: {kind}: {text}"
+
+
+class Reporter:
+    """Writes events as JSON lines; safe to call from any thread. Errors, warnings and a failed result
+    are also written for a person to ``err`` (stderr unless given), one plain line each."""
+
+    def __init__(self, out: TextIO, clock, err: TextIO | None = None) -> None:
         self.out = out
+        self.err = err
         self._clock = clock
         self._lock = threading.Lock()
+        self._said: set[str] = set()
 
     def emit(self, event: str, **fields: object) -> None:
         rec = _finite({"event": event, "t_s": round(self._clock(), 3), **fields})
         line = json.dumps(rec, default=str, allow_nan=False)
+        human = readable(event, fields)
+        if human is not None:  # a result whose reason was already said as an error is not said twice
+            said = str(fields.get("message") or fields.get("reason") or "")
+            if event == "result" and said in self._said:
+                human = None
+            elif said:
+                self._said.add(said)
         with self._lock:
             self.out.write(line + "\n")
             self.out.flush()
+            if human is not None:
+                err = self.err if self.err is not None else sys.stderr
+                try:
+                    err.write(human + "\n")
+                    err.flush()
+                except (OSError, ValueError):
+                    pass  # a closed stderr must not end the run
 
 
 @dataclass

@@ -37,6 +37,8 @@ MSG_SIM_STATE = 108
 MSG_ATTITUDE = 30
 MSG_SYS_STATUS = 1
 MSG_EXTENDED_SYS_STATE = 245
+MSG_EKF_STATUS_REPORT = 193
+EKF_POS_HORIZ_ABS = 16  # EKF_STATUS_FLAGS: a horizontal position estimate (GUIDED needs it to arm)
 
 
 def pad_frame(lat_deg: float, lon_deg: float, alt_m: float, site) -> tuple[float, float, float]:
@@ -76,11 +78,15 @@ class BridgeError(RuntimeError):
 
 class SitlBridge:
     def __init__(self, url: str, *, pad_info, zenoh_session=None, camera=None, vehicle_id: str = "uav-01",
-                 camera_hz: float = 10.0, truth_log: Path | None = None, seed: int = 0) -> None:
+                 camera_hz: float = 10.0, truth_log: Path | None = None, seed: int = 0,
+                 start_xy_m: tuple[float, float] | None = None) -> None:
         self.url = url
         self.pad_info = pad_info
         self.site = pad_info.site
         self.camera_hz = camera_hz
+        self._start_xy = start_xy_m
+        self._xy: list[float] | None = None
+        self._prev: tuple[float, float, float] | None = None
         self._feed = None
         if zenoh_session is not None:
             from onboard.camera import boson640
@@ -99,6 +105,8 @@ class SitlBridge:
         self.armed = False
         self.prearm_ok = False
         self.landed_state = 0
+        self.ekf_flags = 0
+        self.counts: dict[str, int] = {}
         self.statustexts: list[tuple[float, int, str]] = []
         self.modes: list[tuple[float, str, bool]] = []
         self.params: dict[str, float] = {}
@@ -122,7 +130,7 @@ class SitlBridge:
         self._thread.start()
         self.wait(lambda: self.t_boot_s is not None or self.mode != "?", 30.0, "a first message from the autopilot")
         for msg_id, hz in ((MSG_SIM_STATE, 50.0), (MSG_ATTITUDE, 50.0), (MSG_SYS_STATUS, 2.0),
-                           (MSG_EXTENDED_SYS_STATE, 5.0)):
+                           (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_EKF_STATUS_REPORT, 2.0)):
             self._conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / hz,
                                              0, 0, 0, 0, 0)
         self.wait(lambda: self.truth is not None, 30.0, "SIM_STATE (the simulator's true pose)")
@@ -157,7 +165,10 @@ class SitlBridge:
                   f"PARAM_VALUE {name} = {value:g}")
 
     def wait_armable(self, timeout_s: float) -> None:
-        self.wait(lambda: self.prearm_ok, timeout_s, "the autopilot's pre-arm checks (SYS_STATUS)")
+        """The pre-arm checks passed (SYS_STATUS) and the EKF has a horizontal position (what
+        ArduCopter's GUIDED needs to arm: "PreArm: Need Position Estimate" otherwise)."""
+        self.wait(lambda: self.prearm_ok and self.ekf_flags & EKF_POS_HORIZ_ABS, timeout_s,
+                  "the autopilot's pre-arm checks (SYS_STATUS) and a position estimate (EKF_STATUS_REPORT)")
 
     def reset_speed_probe(self) -> None:
         """Measure the speed-up from now on (after a SIM_SPEEDUP change)."""
@@ -188,6 +199,7 @@ class SitlBridge:
 
     def _handle(self, msg) -> None:
         mtype = msg.get_type()
+        self.counts[mtype] = self.counts.get(mtype, 0) + 1
         if mtype == "ATTITUDE":
             self.t_boot_s = msg.time_boot_ms * 1e-3
             if self._speed_probe is None:
@@ -207,6 +219,16 @@ class SitlBridge:
         elif mtype == "SYS_STATUS":
             if msg.onboard_control_sensors_present & MAV_SYS_STATUS_PREARM_CHECK:
                 self.prearm_ok = bool(msg.onboard_control_sensors_health & MAV_SYS_STATUS_PREARM_CHECK)
+        elif mtype in ("EKF_STATUS_REPORT", "UNKNOWN_193"):
+            # ardupilotmega's message, outside the common dialect tland speaks: pymavlink keeps the
+            # whole frame (10-byte MAVLink 2 header, then the payload: five floats and the uint16
+            # flags, trailing zero bytes trimmed)
+            if mtype == "EKF_STATUS_REPORT":
+                self.ekf_flags = int(msg.flags)
+            else:
+                raw = bytes(msg.data)
+                payload = raw[10:10 + raw[1]] + bytes(22) if raw[:1] == b"\xfd" else b""
+                self.ekf_flags = int.from_bytes(payload[20:22], "little") if payload else 0
         elif mtype == "EXTENDED_SYS_STATE":
             self.landed_state = int(msg.landed_state)
         elif mtype == "PARAM_VALUE":
@@ -218,14 +240,27 @@ class SitlBridge:
         return self.t_boot_s if self.t_boot_s is not None else 0.0
 
     def _on_sim_state(self, msg) -> None:
+        # SIM_STATE's latitude and longitude are degE7 integers (1.1 cm and 0.7 cm steps here; its
+        # float copies are worse): too coarse to measure a touchdown to the centimetre. The
+        # horizontal truth is the start position (the SITL home, known exactly) plus the true
+        # velocity integrated on the autopilot's clock (trapezoid, 50 Hz); the latitude and
+        # longitude position is logged beside it as a cross-check.
         lat = msg.lat_int * 1e-7 if getattr(msg, "lat_int", 0) else msg.lat * 1e-7
         lon = msg.lon_int * 1e-7 if getattr(msg, "lon_int", 0) else msg.lon * 1e-7
-        x, y, z = pad_frame(lat, lon, msg.alt, self.site)
+        x_ll, y_ll, z = pad_frame(lat, lon, msg.alt, self.site)
         yaw_p = math.remainder(msg.yaw - math.radians(self.site.heading_deg), 2 * math.pi)
         t = self._now()
         h = math.radians(self.site.heading_deg)
         vx = msg.vn * math.cos(h) + msg.ve * math.sin(h)
         vy = -msg.vn * math.sin(h) + msg.ve * math.cos(h)
+        if self._xy is None:
+            self._xy = list(self._start_xy) if self._start_xy is not None else [x_ll, y_ll]
+        elif self._prev is not None and t > self._prev[0]:
+            dt = t - self._prev[0]
+            self._xy[0] += 0.5 * (vx + self._prev[1]) * dt
+            self._xy[1] += 0.5 * (vy + self._prev[2]) * dt
+        self._prev = (t, vx, vy)
+        x, y = self._xy
         tr = Truth(t_s=t, position_m=(x, y, z), velocity_ned_mps=(float(msg.vn), float(msg.ve), float(msg.vd)),
                    roll_rad=float(msg.roll), pitch_rad=float(msg.pitch), yaw_rad=yaw_p)
         self.truth = tr
@@ -233,6 +268,7 @@ class SitlBridge:
             self._next_truth_t = t + 0.1
             self._truth_f.write(json.dumps({
                 "t_s": round(t, 3), "x_m": x, "y_m": y, "z_m": z, "vx_mps": vx, "vy_mps": vy, "vz_mps": float(msg.vd),
+                "x_latlon_m": x_ll, "y_latlon_m": y_ll,
                 "roll_rad": tr.roll_rad, "pitch_rad": tr.pitch_rad, "yaw_rad": yaw_p, "mode": self.mode,
                 "armed": self.armed, "landed_state": self.landed_state}) + "\n")
             self._truth_f.flush()

@@ -39,7 +39,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 NETNS_ENV = "TLAND_IN_NETNS"
-BACKENDS = ("arducopter-sitl", "sim-fc-ardupilot", "sim-fc-px4")
+BACKENDS = ("arducopter-sitl", "px4-sitl", "sim-fc-ardupilot", "sim-fc-px4")
 COMPANION_PROXY_PORT = 15762
 SETTLE_AFTER_EXIT_S = 3.0
 
@@ -162,7 +162,7 @@ class Flight:
 
     def _start_arducopter(self) -> str:
         from sim.sitl.arducopter import ArduCopterSitl
-        from sim.sitl.bridge import SitlBridge, TcpCutProxy, offset_geodetic
+        from sim.sitl.bridge import SitlBridge, TcpCutProxy, offset_geodetic, pad_frame
 
         s = self.spec
         site = self.pad_info.site
@@ -171,13 +171,35 @@ class Flight:
                   **s.params}
         self.sitl = ArduCopterSitl(self.dir / "sitl", home=(lat, lon, site.alt_m, s.start_yaw_deg), params=params,
                                    speedup=s.boot_speedup).start()
+        x0, y0, _ = pad_frame(lat, lon, site.alt_m, site)
         self.bridge = SitlBridge(self.sitl.gcs_url, pad_info=self.pad_info, zenoh_session=self.zenoh,
-                                 truth_log=self.truth_path).start()
+                                 truth_log=self.truth_path, start_xy_m=(x0, y0)).start()
         self.bridge.wait_armable(120.0)
         self.bridge.set_param("SIM_SPEEDUP", s.speed)
         self.bridge.reset_speed_probe()
         self.proxy = TcpCutProxy(self.sitl.companion_port, COMPANION_PROXY_PORT)
         return self.proxy.url
+
+    def _start_px4(self) -> str:
+        """PX4 SIH at the start position (no wind, facing north: SIH 1.15 has neither), armable first."""
+        from sim.sitl.bridge import offset_geodetic
+        from sim.sitl.px4 import Px4Sitl
+        from sim.sitl.px4_bridge import Px4Bridge
+
+        s = self.spec
+        if s.wind_mps:
+            raise ValueError("PX4 SIH 1.15 simulates no wind (it has no SIH_WIND_* parameters)")
+        site = self.pad_info.site
+        lat, lon = offset_geodetic(site, *s.start_north_east_m)
+        # PX4_SIM_SPEED_FACTOR holds from boot to the end: the whole run at the flight's speed
+        self.sitl = Px4Sitl(self.dir / "px4", home=(lat, lon, site.alt_m), params=s.params, speed=s.speed).start()
+        self.notes.append(f"PX4 instance {self.sitl.instance}, speed factor {s.speed:g} from boot; SIH starts "
+                          f"facing north (start_yaw_deg {s.start_yaw_deg:g} not applied)")
+        self.bridge = Px4Bridge(self.sitl.gcs_url, pad_info=self.pad_info, zenoh_session=self.zenoh,
+                                truth_log=self.truth_path).start()
+        self.bridge.wait_armable(60.0 / s.speed + 60.0)
+        self.bridge.reset_speed_probe()
+        return self.sitl.offboard_url
 
     def _start_sim_fc(self) -> str:
         from sim.testing.proc import Proc
@@ -264,7 +286,8 @@ class Flight:
         t0 = time.monotonic()
         try:
             self._start_pad()
-            url = self._start_arducopter() if s.autopilot == "arducopter-sitl" else self._start_sim_fc()
+            url = {"arducopter-sitl": self._start_arducopter, "px4-sitl": self._start_px4}.get(
+                s.autopilot, self._start_sim_fc)()
             self._start_onboard(url)
             deadline = t0 + s.timeout_s
             while self.onboard.proc.poll() is None:
