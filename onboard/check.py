@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -61,9 +62,10 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="tland onboard check", formatter_class=HelpFormatter,
-        description="Read the autopilot's parameters and say what to set for tland (read-only: nothing is "
-                    "armed, commanded or written). Exit code 0: ready; 1: something to set, or no answer; "
-                    "2: bad input.",
+        description=textwrap.fill(
+            "Read the autopilot's parameters and say what to set for tland (read-only: nothing is armed, "
+            "commanded or written). Exit code 0: ready; 1: something to set, or no answer; 2: bad input. "
+            "See onboard/README.md for the set-up of each autopilot and mode.", 100),
         epilog="examples:\n"
                "  PX4 (its companion link sends to UDP 14540):\n"
                "    tland onboard check --mavlink udpin:0.0.0.0:14540 --mode autopilot\n"
