@@ -27,7 +27,7 @@ import zenoh
 
 from onboard.pad.errors import PadInfoError, PadLinkError, SessionError
 from protocol import keys
-from protocol.errors import MessageValidationError
+from protocol.errors import InvalidIdError, MessageValidationError
 from protocol.messages import (
     ErrorReply,
     Intent,
@@ -104,7 +104,47 @@ def fetch_pad_info(session: zenoh.Session, pad_id: str, timeout_s: float = DEFAU
             time.sleep(0.2)
         except (MessageValidationError, SessionError) as exc:
             raise PadInfoError(f"pad {pad_id} sent unusable info: {exc}") from exc
-    raise PadLinkError(f"pad {pad_id} did not answer its info query: {last}")
+    raise PadLinkError(_no_info_answer(session, pad_id, timeout_s, last))
+
+
+def _zenoh_peers(session: zenoh.Session) -> list[str]:
+    """The remote endpoints this session is linked to (``tcp/127.0.0.1:7447``)."""
+    try:
+        return sorted({str(link.dst) for link in session.info.links()})
+    except (zenoh.ZError, AttributeError):
+        return []
+
+
+def pads_seen(session: zenoh.Session, timeout_s: float = 1.0) -> list[str]:
+    """The ids of the pads on the Zenoh network: their liveliness tokens, else their info queryables."""
+    seen: set[str] = set()
+    for getter, selector in ((session.liveliness().get, keys.ALL_PADS_ALIVE), (session.get, keys.ALL_PADS_INFO)):
+        try:
+            for reply in getter(selector, timeout=timeout_s):
+                if reply.ok is not None:
+                    try:
+                        seen.add(keys.pad_id_from_key(str(reply.ok.key_expr)))
+                    except InvalidIdError:
+                        pass
+        except zenoh.ZError:
+            continue
+        if seen:
+            break
+    return sorted(seen)
+
+
+def _no_info_answer(session: zenoh.Session, pad_id: str, timeout_s: float, last: Exception | None) -> str:
+    """Why no info came, in the words that tell a mistyped pad id from a wrong or missing endpoint."""
+    peers = _zenoh_peers(session)
+    where = ", ".join(peers) if peers else "the Zenoh network"
+    seen = pads_seen(session)
+    if seen:
+        return f"pad {pad_id!r} did not answer on {where} within {timeout_s:g} s; pads seen: {', '.join(seen)}"
+    if not peers:
+        return (f"pad {pad_id!r} did not answer: no pad answered at all and no Zenoh peer is connected "
+                f"(is --zenoh-connect right? the pad service listens on tcp/PAD_ADDRESS:7447)")
+    return (f"pad {pad_id!r} did not answer on {where} within {timeout_s:g} s: no pad answered at all "
+            f"(is --zenoh-connect right? {last})")
 
 
 class PadClient:
