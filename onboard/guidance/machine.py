@@ -348,8 +348,9 @@ class Guidance:
             if self._airborne and not est.initialised:
                 vz = self._vz_to(h, c.blind_liftoff_height_m)
                 note = f"no fix yet: vertical climb to {c.blind_liftoff_height_m:.1f} m"
-                if t_s - self._t_phase > c.acquire_timeout_s:
-                    self._failsafe(f"no fix within {c.acquire_timeout_s:.0f} s of lifting off", h, t_s)
+                search_s = c.acquire_timeout_s + c.blind_liftoff_height_m / c.max_climb_mps
+                if t_s - self._t_phase > search_s:
+                    self._failsafe(f"no fix within {search_s:.0f} s of lifting off", h, t_s)
             elif self._airborne:
                 vxy = self._centre_xy(est, low=h < c.refine_height_m)
                 vz = self._vz_to(h, self._target_height_m)

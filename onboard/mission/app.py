@@ -139,6 +139,7 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self.perception = Perception(camera, info)
         self.ekf = Ekf(EkfConfig(), self.clock())
         self.guidance = Guidance(GuidanceConfig(takeoff_height_m=cfg.takeoff_height_m,
+                                                blind_liftoff_height_m=cfg.search_height_m,
                                                 landing_yaw_pad_rad=cfg.landing_yaw_pad_rad(info, camera)), self.clock())
 
     def _wait_heartbeat(self, timeout_s: float):

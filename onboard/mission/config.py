@@ -84,6 +84,9 @@ class OnboardConfig:
     liftoff_height_m: float = 1.0
     """The autopilot's own vertical takeoff ends here; tland's guidance takes over (the plate fills the
     view from the ground)."""
+    search_height_m: float = 0.0
+    """Takeoff from off the pad: with no fix after lift-off the guidance climbs vertically up to this
+    height (never above the ceiling) to find the pad; 0: it waits at the lift-off height."""
     max_height_m: float | None = None
     """Ceiling: no climb is ever commanded above it, nor while the radar is not fresh (None:
     ``takeoff_height_m`` + :data:`CEILING_MARGIN_M`)."""
@@ -158,6 +161,8 @@ class OnboardConfig:
         elif self.mission is Mission.TAKEOFF_LAND and self.takeoff_height_m > self.ceiling_m:
             problems.append(f"takeoff_height_m ({self.takeoff_height_m:g}) is above the ceiling max_height_m "
                             f"({self.ceiling_m:g})")
+        if not (math.isfinite(self.search_height_m) and 0.0 <= self.search_height_m <= self.ceiling_m):
+            problems.append(f"search_height_m must be in [0, the ceiling {self.ceiling_m:g}], got {self.search_height_m}")
         for name in ("heartbeat_timeout_s", "stream_timeout_s", "armable_timeout_s", "liftoff_timeout_s",
                      "max_blind_s", "landing_timeout_s", "disarm_timeout_s", "ready_timeout_s"):
             v = getattr(self, name)

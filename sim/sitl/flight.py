@@ -458,6 +458,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wind-from", type=float, default=90.0, help="wind direction it blows from [deg]")
     p.add_argument("--start", default="0,0", help="start position north,east of the pad centre [m]")
     p.add_argument("--speed", type=float, default=1.0, help="simulation speed-up (tland and the autopilot)")
+    p.add_argument("--onboard-arg", action="append", default=[], metavar="ARG",
+                   help="one more argument for tland onboard (repeatable), e.g. --onboard-arg=--search-height=10")
     p.add_argument("--workdir", help="folder for logs (default: a new temporary folder)")
     p.add_argument("--report", help="write the JSON report here")
     p.add_argument("--json", action="store_true", help="print the JSON report on stdout (the summary goes to stderr)")
@@ -471,7 +473,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         n, e = (float(v) for v in a.start.split(","))
         spec = FlightSpec(autopilot=a.autopilot, mode=a.mode, takeoff_height_m=a.height, wind_mps=a.wind,
-                          wind_from_deg=a.wind_from, start_north_east_m=(n, e), speed=a.speed)
+                          wind_from_deg=a.wind_from, start_north_east_m=(n, e), speed=a.speed,
+                          onboard_args=tuple(a.onboard_arg))
     workdir = Path(a.workdir) if a.workdir else Path(tempfile.mkdtemp(prefix="tland-flight-"))
     print(f"flight logs in {workdir}", file=sys.stderr)
     if in_private_netns() or spec.autopilot.startswith("sim-fc"):

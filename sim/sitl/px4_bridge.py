@@ -45,6 +45,10 @@ MSG_EXTENDED_SYS_STATE = 245
 MSG_HOME_POSITION = 242
 STREAMS_HZ = ((MSG_HIL_STATE_QUATERNION, 50.0), (MSG_HIGHRES_IMU, 100.0), (MSG_SYS_STATUS, 2.0),
               (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_HOME_POSITION, 1.0))
+# what px4-rc.mavlink streams on the GCS link at 20-50 Hz and nothing here reads: off, so the
+# receive loop keeps up (ATTITUDE, ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED,
+# POSITION_TARGET_LOCAL_NED, ATTITUDE_TARGET, SERVO_OUTPUT_RAW, RC_CHANNELS, OPTICAL_FLOW_RAD)
+GCS_STREAMS_OFF = (30, 31, 33, 32, 85, 83, 36, 65, 106)
 STATUSTEXT_CHUNK = 50
 _INT_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8: "<B", mavlink.MAV_PARAM_TYPE_INT8: "<b",
               mavlink.MAV_PARAM_TYPE_UINT16: "<H", mavlink.MAV_PARAM_TYPE_INT16: "<h",
@@ -89,6 +93,11 @@ class Px4Bridge(SitlBridge):
         self._text_parts: list[str] = []
         self._text_severity = 0
         self._hb_thread: threading.Thread | None = None
+        self._render_thread: threading.Thread | None = None
+        self._frame_pose: tuple[float, VehiclePose] | None = None
+        self._frame_ready = threading.Event()
+        self.frames_skipped = 0
+        """Poses for a frame replaced by a newer one before the renderer took them."""
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, connect_timeout_s: float = 30.0) -> Px4Bridge:
@@ -102,18 +111,27 @@ class Px4Bridge(SitlBridge):
                   f"a first message from PX4 on {self.url}")
         self._hb_thread = threading.Thread(target=self._heartbeats, name="px4-bridge-hb", daemon=True)
         self._hb_thread.start()
+        if self._feed is not None:
+            self._render_thread = threading.Thread(target=self._render_loop, name="px4-bridge-render", daemon=True)
+            self._render_thread.start()
         for msg_id, hz in STREAMS_HZ:
-            with self._tx_lock:
-                self._conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / hz,
-                                                 0, 0, 0, 0, 0)
+            self._set_interval(msg_id, 1e6 / hz)
+        for msg_id in GCS_STREAMS_OFF:
+            self._set_interval(msg_id, -1)
         self.wait(lambda: self.truth is not None, 30.0, "HIL_STATE_QUATERNION (SIH's ground truth)")
         return self
 
     def close(self) -> None:
         self._stop.set()
-        if self._hb_thread is not None:
-            self._hb_thread.join(2.0)
+        for th in (self._hb_thread, self._render_thread):
+            if th is not None:
+                th.join(2.0)
         super().close()
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> None:
+        with self._tx_lock:
+            self._conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, interval_us,
+                                             0, 0, 0, 0, 0)
 
     def _heartbeats(self) -> None:
         while not self._stop.wait(1.0 if self.t_boot_s is not None else 0.2):
@@ -228,9 +246,24 @@ class Px4Bridge(SitlBridge):
             self._truth_f.flush()
         if self._feed is not None and t >= self._next_frame_t:
             self._next_frame_t = t + 1.0 / self.camera_hz
-            self._feed.publish(VehiclePose(x_m=x, y_m=y, z_m=z, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw_p),
-                               t_exposure_s=t)
-            self.frames += 1
+            with self._lock:
+                if self._frame_pose is not None:
+                    self.frames_skipped += 1
+                self._frame_pose = (t, VehiclePose(x_m=x, y_m=y, z_m=z, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw_p))
+            self._frame_ready.set()
+
+    def _render_loop(self) -> None:
+        """Frames are drawn here, not in the receive loop: a render takes tens of milliseconds, and
+        a receive loop that falls behind PX4's UDP stream stamps every later frame seconds late."""
+        while not self._stop.is_set():
+            if not self._frame_ready.wait(0.1):
+                continue
+            with self._lock:
+                job, self._frame_pose = self._frame_pose, None
+                self._frame_ready.clear()
+            if job is not None:
+                self._feed.publish(job[1], t_exposure_s=job[0])
+                self.frames += 1
 
 
 # ---------------------------------------------------------------------- probe

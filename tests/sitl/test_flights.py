@@ -33,7 +33,10 @@ def test_takeoff_and_landing_in_calm_air_from_the_pad(flight, autopilot, mode):
 @pytest.mark.parametrize("autopilot", BACKENDS)
 @pytest.mark.parametrize("mode", ["own", "autopilot"])
 def test_takeoff_and_landing_in_wind_from_off_the_pad(flight, autopilot, mode):
-    r = flight(autopilot=autopilot, mode=mode, wind_mps=WIND_MPS, wind_from_deg=60.0, start_north_east_m=OFFSET_START)
+    # from 3.4 m off, the pad comes into the 50 degree lens's view only above ~9 m: the guidance
+    # climbs vertically to find it (--search-height), then centres on it as it climbs on
+    r = flight(autopilot=autopilot, mode=mode, wind_mps=WIND_MPS, wind_from_deg=60.0, start_north_east_m=OFFSET_START,
+               takeoff_height_m=12.0, onboard_args=("--search-height", "10"))
     assert r["exit_code"] == 0 and r["landed"], explain(r)
     assert r["touchdown_error_m"] <= TOUCHDOWN_TOL_M, explain(r)
 

@@ -286,8 +286,15 @@ def test_blind_liftoff_climbs_vertically_until_a_fix_then_centres() -> None:
 def test_blind_liftoff_without_a_fix_ends_in_failsafe() -> None:
     g = Guidance(GuidanceConfig(blind_liftoff_height_m=2.0, acquire_timeout_s=3.0))
     g.start_takeoff()
-    for k in range(1, 100):
+    search_s = 3.0 + 2.0 / g.config.max_climb_mps  # the climb to the search height, then the acquire timeout
+    k = 1
+    while k * DT_S < search_s - 0.1:
         g.step(k * DT_S, est([0, 0, -2.0], initialised=False, healthy=False, blind_s=math.inf), 2.0, True, True)
+        k += 1
+    assert g.phase is GuidancePhase.TAKEOFF  # still searching
+    for _ in range(10):
+        g.step(k * DT_S, est([0, 0, -2.0], initialised=False, healthy=False, blind_s=math.inf), 2.0, True, True)
+        k += 1
     assert g.phase is GuidancePhase.FAILSAFE and "no fix" in (g.failsafe_reason or "")
 
 
