@@ -241,7 +241,8 @@ RULES: tuple[ParamRule, ...] = (
     ParamRule(_AP, "EK3_SRC1_VELZ", Need(one_of=(0, 6)), 0, GNSS_DENIED, _SRC_Z,
               why="no vertical velocity from GPS"),
     ParamRule(_AP, "EK3_SRC1_YAW", Need(one_of=(1, 6)), 1, GNSS_DENIED, _SRC_YAW,
-              why="yaw from the compass, or from tland's estimate (ExternalNav)"),
+              why="yaw from the compass; ExternalNav (6) would take tland's yaw, which is relative to the pad's "
+                  "x axis, as the heading"),
     # ---------------------------------------------------------------- PX4
     ParamRule(_PX4, "COM_OF_LOSS_T", Need(lo=0.5, hi=2.0), 1.0, OWN, unit="s",
               why="OFFBOARD ends this long after tland's setpoints (20 Hz) stop"),
@@ -268,8 +269,8 @@ RULES: tuple[ParamRule, ...] = (
     ParamRule(_PX4, "PLD_MAX_SRCH", None, None, AUTO,
               why="how often PX4 searches again after losing the target"),
     ParamRule(_PX4, "EKF2_EV_CTRL", Need(bits_set=1), 1, GNSS_DENIED,
-              why="fuse tland's VISION_POSITION_ESTIMATE (--vision-position) as horizontal position (bit 0; "
-                  "bit 3 also takes its yaw)"),
+              why="fuse tland's VISION_POSITION_ESTIMATE (--vision-position) as horizontal position (bit 0); its "
+                  "yaw (bit 3) is relative to the pad's x axis: without bit 3 PX4 rotates the pad frame into its own"),
     ParamRule(_PX4, "EKF2_HGT_REF", Need(one_of=(2, 0)), 2, GNSS_DENIED, _HGT_REF,
               why="height reference from the range sensor (flat ground) or the barometer, not GPS"),
     ParamRule(_PX4, "EKF2_GPS_CTRL", Need(one_of=(0,)), 0, GNSS_DENIED,
