@@ -47,6 +47,7 @@ def _number(kind: str, *, minimum: float, inclusive: bool = True):
 _positive_s = _number("seconds", minimum=0.0, inclusive=False)
 _nonneg_s = _number("seconds", minimum=0.0)
 _positive_m = _number("metres", minimum=0.0, inclusive=False)
+_nonneg_m = _number("metres", minimum=0.0)
 _speed = _number("a speed factor", minimum=0.0, inclusive=False)
 
 EPILOG = """\
@@ -120,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the expected autopilot, used until its HEARTBEAT says which it is (a different one is "
                         "reported) (default: from HEARTBEAT)")
     p.add_argument("--takeoff-height", type=_positive_m, default=15.0, metavar="M", help="mission height, metres")
-    p.add_argument("--search-height", type=float, default=0.0, metavar="M",
+    p.add_argument("--search-height", type=_nonneg_m, default=0.0, metavar="M",
                    help="takeoff from off the pad: with no fix after lift-off, climb vertically up to this height "
                         "(metres, within the ceiling) to find the pad; 0 never climbs without a fix")
     p.add_argument("--hover-s", type=_nonneg_s, default=5.0, metavar="S",
