@@ -44,7 +44,9 @@ PX4-like (flavour PX4):
       (COM_DISARM_PRFLT, 10 s). "Landing detected" / "Takeoff detected" as STATUSTEXT.
 
 ArduPilot-like (flavour ARDUPILOT, ArduCopter with PLND_ENABLED 1, PLND_TYPE 1):
-    * GUIDED takeoff: NAV_TAKEOFF (armed, in GUIDED, landed) climbs to param7 metres above home.
+    * GUIDED takeoff: NAV_TAKEOFF (armed, in GUIDED, landed) climbs to param7 metres above home,
+      starting ``takeoff_delay_s`` after arming (2 s arming delay and the motors' spool-up; measured
+      3.1 s from arming to landed_state TAKEOFF, 4.0 s to 0.3 m).
       Any SET_POSITION_TARGET_* received during it ENDS it (the setpoint switches GUIDED to its
       sub-mode; measured: a zero-velocity setpoint at 1 m stopped the climb at 2.8 m, a takeoff 4 m;
       zero-velocity setpoints from before arming kept the vehicle on the ground, disarmed 10 s later).
@@ -119,6 +121,8 @@ class FcConfig:
     """PX4 COM_DISARM_PRFLT: auto-disarm when armed this long without taking off."""
     disarm_delay_s: float = 10.0
     """ArduPilot DISARM_DELAY: auto-disarm when armed and landed this long (not in LAND)."""
+    takeoff_delay_s: float = 3.0
+    """ArduPilot: a GUIDED takeoff starts climbing this long after arming (arming delay + spool-up)."""
     precland_gain_per_s: float = 0.8
     precland_max_speed_mps: float = 1.0
     landing_target_timeout_s: float = 5.0
@@ -248,7 +252,8 @@ class AutopilotLogic:
 
     def taking_off(self) -> bool:
         if self.flavour is Autopilot.ARDUPILOT:
-            return self._takeoff_alt_m is not None
+            t = self._view.t_s if self._view is not None else 0.0
+            return self._takeoff_alt_m is not None and t >= self._arm_t + self.cfg.takeoff_delay_s
         return self.armed and self.mode is FlightMode.TAKEOFF
 
     def landed_state(self) -> int:
@@ -362,8 +367,6 @@ class AutopilotLogic:
             self._takeoff_alt_m = alt
             self._guided_airborne = True
             self._auto_armed = True
-            self._landed = False
-            self._ground_since = None
             self._note(t_s, f"GUIDED takeoff to {alt:.1f} m")
             return Ack(cmd, A)
         if cmd == mavlink.MAV_CMD_NAV_LAND:
@@ -529,6 +532,8 @@ class AutopilotLogic:
     def _guided(self, view: VehicleView) -> VehicleCommand:
         """ArduCopter GUIDED: takeoff, then velocity setpoints; stop and hold after GUID_TIMEOUT."""
         cfg = self.cfg
+        if self._takeoff_alt_m is not None and not self.taking_off():
+            return VehicleCommand(velocity_ned_mps=_GROUND_PUSH.copy(), motors_off=False)  # arming delay, spool-up
         if self._takeoff_alt_m is not None:
             if -view.position_ned_m[2] >= self._takeoff_alt_m - 0.05:
                 self._takeoff_alt_m = None

@@ -147,11 +147,12 @@ def test_ardupilot_guided_ignores_setpoints_on_the_ground_until_takeoff():
     stream(lg, 0.1, 0.5, v=(0.0, 0.0, -2.0))
     assert lg.step(view(0.5)).velocity_ned_mps[2] > 0  # still pressed on the ground
     assert lg.on_command(0.6, cmd(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0)).result == A
-    assert lg.step(view(0.7)).velocity_ned_mps[2] < 0  # climbing to 2 m
-    out = lg.step(view(3.0, z=-2.0, on_ground=False))  # reached: hold there
+    assert lg.step(view(0.7)).velocity_ned_mps[2] > 0  # arming delay and spool-up (3 s after arming)
+    assert lg.step(view(3.2)).velocity_ned_mps[2] < 0  # climbing to 2 m
+    out = lg.step(view(5.0, z=-2.0, on_ground=False))  # reached: hold there
     assert out.position_ned_m is not None
-    stream(lg, 3.1, 3.5, v=(0.5, 0.0, 0.0))
-    assert lg.step(view(3.5, z=-2.0, on_ground=False)).velocity_ned_mps[0] == pytest.approx(0.5)
+    stream(lg, 5.1, 5.5, v=(0.5, 0.0, 0.0))
+    assert lg.step(view(5.5, z=-2.0, on_ground=False)).velocity_ned_mps[0] == pytest.approx(0.5)
 
 
 def test_ardupilot_guided_timeout_stops_the_vehicle():
@@ -235,8 +236,8 @@ def test_px4_takes_landing_targets_only_in_local_ned():
     assert lg.landing_targets == 1 and lg.landing_target_local == pytest.approx([1.0, 2.0, 0.0])
 
 
-def ardupilot_taking_off(alt=4.0):
-    lg = logic(Autopilot.ARDUPILOT)
+def ardupilot_taking_off(alt=4.0, delay_s=0.0):
+    lg = logic(Autopilot.ARDUPILOT, takeoff_delay_s=delay_s)
     lg.step(view(0.0))
     lg.on_command(0.0, set_mode(Autopilot.ARDUPILOT, FlightMode.OFFBOARD))
     assert lg.on_command(0.1, cmd(*ARM)).result == A
@@ -244,8 +245,17 @@ def ardupilot_taking_off(alt=4.0):
     return lg
 
 
+def test_ardupilot_guided_takeoff_climbs_only_after_the_arming_delay_and_spool_up():
+    lg = ardupilot_taking_off(2.0, delay_s=3.0)  # armed at 0.1
+    out = lg.step(view(2.9))
+    assert out.velocity_ned_mps[2] > 0 and lg.landed_state() == mavlink.MAV_LANDED_STATE_ON_GROUND
+    out = lg.step(view(3.2))
+    assert out.velocity_ned_mps[2] < 0 and lg.landed_state() == mavlink.MAV_LANDED_STATE_TAKEOFF
+
+
 def test_ardupilot_guided_takeoff_is_ended_by_any_setpoint_in_the_air():
     lg = ardupilot_taking_off(4.0)
+    lg.step(view(0.3))
     assert lg.landed_state() == mavlink.MAV_LANDED_STATE_TAKEOFF
     assert lg.step(view(1.0, z=-1.0, on_ground=False)).velocity_ned_mps[2] < 0  # climbing
     lg.on_setpoint(1.1, sp((0.0, 0.0, 0.0)))
