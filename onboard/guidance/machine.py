@@ -13,6 +13,7 @@ Phases (:class:`GuidancePhase`, each maps to :class:`protocol.messages.VehiclePh
     landing phases --pad not ready / session lost--> HOLD at max(height, hold_height_m)
     landing/takeoff phases --target lost (blind > target_lost_after_s)--> HOLD
     HOLD(target lost) --hold_before_climb_s--> CLIMB (re-acquire, bounded retries) --> FAILSAFE
+    HOLD / CLIMB (target lost) --re-acquired--> TAKEOFF if the hold interrupted a takeoff, else ACQUIRE
     HOLD(pad) --pad_wait_timeout_s--> FAILSAFE;   HOLD / CLIMB --cause cleared--> ACQUIRE
     estimate unhealthy (large covariance): the current phase stops descending
 
@@ -204,6 +205,7 @@ class Guidance:
         self._t = t0_s
         self._t_phase = t0_s
         self._hold_cause: HoldCause | None = None
+        self._hold_from: GuidancePhase | None = None
         self._hold_height_m: float | None = None
         self._climb_target_m = 0.0
         self._retries = 0
@@ -249,11 +251,17 @@ class Guidance:
 
     def _hold(self, cause: HoldCause, height_m: float, t_s: float, reason: str) -> None:
         self._hold_cause = cause
+        if self.phase is not GuidancePhase.HOLD and self.phase is not GuidancePhase.CLIMB:
+            self._hold_from = self.phase
         if cause in (HoldCause.PAD_NOT_READY, HoldCause.SESSION_LOST):
             self._hold_height_m = max(height_m, self.config.hold_height_m)
         elif cause is HoldCause.TARGET_LOST:
             self._hold_height_m = height_m
         self._go(GuidancePhase.HOLD, reason, t_s)
+
+    def _resume_phase(self) -> GuidancePhase:
+        """Where a target-lost hold goes back to: the takeoff it interrupted, else the landing."""
+        return GuidancePhase.TAKEOFF if self._hold_from is GuidancePhase.TAKEOFF else GuidancePhase.ACQUIRE
 
     def _failsafe(self, reason: str, height_m: float, t_s: float) -> None:
         self.failsafe_reason = reason
@@ -424,7 +432,7 @@ class Guidance:
                     self._failsafe(f"{cause.value} for {c.pad_wait_timeout_s:.0f} s", h, t_s)
             elif cause is HoldCause.TARGET_LOST:
                 if fresh:
-                    self._go(GuidancePhase.ACQUIRE, "target re-acquired", t_s)
+                    self._go(self._resume_phase(), "target re-acquired", t_s)
                 elif t_s - self._t_phase > c.hold_before_climb_s:
                     if self._retries >= c.max_reacquire_retries:
                         self._failsafe(f"target not re-acquired after {self._retries} climbs", h, t_s)
@@ -436,7 +444,7 @@ class Guidance:
         elif ph is GuidancePhase.CLIMB:
             vz = -c.reacquire_climb_mps if h < self._climb_target_m - c.height_tolerance_m else self._vz_to(h, self._climb_target_m)
             if fresh:
-                self._go(GuidancePhase.ACQUIRE, "target re-acquired during climb", t_s)
+                self._go(self._resume_phase(), "target re-acquired during climb", t_s)
             elif h >= self._climb_target_m - c.height_tolerance_m:
                 self._hold(HoldCause.TARGET_LOST, h, t_s, f"climbed to {h:.1f} m without the target")
         elif ph is GuidancePhase.FAILSAFE:

@@ -254,9 +254,9 @@ class MissionSequence:
             self._command(f"mode {mode_name(ap, FlightMode.OFFBOARD)}", lambda: link.set_mode(FlightMode.OFFBOARD))
         self._offboard_since = self.clock()
         self._expect_offboard = True
+        # a target-lost hold on the way up is the guidance's to recover (it resumes the takeoff)
         self._wait(f"takeoff to {cfg.takeoff_height_m:g} m",
-                   lambda: self._phase() in (GuidancePhase.HANDOVER, GuidancePhase.FAILSAFE, GuidancePhase.HOLD)
-                   and self.guidance.transitions and self.guidance.transitions[-1].to_phase is not GuidancePhase.TAKEOFF,
+                   lambda: self._phase() in (GuidancePhase.HANDOVER, GuidancePhase.FAILSAFE),
                    timeout_s=cfg.takeoff_height_m * 4 + 60)
         if self._phase() is not GuidancePhase.HANDOVER:
             raise MissionAbort(Outcome.FAILSAFE, f"takeoff ended in {self._phase().value}: {self.guidance.reason}")

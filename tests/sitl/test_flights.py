@@ -44,13 +44,18 @@ def test_takeoff_and_landing_in_wind_from_off_the_pad(flight, autopilot, mode):
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", BACKENDS)
 def test_link_loss_mid_approach_leaves_the_vehicle_holding_not_descending(flight, autopilot):
-    r = flight(autopilot=autopilot, takeoff_height_m=6.0, cut_link_below_m=4.0, cut_link_for_s=60.0,
-               observe_after_exit_s=4.0)
+    # Parameters: GUID_TIMEOUT 1 s on ArduCopter (the set-up onboard/README.md recommends); sim-fc's
+    # GUIDED timeout is 3 s. The last setpoint (a descent at <= 1 m/s) flies on until then.
+    timeout_s = 1.0 if autopilot == "arducopter-sitl" else 3.0
+    cut_m = 6.0
+    r = flight(autopilot=autopilot, takeoff_height_m=8.0, cut_link_below_m=cut_m, cut_link_for_s=60.0,
+               observe_after_exit_s=4.0, params={"GUID_TIMEOUT": timeout_s})
     assert r["exit_code"] == 1 and r["outcome"] == "link_lost", explain(r)
     assert any(e["event"] == "link" and e.get("state") == "lost" for e in r["events"]), explain(r)
     after = r["truth_after_exit"]
-    # the autopilot's own failsafe for a silent companion (GUIDED timeout) stops and holds: no blind descent
-    assert after["armed"] and after["min_height_m"] > 2.5, explain(r)
+    # the autopilot's own failsafe for a silent companion stops the descent and holds: no blind descent
+    assert after["armed"] and after["max_height_m"] - after["min_height_m"] < 0.3, explain(r)
+    assert after["min_height_m"] > cut_m - (timeout_s + 1.0) * 1.1, explain(r)
     assert not r["landed"] and r.get("touchdown_error_m") is None, explain(r)
 
 

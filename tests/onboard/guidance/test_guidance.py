@@ -321,3 +321,20 @@ def test_a_landing_that_never_completes_ends_in_failsafe_after_the_timeout() -> 
     fly(g, veh, 1.0, 30.0, visible=lambda t, p: int(t) % 3 == 0)
     assert g.phase is GuidancePhase.FAILSAFE
     assert "not completed within 20 s" in (g.failsafe_reason or "")
+
+
+def test_a_target_lost_on_the_way_up_resumes_the_takeoff_not_a_landing() -> None:
+    g = Guidance(GuidanceConfig(takeoff_height_m=8.0, target_lost_after_s=1.0))
+    g.start_takeoff()
+    t = 0.0
+    for _ in range(20):  # climbing with fixes
+        t += DT_S
+        g.step(t, est([0, 0, -1.5], blind_s=0.05, t_s=t), 1.5, True, True)
+    assert g.phase is GuidancePhase.TAKEOFF
+    for _ in range(40):  # the fixes stop for 2 s at 1.5 m
+        t += DT_S
+        g.step(t, est([0, 0, -1.5], blind_s=1.5, t_s=t), 1.5, True, True)
+    assert g.phase is GuidancePhase.HOLD
+    t += DT_S
+    g.step(t, est([0, 0, -1.5], blind_s=0.05, t_s=t), 1.5, True, True)
+    assert g.phase is GuidancePhase.TAKEOFF, g.transitions[-1]
