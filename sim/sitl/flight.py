@@ -213,8 +213,8 @@ class Flight:
         x, y = n * math.cos(h) + e * math.sin(h), -n * math.sin(h) + e * math.cos(h)
         cmd = [*_tland(), "sim-fc", "--autopilot", flavour, "--mavlink", f"udpin:127.0.0.1:{port}",
                "--speed", f"{s.speed:g}", "--pad-id", "pad-01", "--zenoh-connect", self.pad.zenoh_endpoint,
-               "--truth-log", str(self.truth_path), "--start", f"{x:.3f},{y:.3f}", "--start-yaw-deg", f"{s.start_yaw_deg:g}",
-               "--wind", f"{wind[0]:.3f},{wind[1]:.3f}"]
+               "--truth-log", str(self.truth_path), f"--start={x:.3f},{y:.3f}", f"--start-yaw-deg={s.start_yaw_deg:g}",
+               f"--wind={wind[0]:.3f},{wind[1]:.3f}"]
         if s.cut_link_below_m is not None:
             cmd += ["--drop-link-below-m", f"{s.cut_link_below_m:g}", "--drop-link-for-s", f"{s.cut_link_for_s:g}"]
         self.fc = Proc("sim-fc", cmd, self.dir)
