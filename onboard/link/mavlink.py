@@ -192,11 +192,15 @@ class SysStatus:
     present: int
     enabled: int
     health: int
+    reports_prearm: bool = True
+    """The autopilot reports MAV_SYS_STATUS_PREARM_CHECK: ArduPilot sets it in ``present`` and
+    ``health``; PX4 (v1.15, measured) only in ``health``, so PX4 counts as reporting it; any other
+    autopilot only with the bit in ``present`` (or once it was seen set)."""
 
     @property
     def prearm_ok(self) -> bool | None:
         """The pre-arm check passed (True/False), or None when the autopilot does not report it."""
-        if not self.present & mavlink.MAV_SYS_STATUS_PREARM_CHECK:
+        if not self.reports_prearm:
             return None
         return bool(self.health & mavlink.MAV_SYS_STATUS_PREARM_CHECK)
 
@@ -285,6 +289,7 @@ class MavLink:
         self._data_streams: dict[int, float] = {}
         self._resend_streams = False
         self._prearm_since: float | None = None
+        self._prearm_seen = False
         self.sent_counts: dict[str, int] = {}
 
     # ------------------------------------------------------------------ lifecycle
@@ -462,8 +467,13 @@ class MavLink:
                 self._event("mode", f"landed state {landed.name}")
             upd = dict(landed=landed, landed_t_s=now)
         elif mtype == "SYS_STATUS":
+            bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+            self._prearm_seen = self._prearm_seen or bool(msg.onboard_control_sensors_health & bit)
+            reports = (bool(msg.onboard_control_sensors_present & bit) or self._prearm_seen
+                       or self._tel.autopilot is Autopilot.PX4)
             st = SysStatus(t_s=now, present=msg.onboard_control_sensors_present,
-                           enabled=msg.onboard_control_sensors_enabled, health=msg.onboard_control_sensors_health)
+                           enabled=msg.onboard_control_sensors_enabled, health=msg.onboard_control_sensors_health,
+                           reports_prearm=reports)
             ok, was = st.prearm_ok, (self._tel.sys_status.prearm_ok if self._tel.sys_status else None)
             if ok and self._prearm_since is None:
                 self._prearm_since = now
@@ -830,16 +840,22 @@ class MavLink:
 
     def wait_armable(self, timeout_s: float = 60.0, *, stable_s: float = 1.0) -> Telemetry:
         """Return when the autopilot's pre-arm check has passed for ``stable_s`` (the SYS_STATUS
-        MAV_SYS_STATUS_PREARM_CHECK health bit; PX4 and ArduPilot both report it). An autopilot that
-        does not report the bit (not in ``present``) is not waited for: an event says so. Raise
-        :class:`NotArmableError` on timeout with the last PreArm reasons from its STATUSTEXTs."""
+        MAV_SYS_STATUS_PREARM_CHECK health bit; ArduPilot reports it in present and health, PX4 in
+        health only). An autopilot that does not report it (see :attr:`SysStatus.reports_prearm`)
+        is not waited for: an event says so. Raise :class:`NotArmableError` on timeout with the
+        last PreArm reasons from its STATUSTEXTs (PX4 sends its reasons on the ground-station link,
+        not the offboard one: there may be none).
+
+        ArduCopter's bit covers the current mode's needs: set GUIDED first (measured: in STABILIZE
+        it passed 22 s after boot, in GUIDED only at 40 s, once the EKF used GPS; arming in GUIDED
+        then succeeded at the first attempt)."""
         t_end = self._clock() + timeout_s
         while True:
             tel = self.telemetry()
             st = tel.sys_status
             if st is not None and st.prearm_ok is None:
-                self._event("mode", "the autopilot does not report its pre-arm check (no MAV_SYS_STATUS_PREARM_CHECK "
-                                    "in SYS_STATUS present): not waiting for it")
+                self._event("mode", "the autopilot does not report its pre-arm check (MAV_SYS_STATUS_PREARM_CHECK "
+                                    "neither in SYS_STATUS present nor ever in health): not waiting for it")
                 return tel
             since = self._prearm_since
             if st is not None and st.prearm_ok and since is not None and self._clock() - since >= stable_s:

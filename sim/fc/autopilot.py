@@ -12,7 +12,11 @@ Both flavours:
       1.6 s from touchdown to ON_GROUND) and false when it leaves the ground or a takeoff starts.
       EXTENDED_SYS_STATE's landed_state is ON_GROUND / TAKEOFF / LANDING / IN_AIR from it.
     * Pre-arm checks pass ``prearm_s`` after boot (the SYS_STATUS MAV_SYS_STATUS_PREARM_CHECK
-      health bit; about 22 s in ArduCopter SITL, 30-40 s in PX4 SIH, a few seconds here). Before,
+      health bit, which ArduPilot also sets in present and PX4 does not, measured; about 22 s in
+      ArduCopter SITL in STABILIZE, 40 s in GUIDED, 32 s in PX4 SIH; a few seconds here). The
+      estimator is up 1 s before (``estimator_ready``): only then does PX4 send ATTITUDE and
+      GLOBAL_POSITION_INT (measured: both from 31 s) and ArduPilot LOCAL_POSITION_NED and
+      HOME_POSITION (at its EKF origin, 19 s; ``sim.fc.streams``). Before,
       arming is refused: ArduPilot MAV_RESULT_FAILED with "Arm: ..." (measured) and "PreArm: ..."
       every 30 s; PX4 MAV_RESULT_TEMPORARILY_REJECTED with "Arming denied: Resolve system health
       failures first". The force magic (21196) arms anyway, as on both.
@@ -244,6 +248,10 @@ class AutopilotLogic:
     def prearm_ok(self, t_s: float) -> bool:
         """The pre-arm checks pass (SYS_STATUS MAV_SYS_STATUS_PREARM_CHECK)."""
         return t_s >= self.cfg.prearm_s
+
+    def estimator_ready(self, t_s: float) -> bool:
+        """The estimator has an attitude and a position (1 s before the pre-arm checks pass)."""
+        return t_s >= self.cfg.prearm_s - 1.0
 
     @property
     def landed(self) -> bool:

@@ -47,7 +47,7 @@ from onboard.link.clock import ScaledClock
 from onboard.link.messages import message_name
 from onboard.link.modes import Autopilot, FlightMode, encode_mode, mav_autopilot_of, mode_name
 from sim.fc.autopilot import AutopilotLogic, FcConfig, VehicleView
-from sim.fc.streams import StreamTable
+from sim.fc.streams import NEEDS_ESTIMATOR, StreamTable
 
 GRAVITY_MPS2 = 9.80665
 HOME_LAT_DEG, HOME_LON_DEG = 47.397742, 8.545594  # PX4 SITL's default home
@@ -352,7 +352,10 @@ class FcServer:
                       interval_us=msg.param2, result=_result_name(result))
         elif cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
             name = message_name(int(msg.param1))
-            result = mavlink.MAV_RESULT_ACCEPTED if name in self.streams.supported else mavlink.MAV_RESULT_DENIED
+            ready = self.logic.estimator_ready(now) or name not in NEEDS_ESTIMATOR[self.flavour]
+            result = (mavlink.MAV_RESULT_ACCEPTED if name in self.streams.supported and ready
+                      else mavlink.MAV_RESULT_TEMPORARILY_REJECTED if name in self.streams.supported
+                      else mavlink.MAV_RESULT_DENIED)
         else:
             ack = self.logic.on_command(now, msg)
             result = ack.result
@@ -419,8 +422,9 @@ class FcServer:
             base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.logic.armed else 0)
             status = mavlink.MAV_STATE_ACTIVE if self.logic.armed else mavlink.MAV_STATE_STANDBY
             self._send(mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mav_autopilot_of(self.flavour), base, custom, status))
+        waiting = () if self.logic.estimator_ready(t) else NEEDS_ESTIMATOR[self.flavour]
         for name in self.streams.supported:
-            if self.streams.due(name, t):
+            if self.streams.due(name, t) and name not in waiting:
                 self._send_stream(name, t)
         for severity, text in self.logic.take_texts():
             self._send_statustext(severity, text)
@@ -490,8 +494,8 @@ class FcServer:
                                                       mavlink.MAV_SENSOR_ROTATION_PITCH_270, 255))
         elif name == "EXTENDED_SYS_STATE":
             self._send(mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_MC, self.logic.landed_state()))
-        elif name == "SYS_STATUS":
-            present = _SENSORS | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+        elif name == "SYS_STATUS":  # the pre-arm bit: ArduPilot in present and health, PX4 in health only (measured)
+            present = _SENSORS | (mavlink.MAV_SYS_STATUS_PREARM_CHECK if self.flavour is Autopilot.ARDUPILOT else 0)
             health = _SENSORS | (mavlink.MAV_SYS_STATUS_PREARM_CHECK if self.logic.prearm_ok(t) else 0)
             self._send(mav.sys_status_encode(present, present, health, 0, 12600, 0, 100, 0, 0, 0, 0, 0, 0))
         elif name == "HOME_POSITION":

@@ -16,11 +16,15 @@ default to 0; measured with ArduCopter 4.5.7 SITL: in 3 s only HEARTBEAT).
       RAW_SENSORS RAW_IMU, SCALED_IMU2, SCALED_IMU3; EXTENDED_STATUS SYS_STATUS; POSITION
       GLOBAL_POSITION_INT, LOCAL_POSITION_NED; EXTRA1 ATTITUDE; EXTRA3 SYSTEM_TIME, DISTANCE_SENSOR.
       The last of the two requests for a message wins.
+    LOCAL_POSITION_NED and HOME_POSITION start only once the estimator has its origin
+      (``AutopilotLogic.estimator_ready``; ArduCopter SITL: at "EKF3 IMU0 origin set", 19 s).
 PX4-like: the offboard link's default set streams unasked (measured in PX4 v1.15 SIH on the
     offboard link: HIGHRES_IMU ~60 Hz, LOCAL_POSITION_NED ~36 Hz, TIMESYNC and DISTANCE_SENSOR
     ~12 Hz, EXTENDED_SYS_STATE and SYS_STATUS 6 Hz, HOME_POSITION 0.8 Hz; ATTITUDE and
     GLOBAL_POSITION_INT not at first): :data:`PX4_DEFAULT_HZ`. SET_MESSAGE_INTERVAL changes a
-    rate (0: back to the default, -1 stops). REQUEST_DATA_STREAM is ignored.
+    rate (0: back to the default, -1 stops). REQUEST_DATA_STREAM is ignored. ATTITUDE and
+    GLOBAL_POSITION_INT, accepted at once, start only when the estimator is up (measured: asked
+    for at 2 s, both came from 31 s, 1 s before the pre-arm bit).
 """
 
 from __future__ import annotations
@@ -29,6 +33,9 @@ from onboard.link._mav import mavlink
 from onboard.link.messages import message_name
 from onboard.link.modes import Autopilot
 
+NEEDS_ESTIMATOR = {Autopilot.ARDUPILOT: ("LOCAL_POSITION_NED", "HOME_POSITION"),
+                   Autopilot.PX4: ("ATTITUDE", "GLOBAL_POSITION_INT")}
+"""Sent only once the estimator is up (``AutopilotLogic.estimator_ready``)."""
 ARDUPILOT_MESSAGES = ("ATTITUDE", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3", "LOCAL_POSITION_NED",
                       "GLOBAL_POSITION_INT", "DISTANCE_SENSOR", "EXTENDED_SYS_STATE", "SYS_STATUS", "HOME_POSITION",
                       "SYSTEM_TIME")

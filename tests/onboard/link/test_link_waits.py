@@ -206,3 +206,24 @@ def test_every_statustext_is_kept_with_its_severity_and_chunks_are_joined(link, 
     assert texts[0].t_s <= texts[1].t_s
     events = [e for e in link.drain_events() if e.kind == "statustext"]
     assert [(e.message, e.severity) for e in events] == [("PrecLand: Target Found", 6), (long, 2)]
+
+
+def test_px4_reports_the_prearm_bit_in_health_only_and_is_waited_for(scripted_autopilot, autopilot_port):
+    """PX4 v1.15 (SIH, measured) never sets MAV_SYS_STATUS_PREARM_CHECK in present or enabled."""
+    lk = MavLink(f"udpout:127.0.0.1:{autopilot_port}", clock=ScaledClock(1.0), heartbeat_timeout_s=0.5)
+    lk.start()
+    try:
+        lk.wait_heartbeat(timeout_s=5.0)
+        state = {"health": 0}
+        stop = keep_sending(lambda: sys_status(scripted_autopilot, present=0, health=state["health"]), 0.05)
+        try:
+            assert wait_until(lambda: lk.telemetry().sys_status is not None)
+            assert lk.telemetry().sys_status.prearm_ok is False
+            with pytest.raises(NotArmableError, match="last not passed"):
+                lk.wait_armable(timeout_s=0.3)
+            state["health"] = PREARM
+            assert lk.wait_armable(timeout_s=3.0, stable_s=0.2).sys_status.prearm_ok
+        finally:
+            stop.set()
+    finally:
+        lk.close()

@@ -281,7 +281,8 @@ def test_ardupilot_disarm_is_refused_until_its_land_detector_confirms_the_landin
     out = link.disarm_when_landed(timeout_s=10.0, retry_s=0.2)
     assert not out.by_autopilot and out.results[0] == "MAV_RESULT_FAILED" and out.results[-1] == "MAV_RESULT_ACCEPTED"
     assert clock() - t0 >= 1.0  # to touchdown, then the land detector's second on the ground
-    assert link.wait_for(lambda tel: not tel.armed, 3.0).landed.name == "ON_GROUND"
+    link.wait_for(lambda tel: not tel.armed, 3.0)
+    assert link.wait_landed(timeout_s=3.0).landed.name == "ON_GROUND"
 
 
 def test_ardupilot_land_disarms_by_itself_and_reports_the_landing(fc_link):
