@@ -187,6 +187,19 @@ def test_px4_streams_its_default_set_and_attitude_only_when_asked(raw_fc):
     assert rate_hz(got["HIGHRES_IMU"], "time_usec", 1e-6) == pytest.approx(100, rel=0.1)
 
 
+def test_px4_attitude_comes_only_once_its_estimator_is_up(raw_fc):
+    """PX4 SIH accepted ATTITUDE at 2 s and sent it from 31 s, 1 s before the pre-arm bit (measured)."""
+    r = raw_fc("px4", "--prearm-s", "4")
+    assert r.interval("ATTITUDE", 20) == mavlink.MAV_RESULT_ACCEPTED
+    early = r.collect(1.5)
+    assert "ATTITUDE" not in early and "HIGHRES_IMU" in early
+    late = r.collect(3.0)
+    assert late["ATTITUDE"][0].time_boot_ms >= 2900
+    prearm = [bool(m.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK) for m in late["SYS_STATUS"]]
+    assert not prearm[0] and prearm[-1]
+    assert not any(m.onboard_control_sensors_present & mavlink.MAV_SYS_STATUS_PREARM_CHECK for m in late["SYS_STATUS"])
+
+
 def test_link_against_each_flavour_takes_the_imu_it_really_sends(fc_link):
     for flavour, source in (("ardupilot", "RAW_IMU"), ("px4", "HIGHRES_IMU")):
         _, link, _ = fc_link(flavour)
