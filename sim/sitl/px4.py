@@ -27,6 +27,10 @@ What this build does, measured (probes in a private network namespace, px4-liste
   PX4 time at any factor (37 s wall at 1x, 8 s at 5x).
 - SIH 1.15 has no wind and no initial-yaw parameters (SIH_WIND_*, SIH_YAW0 came later): the vehicle
   starts facing north in calm air.
+- PX4's own estimate in SIH is rough: its heading differed from the truth by 5-11 degrees and its
+  horizontal velocity by 0.1-0.45 m/s in hover and slow flight (px4-listener vehicle_attitude and
+  vehicle_local_position against their *_groundtruth), so OFFBOARD's "velocity 0" drifts at up to
+  0.4 m/s. The GNSS itself is truth plus white noise (0.2 m, velocity 0.06-0.16 m/s).
 
 Run it only inside a private network namespace (:func:`sim.sitl.flight.netns_command`): it binds UDP
 ports and talks to fixed ones on localhost.
@@ -58,6 +62,13 @@ START_TIMEOUT_S = 20.0
 COMPANION_PARAMS: dict[str, float] = {
     # the truth bridge is a ground station on PX4's GCS link: its going away must not be a failsafe
     "NAV_DLL_ACT": 0,
+    # tland's setpoints stopping: hold (onboard/README.md; PX4's default 0 is Position mode, no RC here)
+    "COM_OBL_RC_ACT": 5,
+    # height from the downward rangefinder over the flat pad site. With the default GNSS reference
+    # SIH's estimate was 0.5-0.7 m above the true height after AUTO.TAKEOFF and took some 15 s to
+    # converge: a 1 m take-off stopped at 0.3 m true and drifted off the pad (measured)
+    "EKF2_HGT_REF": 2,
+    "EKF2_RNG_CTRL": 2,
 }
 
 _unpacked: Path | None = None

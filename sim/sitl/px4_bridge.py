@@ -12,8 +12,9 @@ It is a ground station on PX4's ground-station link (PX4 sends from 18570+N to 1
   PX4 sends none until its estimator has aligned, about 34 s after start;
 - converts each truth to the pad frame from its latitude, longitude (degE7: 1.1 cm north, 0.7 cm
   east steps here) and altitude (mm), renders and publishes frames and writes truth rows in
-  :class:`SitlBridge`'s form. Not from integrated velocity: PX4 truncates the truth velocity to
-  whole cm/s (int16 from a float), a bias of up to 1 cm/s that integrates to decimetres in a flight;
+  :class:`SitlBridge`'s form, with PX4's own estimate (LOCAL_POSITION_NED) beside it. Not from
+  integrated velocity: PX4 truncates the truth velocity to whole cm/s (int16 from a float), a bias
+  of up to 1 cm/s that integrates to decimetres in a flight;
 - decodes PX4 modes (AUTO.LOITER, OFFBOARD, AUTO.PRECLAND, ...), reads the SYS_STATUS pre-arm bit
   from ``health`` alone (PX4 never sets it in ``present``), keeps HOME_POSITION, and sets
   parameters with PX4's byte-wise INT32 encoding.
@@ -43,12 +44,14 @@ MSG_HIGHRES_IMU = 105
 MSG_SYS_STATUS = 1
 MSG_EXTENDED_SYS_STATE = 245
 MSG_HOME_POSITION = 242
+MSG_LOCAL_POSITION_NED = 32
 STREAMS_HZ = ((MSG_HIL_STATE_QUATERNION, 50.0), (MSG_HIGHRES_IMU, 100.0), (MSG_SYS_STATUS, 2.0),
-              (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_HOME_POSITION, 1.0))
+              (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_HOME_POSITION, 1.0), (MSG_LOCAL_POSITION_NED, 10.0))
 # what px4-rc.mavlink streams on the GCS link at 20-50 Hz and nothing here reads: off, so the
 # receive loop keeps up (ATTITUDE, ATTITUDE_QUATERNION, GLOBAL_POSITION_INT, LOCAL_POSITION_NED,
-# POSITION_TARGET_LOCAL_NED, ATTITUDE_TARGET, SERVO_OUTPUT_RAW, RC_CHANNELS, OPTICAL_FLOW_RAD)
-GCS_STREAMS_OFF = (30, 31, 33, 32, 85, 83, 36, 65, 106)
+# POSITION_TARGET_LOCAL_NED, ATTITUDE_TARGET, SERVO_OUTPUT_RAW, RC_CHANNELS, OPTICAL_FLOW_RAD);
+# LOCAL_POSITION_NED stays, at 10 Hz: PX4's own estimate beside the truth in the rows
+GCS_STREAMS_OFF = (30, 31, 33, 85, 83, 36, 65, 106)
 STATUSTEXT_CHUNK = 50
 _INT_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8: "<B", mavlink.MAV_PARAM_TYPE_INT8: "<b",
               mavlink.MAV_PARAM_TYPE_UINT16: "<H", mavlink.MAV_PARAM_TYPE_INT16: "<h",
@@ -87,6 +90,8 @@ class Px4Bridge(SitlBridge):
         self.home: tuple[float, float, float] | None = None
         """PX4's home (lat, lon, alt AMSL) from HOME_POSITION."""
         self.hil_states = 0
+        self.px4_local: tuple[float, ...] | None = None
+        """PX4's estimate (LOCAL_POSITION_NED x, y, z, vx, vy, vz), logged beside the truth."""
         self._param_types: dict[str, int] = {}
         self._tx_lock = threading.Lock()
         self._text_id: int | None = None
@@ -199,6 +204,8 @@ class Px4Bridge(SitlBridge):
         elif mtype == "SYS_STATUS":
             # PX4 reports the pre-arm check in health only (never in present or enabled)
             self.prearm_ok = bool(msg.onboard_control_sensors_health & MAV_SYS_STATUS_PREARM_CHECK)
+        elif mtype == "LOCAL_POSITION_NED":
+            self.px4_local = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
         elif mtype == "HOME_POSITION":
             self.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
         elif mtype == "PARAM_VALUE":
@@ -242,7 +249,8 @@ class Px4Bridge(SitlBridge):
                 "t_s": round(t, 3), "x_m": x, "y_m": y, "z_m": z,
                 "vx_mps": vn * math.cos(hdg) + ve * math.sin(hdg), "vy_mps": -vn * math.sin(hdg) + ve * math.cos(hdg),
                 "vz_mps": vd, "roll_rad": roll, "pitch_rad": pitch, "yaw_rad": yaw_p, "mode": self.mode,
-                "armed": self.armed, "landed_state": self.landed_state}) + "\n")
+                "armed": self.armed, "landed_state": self.landed_state, "vn_mps": vn, "ve_mps": ve,
+                "px4_local_ned": self.px4_local}) + "\n")
             self._truth_f.flush()
         if self._feed is not None and t >= self._next_frame_t:
             self._next_frame_t = t + 1.0 / self.camera_hz
