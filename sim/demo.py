@@ -498,7 +498,9 @@ def print_summary(s: dict, out: Path) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="tland demo", description=__doc__.split("\n\n")[0] + " See the module docstring "
                                 "for what runs. Ctrl-C stops everything cleanly.")
-    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
+    p.add_argument("--autopilot", default="px4", metavar="px4|ardupilot|arducopter-sitl|PATH",
+                   help="px4 / ardupilot: tland sim-fc behaving like that autopilot; arducopter-sitl: the real "
+                        "ArduCopter SITL from ../shared/sitl (or $TLAND_SITL_DIR); PATH: an arducopter SITL binary")
     p.add_argument("--mode", choices=["own", "autopilot"], default="own", help="own guidance or the autopilot's precision landing")
     p.add_argument("--height", type=float, default=15.0, help="takeoff height in metres (default 15)")
     p.add_argument("--hover-s", type=float, default=5.0)
@@ -515,8 +517,46 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def run_on_sitl(args: argparse.Namespace) -> int:
+    """The demo's flight on the real ArduCopter SITL (:mod:`sim.sitl.flight`), in its own network
+    namespace: the same pad, the same ``tland onboard``, the autopilot's own physics and controllers."""
+    from sim.sitl.flight import FlightSpec, explain, fly_isolated, summary_line
+    from sim.sitl.paths import ARDUCOPTER_ENV, SitlMissing, arducopter_binary
+
+    if args.autopilot != "arducopter-sitl":
+        os.environ[ARDUCOPTER_ENV] = str(Path(args.autopilot).resolve())
+    try:
+        exe = arducopter_binary()
+    except SitlMissing as exc:
+        print(f"tland demo: {exc}", file=sys.stderr)
+        return 2
+    north, east = (float(v) for v in args.wind.split(","))
+    spec = FlightSpec(autopilot="arducopter-sitl", mode=args.mode, takeoff_height_m=args.height, hover_s=args.hover_s,
+                      wind_mps=math.hypot(north, east), wind_from_deg=math.degrees(math.atan2(-east, -north)) % 360.0,
+                      speed=args.speed, timeout_s=max(300.0, 20.0 * args.height / args.speed + 200.0))
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    out = Path(args.out or (REPO / "out" / f"demo-sitl-{stamp}")).resolve()
+    print(f"tland demo: ArduCopter SITL {exe}, mode {args.mode}, takeoff to {args.height:g} m; logs in {out}",
+          flush=True)
+    try:
+        report = fly_isolated(spec, out)
+    except RuntimeError as exc:
+        print(f"\nDEMO FAILED: {exc}", flush=True)
+        return 1
+    (out / "summary.json").write_text(json.dumps(report, indent=1))
+    print(explain(report), flush=True)
+    print(summary_line(report), flush=True)
+    return 0 if report.get("landed") else 1
+
+
 def main(argv: list[str]) -> int:
     args = build_parser().parse_args(argv)
+    if args.autopilot not in ("px4", "ardupilot"):
+        if args.autopilot != "arducopter-sitl" and not Path(args.autopilot).is_file():
+            print(f"tland demo: --autopilot {args.autopilot!r} is none of px4, ardupilot, arducopter-sitl, "
+                  "nor an arducopter binary", file=sys.stderr)
+            return 2
+        return run_on_sitl(args)
     demo = Demo(args)
     print(f"tland demo: report directory {demo.out}", flush=True)
     return demo.run()

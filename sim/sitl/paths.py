@@ -7,6 +7,8 @@ from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SITL_ENV = "TLAND_SITL_DIR"
+ARDUCOPTER_ENV = "TLAND_ARDUCOPTER"
+"""An arducopter SITL binary anywhere (its copter.parm beside it, else the one in the SITL folder)."""
 
 
 class SitlMissing(RuntimeError):
@@ -20,14 +22,18 @@ def sitl_dir() -> Path:
 
 
 def arducopter_binary() -> Path:
-    exe = sitl_dir() / "ardupilot" / "arducopter"
+    env = os.environ.get(ARDUCOPTER_ENV)
+    exe = Path(env) if env else sitl_dir() / "ardupilot" / "arducopter"
     if not exe.is_file() or not os.access(exe, os.X_OK):
         raise SitlMissing(f"no ArduCopter SITL at {exe} (set {SITL_ENV} to the folder holding ardupilot/ and px4/)")
     return exe
 
 
 def arducopter_defaults() -> Path:
-    parm = sitl_dir() / "ardupilot" / "copter.parm"
+    env = os.environ.get(ARDUCOPTER_ENV)
+    parm = Path(env).with_name("copter.parm") if env else sitl_dir() / "ardupilot" / "copter.parm"
+    if env and not parm.is_file():
+        parm = sitl_dir() / "ardupilot" / "copter.parm"
     if not parm.is_file():
         raise SitlMissing(f"no ArduCopter default parameters at {parm}")
     return parm

@@ -27,6 +27,12 @@ def require_arducopter() -> None:
 
 
 @pytest.fixture
+def arducopter_sitl() -> None:
+    """Skips (fails under CI=true) without the ArduCopter SITL build."""
+    require_arducopter()
+
+
+@pytest.fixture
 def flight(tmp_path, request):
     """``flight(**spec_fields) -> report``; the report is attached to a failing test's output."""
     reports = []
