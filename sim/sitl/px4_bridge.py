@@ -158,6 +158,12 @@ class Px4Bridge(SitlBridge):
         self.wait(lambda: abs(self.params.get(name, math.nan) - value) < 1e-3, timeout_s,
                   f"PARAM_VALUE {name} = {value:g}")
 
+    def command(self, command: int, *params: float) -> None:
+        """A COMMAND_LONG to PX4 on this link (its ACK is not awaited: watch the state it changes)."""
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        with self._tx_lock:
+            self._conn.mav.command_long_send(1, 1, command, 0, *p)
+
     def wait_armable(self, timeout_s: float, stable_s: float = 1.0) -> None:
         """PX4's pre-arm checks pass (the SYS_STATUS health bit) and stay passed for ``stable_s``
         wall seconds: on the ground they can drop again briefly after they first pass."""
@@ -276,7 +282,8 @@ class Px4Bridge(SitlBridge):
 
 # ---------------------------------------------------------------------- probe
 def probe(lat: float, lon: float, alt_m: float, speed: float, workdir, armable_timeout_s: float) -> dict:
-    """Boot PX4 at (lat, lon, alt), wait until armable; where the truth is, how long it took."""
+    """Boot PX4 at (lat, lon, alt), wait until armable, arm and disarm; where the truth is, how
+    long it took, what PX4 said."""
     from sim.sitl.px4 import Px4Sitl
 
     site = SimpleNamespace(lat_deg=lat, lon_deg=lon, alt_m=alt_m, heading_deg=0.0)
@@ -292,6 +299,19 @@ def probe(lat: float, lon: float, alt_m: float, speed: float, workdir, armable_t
             except BridgeError as exc:
                 out["armable"], out["error"] = False, str(exc)
             t_arm = time.monotonic() - t0
+            t_boot_armable = bridge.t_boot_s
+            out["armed_and_disarmed"] = False
+            if out["armable"]:
+                try:
+                    bridge.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+                    bridge.wait(lambda: bridge.armed, 10.0, "armed after MAV_CMD_COMPONENT_ARM_DISARM")
+                    bridge.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+                    bridge.wait(lambda: not bridge.armed, 10.0, "disarmed after MAV_CMD_COMPONENT_ARM_DISARM")
+                    bridge.wait(lambda: len(bridge.statustexts) >= 2 and "isarm" in bridge.statustexts[-1][2], 5.0,
+                                "PX4's STATUSTEXT about the disarm")
+                    out["armed_and_disarmed"] = True
+                except BridgeError as exc:
+                    out["error"] = str(exc)
             tr = bridge.truth
             out.update({
                 "truth_pad_frame_m": [round(v, 3) for v in tr.position_m],
@@ -299,7 +319,7 @@ def probe(lat: float, lon: float, alt_m: float, speed: float, workdir, armable_t
                 "home": bridge.home,
                 "home_pad_frame_m": ([round(v, 3) for v in pad_frame(*bridge.home, site)] if bridge.home else None),
                 "wall_to_truth_s": round(t_truth, 2), "wall_to_armable_s": round(t_arm, 2),
-                "boot_s_at_armable": bridge.t_boot_s, "speed": speed,
+                "boot_s_at_armable": t_boot_armable, "speed": speed,
                 "achieved_speed": round(bridge.speed_ratio() or float("nan"), 3),
                 "hil_states": bridge.hil_states,
                 "params": {n: px4.get_param(n) for n in ("SIH_LOC_LAT0", "SIH_LOC_LON0", "SIH_LOC_H0", "MAV_SYS_ID")},

@@ -1,0 +1,98 @@
+"""``tland onboard`` flying PX4 v1.15.4 SITL (SIH: the physics inside PX4) through the flights
+ArduCopter flies in test_flights.py: takeoff and landing in both flying modes (``--mode own`` in
+OFFBOARD, ``--mode autopilot`` in AUTO.PRECLAND on LANDING_TARGET), calm from the pad and calm from
+3.35 m off it (SIH 1.15 simulates no wind).
+
+Touchdown error is SIH's truth (HIL_STATE_QUATERNION, the vehicle's resting position relative to
+the pad centre); parameters set for every flight are :data:`sim.sitl.px4.COMPANION_PARAMS`. The
+archive is unpacked once for this module (``$TLAND_PX4_ROOT`` tells the flights' processes where);
+without ``../shared/sitl`` the tests skip with the reason, under CI=true they fail.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import pytest
+
+from sim.sitl.flight import explain
+from sim.sitl.paths import SitlMissing, in_ci, px4_archive
+
+PX4 = "px4-sitl"
+TOUCHDOWN_TOL_M = 0.05
+OFFSET_START = (3.0, 1.5)  # 3.35 m from the pad centre
+SITE = (48.0803, 11.6380, 520.0)  # the sim pad's site (lat, lon, alt AMSL)
+PROBE_SPEED = 4.0
+
+
+def require_px4() -> None:
+    try:
+        px4_archive()
+    except SitlMissing as exc:
+        if in_ci():
+            pytest.fail(f"CI=true and {exc}")
+        pytest.skip(str(exc))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def px4_root(tmp_path_factory):
+    from sim.sitl.px4 import ROOT_ENV, unpack
+
+    require_px4()
+    root = unpack(tmp_path_factory.mktemp("px4"))
+    before = os.environ.get(ROOT_ENV)
+    os.environ[ROOT_ENV] = str(root)
+    yield root
+    if before is None:
+        os.environ.pop(ROOT_ENV, None)
+    else:
+        os.environ[ROOT_ENV] = before
+
+
+def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_path):
+    # Parameters: SIH_LOC_LAT0/LON0 (INT32 1e-7 degrees) and SIH_LOC_H0 from the site, MAV_SYS_ID 1
+    # (PX4_HOME_* would put it on the equator at 32 m), PX4_SIM_SPEED_FACTOR 4.
+    out = subprocess.run([sys.executable, "-m", "sim.sitl.px4_bridge", "--lat", str(SITE[0]), "--lon", str(SITE[1]),
+                          "--alt", str(SITE[2]), "--speed", str(PROBE_SPEED), "--timeout", "90",
+                          "--workdir", str(tmp_path)], capture_output=True, text=True, timeout=240)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    why = json.dumps(r, indent=1)
+    assert r["params"]["SIH_LOC_LAT0"] == round(SITE[0] * 1e7) and r["params"]["SIH_LOC_H0"] == SITE[2], why
+    assert r["params"]["MAV_SYS_ID"] == 1, why
+    x, y, z = r["truth_pad_frame_m"]
+    assert math.hypot(x, y) < 0.02 and abs(z) < 0.05, why  # standing on the site, from the truth
+    hx, hy, _ = r["home_pad_frame_m"]
+    assert math.hypot(hx, hy) < 2.0, why  # PX4's home: its GNSS fix at the site
+    assert r["armable"] and r["armed_and_disarmed"], why
+    assert 15.0 < r["boot_s_at_armable"] < 80.0, why
+    assert 0.5 * PROBE_SPEED < r["achieved_speed"] < 1.05 * PROBE_SPEED, why
+    texts = r["statustexts"]
+    assert "Armed by external command" in texts and "Disarmed by external command" in texts, why
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["own", "autopilot"])
+def test_px4_takeoff_and_landing_in_calm_air_from_the_pad(flight, mode):
+    r = flight(autopilot=PX4, mode=mode)
+    assert r["frames"] and r["fixes"], explain(r)
+    assert r["exit_code"] == 0 and r["landed"], explain(r)
+    assert r["touchdown_error_m"] is not None and r["touchdown_error_m"] <= TOUCHDOWN_TOL_M, explain(r)
+    assert r["max_height_m"] <= 5.0 + 5.0, explain(r)  # the default ceiling: takeoff height + 5 m
+    assert r["pad_session_released"], explain(r)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["own", "autopilot"])
+def test_px4_takeoff_and_landing_from_off_the_pad(flight, mode):
+    # as on ArduCopter: from 3.4 m off the pad is in the 50 degree lens's view only above ~9 m, so
+    # the guidance climbs vertically to find it (--search-height), then centres on it
+    r = flight(autopilot=PX4, mode=mode, start_north_east_m=OFFSET_START, takeoff_height_m=12.0,
+               onboard_args=("--search-height", "10"))
+    assert r["exit_code"] == 0 and r["landed"], explain(r)
+    assert r["touchdown_error_m"] <= TOUCHDOWN_TOL_M, explain(r)
+    assert r["pad_session_released"], explain(r)
