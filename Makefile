@@ -13,8 +13,11 @@ TLAND := $(VENV)/bin/tland
 FW_BUILD := build/fw
 FW_CROSS := build/fw-cross
 # Debian packages the tests need: clang (libFuzzer), the Cortex-M cross compiler, mbpoll (an
-# independent Modbus master), Chromium for the browser tests, openssl for the TLS test certificates.
-DEB_PACKAGES := clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-eabi mbpoll chromium openssl
+# independent Modbus master), Chromium for the browser tests, openssl for the TLS test certificates;
+# for the real-autopilot flights (../shared/sitl): unshare and ip for their private network
+# namespaces, xz to unpack PX4 SIH, bc for its start-up script's speed factor.
+DEB_PACKAGES := clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-eabi mbpoll chromium openssl \
+                util-linux iproute2 xz-utils bc
 FUZZ_SECONDS ?= 60
 
 .PHONY: help setup system-deps venv firmware firmware-test firmware-fuzz firmware-cross \
