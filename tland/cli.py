@@ -36,6 +36,7 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "takeoff-landing": ("sim.experiments.takeoff_landing:takeoff_landing_main", "from the pad to 15 m and back"),
     "landing-mc": ("sim.experiments.monte_carlo:landing_mc_main", "Monte Carlo landings from 15 m"),
     "faults": ("sim.experiments.faults:faults_main", "fault scenarios: not-ready pad, dropouts, outliers, frozen camera"),
+    "sitl-flights": ("sim.sitl.flight:matrix_main", "the landing flights on real autopilots (SITL) and sim-fc, one table"),
 }
 
 BENCHES: dict[str, tuple[str, str]] = {

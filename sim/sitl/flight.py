@@ -489,5 +489,56 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if report.get("landed") else 1
 
 
+def matrix_specs(autopilots: list[str]) -> list[FlightSpec]:
+    """The flights of tests/sitl/test_flights.py's landing tests, for one table."""
+    out = []
+    for ap in autopilots:
+        for mode in ("own", "autopilot"):
+            out.append(FlightSpec(autopilot=ap, mode=mode))
+            out.append(FlightSpec(autopilot=ap, mode=mode, wind_mps=3.0, wind_from_deg=60.0, start_north_east_m=(3.0, 1.5),
+                                  takeoff_height_m=12.0, onboard_args=("--search-height", "10")))
+    return out
+
+
+def matrix_main(argv: list[str] | None = None) -> int:
+    """``tland experiment sitl-flights``: the landing flights on each autopilot, one table."""
+    p = argparse.ArgumentParser(prog="tland experiment sitl-flights", description=matrix_main.__doc__,
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--autopilot", action="append", choices=BACKENDS,
+                   help="repeatable (default: arducopter-sitl and sim-fc-ardupilot)")
+    p.add_argument("--out", default=str(Path("out") / "sitl-flights"), help="folder for the logs and reports")
+    p.add_argument("--json", action="store_true", help="stdout is one JSON document (the table goes to stderr)")
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    reports = []
+    specs = matrix_specs(a.autopilot or ["arducopter-sitl", "sim-fc-ardupilot"])
+    for i, spec in enumerate(specs):
+        print(f"[{i + 1}/{len(specs)}] {spec.autopilot} {spec.mode} wind {spec.wind_mps:g} m/s ...", file=sys.stderr, flush=True)
+        r = fly(spec, out / f"flight{i}") if in_private_netns() or spec.autopilot.startswith("sim-fc") else \
+            fly_isolated(spec, out / f"flight{i}")
+        reports.append(r)
+        print("   " + summary_line(r), file=sys.stderr, flush=True)
+    rows = ["| autopilot | mode | wind [m/s] | start [m] | landed | touchdown error [cm] | landing [s] | max descent [m/s] "
+            "| frame->LANDING_TARGET p50/p99 [ms] | frame->setpoint p50/p99 [ms] |", "|" + "---|" * 10]
+    for r in reports:
+        s = r["spec"]
+        lat = r.get("latency") or {}
+
+        def ms(k):
+            v = lat.get(k)
+            return f"{v:.1f}" if isinstance(v, (int, float)) and v == v else "-"
+
+        err = r.get("touchdown_error_m")
+        rows.append(f"| {s['autopilot']} | {s['mode']} | {s['wind_mps']:g} | {math.hypot(*s['start_north_east_m']):.1f} | "
+                    f"{'yes' if r['landed'] else 'no: ' + str(r['outcome'])} | {'%.1f' % (100 * err) if err is not None else '-'} | "
+                    f"{r.get('landing_s') or '-'} | {r.get('max_descent_mps') or '-'} | "
+                    f"{ms('frame_to_landing_target_p50_ms')}/{ms('frame_to_landing_target_p99_ms')} | "
+                    f"{ms('frame_to_setpoint_p50_ms')}/{ms('frame_to_setpoint_p99_ms')} |")
+    print("\n".join(rows), file=sys.stderr if a.json else sys.stdout)
+    if a.json:
+        print(json.dumps({"flights": reports}))
+    return 0 if all(r["landed"] for r in reports) else 1
+
+
 if __name__ == "__main__":
     raise SystemExit(main())
