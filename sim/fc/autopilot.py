@@ -505,7 +505,7 @@ class AutopilotLogic:
                 self._say(t, _CRITICAL, f"Failsafe: offboard lost, {target.value}")
                 self._set_mode(t, target, "offboard setpoints lost")
             elif (self.flavour is Autopilot.ARDUPILOT and self._guided_airborne and self._takeoff_alt_m is None
-                  and self._sp_t is not None and age > cfg.guided_timeout_s and not view.on_ground):
+                  and self._sp_t is not None and age > cfg.guided_timeout_s):
                 # only a velocity command that stopped coming times out (hovering after takeoff does not)
                 if cfg.loss_action is LossAction.LAND:
                     self._say(t, _CRITICAL, "Guided timeout: LAND")
