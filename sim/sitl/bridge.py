@@ -38,6 +38,8 @@ MSG_ATTITUDE = 30
 MSG_SYS_STATUS = 1
 MSG_EXTENDED_SYS_STATE = 245
 MSG_EKF_STATUS_REPORT = 193
+MSG_LOCAL_POSITION_NED = 32
+MSG_GPS_RAW_INT = 24
 EKF_POS_HORIZ_ABS = 16  # EKF_STATUS_FLAGS: a horizontal position estimate (GUIDED needs it to arm)
 
 
@@ -106,6 +108,9 @@ class SitlBridge:
         self.prearm_ok = False
         self.landed_state = 0
         self.ekf_flags = 0
+        self.local_ned_m: tuple[float, float, float] | None = None
+        """The autopilot's own estimate (LOCAL_POSITION_NED), logged beside the truth."""
+        self.gps_fix = -1
         self.counts: dict[str, int] = {}
         self.statustexts: list[tuple[float, int, str]] = []
         self.modes: list[tuple[float, str, bool]] = []
@@ -130,7 +135,8 @@ class SitlBridge:
         self._thread.start()
         self.wait(lambda: self.t_boot_s is not None or self.mode != "?", 30.0, "a first message from the autopilot")
         for msg_id, hz in ((MSG_SIM_STATE, 50.0), (MSG_ATTITUDE, 50.0), (MSG_SYS_STATUS, 2.0),
-                           (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_EKF_STATUS_REPORT, 2.0)):
+                           (MSG_EXTENDED_SYS_STATE, 5.0), (MSG_EKF_STATUS_REPORT, 2.0),
+                           (MSG_LOCAL_POSITION_NED, 10.0), (MSG_GPS_RAW_INT, 5.0)):
             self._conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / hz,
                                              0, 0, 0, 0, 0)
         self.wait(lambda: self.truth is not None, 30.0, "SIM_STATE (the simulator's true pose)")
@@ -159,9 +165,10 @@ class SitlBridge:
             time.sleep(0.02)
 
     # ------------------------------------------------------------------ commands
-    def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> None:
+    def set_param(self, name: str, value: float, timeout_s: float = 5.0, *, tol: float = 1e-3) -> None:
         self._conn.mav.param_set_send(1, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
-        self.wait(lambda: name in self.params and abs(self.params[name] - value) < 1e-3, timeout_s,
+        self.wait(lambda: name in self.params and abs(self.params[name] - value) <= max(tol, 1e-6 * abs(value)),
+                  timeout_s,
                   f"PARAM_VALUE {name} = {value:g}")
 
     def wait_armable(self, timeout_s: float) -> None:
@@ -229,6 +236,10 @@ class SitlBridge:
                 raw = bytes(msg.data)
                 payload = raw[10:10 + raw[1]] + bytes(22) if raw[:1] == b"\xfd" else b""
                 self.ekf_flags = int.from_bytes(payload[20:22], "little") if payload else 0
+        elif mtype == "LOCAL_POSITION_NED":
+            self.local_ned_m = (float(msg.x), float(msg.y), float(msg.z))
+        elif mtype == "GPS_RAW_INT":
+            self.gps_fix = int(msg.fix_type)
         elif mtype == "EXTENDED_SYS_STATE":
             self.landed_state = int(msg.landed_state)
         elif mtype == "PARAM_VALUE":
@@ -270,7 +281,8 @@ class SitlBridge:
                 "t_s": round(t, 3), "x_m": x, "y_m": y, "z_m": z, "vx_mps": vx, "vy_mps": vy, "vz_mps": float(msg.vd),
                 "x_latlon_m": x_ll, "y_latlon_m": y_ll,
                 "roll_rad": tr.roll_rad, "pitch_rad": tr.pitch_rad, "yaw_rad": yaw_p, "mode": self.mode,
-                "armed": self.armed, "landed_state": self.landed_state}) + "\n")
+                "armed": self.armed, "landed_state": self.landed_state, "ekf_ned_m": self.local_ned_m,
+                "gps_fix": self.gps_fix}) + "\n")
             self._truth_f.flush()
         if self._feed is not None and t >= self._next_frame_t and self.t_boot_s is not None:
             self._next_frame_t = t + 1.0 / self.camera_hz

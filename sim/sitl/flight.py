@@ -12,7 +12,11 @@ events, each on the truth or on tland's own events:
   MAVLink link goes silent both ways for ``cut_link_for_s`` (a radio out of range);
 - ``pad_off_in_approach``: when the approach starts (own: guidance phase ``approach``; autopilot:
   the switch to its landing mode) the pad's heating is switched off through its HTTP API;
-- ``interrupt_above_m``: SIGINT to tland once the true height passes it during the climb.
+- ``interrupt_above_m``: SIGINT to tland once the true height passes it during the climb;
+- ``gnss`` ``denied`` / ``offset`` (ArduCopter SITL): once the true height passes
+  ``gnss_fault_above_m``, the simulated GNSS is switched off (``SIM_GPS_DISABLE 1``) or made wrong
+  by a constant ``gnss_offset_north_east_m`` (``SIM_GPS_GLITCH_X``/``_Y``, degrees of latitude and
+  longitude); the report then has the largest horizontal distance from the pad centre (truth) after it.
 
 The report: tland's exit code, outcome and reason; touchdown error from the simulator's truth
 (horizontal distance of the vehicle from the pad centre once disarmed on the ground); landing
@@ -40,6 +44,7 @@ from pathlib import Path
 
 NETNS_ENV = "TLAND_IN_NETNS"
 BACKENDS = ("arducopter-sitl", "px4-sitl", "sim-fc-ardupilot", "sim-fc-px4")
+GNSS_STATES = ("on", "denied", "offset")
 COMPANION_PROXY_PORT = 15762
 SETTLE_AFTER_EXIT_S = 3.0
 
@@ -66,6 +71,10 @@ class FlightSpec:
     interrupt_above_m: float | None = None
     stop_after_pad_off_s: float | None = None
     """SIGINT to tland this many simulated seconds after the pad was switched off."""
+    gnss: str = "on"
+    """``on``, ``denied`` (switched off) or ``offset`` (wrong by ``gnss_offset_north_east_m``)."""
+    gnss_fault_above_m: float = 13.0
+    gnss_offset_north_east_m: tuple[float, float] = (20.0, 0.0)
     onboard_args: tuple[str, ...] = ()
     params: dict[str, float] = field(default_factory=dict)
     timeout_s: float = 300.0
@@ -79,6 +88,10 @@ class FlightSpec:
             raise ValueError(f"mode must be own or autopilot, got {self.mode!r}")
         if not self.speed > 0 or not self.boot_speedup > 0:
             raise ValueError("speed and boot_speedup must be > 0")
+        if self.gnss not in GNSS_STATES:
+            raise ValueError(f"gnss must be one of {', '.join(GNSS_STATES)}, got {self.gnss!r}")
+        if self.gnss != "on" and self.autopilot != "arducopter-sitl":
+            raise ValueError(f"gnss {self.gnss} is scripted for arducopter-sitl only, not {self.autopilot}")
 
 
 def _tland() -> list[str]:
@@ -104,6 +117,18 @@ def _truth_rows(path: Path) -> list[dict]:
         except ValueError:
             continue
     return rows
+
+
+def _gnss_metrics(rows: list[dict], t_fault_s: float | None) -> dict:
+    """After the GNSS fault (truth): the largest horizontal distance from the pad centre and from
+    where the vehicle was when it happened."""
+    after = [r for r in rows if t_fault_s is not None and r["t_s"] >= t_fault_s]
+    if not after:
+        return {}
+    x0, y0 = after[0]["x_m"], after[0]["y_m"]
+    return {"gnss_fault_height_m": round(-after[0]["z_m"], 2),
+            "max_excursion_after_gnss_fault_m": round(max(math.hypot(r["x_m"], r["y_m"]) for r in after), 3),
+            "max_drift_after_gnss_fault_m": round(max(math.hypot(r["x_m"] - x0, r["y_m"] - y0) for r in after), 3)}
 
 
 def _metrics(rows: list[dict]) -> dict:
@@ -275,6 +300,25 @@ class Flight:
             self.marks["interrupt_height_m"] = h
             self.notes.append(f"SIGINT to tland at {h:.2f} m during the climb")
 
+        if (s.gnss != "on" and self.bridge is not None and "gnss_fault" not in self.marks and h is not None
+                and h > s.gnss_fault_above_m):
+            self._gnss_fault(h)
+
+    def _gnss_fault(self, h: float) -> None:
+        from sim.sitl.bridge import EARTH_RADIUS_M
+
+        s = self.spec
+        self.marks["gnss_fault"] = self._sim_now()
+        if s.gnss == "denied":
+            self.bridge.set_param("SIM_GPS_DISABLE", 1)
+            self.notes.append(f"GNSS switched off (SIM_GPS_DISABLE 1) at {h:.2f} m")
+        else:
+            n, e = s.gnss_offset_north_east_m
+            lat0 = math.radians(self.pad_info.site.lat_deg)
+            self.bridge.set_param("SIM_GPS_GLITCH_X", math.degrees(n / EARTH_RADIUS_M), tol=1e-9)
+            self.bridge.set_param("SIM_GPS_GLITCH_Y", math.degrees(e / (EARTH_RADIUS_M * math.cos(lat0))), tol=1e-9)
+            self.notes.append(f"GNSS wrong by {n:g} m north, {e:g} m east (SIM_GPS_GLITCH_X/Y) from {h:.2f} m")
+
     def _sim_now(self) -> float:
         if self.bridge is not None and self.bridge.t_boot_s is not None:
             return self.bridge.t_boot_s
@@ -329,6 +373,7 @@ class Flight:
             "landed": res.get("outcome") == "landed",
             "landing_s": round(end["t_s"] - land["t_s"], 2) if land and end else None,
             **_metrics(rows),
+            **_gnss_metrics(rows, self.marks.get("gnss_fault")),
             "latency": res.get("latency"),
             "frames": res.get("frames"), "fixes": res.get("fixes"), "vision_reasons": res.get("vision_reasons"),
             "sent": res.get("sent"),
@@ -422,7 +467,7 @@ def fly_isolated(spec: FlightSpec, workdir: Path, *, timeout_s: float | None = N
 
 def spec_from_json(text: str) -> FlightSpec:
     d = json.loads(text)
-    for k in ("start_north_east_m", "onboard_args"):
+    for k in ("start_north_east_m", "onboard_args", "gnss_offset_north_east_m"):
         if k in d:
             d[k] = tuple(d[k])
     return FlightSpec(**d)
@@ -431,10 +476,14 @@ def spec_from_json(text: str) -> FlightSpec:
 def summary_line(r: dict) -> str:
     s = r["spec"]
     err = r.get("touchdown_error_m")
+    gnss = s.get("gnss", "on")
+    exc = r.get("max_excursion_after_gnss_fault_m")
+    tail = f"  GNSS {gnss}" + (f", max excursion after {100 * exc:.1f} cm" if exc is not None else "")
     return (f"{s['autopilot']:16s} {s['mode']:9s} wind {s['wind_mps']:3.1f} m/s start "
             f"({s['start_north_east_m'][0]:+.1f},{s['start_north_east_m'][1]:+.1f}) m: {r['outcome'] or 'no result':8s} "
             f"touchdown error {'%.1f cm' % (100 * err) if err is not None else '-':>8s}  landing "
-            f"{r.get('landing_s') or '-'} s  max descent {r.get('max_descent_mps') or '-'} m/s  wall {r['wall_s']} s")
+            f"{r.get('landing_s') or '-'} s  max descent {r.get('max_descent_mps') or '-'} m/s  wall {r['wall_s']} s"
+            + (tail if gnss != "on" else ""))
 
 
 def explain(r: dict) -> str:
@@ -458,6 +507,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wind-from", type=float, default=90.0, help="wind direction it blows from [deg]")
     p.add_argument("--start", default="0,0", help="start position north,east of the pad centre [m]")
     p.add_argument("--speed", type=float, default=1.0, help="simulation speed-up (tland and the autopilot)")
+    p.add_argument("--gnss", choices=GNSS_STATES, default="on",
+                   help="GNSS from --gnss-fault-above on: on, denied (SIM_GPS_DISABLE) or offset (20 m north)")
+    p.add_argument("--gnss-fault-above", type=float, default=13.0, help="true height of the GNSS fault [m]")
+    p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="one more autopilot parameter at boot (repeatable), e.g. --param VISO_TYPE=1")
     p.add_argument("--onboard-arg", action="append", default=[], metavar="ARG",
                    help="one more argument for tland onboard (repeatable), e.g. --onboard-arg=--search-height=10")
     p.add_argument("--workdir", help="folder for logs (default: a new temporary folder)")
@@ -474,7 +528,8 @@ def main(argv: list[str] | None = None) -> int:
         n, e = (float(v) for v in a.start.split(","))
         spec = FlightSpec(autopilot=a.autopilot, mode=a.mode, takeoff_height_m=a.height, wind_mps=a.wind,
                           wind_from_deg=a.wind_from, start_north_east_m=(n, e), speed=a.speed,
-                          onboard_args=tuple(a.onboard_arg))
+                          onboard_args=tuple(a.onboard_arg), gnss=a.gnss, gnss_fault_above_m=a.gnss_fault_above,
+                          params={k: float(v) for k, v in (kv.split("=", 1) for kv in a.param)})
     workdir = Path(a.workdir) if a.workdir else Path(tempfile.mkdtemp(prefix="tland-flight-"))
     print(f"flight logs in {workdir}", file=sys.stderr)
     if in_private_netns() or spec.autopilot.startswith("sim-fc"):
