@@ -569,8 +569,13 @@ def matrix_main(argv: list[str] | None = None) -> int:
     specs = matrix_specs(a.autopilot or ["arducopter-sitl", "sim-fc-ardupilot"])
     for i, spec in enumerate(specs):
         print(f"[{i + 1}/{len(specs)}] {spec.autopilot} {spec.mode} wind {spec.wind_mps:g} m/s ...", file=sys.stderr, flush=True)
-        r = fly(spec, out / f"flight{i}") if in_private_netns() or spec.autopilot.startswith("sim-fc") else \
-            fly_isolated(spec, out / f"flight{i}")
+        try:
+            r = fly(spec, out / f"flight{i}") if in_private_netns() or spec.autopilot.startswith("sim-fc") else \
+                fly_isolated(spec, out / f"flight{i}")
+        except RuntimeError as exc:  # a flight that could not run is a row of the table, not the end
+            r = {"spec": asdict(spec), "landed": False, "outcome": f"not flown: {str(exc).splitlines()[0]}",
+                 "reason": str(exc), "wall_s": 0.0}
+            print(f"   not flown: {exc}", file=sys.stderr, flush=True)
         reports.append(r)
         print("   " + summary_line(r), file=sys.stderr, flush=True)
     rows = ["| autopilot | mode | wind [m/s] | start [m] | landed | touchdown error [cm] | landing [s] | max descent [m/s] "
