@@ -95,8 +95,9 @@ class OnboardConfig:
     """Wall seconds to wait for the pad to become READY before giving up."""
     heartbeat_timeout_s: float = 20.0
     """Simulated seconds to wait for the autopilot's first HEARTBEAT."""
-    stream_timeout_s: float = 5.0
-    """Simulated seconds for every requested telemetry message to arrive once."""
+    stream_timeout_s: float = 45.0
+    """Simulated seconds for every requested telemetry message to arrive once (PX4 sends ATTITUDE
+    only once its estimator runs, ~31 s after boot)."""
     armable_timeout_s: float = 90.0
     """Simulated seconds to wait for the autopilot's pre-arm checks before arming."""
     liftoff_timeout_s: float = 30.0
