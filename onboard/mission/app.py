@@ -38,7 +38,7 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self.out = out
         self.err = err
         self.clock = ScaledClock(cfg.speed)
-        self.reporter = Reporter(out, self.clock)
+        self.reporter = Reporter(out, self.clock, err)
         self.emit = self.reporter.emit
         self._stop = threading.Event()
         self._stop_reason = "stop requested"
