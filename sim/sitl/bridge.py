@@ -116,6 +116,8 @@ class SitlBridge:
         self.modes: list[tuple[float, str, bool]] = []
         self.params: dict[str, float] = {}
         self.frames = 0
+        self.camera_paused = False
+        """True: no frames are published (a camera that died, a lens covered)."""
         self._next_frame_t = 0.0
         self._next_truth_t = 0.0
         self._speed_probe: tuple[float, float] | None = None
@@ -284,7 +286,7 @@ class SitlBridge:
                 "armed": self.armed, "landed_state": self.landed_state, "ekf_ned_m": self.local_ned_m,
                 "gps_fix": self.gps_fix}) + "\n")
             self._truth_f.flush()
-        if self._feed is not None and t >= self._next_frame_t and self.t_boot_s is not None:
+        if self._feed is not None and t >= self._next_frame_t and self.t_boot_s is not None and not self.camera_paused:
             self._next_frame_t = t + 1.0 / self.camera_hz
             self._feed.publish(VehiclePose(x_m=x, y_m=y, z_m=z, roll_rad=tr.roll_rad, pitch_rad=tr.pitch_rad,
                                            yaw_rad=yaw_p), t_exposure_s=t)

@@ -69,6 +69,8 @@ class FlightSpec:
     cut_link_for_s: float = 30.0
     pad_off_in_approach: bool = False
     interrupt_above_m: float | None = None
+    camera_off_in_approach: bool = False
+    """The camera stops delivering frames when the approach starts (real autopilots only)."""
     stop_after_pad_off_s: float | None = None
     """SIGINT to tland this many simulated seconds after the pad was switched off."""
     gnss: str = "on"
@@ -288,6 +290,11 @@ class Flight:
                 self.marks["pad_off"] = self._sim_now()
                 self.notes.append(f"pad heating switched off at {h if h is not None else float('nan'):.2f} m "
                                   f"(HTTP {r.status_code})")
+        if (s.camera_off_in_approach and self.bridge is not None and "camera_off" not in self.marks
+                and ob.find(lambda e: e.get("event") == "phase" and e.get("to") == "approach")):
+            self.bridge.camera_paused = True
+            self.marks["camera_off"] = self._sim_now()
+            self.notes.append(f"camera frames stopped at {h if h is not None else float('nan'):.2f} m")
         if (s.stop_after_pad_off_s is not None and "pad_off" in self.marks and "stop" not in self.marks
                 and self._sim_now() - self.marks["pad_off"] >= s.stop_after_pad_off_s):
             ob.signal(signal.SIGINT)

@@ -87,3 +87,21 @@ def test_ctrl_c_mid_climb_commands_a_hold_and_releases_the_pad(flight, autopilot
     assert after["max_height_m"] < r["marks"]["interrupt_height_m"] + 1.5, explain(r)
     assert after["min_height_m"] > 2.0, explain(r)
     assert r["pad_session_released"], explain(r)
+
+
+@pytest.mark.slow
+def test_a_camera_that_dies_mid_approach_ends_in_a_commanded_hold_below_the_ceiling(flight):
+    """The runaway seen before: re-acquire climbs on an estimate blind for over 70 s took the vehicle
+    from 5 m to 74.5 m. Now the climbs stop at the ceiling and a blind estimate ends the mission in
+    the exit action (BRAKE) after max_blind_s (30 s)."""
+    takeoff_m = 8.0
+    ceiling_m = takeoff_m + 5.0
+    r = flight(autopilot="arducopter-sitl", takeoff_height_m=takeoff_m, camera_off_in_approach=True,
+               observe_after_exit_s=3.0, timeout_s=240.0)
+    assert "camera_off" in r["marks"], explain(r)
+    assert r["outcome"] == "failsafe" and "blind" in r["reason"], explain(r)
+    assert any(e["event"] == "exit_action" and e.get("mode") == "BRAKE" for e in r["events"]), explain(r)
+    assert r["max_height_m"] <= ceiling_m + 0.5, explain(r)
+    after = r["truth_after_exit"]
+    assert after["armed"] and after["mode"] == "BRAKE" and after["max_height_m"] <= ceiling_m + 0.5, explain(r)
+    assert not r["landed"], explain(r)
