@@ -19,6 +19,10 @@ from onboard.perception_types import DetectionMode
 from protocol.messages import Marker, Polarity
 
 
+EDGE_PAD_PX = 6
+"""Replicated pixels added on each side where a crop meets the frame edge."""
+
+
 def side_lengths(pts: np.ndarray) -> np.ndarray:
     """Lengths of the four sides of a (4, 2) quadrilateral."""
     d = pts - pts[[3, 0, 1, 2]]
@@ -49,13 +53,16 @@ class ArucoSearch:
     def find(self, img: np.ndarray, blobs: list[Blob], is_plate: list[bool], mode: DetectionMode,
              plate_edge: float) -> np.ndarray | None:
         """The marker's corners (frame pixels, OpenCV's order) around the plate candidates (at
-        most two, heaviest first; in ArUco mode the largest blob, else the full frame), or None."""
+        most two, heaviest first; in ArUco mode the largest blob, else the full frame), or None.
+        A clipped blob is a candidate only where ``is_plate`` says it can hold the marker."""
         c = self.config
         W, H = self.width_px, self.height_px
         boxes: list[tuple[int, int, int, int]] = []
         plates = [b for b, p in zip(blobs, is_plate) if p]
         if mode is DetectionMode.ARUCO:
-            plates = sorted(blobs, key=lambda b: -b.edge_px)[:1] if blobs else []
+            # close up the largest component (a clipped one only when it can hold the marker)
+            usable = [b for b, p in zip(blobs, is_plate) if p or not b.clipped]
+            plates = sorted(usable, key=lambda b: -b.edge_px)[:1]
         for b in sorted(plates, key=lambda b: -b.mass)[:2]:
             bx0, by0, bx1, by1 = b.box
             cx, cy = 0.5 * (bx0 + bx1), 0.5 * (by0 + by1)
@@ -65,7 +72,13 @@ class ArucoSearch:
             boxes.append((0, 0, W, H))
         for (bx0, by0, bx1, by1) in boxes:
             crop = img[by0:by1, bx0:bx1].astype(np.float32)
-            corners = self.in_crop(crop, bx0, by0)
+            # a crop cut by the frame edge: repeat the edge pixels, so a marker close to the edge
+            # keeps OpenCV's distance to the border and its outer edge a bright side to refine on
+            pl, pt = (EDGE_PAD_PX if bx0 == 0 else 0), (EDGE_PAD_PX if by0 == 0 else 0)
+            pr, pb = (EDGE_PAD_PX if bx1 == W else 0), (EDGE_PAD_PX if by1 == H else 0)
+            if pl or pt or pr or pb:
+                crop = cv2.copyMakeBorder(crop, pt, pb, pl, pr, cv2.BORDER_REPLICATE)
+            corners = self.in_crop(crop, bx0 - pl, by0 - pt)
             if corners is not None:
                 return corners
         return None

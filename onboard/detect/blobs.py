@@ -7,8 +7,10 @@
    window's median. The noise sigma is a MAD estimate (of the window, or of the whole frame from a
    sparse grid of neighbour differences when several small windows are searched).
 4. Blobs: ``s > thr``, outer contours (a plate's inner cells are not candidates of their own), a
-   size gate (``max_edge_px``, from the height prior), components cut by the window edge dropped,
-   and an intensity-weighted sub-pixel centroid (pixels above ``wthr``) over each component's box.
+   size gate (``max_edge_px``, from the height prior), and an intensity-weighted sub-pixel
+   centroid (pixels above ``wthr``) over each component's box. A component cut by the window edge
+   is reported with ``clipped=True`` and only its box centre: it never contributes a point (its
+   centroid would be biased), but a clipped plate may still hold a whole ArUco marker.
    The native kernel (onboard/detect/_native/blobs.c) and :func:`components_py` give the same blobs.
 """
 
@@ -28,13 +30,15 @@ except ImportError:  # pragma: no cover - a machine without a C compiler at inst
 
 @dataclass
 class Blob:
-    """One candidate in frame pixels: sub-pixel centre, box, box edge and signal mass."""
+    """One candidate in frame pixels: sub-pixel centre, box, box edge and signal mass; ``clipped``:
+    cut by the window edge (box centre and box area only; never a point, only an ArUco crop)."""
 
     u: float
     v: float
     box: tuple[int, int, int, int]  # x0, y0, x1, y1 (exclusive)
     edge_px: int
     mass: float
+    clipped: bool = False
 
 
 def median(a: np.ndarray) -> float:
@@ -87,8 +91,8 @@ def components(sig: np.ndarray, thr: float, wthr: float, x0: int, y0: int, max_e
     if native and _native_blobs is not None:
         found = _native_blobs.components(sig, float(thr), float(wthr), float(max_edge_px or 0.0), centroids,
                                          max_components)
-        return [Blob(u + x0, v + y0, (bx0 + x0, by0 + y0, bx1 + x0, by1 + y0), e, m)
-                for u, v, bx0, by0, bx1, by1, e, m in found]
+        return [Blob(u + x0, v + y0, (bx0 + x0, by0 + y0, bx1 + x0, by1 + y0), e, m, cl)
+                for u, v, bx0, by0, bx1, by1, e, m, cl in found]
     return components_py(sig, thr, wthr, x0, y0, max_edge_px, centroids, max_components=max_components)
 
 
@@ -105,8 +109,9 @@ def components_py(sig: np.ndarray, thr: float, wthr: float, x0: int, y0: int, ma
     hh, ww = sig.shape
     bx, by, bw, bh = st[:, 0], st[:, 1], st[:, 2], st[:, 3]
     edge = np.maximum(bw, bh)
-    # cut by the frame or window edge: the centroid would be biased
-    keep = (bx > 0) & (by > 0) & (bx + bw < ww) & (by + bh < hh) if centroids else np.ones(len(st), bool)
+    # cut by the frame or window edge: the centroid would be biased, so only the box is reported
+    clipped = ~((bx > 0) & (by > 0) & (bx + bw < ww) & (by + bh < hh))
+    keep = np.ones(len(st), bool)
     if max_edge_px is not None:
         keep &= edge <= max_edge_px
     idx = np.flatnonzero(keep)
@@ -125,8 +130,9 @@ def components_py(sig: np.ndarray, thr: float, wthr: float, x0: int, y0: int, ma
                or (be > 2 * e and bx0 <= cx <= bx1 and by0 <= cy <= by1) for bx0, by0, bx1, by1, be in boxes):
             continue
         boxes.append((x, y, x + w, y + h, e))
-        if not centroids:
-            out.append(Blob(cx + x0 - 0.5, cy + y0 - 0.5, (x + x0, y + y0, x + w + x0, y + h + y0), e, float(w * h)))
+        if not centroids or clipped[k]:
+            out.append(Blob(cx + x0 - 0.5, cy + y0 - 0.5, (x + x0, y + y0, x + w + x0, y + h + y0), e, float(w * h),
+                            bool(clipped[k])))
             continue
         ex0, ey0 = max(0, x - 2), max(0, y - 2)
         ex1, ey1 = min(ww, x + w + 2), min(hh, y + h + 2)

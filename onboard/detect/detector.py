@@ -14,10 +14,11 @@ Stages (numbered in the code, each timed into ``Detection.timings_s``):
    (8-32 px), so the plate does not lift its own background close up and ground texture is
    followed far away; the noise sigma is a MAD estimate;
 4. blobs: ``s > threshold_sigma * sigma``, outer contours, a size gate from the height prior
-   (marker size x focal length / height), components cut by the window edge dropped, and an
-   intensity-weighted sub-pixel centroid over each component's box;
+   (marker size x focal length / height), and an intensity-weighted sub-pixel centroid over each
+   component's box; one rule in every mode: a component cut by the window edge never contributes
+   a point (it is only a place to look for the marker, stage 5);
 5. ArUco: OpenCV's ``cv2.aruco.ArucoDetector`` on an 8-bit crop around the plate candidate (or the
-   lock), restricted to the pad's dictionary and id, inverted markers enabled for cold polarity;
+   lock; a candidate cut by the image edge too, when its visible part can hold the marker), restricted to the pad's dictionary and id, inverted markers enabled for cold polarity;
    corners re-fitted from the marker's whole outer edges (onboard.detect.aruco) and checked to be
    a square of the right size on the pad plane;
 6. projection of all candidates to the stabilized frame (eq. 1-4, each ray cut with the pad plane);
@@ -268,6 +269,14 @@ class PadDetector:
             if sum((b[2] - b[0]) * (b[3] - b[1]) for b in boxes) < 0.5 * (x1 - x0) * (y1 - y0):
                 self._lock_marker_boxes = boxes
 
+    @staticmethod
+    def _can_hold_marker(b: Blob, marker_edge_px: float, max_edge_px: float) -> bool:
+        """A clipped plate candidate is searched when its visible part can hold the marker's whole
+        quad (the heated margin may be cut, the marker's black border not) and it is not larger
+        than a plate."""
+        bx0, by0, bx1, by1 = b.box
+        return min(bx1 - bx0, by1 - by0) >= 0.9 * marker_edge_px and b.edge_px <= max_edge_px
+
     def _detect_in(self, img: np.ndarray, h: float, roll: float, pitch: float, t_s: float, mode: DetectionMode,
                    timings: dict[str, float], wins: list[tuple[int, int, int, int]], used_roi: bool) -> Detection:
         c = self.config
@@ -278,6 +287,7 @@ class PadDetector:
         plate_edge = (self._plate.outer_size_m if self._plate is not None else 0.12) * f / h
         max_edge = max(blob_edge, plate_edge) * tol_size + 3
         blobs: list[Blob] = []
+        clipped: list[Blob] = []
         sigma_frame = noise_sigma(img) if len(wins) > 1 else None
         # background tiles about twice the plate: small enough to follow ground texture far away,
         # big enough that the plate does not lift its own background close up
@@ -294,22 +304,26 @@ class PadDetector:
             ts = time.perf_counter()
             found = components(sig, thr, max(c.weight_sigma * sigma, 0.5 * c.min_threshold), x0, y0,
                                max_edge_px=None if mode is DetectionMode.ARUCO else max_edge,
-                               centroids=mode is not DetectionMode.ARUCO, max_components=c.max_components, native=c.native)
+                               max_components=c.max_components, native=c.native)
             for b in found:  # windows may overlap: keep one copy of each blob
-                if not any(abs(b.u - o.u) < 1.0 and abs(b.v - o.v) < 1.0 for o in blobs):
-                    blobs.append(b)
+                if not any(abs(b.u - o.u) < 1.0 and abs(b.v - o.v) < 1.0 for o in blobs + clipped):
+                    (clipped if b.clipped else blobs).append(b)
             timings["blobs"] = timings.get("blobs", 0.0) + time.perf_counter() - ts
+        # one edge rule for every mode: a component cut by the window edge is never a point
+        # (its centre would be biased); it is only a place to look for the marker
         is_plate = [plate_edge / tol_size - 2 <= b.edge_px <= plate_edge * tol_size + 3 for b in blobs]
         is_blob = [b.edge_px <= blob_edge * tol_size + 3 for b in blobs]
         cand_px = np.array([[b.u, b.v] for b in blobs]).reshape(-1, 2)
         base["n_candidates"] = len(blobs)
         base["candidates_px"] = cand_px
 
-        # 5. ArUco
+        # 5. ArUco (on plate candidates; a clipped one whose visible part can hold the marker too)
         aruco_corners: np.ndarray | None = None
         if mode in (DetectionMode.ARUCO, DetectionMode.MIXED) and self._aruco is not None:
             ts = time.perf_counter()
-            aruco_corners = self._aruco.find(img, blobs, is_plate, mode, plate_edge)
+            marker_edge = self._plate.size_m * f / h if self._plate is not None else 0.0
+            holds = [self._can_hold_marker(b, marker_edge, plate_edge * tol_size + 3) for b in clipped]
+            aruco_corners = self._aruco.find(img, blobs + clipped, is_plate + holds, mode, plate_edge)
             timings["aruco"] = timings.get("aruco", 0.0) + time.perf_counter() - ts
 
         # 6. projection to S

@@ -5,8 +5,9 @@
  * 2-core embedded computer that loop costs more than the pixels. Here:
  *
  *   1. binary = sig > thr, labelled 8-connected (two raster passes, union-find);
- *   2. per component its box; a component cut by the window edge is dropped when centroids are
- *      wanted (its centroid would be biased); boxes larger than max_edge are dropped;
+ *   2. per component its box; a component cut by the window edge is flagged clipped: it is still
+ *      reported (a plate cut by the image border may hold a whole ArUco marker) but never gets a
+ *      centroid (it would be biased), so it is never a point; boxes larger than max_edge are dropped;
  *   3. components by decreasing box edge (stable in raster order of their first pixel); one whose
  *      box lies inside the box of a larger component (kept or gated out) is dropped: the plate's
  *      inner cells inside its heated margin ring, which findContours' RETR_EXTERNAL leaves out;
@@ -15,9 +16,10 @@
  *      weighing sig (other components' pixels in that patch included, as in the Python path).
  *
  * components(sig, thr, wthr, max_edge, centroids, max_components) -> list of
- *     (u, v, x0, y0, x1, y1, edge, mass)     window pixel coordinates, box end exclusive
+ *     (u, v, x0, y0, x1, y1, edge, mass, clipped)     window pixel coordinates, box end exclusive
  * sig: C-contiguous 2-D float32 buffer (numpy array). max_edge <= 0: no size gate.
- * Without centroids (u, v) is the box centre in pixel-centre coordinates and mass the box area.
+ * Without centroids, and for a clipped component, (u, v) is the box centre in pixel-centre
+ * coordinates and mass the box area.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -207,8 +209,6 @@ pass_done:;
     for (int32_t c = 0; c < ncomp; ++c) {
         const Comp *k = &comp[c];
         const int32_t w = k->x1 - k->x0 + 1, h = k->y1 - k->y0 + 1, e = w > h ? w : h;
-        if (centroids && (k->x0 <= 0 || k->y0 <= 0 || k->x1 + 1 >= ww || k->y1 + 1 >= hh))
-            continue;
         if (max_edge > 0 && e > max_edge)
             continue;
         order[nord].edge = e;
@@ -245,8 +245,9 @@ pass_done:;
         if (inner)
             continue;
         kept[nkept++] = order[i].idx;
+        const int clipped = k->x0 <= 0 || k->y0 <= 0 || k->x1 + 1 >= ww || k->y1 + 1 >= hh;
         double u, v, mass;
-        if (!centroids) {
+        if (!centroids || clipped) {
             u = cx - 0.5;
             v = cy - 0.5;
             mass = (double)w * h;
@@ -274,8 +275,8 @@ pass_done:;
             v = my / m;
             mass = m;
         }
-        PyObject *t = Py_BuildValue("(ddiiiiid)", u, v, (int)k->x0, (int)k->y0, (int)(k->x1 + 1), (int)(k->y1 + 1),
-                                    (int)e, mass);
+        PyObject *t = Py_BuildValue("(ddiiiiidO)", u, v, (int)k->x0, (int)k->y0, (int)(k->x1 + 1), (int)(k->y1 + 1),
+                                    (int)e, mass, clipped ? Py_True : Py_False);
         if (t == NULL || PyList_Append(out, t) != 0) {
             Py_XDECREF(t);
             Py_CLEAR(out);
@@ -302,8 +303,9 @@ done:
 static PyMethodDef methods[] = {
     {"components", (PyCFunction)(void (*)(void))components, METH_VARARGS | METH_KEYWORDS,
      "components(sig, thr, wthr, max_edge, centroids, max_components) -> list of "
-     "(u, v, x0, y0, x1, y1, edge, mass): 8-connected components of sig > thr with boxes and "
-     "intensity-weighted centroids (see onboard/detect/_native/blobs.c)."},
+     "(u, v, x0, y0, x1, y1, edge, mass, clipped): 8-connected components of sig > thr with boxes "
+     "and intensity-weighted centroids; clipped = cut by the window edge, box centre only "
+     "(see onboard/detect/_native/blobs.c)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -43,6 +43,7 @@ def test_native_and_python_find_the_same_blobs_on_rendered_frames(native, camera
         assert len(a) >= 1
         ka, kb = _key(a), _key(b)
         assert [x[2:] for x in ka] == [x[2:] for x in kb]
+        assert [q.clipped for q in sorted(a, key=lambda q: q.box)] == [q.clipped for q in sorted(b, key=lambda q: q.box)]
         for p, q in zip(ka, kb):
             assert abs(p[0] - q[0]) < 2e-3 and abs(p[1] - q[1]) < 2e-3
 
@@ -67,12 +68,52 @@ def test_the_size_gate_and_the_window_edge(native):
     _square(sig, 0, 10, 6, 9.0)        # cut by the left edge
     _square(sig, 20, 20, 12, 9.0)      # too big for max_edge 10
     _square(sig, 40, 40, 4, 9.0)
-    with_c = native.components(sig, 5.0, 1.0, 10.0, True, 64)
-    assert [t[2:6] for t in with_c] == [(40, 40, 44, 44)]
-    without = native.components(sig, 5.0, 1.0, 10.0, False, 64)
-    assert sorted(t[2:6] for t in without) == [(0, 10, 6, 16), (40, 40, 44, 44)]
-    u, v, *_, edge, mass = [t for t in without if t[2] == 40][0]
+    for centroids in (True, False):
+        out = native.components(sig, 5.0, 1.0, 10.0, centroids, 64)
+        assert sorted((t[2:6], t[8]) for t in out) == [((0, 10, 6, 16), True), ((40, 40, 44, 44), False)]
+        u, v, *_, edge, mass, _clipped = [t for t in out if t[2] == 0][0]
+        assert (u, v, edge, mass) == (2.5, 12.5, 6, 36.0)  # clipped: box centre and area, never a centroid
+    u, v, *_, edge, mass, _clipped = [t for t in native.components(sig, 5.0, 1.0, 10.0, False, 64) if t[2] == 40][0]
     assert (u, v, edge, mass) == (41.5, 41.5, 4, 16.0)  # box centre in pixel-centre coordinates
+
+
+# a 5 px blob cut by each border, a 9 px one cut by a corner, and one whole blob
+CLIPPED_AT = {"left": (0, 20), "top": (20, 0), "right": (57, 30), "bottom": (30, 57)}
+
+
+@pytest.mark.parametrize("border", sorted(CLIPPED_AT))
+@pytest.mark.parametrize("path", ["native", "python"])
+def test_a_blob_clipped_by_any_border_is_flagged_and_has_no_centroid(native, border, path):
+    sig = np.zeros((60, 60), np.float32)
+    x, y = CLIPPED_AT[border]
+    _square(sig, x, y, 5, 9.0)
+    sig[y + 1, min(x + 3, 59)] = 30.0     # would pull a centroid off the box centre
+    _square(sig, 40, 10, 4, 9.0)
+    find = components if path == "native" else components_py
+    out = find(sig, 5.0, 1.0, 100, 200, 20.0, True)
+    cut = [b for b in out if b.clipped]
+    whole = [b for b in out if not b.clipped]
+    assert len(cut) == 1 and len(whole) == 1
+    bx0, by0, bx1, by1 = cut[0].box
+    assert (cut[0].u, cut[0].v) == (0.5 * (bx0 + bx1) - 0.5, 0.5 * (by0 + by1) - 0.5)
+    assert whole[0].box == (140, 210, 144, 214)
+
+
+def test_native_and_python_agree_on_clipped_blobs(native):
+    rng = np.random.default_rng(5)
+    n_clipped = 0
+    for _ in range(20):
+        sig = rng.normal(0.0, 1.0, (70, 90)).astype(np.float32)
+        for _k in range(8):
+            x, y, e = int(rng.integers(-4, 88)), int(rng.integers(-4, 68)), int(rng.integers(2, 9))
+            sig[max(0, y):y + e, max(0, x):x + e] += 12.0
+        a = components(sig, 5.0, 2.0, 3, 4, 30.0, True)
+        b = components_py(sig, 5.0, 2.0, 3, 4, 30.0, True)
+        ka = sorted((round(q.u, 3), round(q.v, 3), q.box, q.edge_px, q.clipped) for q in a)
+        kb = sorted((round(q.u, 3), round(q.v, 3), q.box, q.edge_px, q.clipped) for q in b)
+        assert ka == kb
+        n_clipped += sum(q.clipped for q in a)
+    assert n_clipped >= 10
 
 
 def test_centroid_is_intensity_weighted_and_sub_pixel(native):
