@@ -258,7 +258,7 @@ class Px4Bridge(SitlBridge):
                 "armed": self.armed, "landed_state": self.landed_state, "vn_mps": vn, "ve_mps": ve,
                 "px4_local_ned": self.px4_local}) + "\n")
             self._truth_f.flush()
-        if self._feed is not None and t >= self._next_frame_t:
+        if self._feed is not None and t >= self._next_frame_t and not self.camera_paused:
             self._next_frame_t = t + 1.0 / self.camera_hz
             with self._lock:
                 if self._frame_pose is not None:
