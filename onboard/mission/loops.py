@@ -21,6 +21,7 @@ or blind for ``max_blind_s`` while tland flies.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections import deque
 
@@ -34,6 +35,12 @@ from onboard.mission.status import status_line
 
 RADAR_MAX_AGE_S = 0.5
 BLIND_WARNING_S = 5.0
+MAV_CMD_SET_EKF_SOURCE_SET = 42007  # ardupilotmega.xml (not in the common dialect); param1 = set 1..3
+EXTNAV_SOURCE_SET = 2
+"""The ArduPilot EKF source set whose horizontal position is ExternalNav (EK3_SRC2_*)."""
+EXTNAV_AFTER_FIXES = 10
+"""Vision positions sent (~1 s at the camera rate) before tland asks for that source set."""
+VISION_TILT_VAR_RAD2 = 0.02 ** 2
 
 
 def attitude_at(hist: deque, t: float) -> tuple[float, float, float] | None:
@@ -130,6 +137,57 @@ class RealtimeLoops:
             return
         self.latency.frame_to_landing_target_s.append(self.clock() - t_cap)
 
+    # ------------------------------------------------------------------ external navigation
+    _vision_sent = 0
+    _extnav_asked = False
+
+    def _send_vision_position(self, t: float, t_cap: float, meas, att) -> None:
+        """One VISION_POSITION_ESTIMATE per fused fix (``--vision-position``): the autopilot's
+        estimator runs on it where GNSS is denied or wrong (onboard/README.md, GNSS-denied set-up).
+
+        Frame: north-east-down centred on the pad, so that it agrees with the autopilot's compass
+        heading (ArduPilot's MAVLink visual odometry applies no yaw alignment of its own):
+        ``p_N = R_z(off) p_P`` with ``off = yaw_local - yaw_P``, the heading offset the guidance
+        uses (autopilot yaw at exposure minus tland's filtered pad-relative yaw). Covariance: the
+        fix's [x, y, z, yaw] rotated the same way; roll and pitch are the autopilot's own.
+        Time: the exposure on the autopilot's clock. On ArduPilot, once :data:`EXTNAV_AFTER_FIXES`
+        fixes have gone out, tland asks once for EKF source set :data:`EXTNAV_SOURCE_SET`
+        (MAV_CMD_SET_EKF_SOURCE_SET), whose horizontal position is ExternalNav: the EKF then resets
+        its position to tland's and no longer depends on GNSS.
+        """
+        link = self.link
+        if link.state is not LinkState.OK:
+            return
+        est = self.ekf.output(t)
+        yaw_p = est.yaw_rad if est.initialised else meas.yaw_rad
+        off = math.remainder(att[2] - yaw_p, 2 * math.pi)
+        c, s = math.cos(off), math.sin(off)
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        p_n = R @ np.asarray(meas.position_m, dtype=float)
+        cov = np.zeros((6, 6))
+        cov[:3, :3] = R @ np.asarray(meas.cov, dtype=float)[:3, :3] @ R.T
+        cov[3, 3] = cov[4, 4] = VISION_TILT_VAR_RAD2
+        cov[5, 5] = float(meas.cov[3, 3])
+        try:
+            link.send_vision_position(t_exposure_s=t_cap, position_m=p_n, roll_rad=att[0], pitch_rad=att[1],
+                                      yaw_rad=math.remainder(meas.yaw_rad + off, 2 * math.pi), cov6=cov)
+        except LinkError as exc:
+            self._count_reason(f"VISION_POSITION_ESTIMATE not sent: {exc}"[:60])
+            return
+        self._vision_sent += 1
+        if (link.autopilot is Autopilot.ARDUPILOT and not self._extnav_asked
+                and self._vision_sent >= EXTNAV_AFTER_FIXES):
+            self._extnav_asked = True
+            threading.Thread(target=self._ask_extnav_source, name="extnav-source", daemon=True).start()
+
+    def _ask_extnav_source(self) -> None:
+        what = f"EKF source set {EXTNAV_SOURCE_SET} (ExternalNav)"
+        try:
+            self.link.command(MAV_CMD_SET_EKF_SOURCE_SET, [float(EXTNAV_SOURCE_SET)])
+            self.emit("command", command=what, result="accepted", after_fixes=self._vision_sent)
+        except LinkError as exc:
+            self.emit("command", command=what, result="failed", detail=str(exc))
+
     # ------------------------------------------------------------------ control
     def _fuse(self, t: float):
         """Everything measured since the last step into the EKF; returns the newest fix."""
@@ -159,6 +217,8 @@ class RealtimeLoops:
             inn = self.ekf.update_vision(meas)
             if inn.accepted:
                 self._pending_fix_t.append(t_cap)
+                if self.cfg.vision_position:
+                    self._send_vision_position(t, t_cap, meas, att)
             new_fix = (t_cap, meas, att)
         return new_fix
 
@@ -210,10 +270,6 @@ class RealtimeLoops:
         for t_cap in self._pending_fix_t:
             self.latency.frame_to_setpoint_s.append(t_sent - t_cap)
         self._pending_fix_t.clear()
-        if self.cfg.vision_position and new_fix is not None:
-            t_cap, meas, att = new_fix
-            link.send_vision_position(t_exposure_s=t_cap, position_m=meas.position_m, roll_rad=att[0], pitch_rad=att[1],
-                                      yaw_rad=meas.yaw_rad)
 
     def _record_transitions(self) -> None:
         for tr in self.guidance.transitions[len(self.transitions):]:
