@@ -33,8 +33,19 @@ COMPANION_PARAMS: dict[str, float] = {
 }
 
 
+
+def gnss_denied_params() -> dict[str, float]:
+    """ArduCopter set up for tland's external navigation (``--vision-position``): the "set to"
+    column of onboard/README.md's GNSS-denied table (:mod:`onboard.autopilot_setup`), one source."""
+    from onboard.autopilot_setup import Profile, select
+    from onboard.link.modes import Autopilot
+
+    return {r.name: r.set_to for r in select(Autopilot.ARDUPILOT, {Profile.GNSS_DENIED}, radar_mavlink=False)
+            if r.set_to is not None}
+
+
 def write_params(path: Path, params: dict[str, float]) -> Path:
-    path.write_text("".join(f"{name} {value:g}\n" for name, value in params.items()))
+    path.write_text("".join(f"{name} {value:.10g}\n" for name, value in params.items()))
     return path
 
 
