@@ -59,6 +59,7 @@ class Need:
     lo: float | None = None
     hi: float | None = None
     bits_set: int = 0
+    bits_clear: int = 0
     not_value: float | None = None
 
     def ok(self, value: float) -> bool:
@@ -72,6 +73,8 @@ class Need:
         if self.hi is not None and value > self.hi and not _same(value, self.hi):
             return False
         if self.bits_set and (int(value) & self.bits_set) != self.bits_set:
+            return False
+        if self.bits_clear and int(value) & self.bits_clear:
             return False
         if self.not_value is not None and _same(value, self.not_value):
             return False
@@ -91,6 +94,9 @@ class Need:
         if self.bits_set:
             bits = [str(i) for i in range(32) if self.bits_set >> i & 1]
             parts.append(f"bit {', '.join(bits)} set")
+        if self.bits_clear:
+            bits = [str(i) for i in range(32) if self.bits_clear >> i & 1]
+            parts.append(f"bit {', '.join(bits)} clear")
         if self.not_value is not None:
             parts.append(f"not {fmt_value(self.not_value, meanings)}")
         return ", ".join(parts)
@@ -164,6 +170,9 @@ def evaluate_all(rules: Iterable[ParamRule], values: Mapping[str, float | None])
     return [evaluate(r, values.get(r.name), group_present=r.group in present_groups) for r in rules]
 
 
+ARMING_CHECK_VISION = 1 << 18  # ArduPilot AP_Arming::ArmingChecks
+ARMING_CHECK_ALL_BUT_VISION = sum(1 << b for b in range(1, 21)) & ~ARMING_CHECK_VISION  # 1835006
+
 OWN = frozenset({Profile.OWN})
 AUTO = frozenset({Profile.AUTOPILOT})
 BOTH = frozenset({Profile.OWN, Profile.AUTOPILOT})
@@ -230,19 +239,32 @@ RULES: tuple[ParamRule, ...] = (
               why="a companion on a serial port needs MAVLink2 (2) on that SERIALn (TELEM2 is SERIAL2 on most "
                   "boards); tland asks for every message it needs (SET_MESSAGE_INTERVAL), so the SRn_* "
                   "stream rates of that port can stay 0"),
-    ParamRule(_AP, "VISO_TYPE", Need(one_of=(1, 3)), 1, GNSS_DENIED, _VISO_TYPE,
-              why="accept tland's VISION_POSITION_ESTIMATE (--vision-position) as external navigation"),
-    ParamRule(_AP, "EK3_SRC1_POSXY", Need(one_of=(6,)), 6, GNSS_DENIED, _SRC_XY,
-              why="horizontal position from external navigation (tland) instead of GPS"),
-    ParamRule(_AP, "EK3_SRC1_VELXY", Need(one_of=(0, 6)), 0, GNSS_DENIED, _SRC_XY,
-              why="tland sends positions only: no horizontal velocity source (6 if another source sends one)"),
-    ParamRule(_AP, "EK3_SRC1_POSZ", Need(one_of=(1, 2)), 1, GNSS_DENIED, _SRC_Z,
-              why="height from the barometer, or the rangefinder over flat ground (not GPS)"),
-    ParamRule(_AP, "EK3_SRC1_VELZ", Need(one_of=(0, 6)), 0, GNSS_DENIED, _SRC_Z,
-              why="no vertical velocity from GPS"),
-    ParamRule(_AP, "EK3_SRC1_YAW", Need(one_of=(1, 6)), 1, GNSS_DENIED, _SRC_YAW,
-              why="yaw from the compass; ExternalNav (6) would take tland's yaw, which is relative to the pad's "
-                  "x axis, as the heading"),
+    ParamRule(_AP, "VISO_TYPE", Need(one_of=(1,)), 1, GNSS_DENIED, _VISO_TYPE,
+              why="accept tland's VISION_POSITION_ESTIMATE (--vision-position) as external navigation, as sent: "
+                  "the MAVLink type applies no yaw or position alignment, so tland sends north-east-down "
+                  "around the pad (needs a reboot)"),
+    ParamRule(_AP, "ARMING_CHECK", Need(bits_clear=ARMING_CHECK_VISION | 1), ARMING_CHECK_ALL_BUT_VISION,
+              GNSS_DENIED,
+              why="with VISO_TYPE set ArduCopter refuses to arm without visual odometry ('PreArm: VisOdom: not "
+                  "healthy'); tland has a fix only once the camera sees the pad whole, after lift-off: all "
+                  "checks (bits 1-20) but the vision check (bit 18); 1 (all) includes it"),
+    ParamRule(_AP, "EK3_SRC1_POSXY", Need(one_of=(3,)), 3, GNSS_DENIED, _SRC_XY,
+              why="source set 1 (active from boot) stays GNSS: the EKF origin, home and the arrival over the pad "
+                  "come from it"),
+    ParamRule(_AP, "EK3_SRC2_POSXY", Need(one_of=(6,)), 6, GNSS_DENIED, _SRC_XY,
+              why="source set 2: horizontal position from external navigation (tland); tland selects this set "
+                  "(MAV_CMD_SET_EKF_SOURCE_SET 2) after its first 10 vision positions, and the EKF resets its "
+                  "position to tland's"),
+    ParamRule(_AP, "EK3_SRC2_VELXY", Need(one_of=(0,)), 0, GNSS_DENIED, _SRC_XY,
+              why="tland sends positions only: no horizontal velocity source (the EKF fuses GNSS velocity only "
+                  "while GNSS is the position source)"),
+    ParamRule(_AP, "EK3_SRC2_POSZ", Need(one_of=(1,)), 1, GNSS_DENIED, _SRC_Z,
+              why="height from the barometer, as in set 1 (the same source: no height reset at the switch); "
+                  "tland's guidance uses its own radar height"),
+    ParamRule(_AP, "EK3_SRC2_VELZ", Need(one_of=(0,)), 0, GNSS_DENIED, _SRC_Z,
+              why="no vertical velocity from GNSS"),
+    ParamRule(_AP, "EK3_SRC2_YAW", Need(one_of=(1,)), 1, GNSS_DENIED, _SRC_YAW,
+              why="yaw from the compass, as in set 1; tland rotates its pad frame into the compass's north"),
     # ---------------------------------------------------------------- PX4
     ParamRule(_PX4, "COM_OF_LOSS_T", Need(lo=0.5, hi=2.0), 1.0, OWN, unit="s",
               why="OFFBOARD ends this long after tland's setpoints (20 Hz) stop"),
@@ -269,8 +291,8 @@ RULES: tuple[ParamRule, ...] = (
     ParamRule(_PX4, "PLD_MAX_SRCH", None, None, AUTO,
               why="how often PX4 searches again after losing the target"),
     ParamRule(_PX4, "EKF2_EV_CTRL", Need(bits_set=1), 1, GNSS_DENIED,
-              why="fuse tland's VISION_POSITION_ESTIMATE (--vision-position) as horizontal position (bit 0); its "
-                  "yaw (bit 3) is relative to the pad's x axis: without bit 3 PX4 rotates the pad frame into its own"),
+              why="fuse tland's VISION_POSITION_ESTIMATE (--vision-position, north-east-down around the pad) as "
+                  "horizontal position (bit 0); yaw (bit 3) is not needed, the compass stays the heading reference"),
     ParamRule(_PX4, "EKF2_HGT_REF", Need(one_of=(2, 0)), 2, GNSS_DENIED, _HGT_REF,
               why="height reference from the range sensor (flat ground) or the barometer, not GPS"),
     ParamRule(_PX4, "EKF2_GPS_CTRL", Need(one_of=(0,)), 0, GNSS_DENIED,

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import pytest
 
+from sim.sitl.arducopter import gnss_denied_params
 from sim.sitl.paths import SitlMissing, arducopter_binary, arducopter_defaults, in_ci, px4_archive
 
 REPO = Path(__file__).resolve().parents[2]
@@ -28,7 +29,7 @@ COMPANION_URL = "tcp:127.0.0.1:5762"
 # what onboard/README.md tells an integrator to set on ArduCopter for --mode autopilot with --radar mavlink
 # (SITL's rangefinder stands for the fitted one), and for flying GNSS-denied on tland's vision position
 AUTOPILOT_MODE_PARAMS = {"RNGFND1_TYPE": 100, "RNGFND1_MAX_CM": 4000, "PLND_ENABLED": 1, "PLND_TYPE": 1}
-GNSS_DENIED_PARAMS = {"VISO_TYPE": 1, "EK3_SRC1_POSXY": 6, "EK3_SRC1_VELXY": 0, "EK3_SRC1_VELZ": 0}
+GNSS_DENIED_PARAMS = gnss_denied_params()  # the README's GNSS-denied table, as flown in test_gnss_denied.py
 
 # Runs inside the namespace: SITL, the SERIAL0 connection, then each check as its own process.
 INNER = textwrap.dedent("""
@@ -155,7 +156,7 @@ def run_checks(tmp_path: Path, params: dict[str, float], *checks: list[str]) -> 
     defaults = str(arducopter_defaults())
     if params:
         extra = tmp_path / "tland.parm"
-        extra.write_text("".join(f"{k} {v:g}\n" for k, v in params.items()))
+        extra.write_text("".join(f"{k} {v:.10g}\n" for k, v in params.items()))
         defaults += f",{extra}"
     return in_netns(tmp_path, INNER, str(arducopter_binary()), defaults, str(tmp_path), json.dumps(list(checks)))
 
@@ -198,9 +199,8 @@ def test_arducopter_set_up_as_the_readme_says_passes(tmp_path):
     assert rep["ok"] and all(s["ok"] for s in rep["streams"])  # DISTANCE_SENSOR from SITL's rangefinder, facing down
     assert denied["rc"] == 0, denied["stdout"]
     p = params_of(denied)
-    assert {n: p[n]["current"] for n in ("VISO_TYPE", "EK3_SRC1_POSXY", "EK3_SRC1_VELXY", "EK3_SRC1_POSZ",
-                                         "EK3_SRC1_YAW")} == {"VISO_TYPE": 1, "EK3_SRC1_POSXY": 6, "EK3_SRC1_VELXY": 0,
-                                                              "EK3_SRC1_POSZ": 1, "EK3_SRC1_YAW": 1}
+    assert {n: p[n]["current"] for n in GNSS_DENIED_PARAMS} == GNSS_DENIED_PARAMS
+    assert {p[n]["status"] for n in GNSS_DENIED_PARAMS} == {"OK"}
 
 
 @pytest.mark.slow
