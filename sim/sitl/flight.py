@@ -14,7 +14,8 @@ events, each on the truth or on tland's own events:
   the switch to its landing mode) the pad's heating is switched off through its HTTP API;
 - ``interrupt_above_m``: SIGINT to tland once the true height passes it during the climb;
 - ``gnss`` ``denied`` / ``offset`` (ArduCopter SITL): once the true height passes
-  ``gnss_fault_above_m``, the simulated GNSS is switched off (``SIM_GPS_DISABLE 1``) or made wrong
+  ``gnss_fault_at_m`` on the climb (or, with ``gnss_fault_in_descent``, falls below it once the
+  landing has begun), the simulated GNSS is switched off (``SIM_GPS_DISABLE 1``) or made wrong
   by a constant ``gnss_offset_north_east_m`` (``SIM_GPS_GLITCH_X``/``_Y``, degrees of latitude and
   longitude); the report then has the largest horizontal distance from the pad centre (truth) after it.
 
@@ -75,7 +76,8 @@ class FlightSpec:
     """SIGINT to tland this many simulated seconds after the pad was switched off."""
     gnss: str = "on"
     """``on``, ``denied`` (switched off) or ``offset`` (wrong by ``gnss_offset_north_east_m``)."""
-    gnss_fault_above_m: float = 13.0
+    gnss_fault_at_m: float = 13.0
+    gnss_fault_in_descent: bool = False
     gnss_offset_north_east_m: tuple[float, float] = (20.0, 0.0)
     onboard_args: tuple[str, ...] = ()
     params: dict[str, float] = field(default_factory=dict)
@@ -307,9 +309,10 @@ class Flight:
             self.marks["interrupt_height_m"] = h
             self.notes.append(f"SIGINT to tland at {h:.2f} m during the climb")
 
-        if (s.gnss != "on" and self.bridge is not None and "gnss_fault" not in self.marks and h is not None
-                and h > s.gnss_fault_above_m):
-            self._gnss_fault(h)
+        if s.gnss != "on" and self.bridge is not None and "gnss_fault" not in self.marks and h is not None:
+            if (h < s.gnss_fault_at_m and ob.find(lambda e: e.get("event") == "landing_start")) if s.gnss_fault_in_descent \
+                    else h > s.gnss_fault_at_m:
+                self._gnss_fault(h)
 
     def _gnss_fault(self, h: float) -> None:
         from sim.sitl.bridge import EARTH_RADIUS_M
@@ -516,7 +519,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, default=1.0, help="simulation speed-up (tland and the autopilot)")
     p.add_argument("--gnss", choices=GNSS_STATES, default="on",
                    help="GNSS from --gnss-fault-above on: on, denied (SIM_GPS_DISABLE) or offset (20 m north)")
-    p.add_argument("--gnss-fault-above", type=float, default=13.0, help="true height of the GNSS fault [m]")
+    p.add_argument("--gnss-fault-at", type=float, default=13.0, help="true height of the GNSS fault [m] (on the climb)")
+    p.add_argument("--gnss-fault-in-descent", action="store_true",
+                   help="the GNSS fault comes once the landing has begun, below --gnss-fault-at")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="one more autopilot parameter at boot (repeatable), e.g. --param VISO_TYPE=1")
     p.add_argument("--onboard-arg", action="append", default=[], metavar="ARG",
@@ -535,7 +540,8 @@ def main(argv: list[str] | None = None) -> int:
         n, e = (float(v) for v in a.start.split(","))
         spec = FlightSpec(autopilot=a.autopilot, mode=a.mode, takeoff_height_m=a.height, wind_mps=a.wind,
                           wind_from_deg=a.wind_from, start_north_east_m=(n, e), speed=a.speed,
-                          onboard_args=tuple(a.onboard_arg), gnss=a.gnss, gnss_fault_above_m=a.gnss_fault_above,
+                          onboard_args=tuple(a.onboard_arg), gnss=a.gnss, gnss_fault_at_m=a.gnss_fault_at,
+                          gnss_fault_in_descent=a.gnss_fault_in_descent,
                           params={k: float(v) for k, v in (kv.split("=", 1) for kv in a.param)})
     workdir = Path(a.workdir) if a.workdir else Path(tempfile.mkdtemp(prefix="tland-flight-"))
     print(f"flight logs in {workdir}", file=sys.stderr)
