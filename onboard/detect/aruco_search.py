@@ -49,9 +49,24 @@ class ArucoSearch:
             params.adaptiveThreshWinSizeMax = config.aruco_threshold_window_px
         params.detectInvertedMarker = plate.polarity is Polarity.COLD
         self._detector = cv2.aruco.ArucoDetector(dictionary, params)
+        # the fallback for a plate that should hold a marker the fast search missed: more
+        # adaptive-threshold scales on a larger crop (measured: issue 16, `tland bench perception`)
+        self._fallback: cv2.aruco.ArucoDetector | None = None
+        fw = sorted(set(config.aruco_fallback_window_px))
+        if fw:
+            fparams = cv2.aruco.DetectorParameters()
+            for name in ("cornerRefinementMethod", "cornerRefinementWinSize", "detectInvertedMarker"):
+                setattr(fparams, name, getattr(params, name))
+            fparams.adaptiveThreshWinSizeMin = fw[0]
+            fparams.adaptiveThreshWinSizeMax = fw[-1]
+            fparams.adaptiveThreshWinSizeStep = max(1, fw[1] - fw[0]) if len(fw) > 1 else 10
+            self._fallback = cv2.aruco.ArucoDetector(dictionary, fparams)
+        self.n_fallback = 0
+        """How many crops the fallback search was run on, and found the marker in (diagnostics)."""
+        self.n_fallback_found = 0
 
     def find(self, img: np.ndarray, blobs: list[Blob], is_plate: list[bool], mode: DetectionMode,
-             plate_edge: float) -> np.ndarray | None:
+             plate_edge: float, marker_edge: float = 0.0) -> np.ndarray | None:
         """The marker's corners (frame pixels, OpenCV's order) around the plate candidates (at
         most two, heaviest first; in ArUco mode the largest blob, else the full frame), or None.
         A clipped blob is a candidate only where ``is_plate`` says it can hold the marker."""
@@ -68,8 +83,10 @@ class ArucoSearch:
             cx, cy = 0.5 * (bx0 + bx1), 0.5 * (by0 + by1)
             half = 0.5 * c.aruco_crop_scale * max(bx1 - bx0, by1 - by0, plate_edge) + 4
             boxes.append((max(0, int(cx - half)), max(0, int(cy - half)), min(W, int(cx + half) + 1), min(H, int(cy + half) + 1)))
+        n_plates = len(boxes)
         if not boxes and mode is DetectionMode.ARUCO and c.aruco_full_frame_fallback:
             boxes.append((0, 0, W, H))
+        crops = []
         for (bx0, by0, bx1, by1) in boxes:
             crop = img[by0:by1, bx0:bx1].astype(np.float32)
             # a crop cut by the frame edge: repeat the edge pixels, so a marker close to the edge
@@ -78,16 +95,27 @@ class ArucoSearch:
             pr, pb = (EDGE_PAD_PX if bx1 == W else 0), (EDGE_PAD_PX if by1 == H else 0)
             if pl or pt or pr or pb:
                 crop = cv2.copyMakeBorder(crop, pt, pb, pl, pr, cv2.BORDER_REPLICATE)
+            crops.append((crop, bx0 - pl, by0 - pt))
             corners = self.in_crop(crop, bx0 - pl, by0 - pt)
             if corners is not None:
                 return corners
+        # nothing on a plate candidate where the marker should be readable: the slower search
+        if self._fallback is not None and marker_edge >= c.aruco_fallback_min_marker_px:
+            for crop, ox, oy in crops[:n_plates]:
+                self.n_fallback += 1
+                corners = self.in_crop(crop, ox, oy, fallback=True)
+                if corners is not None:
+                    self.n_fallback_found += 1
+                    return corners
         return None
 
-    def in_crop(self, crop: np.ndarray, ox: int, oy: int) -> np.ndarray | None:
+    def in_crop(self, crop: np.ndarray, ox: int, oy: int, fallback: bool = False) -> np.ndarray | None:
         """ArUco on one float32 crop whose top-left pixel is ``(ox, oy)``: small crops are
         upscaled, large ones downscaled (speed), and the corners are then refined on the
-        full-resolution crop."""
+        full-resolution crop. ``fallback``: the slower search (more threshold scales, larger crop)."""
         c = self.config
+        max_crop = c.aruco_fallback_max_crop_px if fallback else c.aruco_max_crop_px
+        detector = self._fallback if fallback and self._fallback is not None else self._detector
         if crop.size == 0:
             return None
         lo, hi = float(crop.min()), float(crop.max())
@@ -99,15 +127,15 @@ class ArucoSearch:
         if edge < c.aruco_min_crop_px:
             scale = float(math.ceil(c.aruco_min_crop_px / edge))
             img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
-        elif edge > 1.5 * c.aruco_max_crop_px:
+        elif edge > 1.5 * max_crop:
             # an integer decimation: OpenCV's area resize has a fast path for it (about 30x faster)
-            n = max(2, int(round(edge / c.aruco_max_crop_px)))
+            n = max(2, int(round(edge / max_crop)))
             hh, ww = (crop.shape[0] // n) * n, (crop.shape[1] // n) * n
             scale = 1.0 / n
             img = cv2.resize(u8[:hh, :ww], (ww // n, hh // n), interpolation=cv2.INTER_AREA)
         else:
             img = u8
-        corners, ids, _ = self._detector.detectMarkers(img)
+        corners, ids, _ = detector.detectMarkers(img)
         if ids is None:
             return None
         for cs, i in zip(corners, ids.ravel()):

@@ -48,6 +48,17 @@ class DetectorConfig:
     aruco_threshold_window_px: int = 7
     """The one adaptive-threshold window of the ArUco search on the normalised crop (odd, >= 3;
     with ``aruco_edge_refine`` only, else OpenCV's default scales)."""
+    aruco_fallback_window_px: tuple[int, ...] = (7,)
+    """Adaptive-threshold windows of the fallback search: when the fast search finds nothing on a
+    plate candidate that should hold a readable marker, it is searched again with these scales on
+    a crop decimated to at most ``aruco_fallback_max_crop_px`` (empty: no fallback). Measured on
+    952 rendered frames with the whole plate in view, 0.4-2.2 m (issue 16): 10 misses without the
+    fallback, 1 with the larger crop alone, 3-4 with (7, 13) or (5, 9): the larger crop is the remedy,
+    more scales are not."""
+    aruco_fallback_max_crop_px: int = 192
+    aruco_fallback_min_marker_px: float = 30.0
+    """The fallback runs only where the marker is expected at least this big (5 px cells for 4x4):
+    a smaller one is legitimately unreadable often, and the blobs carry the fix there."""
     aruco_full_frame_fallback: bool = True
     aruco_edge_refine: bool = True
     """Re-fit the corners from the marker's whole outer edges (see onboard.detect.aruco)."""
@@ -73,6 +84,10 @@ class DetectorConfig:
             problems.append("size_tolerance must be >= 1")
         if self.aruco_threshold_window_px < 3 or self.aruco_threshold_window_px % 2 == 0:
             problems.append("aruco_threshold_window_px must be odd and >= 3")
+        if any(w < 3 or w % 2 == 0 for w in self.aruco_fallback_window_px):
+            problems.append("aruco_fallback_window_px must be odd and >= 3")
+        if self.aruco_fallback_max_crop_px < 16:
+            problems.append("aruco_fallback_max_crop_px must be >= 16")
         if self.min_outer_blobs < 1:
             problems.append("min_outer_blobs must be >= 1")
         if problems:

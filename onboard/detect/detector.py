@@ -323,7 +323,7 @@ class PadDetector:
             ts = time.perf_counter()
             marker_edge = self._plate.size_m * f / h if self._plate is not None else 0.0
             holds = [self._can_hold_marker(b, marker_edge, plate_edge * tol_size + 3) for b in clipped]
-            aruco_corners = self._aruco.find(img, blobs + clipped, is_plate + holds, mode, plate_edge)
+            aruco_corners = self._aruco.find(img, blobs + clipped, is_plate + holds, mode, plate_edge, marker_edge)
             timings["aruco"] = timings.get("aruco", 0.0) + time.perf_counter() - ts
 
         # 6. projection to S

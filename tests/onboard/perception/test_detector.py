@@ -7,7 +7,7 @@ import pytest
 
 from onboard.detect import DetectionMode, DetectorConfig, DetectStatus, PadDetector, PointKind
 from protocol.messages import Marker, Polarity
-from sim.render import RenderConfig, ThermalRenderer
+from sim.render import RenderConfig, ThermalRenderer, VehiclePose
 
 from .conftest import BACKGROUND_C, CONTRAST_K, pose, true_pixels
 
@@ -161,3 +161,19 @@ def test_edge_refinement_beats_opencv_corner_refinement(camera, pad, renderer, t
             e.append(np.hypot(*(true_pixels(camera, det, p)[corner] - det.image_points_px[corner]).T).mean())
         errs[refine] = float(np.mean(e))
     assert errs[True] < 0.5 * errs[False], errs
+
+
+def test_a_sharp_plate_the_fast_aruco_search_misses_is_found_by_the_fallback(camera, pad, temps):
+    """Issue 16: a fully visible, sharp plate at 0.84 m that the single-scale search on the
+    decimated crop misses; the fallback (a larger crop) reads it."""
+    h_m = 0.84
+    p = VehiclePose(x_m=-0.072, y_m=-0.019, z_m=-h_m, yaw_rad=3.1066860685499065)
+    frame = ThermalRenderer(camera, pad, RenderConfig(psf_sigma_px=0.3), seed=5).render(p, temps, BACKGROUND_C)
+    fast_only = PadDetector(camera, pad, DetectorConfig(aruco_fallback_window_px=())).detect(frame, h_m, 0.0, 0.0)
+    assert not fast_only.aruco_found  # the case: if the fast search learns to read it, pick another
+    det = PadDetector(camera, pad)
+    out = det.detect(frame, h_m, 0.0, 0.0)
+    assert out.ok and out.aruco_found, out.reason
+    assert det._aruco.n_fallback_found == 1
+    err = np.hypot(*(true_pixels(camera, out, p) - out.image_points_px).T)
+    assert np.all(err < 0.4), err
