@@ -36,6 +36,7 @@ from onboard.estimate.projection import project_pad_points
 from onboard.perception import AttitudeBiasConfig, Perception, PerceptionResult
 from protocol.messages import PadInfo
 from sim.experiments import common as PAPER
+from sim.experiments.pnp_bands import exp_pnp_bands
 from sim.scenarios import (
     ARUCO_RANGE_SIZES_M,
     PAPER_ARUCO_RANGE_M,
@@ -51,7 +52,7 @@ WRONG_ASSOCIATION_PX = 4.0  # or a quarter of the smallest marker's image size, 
 PAPER_TABLE2 = {"pnp": PAPER.PAPER_TABLE2["PnP"], "imu": PAPER.PAPER_TABLE2["IMU"]}
 PAPER_CIRCLE = {"norm_mean_m": PAPER.PAPER_CIRCLE["pos_mean_m"], "norm_max_m": PAPER.PAPER_CIRCLE["pos_max_m"],
                 "yaw_mean_deg": PAPER.PAPER_CIRCLE["yaw_mean_deg"], "yaw_max_deg": PAPER.PAPER_CIRCLE["yaw_max_deg"]}
-EXPERIMENTS = ("hover", "step", "circle", "range", "clutter", "aruco-range", "ffc")
+EXPERIMENTS = ("hover", "step", "circle", "range", "clutter", "aruco-range", "ffc", "pnp-bands")
 
 
 def _wrap(a: float) -> float:
@@ -345,7 +346,7 @@ def perception_main(argv: list[str]) -> int:
     table = {"hover": exp_hover, "step": exp_step, "circle": exp_circle,
              "range": lambda c, s, o: exp_range(c, s, o, "range", args.runs),
              "clutter": lambda c, s, o: exp_range(c, s, o, "clutter", args.runs), "aruco-range": exp_aruco_range,
-             "ffc": exp_ffc}
+             "ffc": exp_ffc, "pnp-bands": lambda c, s, o: exp_pnp_bands(c, s)}
     OPTIONS["attitude_bias"] = not args.no_attitude_bias
     if args.no_attitude_bias:
         print("attitude bias learning off (the paper's IMU method as is)")
