@@ -54,14 +54,14 @@ EPILOG = """\
 examples:
   PX4 (its companion link sends to UDP 14540 on this computer; PX4 SITL: the same URL):
     tland onboard --mavlink udpin:0.0.0.0:14540 --camera v4l2:/dev/video0 --radar /dev/ttyACM1 \\
-        --pad pad-01 --zenoh-connect tcp/192.168.1.10:7447 --fleet-key-file /etc/tland/fleet.key \\
+        --pad pad-01 --zenoh-connect tcp/192.168.1.10:7447 --key /etc/tland/uav-01.key --trust /etc/tland/trust.toml \\
         --mode own --mission takeoff-land
   ArduCopter SITL (SERIAL1 on TCP 5762; SITL starts once something is connected to 5760):
     tland onboard --mavlink tcp:127.0.0.1:5762 --camera sim:uav-01 --radar mavlink \\
-        --pad pad-01 --zenoh-connect tcp/127.0.0.1:7447 --dev-fleet-key --mode autopilot --mission land
+        --pad pad-01 --zenoh-connect tcp/127.0.0.1:7447 --key KEYS/uav-01.key --trust KEYS/trust.toml --mode autopilot --mission land
   the simulated flight controller (tland sim-fc --mavlink udpin:127.0.0.1:14560):
     tland onboard --mavlink udpout:127.0.0.1:14560 --camera sim:uav-01 --radar mavlink \\
-        --pad pad-01 --zenoh-connect tcp/127.0.0.1:7447 --dev-fleet-key --mission takeoff-land
+        --pad pad-01 --zenoh-connect tcp/127.0.0.1:7447 --key KEYS/uav-01.key --trust KEYS/trust.toml --mission takeoff-land
   check the autopilot's parameters first (read-only):
     tland onboard check --mavlink tcp:127.0.0.1:5762 --mode autopilot
 
@@ -132,10 +132,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint this process listens on, repeatable (default: tcp/127.0.0.1:0, an "
                         "ephemeral loopback port)")
-    p.add_argument("--fleet-key-file", metavar="FILE",
-                   help="file with the fleet key that signs session requests (default: none)")
-    p.add_argument("--dev-fleet-key", action="store_true",
-                   help="use the development fleet key of 'tland pad --sim' (simulation only)")
+    p.add_argument("--key", metavar="FILE",
+                   help="this vehicle's private key, which signs its session requests, renewals, releases and phase "
+                        "hints (tland keys new --role vehicle --id ID; its certificate FILE.cert beside it); required, "
+                        "there is no default key (default: none)")
+    p.add_argument("--trust", metavar="FILE",
+                   help="the fleet trust store every pad and registry answer is verified against (tland keys "
+                        "fleet-init); required (default: none)")
     p.add_argument("--speed", type=_speed, default=1.0, metavar="X",
                    help="clock speed factor (1 = real time); must match tland sim-fc --speed")
     p.add_argument("--ready-timeout", type=_positive_s, default=600.0, metavar="S",
@@ -228,8 +231,7 @@ def validate_args(a: argparse.Namespace) -> list[str]:
             CameraModel.from_json(a.camera_model)
         except (CameraError, ValueError) as exc:
             problems.append(f"--camera-model: {exc}")
-    if a.fleet_key_file and not Path(a.fleet_key_file).is_file():
-        problems.append(f"--fleet-key-file: file {a.fleet_key_file} does not exist")
+    problems += _credential_problems(a)
     for opt, value in (("--pad", a.pad), ("--vehicle-id", a.vehicle_id)):
         try:
             validate_id(value, opt)
@@ -244,9 +246,6 @@ def validate_args(a: argparse.Namespace) -> list[str]:
         problems.append("no --zenoh-connect: tland reaches the pad over Zenoh (multicast scouting is off), so it needs "
                         "the pad service's endpoint, e.g. --zenoh-connect tcp/127.0.0.1:7447 (tland pad's default) or "
                         "the pad's address on the link, tcp/PAD_IP:7447")
-    if a.mission != Mission.NONE.value and not (a.fleet_key_file or a.dev_fleet_key):
-        problems.append(f"--mission {a.mission} needs the fleet key that signs session requests: --fleet-key-file "
-                        f"FILE (or --dev-fleet-key in simulation)")
     if a.landing_yaw not in ("auto", "keep"):
         try:
             if not math.isfinite(float(a.landing_yaw)):
@@ -256,14 +255,30 @@ def validate_args(a: argparse.Namespace) -> list[str]:
     return problems
 
 
-def config_from_args(a: argparse.Namespace) -> OnboardConfig:
-    key = b""
-    if a.fleet_key_file:
-        key = Path(a.fleet_key_file).read_bytes().strip()
-    elif a.dev_fleet_key:
-        from protocol.devkeys import DEV_FLEET_KEY
+def _credential_problems(a: argparse.Namespace) -> list[str]:
+    """The vehicle's key and the trust store: given, readable, a vehicle key with this vehicle id."""
+    from protocol.trust import HOW_TO_MAKE, Credentials, KeyFileError, Role
 
-        key = DEV_FLEET_KEY
+    if not a.key or not a.trust:
+        missing = " and ".join(o for o, v in (("--key FILE", a.key), ("--trust FILE", a.trust)) if not v)
+        return [f"no {missing}: the vehicle signs with its own key and verifies the pad against the fleet trust store "
+                f"(there is no default key); {HOW_TO_MAKE}"]
+    try:
+        a._credentials = Credentials.load(a.key, a.trust, role=Role.VEHICLE, id=a.vehicle_id)
+    except KeyFileError as exc:
+        return [f"--key/--trust: {exc}"]
+    return []
+
+
+def config_from_args(a: argparse.Namespace) -> OnboardConfig:
+    creds = getattr(a, "_credentials", None)
+    if creds is None and a.key and a.trust:
+        from protocol.trust import Credentials, Role
+
+        creds = Credentials.load(a.key, a.trust, role=Role.VEHICLE, id=a.vehicle_id)
+    # OnboardConfig.fleet_key carries the vehicle's credentials (protocol.trust.Credentials) to the
+    # PadClient; the field keeps its old name until onboard.mission renames it.
+    key = creds
     return OnboardConfig(
         mavlink_url=a.mavlink, camera=a.camera, radar=a.radar, radar_cli=a.radar_cli, radar_cfg=a.radar_cfg, pad_id=a.pad, vehicle_id=a.vehicle_id,
         fly_mode=FlyMode(a.mode), mission=Mission(a.mission), autopilot=Autopilot(a.autopilot) if a.autopilot else None,

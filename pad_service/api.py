@@ -15,7 +15,9 @@ Read endpoints (no authentication):
                                    power_w}]}; ``since`` = Unix time; at most ``limit`` (1000) rows
     GET  /api/session              {"current": SessionSummary | null, "recent": [{session_id,
                                    vehicle_id, intent, granted_s, ended_s, end}]}
-    GET  /api/health               link and sensor health: {link: {...}, sensors: {...}}
+    GET  /api/health               link and sensor health: {link: {...}, sensors: {...},
+                                   trust: {refused: {cause: count}, signer}} (unverifiable
+                                   session requests and puts, counted per cause)
     GET  /api/controls             the operator settings now: {heating_on, standby,
                                    contrast_target_k, contrast_target_is_default}
     WS   /api/live                 pushes {"type": "status", "status": PadStatus} for every status
@@ -188,6 +190,8 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
                          "port": service.link.port},
                 "sensors": {"problems": list(service._sensor_problems.values()), "background_c": service.background_c,
                             "ambient_c": service.ambient_c, "supply_power_w": service.supply_power_w},
+                "trust": {"refused": service.sessions.verifier.refusals.snapshot(),
+                          "signer": str(service.credentials.identity)},
                 "plan": None if service.plan is None else {"reason": service.plan.reason, "limit_w": service.plan.power_limit_w,
                                                            "band": service.plan.band.value if service.plan.band else None,
                                                            "polarity": service.plan.polarity.value}}

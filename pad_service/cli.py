@@ -31,10 +31,8 @@ from pad_service.config import (
     load_config,
     pad_info_from_file,
     parse_host_port,
-    read_key_file,
 )
 from pad_service.errors import ConfigError, PadServiceError
-from protocol.devkeys import DEV_FLEET_KEY
 from protocol.errors import InvalidIdError
 from protocol.keys import validate_id
 from protocol.messages import Site
@@ -50,8 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "power, MLX90614 background), power budget, thermal readiness, landing sessions over Zenoh, "
                     "a persistent event log and the HTTP API + dashboard.",
         epilog="With --sim the service starts padfw-sim (the firmware on a plant model) on a pseudo-terminal and "
-               f"simulated I2C chips; the fleet key defaults to the development key {DEV_FLEET_KEY.decode()!r} and the "
-               f"operator token to {DEV_OPERATOR_TOKEN!r} (never use them on a field pad).",
+               "simulated I2C chips; without --key/--trust it generates a throw-away fleet (root, trust store, this pad's "
+               f"key) in a temporary directory and prints where; the operator token defaults to {DEV_OPERATOR_TOKEN!r} "
+               "(never on a field pad). A field pad needs its own key: see `tland keys --help`.",
     )
     src = p.add_argument_group("what to run")
     src.add_argument("--sim", action="store_true", help="simulated hardware: padfw-sim on a pty + simulated I2C")
@@ -79,7 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     data.add_argument("--data-dir", type=Path, help="where the SQLite log lives (default ./pad-data)")
     data.add_argument("--operator-token", metavar="TOKEN", help="bearer token for the HTTP controls")
     data.add_argument("--lease-s", type=float, metavar="S", help="session lease (default 15 s)")
-    data.add_argument("--fleet-key-file", type=Path, metavar="FILE", help="file with the fleet HMAC key for session requests")
+    data.add_argument("--key", type=Path, metavar="FILE", help="this pad's private key (tland keys new --role pad); "
+                      "its certificate FILE.cert beside it (default: [trust] key_file of the config)")
+    data.add_argument("--trust", type=Path, metavar="FILE", help="the fleet trust store (tland keys fleet-init; "
+                      "default: [trust] trust_file of the config)")
     sim = p.add_argument_group("simulation (--sim)")
     sim.add_argument("--time-scale", type=float, metavar="N", help="padfw-sim runs N simulated seconds per second")
     sim.add_argument("--ambient-c", type=float, metavar="T", help="air temperature of the plant model")
@@ -162,9 +164,8 @@ def config_from_args(args: argparse.Namespace) -> ServiceConfig:
     store = cfg.store
     if args.data_dir:
         store = dataclasses.replace(store, data_dir=args.data_dir)
-    key = cfg.fleet_key
-    if args.fleet_key_file:
-        key = read_key_file(args.fleet_key_file, "command line", "--fleet-key-file")
+    key_file = args.key or cfg.key_file
+    trust_file = args.trust or cfg.trust_file
     sessions = cfg.sessions
     if args.lease_s is not None:
         try:
@@ -188,8 +189,21 @@ def config_from_args(args: argparse.Namespace) -> ServiceConfig:
             simcfg = dataclasses.replace(simcfg, background_c=args.background_c)
     elif any(v is not None for v in (args.time_scale, args.ambient_c, args.background_c)):
         raise ConfigError("command line", "--time-scale/--ambient-c/--background-c", "only apply with --sim")
-    return dataclasses.replace(cfg, pad=pad, zenoh=zen, http=http, firmware=fw, store=store, fleet_key=key, sim=simcfg,
+    return dataclasses.replace(cfg, pad=pad, zenoh=zen, http=http, firmware=fw, store=store, key_file=key_file, trust_file=trust_file, sim=simcfg,
                                sessions=sessions)
+
+
+def _throwaway_fleet(cfg: ServiceConfig) -> ServiceConfig:
+    """``--sim`` without keys: a fresh fleet in a temporary directory (said on stderr)."""
+    import tempfile
+
+    from protocol.trust import make_fleet
+    d = Path(tempfile.mkdtemp(prefix="tland-sim-fleet-"))
+    fleet = make_fleet(d, fleet="sim-throwaway", pads=[cfg.pad_id])
+    print(f"tland pad: --sim without --key/--trust: generated a throw-away fleet in {d} (trust store {fleet.trust}; "
+          f"certify vehicles with `tland keys new --role vehicle --id ID --out {d}` and "
+          f"`tland keys sign --root {fleet.root_path} {d}/ID.pub`)", file=sys.stderr)
+    return dataclasses.replace(cfg, key_file=fleet.key(cfg.pad_id), trust_file=fleet.trust)
 
 
 def main(argv: list[str], *, sim_hardware: Callable[[ServiceConfig, bool], Hardware] | None = None) -> int:
@@ -206,6 +220,8 @@ def main(argv: list[str], *, sim_hardware: Callable[[ServiceConfig, bool], Hardw
     except ConfigError as exc:
         print(f"tland pad: {exc}", file=sys.stderr)
         return 2
+    if args.sim and (cfg.key_file is None or cfg.trust_file is None):
+        cfg = _throwaway_fleet(cfg)
     if args.print_config:
         from pad_service.config import to_json
         print(to_json(cfg))

@@ -6,12 +6,15 @@ command-line overrides. Every value is validated at start; a bad one raises
 Sections: ``[pad]`` (id, name, site, optional ``info_file`` with a PadInfo JSON, else the
 paper's default geometry), ``[firmware]`` (serial port, baud, Modbus address, poll rate,
 timeouts), ``[i2c]`` (bus, INA226 and MLX90614 addresses, shunt), ``[budget]``,
-``[readiness]``, ``[sessions]`` (lease, clock skew, fleet key file), ``[zenoh]`` (mode,
+``[readiness]``, ``[sessions]`` (lease, clock skew), ``[trust]`` (the pad's own key file and the
+fleet trust store, see pad_service/README.md "Trust"), ``[zenoh]`` (mode,
 endpoints, an optional zenoh JSON5 file for TLS/ACL), ``[http]`` (bind, operator token,
 web dir), ``[store]`` (data dir, telemetry period, retention), ``[sim]`` (``--sim`` only).
 
-Development keys (``tland pad --sim`` uses them unless told otherwise; never on a field pad):
-:data:`protocol.devkeys.DEV_FLEET_KEY` and :data:`DEV_OPERATOR_TOKEN`.
+There is no built-in key: outside ``--sim`` a pad without ``[trust] key_file`` and ``trust_file``
+does not start (the error says how to make them); ``tland pad --sim`` without them generates a
+throw-away fleet in a temporary directory and says so. Development operator token (``--sim``
+only, never on a field pad): :data:`DEV_OPERATOR_TOKEN`.
 """
 
 from __future__ import annotations
@@ -27,10 +30,10 @@ from pad_service.budget import BudgetConfig, IdleMode
 from pad_service.errors import ConfigError
 from pad_service.readiness import ReadinessConfig
 from pad_service.sessions import SessionConfig
-from protocol.devkeys import DEV_FLEET_KEY
 from protocol.errors import InvalidIdError, MessageValidationError
 from protocol.keys import validate_id
 from protocol.messages import PadInfo, Site, default_pad_info, parse
+from protocol.trust import Credentials, KeyFileError, Role
 
 DEV_OPERATOR_TOKEN = "tland-dev-operator"
 DEFAULT_ZENOH_LISTEN = "tcp/127.0.0.1:7447"
@@ -117,7 +120,10 @@ class ServiceConfig:
     budget: BudgetConfig = BudgetConfig()
     readiness: ReadinessConfig = ReadinessConfig()
     sessions: SessionConfig = SessionConfig()
-    fleet_key: bytes = DEV_FLEET_KEY
+    key_file: Path | None = None
+    """The pad's own private key (``tland keys new --role pad``); its certificate beside it (.cert)."""
+    trust_file: Path | None = None
+    """The fleet trust store (``tland keys fleet-init``)."""
     zenoh: ZenohConfig = ZenohConfig()
     http: HttpConfig = HttpConfig()
     store: StoreConfig = StoreConfig()
@@ -371,13 +377,20 @@ def config_from_dict(doc: dict[str, Any], *, source: str = "pad.toml", base_dir:
         lease_s=ss.number("lease_s", 15.0, gt=0.0, le=3600.0),
         max_skew_s=ss.number("max_skew_s", 30.0, gt=0.0, le=3600.0),
     ))
-    key_file = ss.get("fleet_key_file", str, None)
-    fleet_key = DEV_FLEET_KEY
-    if key_file is not None:
-        fleet_key = read_key_file(base_dir / key_file, source, ss.field("fleet_key_file"))
-    elif not sim:
-        raise ss.err("fleet_key_file", "is required outside --sim (a file holding the fleet's HMAC key, >= 16 bytes)")
+    if "fleet_key_file" in ss.data:
+        raise ss.err("fleet_key_file", "is gone: each device signs with its own key now; use [trust] key_file and "
+                                       "trust_file (see pad_service/README.md, Trust)")
     ss.check_unknown()
+    # ---- trust
+    ts = root.sub("trust")
+    kf, tf = ts.get("key_file", str, None), ts.get("trust_file", str, None)
+    key_file = base_dir / kf if kf else None
+    trust_file = base_dir / tf if tf else None
+    if not sim and (key_file is None or trust_file is None):
+        raise ts.err("key_file" if key_file is None else "trust_file",
+                     "is required outside --sim: make them with `tland keys fleet-init` and `tland keys new --role pad "
+                     "--id PAD_ID` + `tland keys sign` (pad_service/README.md, Trust)")
+    ts.check_unknown()
     # ---- zenoh
     zs = root.sub("zenoh")
     mode_text = zs.get("mode", str, "peer")
@@ -437,7 +450,7 @@ def config_from_dict(doc: dict[str, Any], *, source: str = "pad.toml", base_dir:
     sm.check_unknown()
     root.check_unknown()
     return ServiceConfig(source=source, pad=pad, firmware=fw, i2c=i2c, budget=budget, readiness=readiness,
-                         sessions=sessions, fleet_key=fleet_key, zenoh=zenoh, http=http, store=store, sim=simcfg)
+                         sessions=sessions, key_file=key_file, trust_file=trust_file, zenoh=zenoh, http=http, store=store, sim=simcfg)
 
 
 def read_key_file(path: Path, source: str, field: str) -> bytes:
@@ -445,9 +458,15 @@ def read_key_file(path: Path, source: str, field: str) -> bytes:
         key = path.expanduser().read_bytes().strip()
     except OSError as exc:
         raise ConfigError(source, field, f"cannot be read: {path}: {exc.strerror}") from None
-    if len(key) < 16 and field.endswith("fleet_key_file"):
-        raise ConfigError(source, field, f"{path} holds {len(key)} bytes; a fleet key needs at least 16")
     return key
+
+
+def load_credentials(cfg: ServiceConfig) -> Credentials:
+    """The pad's signer and trust store, checked (a pad key with this pad's id); ConfigError if not."""
+    try:
+        return Credentials.load(cfg.key_file, cfg.trust_file, role=Role.PAD, id=cfg.pad_id, what=f"pad {cfg.pad_id}")
+    except KeyFileError as exc:
+        raise ConfigError(cfg.source, "trust", str(exc)) from None
 
 
 def pad_info_from_file(path: Path | str) -> PadInfo:

@@ -8,10 +8,14 @@
     tland/pad/{pad_id}/alive                liveliness token
     tland/sim/pad/{pad_id}/plant            publisher PlantState (``--sim`` only)
 
-Replies always use the concrete key (never the query's wildcard). A query that is malformed
-(a payload where none belongs, an invalid, unsigned, replayed or expired SessionRequest) gets
-``reply_err`` with an :class:`~protocol.messages.ErrorReply` and changes nothing; the node keeps
-serving whatever arrives.
+Every payload the node sends (info, status, session replies and the ErrorReply of a
+``reply_err``) is a signed envelope of the pad's own key (:mod:`protocol.trust`); everything a
+vehicle sends (session requests, phase hints, releases) must be signed by that vehicle's key and
+verify against the fleet trust store, and renewals, releases and hints only count from the key
+that holds the session. Replies always use the concrete key (never the query's wildcard). A query
+that is malformed or does not verify gets ``reply_err`` and changes nothing; unverifiable puts are
+dropped. Both are counted per cause (``/api/health`` "trust") and logged, and become at most one
+event per cause per minute.
 
 Security. Zenoh's own TLS with mutual authentication and its access control are configured in a
 zenoh JSON5 file given as ``[zenoh] config_file`` (``--zenoh-config FILE``); the mode and the
@@ -52,10 +56,8 @@ import zenoh
 
 from pad_service.errors import ConfigError, SessionRefused
 from pad_service.service import PadService
-from pad_service.store import Severity
 from protocol import keys
-from protocol.errors import MessageValidationError
-from protocol.messages import ErrorReply, PadStatus, PhaseHint, PlantState, SessionRelease, parse
+from protocol.messages import ErrorReply, PadStatus, PhaseHint, PlantState, SessionAction, SessionRelease, SessionReply
 
 log = logging.getLogger("tland.pad.zenoh")
 
@@ -76,11 +78,6 @@ def zenoh_config(*, mode: str = "peer", listen: Sequence[str] = (), connect: Seq
     return cfg
 
 
-def _err(query: zenoh.Query, error: str, details: list[str] | None = None) -> None:
-    try:
-        query.reply_err(ErrorReply(error=error, details=details or []).to_bytes())
-    except Exception:
-        log.exception("reply_err failed")
 
 
 def _payload(query: zenoh.Query) -> bytes | None:
@@ -97,6 +94,22 @@ class PadNode:
         self._decls: list[object] = []
         self._status_pub = None
         self._plant_pub = None
+        self._signer = service.credentials.signer
+        self._status_signed: tuple[PadStatus, bytes] | None = None
+
+    def _err(self, query: zenoh.Query, key_expr: str, error: str, details: list[str] | None = None) -> None:
+        try:
+            query.reply_err(self._signer.sign_message(ErrorReply(error=error, details=details or []), key_expr))
+        except Exception:
+            log.exception("reply_err failed")
+
+    def _signed_status(self, status: PadStatus) -> bytes:
+        cached = self._status_signed
+        if cached is not None and cached[0] is status:
+            return cached[1]
+        raw = self._signer.sign_message(status, keys.pad_status(self.pad_id))
+        self._status_signed = (status, raw)
+        return raw
 
     def open(self) -> None:
         try:
@@ -137,7 +150,7 @@ class PadNode:
     # ---- publishers ---------------------------------------------------------------------------
     def publish_status(self, status: PadStatus) -> None:
         if self._status_pub is not None:
-            self._status_pub.put(status.to_bytes())
+            self._status_pub.put(self._signed_status(status))
 
     def publish_plant(self, plant: PlantState) -> None:
         if self._plant_pub is not None:
@@ -146,66 +159,56 @@ class PadNode:
     # ---- queryables (zenoh threads) -------------------------------------------------------------
     def _on_info(self, query: zenoh.Query) -> None:
         try:
+            k = keys.pad_info(self.pad_id)
             if _payload(query):
-                _err(query, "the info query takes no payload")
+                self._err(query, k, "the info query takes no payload")
                 return
-            query.reply(keys.pad_info(self.pad_id), self.service.current_info().to_bytes())
+            query.reply(k, self._signer.sign_message(self.service.current_info(), k))
         except Exception as exc:
             log.exception("info query failed")
-            _err(query, f"internal error: {type(exc).__name__}")
+            self._err(query, keys.pad_info(self.pad_id), f"internal error: {type(exc).__name__}")
 
     def _on_status_query(self, query: zenoh.Query) -> None:
         try:
             if _payload(query):
-                _err(query, "the status query takes no payload")
+                self._err(query, keys.pad_status(self.pad_id), "the status query takes no payload")
                 return
-            query.reply(keys.pad_status(self.pad_id), self.service.latest_status().to_bytes())
+            query.reply(keys.pad_status(self.pad_id), self._signed_status(self.service.latest_status()))
         except Exception as exc:
             log.exception("status query failed")
-            _err(query, f"internal error: {type(exc).__name__}")
+            self._err(query, keys.pad_status(self.pad_id), f"internal error: {type(exc).__name__}")
 
     def _on_session(self, query: zenoh.Query) -> None:
+        k = keys.pad_session(self.pad_id)
         try:
-            if self.service.controls.standby:
-                reply = self._standby_reply(query)  # authenticity is still checked first
+            v = self.service.sessions.verify_request(_payload(query))  # authenticity first, standby or not
+            if self.service.controls.standby and v.message.action is SessionAction.RESERVE:
+                req = v.message
+                reply = SessionReply(pad_id=self.pad_id, vehicle_id=req.vehicle_id, nonce=req.nonce, action=req.action,
+                                     granted=False, reason="pad is in standby (operator)")
             else:
-                reply = self.service.sessions.handle_bytes(_payload(query))
-            query.reply(keys.pad_session(self.pad_id), reply.to_bytes())
+                reply = self.service.sessions.handle(v)
+            query.reply(k, self._signer.sign_message(reply, k))
         except SessionRefused as exc:
-            _err(query, str(exc))
+            self._err(query, k, str(exc))
         except Exception as exc:
             log.exception("session query failed")
-            _err(query, f"internal error: {type(exc).__name__}")
-
-    def _standby_reply(self, query: zenoh.Query):
-        from protocol.messages import SessionAction, SessionReply, SessionRequest
-        raw = _payload(query)
-        try:
-            req = parse(SessionRequest, raw or b"")
-        except MessageValidationError as exc:
-            raise SessionRefused(f"malformed request: {exc}") from None
-        if not req.signature_valid(self.service.config.fleet_key) or req.pad_id != self.pad_id:
-            raise SessionRefused("bad or missing signature (HMAC-SHA256 with the fleet key)")
-        if req.action is not SessionAction.RESERVE:
-            return self.service.sessions.handle(req)
-        return SessionReply(pad_id=self.pad_id, vehicle_id=req.vehicle_id, nonce=req.nonce, action=req.action,
-                            granted=False, reason="pad is in standby (operator)")
+            self._err(query, k, f"internal error: {type(exc).__name__}")
 
     def _on_session_put(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
         raw = sample.payload.to_bytes()
+        sessions = self.service.sessions
         try:
             if key.endswith("/phase"):
-                hint = parse(PhaseHint, raw)
-                if not self.service.phase_hint(hint):
-                    log.info("phase hint for a session that is not live: %s", key)
+                hint = sessions.verify_put(raw, PhaseHint, key)
+                if hint is not None:
+                    self.service.phase_hint(hint)
             elif key.endswith("/release"):
-                rel = parse(SessionRelease, raw)
-                if rel.pad_id == self.pad_id:
-                    self.service.sessions.release_put(session_id=rel.session_id, vehicle_id=rel.vehicle_id)
+                rel = sessions.verify_put(raw, SessionRelease, key)
+                if rel is not None:
+                    sessions.release_put(rel)
             else:
-                log.info("ignored put on %s", key)
-        except MessageValidationError as exc:
-            self.service.event("session", f"malformed put on {key} ignored: {str(exc).splitlines()[0]}", Severity.WARNING)
+                sessions.verifier.refusals.add("unknown-key", key)
         except Exception:
             log.exception("session put on %s failed", key)

@@ -27,13 +27,14 @@ from typing import Any
 
 from pad_service.budget import BudgetPlan, plan_budget
 from pad_service.clock import Clock, SystemClock
-from pad_service.config import ServiceConfig
+from pad_service.config import ServiceConfig, load_credentials
 from pad_service.errors import PadLinkError, SensorError, StoreError
 from pad_service.i2c import INA226, MLX90614, SMBusLike
 from pad_service.modbus import FirmwareInfo, FirmwareLink, FirmwareStatus, SimPlant
 from pad_service.readiness import MarkerSample, Readiness, ReadinessInputs, ReadinessTracker
 from pad_service.sessions import SessionEvent, SessionManager
 from pad_service.store import Severity, Store
+from protocol.trust import Credentials, Verified
 from protocol.messages import (
     MarkerStatus,
     PadInfo,
@@ -75,8 +76,11 @@ class LinkHealth:
 
 class PadService:
     def __init__(self, config: ServiceConfig, *, link: FirmwareLink, bus: SMBusLike | None,
-                 clock: Clock | None = None, store: Store | None = None, sim: bool = False):
+                 clock: Clock | None = None, store: Store | None = None, sim: bool = False,
+                 credentials: Credentials | None = None):
         self.config = config
+        self.credentials = credentials or load_credentials(config)
+        """The pad's signer (info, status, session replies) and the fleet trust store."""
         self.clock = clock or SystemClock()
         self.link = link
         self.sim = sim
@@ -88,8 +92,11 @@ class PadService:
         self.mlx = MLX90614(bus, address=config.i2c.mlx90614_address) if bus is not None and config.i2c.enabled else None
         self._ina_configured = False
         self.controls = OperatorControls()
-        self.sessions = SessionManager(pad_id=self.pad_id, fleet_key=config.fleet_key, clock=self.clock,
+        self.sessions = SessionManager(pad_id=self.pad_id, trust=self.credentials.trust, clock=self.clock,
                                        config=config.sessions, on_event=self._on_session_event)
+        self.sessions.verifier.refusals.on_log = lambda cause, n, detail: self.event(
+            "trust", f"refused {n} unverifiable message(s) ({cause}); latest: {detail}", Severity.WARNING,
+            {"cause": cause, "count": n})
         self.readiness = ReadinessTracker(config.readiness)
         self._lock = threading.Lock()
         # firmware side
@@ -260,7 +267,7 @@ class PadService:
         self.event("sim", msg)
         return msg
 
-    def phase_hint(self, hint: PhaseHint) -> bool:
+    def phase_hint(self, hint: Verified[PhaseHint]) -> bool:
         ok = self.sessions.apply_phase(hint)
         if ok:
             self.poke()

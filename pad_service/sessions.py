@@ -1,4 +1,4 @@
-"""Landing sessions: exclusive, leased reservations of the pad, signed with the fleet key.
+"""Landing sessions: exclusive, leased reservations of the pad, signed by the vehicle's own key.
 
 A vehicle sends a :class:`~protocol.messages.SessionRequest` to ``tland/pad/{pad_id}/session``:
 
@@ -11,12 +11,14 @@ A vehicle sends a :class:`~protocol.messages.SessionRequest` to ``tland/pad/{pad
 Before a request may change anything it must pass, in this order (a failure raises
 :class:`~pad_service.errors.SessionRefused`, which the Zenoh node turns into ``reply_err``):
 
-    1. parse as a SessionRequest (schema, ids, fields)
-    2. be addressed to this pad
-    3. carry a valid HMAC-SHA256 signature with the fleet key over ``signing_payload()``
-       (an unsigned request has the all-zero signature and fails here)
-    4. be stamped within ``max_skew_s`` of the pad's wall clock (expired or from the future)
-    5. carry a nonce the pad has not seen within the skew window (replay)
+    1. verify as a SessionRequest signed by a vehicle of the fleet (protocol.trust: signature over
+       the exact bytes, the signer's key pinned or certified by the fleet root, not revoked, for
+       this pad's session key, stamped within ``max_skew_s`` of the pad's clock, its (epoch, seq)
+       not seen before): unsigned, forged, replayed and expired requests fail here
+    2. name the signer as its vehicle_id and be addressed to this pad
+
+Renew and release (requests or puts) and phase hints are accepted only when signed by the key
+that holds the session (the key that reserved it), not merely by a vehicle naming the right ids.
 
 A well-formed, authentic request that cannot be granted (pad busy, wrong session id) gets a
 normal :class:`~protocol.messages.SessionReply` with ``granted=False`` and a reason. All of it
@@ -34,21 +36,21 @@ from collections.abc import Callable
 
 from pad_service.clock import Clock
 from pad_service.errors import SessionRefused
-from protocol.errors import MessageValidationError
+from protocol import keys
 from protocol.messages import (
     Intent,
     PhaseHint,
     SessionAction,
+    SessionRelease,
     SessionReply,
     SessionRequest,
     SessionSummary,
     VehiclePhase,
-    parse,
 )
+from protocol.trust import Identity, Role, TrustError, TrustStore, Verified, Verifier
 
 DEFAULT_LEASE_S = 15.0
 DEFAULT_MAX_SKEW_S = 30.0
-NONCE_CACHE_MAX = 65536
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -71,6 +73,8 @@ class Session:
     granted_mono_s: float
     expires_mono_s: float
     expires_wall_s: float
+    holder: Identity | None = None
+    """The key that reserved the session: only it may renew, release or send hints."""
     phase: VehiclePhase | None = None
     height_m: float | None = None
     last_hint_mono_s: float | None = None
@@ -91,18 +95,16 @@ class SessionEvent:
 class SessionManager:
     """Decides session requests for one pad. Thread-safe (Zenoh calls it from its own threads)."""
 
-    def __init__(self, *, pad_id: str, fleet_key: bytes, clock: Clock, config: SessionConfig = SessionConfig(),
+    def __init__(self, *, pad_id: str, trust: TrustStore, clock: Clock, config: SessionConfig = SessionConfig(),
                  on_event: Callable[[SessionEvent], None] | None = None):
-        if len(fleet_key) < 16:
-            raise ValueError("the fleet key must be at least 16 bytes")
         self.pad_id = pad_id
-        self._key = fleet_key
+        self.verifier = Verifier(trust, name=f"pad {pad_id} sessions", window_s=config.max_skew_s, wall=clock.wall_s,
+                                 monotonic=clock.monotonic_s)
         self._clock = clock
         self.config = config
         self._on_event = on_event
         self._lock = threading.Lock()
         self._current: Session | None = None
-        self._nonces: collections.OrderedDict[str, float] = collections.OrderedDict()
         self._history: collections.deque[dict] = collections.deque(maxlen=50)
 
     # ---- queries ------------------------------------------------------------------------------
@@ -121,59 +123,76 @@ class SessionManager:
             self._expire_locked()
 
     # ---- the request path -----------------------------------------------------------------------
-    def handle_bytes(self, payload: bytes | None) -> SessionReply:
-        """Parse, verify and decide. Raises SessionRefused for anything that must get reply_err."""
+    def verify_request(self, payload: bytes | None) -> Verified[SessionRequest]:
+        """Verify a signed SessionRequest; SessionRefused (counted, logged once per cause) if not."""
         if not payload:
-            raise self._reject("empty payload: a SessionRequest is required")
+            self.verifier.refusals.add("unsigned", "empty session request")
+            raise self._reject("empty payload: a signed SessionRequest is required", quiet=True)
         try:
-            req = parse(SessionRequest, payload)
-        except MessageValidationError as exc:
-            raise self._reject(f"malformed request: {exc}") from None
-        return self.handle(req)
-
-    def handle(self, req: SessionRequest) -> SessionReply:
+            v = self.verifier.verify(payload, SessionRequest, key_expr=keys.pad_session(self.pad_id), role=Role.VEHICLE)
+        except TrustError as exc:
+            raise self._reject(f"request not accepted: {exc}", quiet=True) from None
+        req = v.message
+        if req.vehicle_id != v.signer.id:
+            why = f"request names vehicle {req.vehicle_id!r} but is signed by {v.signer}"
+            self.verifier.refusals.add("wrong-signer", why)
+            raise self._reject(why, req, quiet=True)
         if req.pad_id != self.pad_id:
             raise self._reject(f"request is for pad {req.pad_id!r}, this is {self.pad_id!r}", req)
-        if not req.signature_valid(self._key):
-            raise self._reject("bad or missing signature (HMAC-SHA256 with the fleet key)", req)
-        now_wall = self._clock.wall_s()
-        skew = req.stamp_s - now_wall
-        if abs(skew) > self.config.max_skew_s:
-            what = "expired" if skew < 0 else "from the future"
-            raise self._reject(f"request {what}: stamped {skew:+.1f} s from the pad clock (limit {self.config.max_skew_s:g} s)", req)
+        return v
+
+    def handle_bytes(self, payload: bytes | None) -> SessionReply:
+        """Verify and decide. Raises SessionRefused for anything that must get reply_err."""
+        return self.handle(self.verify_request(payload))
+
+    def handle(self, v: Verified[SessionRequest]) -> SessionReply:
+        req = v.message
         with self._lock:
-            self._forget_old_nonces_locked(now_wall)
-            if req.nonce in self._nonces:
-                raise self._reject(f"replayed nonce {req.nonce!r}", req)
-            self._nonces[req.nonce] = req.stamp_s
-            while len(self._nonces) > NONCE_CACHE_MAX:
-                self._nonces.popitem(last=False)
             self._expire_locked()
             if req.action is SessionAction.RESERVE:
-                reply = self._reserve_locked(req)
+                reply = self._reserve_locked(req, v.signer)
             elif req.action is SessionAction.RENEW:
-                reply = self._renew_locked(req)
+                reply = self._renew_locked(req, v.signer)
             else:
-                reply = self._release_locked(req, req.session_id)
+                reply = self._release_locked(req, req.session_id, v.signer)
         return reply
 
-    def apply_phase(self, hint: PhaseHint) -> bool:
-        """A phase hint from the holder (unsigned put: it must name the live session and vehicle)."""
+    def verify_put(self, payload: bytes, model: type, key_expr: str) -> Verified | None:
+        """A signed PhaseHint / SessionRelease put, or None (counted) if it does not verify."""
+        try:
+            v = self.verifier.verify(payload, model, key_expr=key_expr, role=Role.VEHICLE)
+        except TrustError:
+            return None
+        if v.message.vehicle_id != v.signer.id or v.message.pad_id != self.pad_id:
+            self.verifier.refusals.add("wrong-signer", f"{model.__name__} names {v.message.vehicle_id}, signed by {v.signer}")
+            return None
+        return v
+
+    def _holds(self, s: Session | None, session_id: str | None, signer: Identity) -> bool:
+        return (s is not None and s.session_id == session_id and s.vehicle_id == signer.id
+                and s.holder is not None and s.holder.public_key == signer.public_key)
+
+    def apply_phase(self, v: Verified[PhaseHint]) -> bool:
+        """A verified phase hint: applied only if its signer holds the live session it names."""
+        hint = v.message
         with self._lock:
             self._expire_locked()
             s = self._current
-            if s is None or hint.session_id != s.session_id or hint.vehicle_id != s.vehicle_id or hint.pad_id != self.pad_id:
+            if not self._holds(s, hint.session_id, v.signer):
+                self.verifier.refusals.add("not-holder", f"phase hint for {hint.session_id} from {v.signer}")
                 return False
+            assert s is not None
             s.phase, s.height_m, s.last_hint_mono_s = hint.phase, hint.height_m, self._clock.monotonic_s()
         return True
 
-    def release_put(self, *, session_id: str, vehicle_id: str) -> bool:
-        """A SessionRelease put (``.../session/{id}/release``)."""
+    def release_put(self, v: Verified[SessionRelease]) -> bool:
+        """A verified SessionRelease put (``.../session/{id}/release``) from the holder."""
+        rel = v.message
         with self._lock:
-            s = self._current
-            if s is None or s.session_id != session_id or s.vehicle_id != vehicle_id:
+            if not self._holds(self._current, rel.session_id, v.signer):
+                self.verifier.refusals.add("not-holder", f"release of {rel.session_id} from {v.signer}")
                 return False
-            self._end_locked("released", f"vehicle {vehicle_id} released session {session_id}")
+            self._end_locked("released", f"vehicle {rel.vehicle_id} released session {rel.session_id}")
         return True
 
     def force_release(self, reason: str) -> None:
@@ -193,9 +212,10 @@ class SessionManager:
                                 vehicle_id=req.vehicle_id, session_id=req.session_id))
         return self._reply(req, granted=False, reason=reason)
 
-    def _reserve_locked(self, req: SessionRequest) -> SessionReply:
+    def _reserve_locked(self, req: SessionRequest, signer: Identity) -> SessionReply:
         cur = self._current
-        if cur is not None and cur.vehicle_id != req.vehicle_id:
+        if cur is not None and (cur.vehicle_id != req.vehicle_id or cur.holder is None
+                                or cur.holder.public_key != signer.public_key):
             left = cur.expires_mono_s - self._clock.monotonic_s()
             return self._refuse(req, f"pad is reserved by vehicle {cur.vehicle_id} for {cur.intent.value} (lease ends in {left:.1f} s)")
         if cur is not None:  # the holder asks again (e.g. it lost the reply): extend, same id
@@ -205,7 +225,7 @@ class SessionManager:
             return self._reply(req, granted=True, session=cur)
         now = self._clock.monotonic_s()
         s = Session(session_id=secrets.token_hex(8), vehicle_id=req.vehicle_id, intent=req.intent,
-                    granted_mono_s=now, expires_mono_s=0.0, expires_wall_s=0.0)
+                    granted_mono_s=now, expires_mono_s=0.0, expires_wall_s=0.0, holder=signer)
         self._extend_locked(s)
         self._current = s
         self._history.appendleft({"session_id": s.session_id, "vehicle_id": s.vehicle_id, "intent": s.intent.value,
@@ -214,19 +234,21 @@ class SessionManager:
                                 vehicle_id=req.vehicle_id, session_id=s.session_id))
         return self._reply(req, granted=True, session=s)
 
-    def _renew_locked(self, req: SessionRequest) -> SessionReply:
+    def _renew_locked(self, req: SessionRequest, signer: Identity) -> SessionReply:
         cur = self._current
-        if cur is None or cur.session_id != req.session_id or cur.vehicle_id != req.vehicle_id:
+        if not self._holds(cur, req.session_id, signer):
             return self._refuse(req, f"no live session {req.session_id} held by vehicle {req.vehicle_id} (expired or released?)")
+        assert cur is not None
         self._extend_locked(cur)
         self._emit(SessionEvent(kind="renewed", message=f"session {cur.session_id} renewed by {req.vehicle_id}",
                                 vehicle_id=req.vehicle_id, session_id=cur.session_id))
         return self._reply(req, granted=True, session=cur)
 
-    def _release_locked(self, req: SessionRequest, session_id: str | None) -> SessionReply:
+    def _release_locked(self, req: SessionRequest, session_id: str | None, signer: Identity) -> SessionReply:
         cur = self._current
-        if cur is None or cur.session_id != session_id or cur.vehicle_id != req.vehicle_id:
+        if not self._holds(cur, session_id, signer):
             return self._refuse(req, f"no live session {session_id} held by vehicle {req.vehicle_id}")
+        assert cur is not None
         self._end_locked("released", f"vehicle {req.vehicle_id} released session {cur.session_id}")
         return self._reply(req, granted=True)
 
@@ -249,18 +271,12 @@ class SessionManager:
                 break
         self._emit(SessionEvent(kind=how, message=message, vehicle_id=s.vehicle_id, session_id=s.session_id))
 
-    def _forget_old_nonces_locked(self, now_wall: float) -> None:
-        # A nonce older than the skew window cannot come back: its stamp would be refused.
-        horizon = now_wall - 2 * self.config.max_skew_s
-        while self._nonces:
-            nonce, stamp = next(iter(self._nonces.items()))
-            if stamp >= horizon:
-                break
-            self._nonces.popitem(last=False)
-
-    def _reject(self, reason: str, req: SessionRequest | None = None) -> SessionRefused:
-        self._emit(SessionEvent(kind="rejected", message=f"session request rejected: {reason}",
-                                vehicle_id=req.vehicle_id if req else None))
+    def _reject(self, reason: str, req: SessionRequest | None = None, *, quiet: bool = False) -> SessionRefused:
+        # An unverifiable request is counted by the verifier (and logged once per cause); only the
+        # requests of real fleet vehicles become events, so a flood cannot fill the event log.
+        if not quiet:
+            self._emit(SessionEvent(kind="rejected", message=f"session request rejected: {reason}",
+                                    vehicle_id=req.vehicle_id if req else None))
         return SessionRefused(reason)
 
     def _emit(self, event: SessionEvent) -> None:

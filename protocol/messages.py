@@ -30,8 +30,6 @@ from the plate are 92, 100 and 167 degrees, so no two blobs crowd each other in 
 from __future__ import annotations
 
 import enum
-import hashlib
-import hmac
 import json
 from typing import Annotated, Any, Literal, TypeVar
 
@@ -347,7 +345,7 @@ class PadStatus(_Message):
 
 
 # --------------------------------------------------------------------------------------------
-# Sessions: reserve / renew / release, signed with the fleet key
+# Sessions: reserve / renew / release, signed by the vehicle (protocol.trust)
 # --------------------------------------------------------------------------------------------
 
 
@@ -360,9 +358,9 @@ class SessionAction(str, enum.Enum):
 class SessionRequest(_Message):
     """A vehicle asks for (or renews, or releases) exclusive use of a pad.
 
-    ``signature`` is HMAC-SHA256 with the fleet key over :meth:`signing_payload`, hex encoded.
-    ``nonce`` is unique per request (the pad refuses a nonce it has seen); ``stamp_s`` is Unix
-    time (the pad refuses requests outside its clock-skew window).
+    Sent as a signed envelope (:mod:`protocol.trust`) by the vehicle's own key; the envelope's
+    (epoch, seq) and stamp make it fresh. ``nonce`` binds the pad's (signed) reply to this
+    request; ``stamp_s`` is Unix time.
     """
 
     pad_id: PadId
@@ -372,7 +370,6 @@ class SessionRequest(_Message):
     session_id: Annotated[str, Field(min_length=1, max_length=64)] | None = None
     nonce: Annotated[str, Field(min_length=8, max_length=64, pattern=r"^[A-Za-z0-9_-]+$")]
     stamp_s: Finite
-    signature: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")] = "0" * 64
 
     @field_validator("pad_id")
     @classmethod
@@ -389,26 +386,6 @@ class SessionRequest(_Message):
         if self.action is not SessionAction.RESERVE and self.session_id is None:
             raise ValueError(f"{self.action.value} needs session_id")
         return self
-
-    def signing_payload(self) -> bytes:
-        parts = [
-            self.pad_id,
-            self.vehicle_id,
-            self.intent.value,
-            self.action.value,
-            self.session_id or "",
-            self.nonce,
-            f"{self.stamp_s:.3f}",
-        ]
-        return "\n".join(parts).encode()
-
-    def signed(self, key: bytes) -> SessionRequest:
-        sig = hmac.new(key, self.signing_payload(), hashlib.sha256).hexdigest()
-        return self.model_copy(update={"signature": sig})
-
-    def signature_valid(self, key: bytes) -> bool:
-        expected = hmac.new(key, self.signing_payload(), hashlib.sha256).hexdigest()
-        return hmac.compare_digest(expected, self.signature)
 
 
 class SessionReply(_Message):
@@ -547,6 +524,11 @@ class RegistryPadRecord(_Part):
     first_seen_s: Finite
     last_seen_s: Finite
     distance_m: Annotated[float, Field(ge=0.0, allow_inf_nan=False)] | None = None
+    info_signed: str | None = None
+    """The pad's own signed PadInfo (base64 of the envelope, protocol.trust), so a vehicle verifies
+    the pad itself and trusts the registry only for the ranking."""
+    status_signed: str | None = None
+    """The pad's own signed last PadStatus (base64 of the envelope)."""
 
 
 class RegistryAnswer(_Message):

@@ -90,6 +90,10 @@ class KeyFileError(TrustError):
 
     def __init__(self, detail: str):
         super().__init__("key-file", detail)
+        self.args = (detail,)
+
+    def __str__(self) -> str:
+        return self.args[0]
 
 
 class Role(str, enum.Enum):
@@ -478,18 +482,28 @@ class Refusals:
         self._every = every_s
         self._mono = monotonic
         self._lock = threading.Lock()
+        self.on_log: Callable[[str, int, str], None] | None = None
+        """Called as ``on_log(cause, count_since_last, detail)`` whenever a cause is logged (an
+        event log hooks in here: one event per cause per minute, never one per message)."""
 
-    def add(self, cause: str, detail: str = "") -> bool:
+    def add(self, cause: str, detail: str = "", *, log: bool = True) -> bool:
         """Count one; True when this one was logged."""
         now = self._mono()
         with self._lock:
             n = self.counts[cause] = self.counts.get(cause, 0) + 1
+            if not log:
+                return False
             last = self._last_log.get(cause)
             if last is not None and now - last[0] < self._every:
                 return False
             since = n - (last[1] if last else 0)
             self._last_log[cause] = (now, n)
         self._log.warning("%s: refused %d message(s) (%s)%s", self.name, since, cause, f"; latest: {detail}" if detail else "")
+        if self.on_log is not None:
+            try:
+                self.on_log(cause, since, detail)
+            except Exception:  # an observer must not break verification
+                log.exception("refusal observer failed")
         return True
 
     def snapshot(self) -> dict[str, int]:
@@ -520,7 +534,7 @@ class Verifier:
         self.window_s = window_s
         self._wall = wall
         self.refusals = Refusals(name, logger, monotonic=monotonic)
-        self._fresh: dict[tuple[Role, str], _Fresh] = {}
+        self._fresh: dict[tuple[Role, str, bytes], _Fresh] = {}
         self._certs: dict[bytes, Identity] = {}
         self._lock = threading.Lock()
 
@@ -533,8 +547,8 @@ class Verifier:
         try:
             return self._verify(raw, model, key_expr=key_expr, role=role, id=id, fresh=fresh)
         except TrustError as exc:
-            if count and exc.cause != "duplicate":
-                self.refusals.add(exc.cause, str(exc))
+            if count:  # a duplicate is counted but not logged: a query racing a publication makes them
+                self.refusals.add(exc.cause, str(exc), log=exc.cause != "duplicate")
             raise
 
     def _verify(self, raw: bytes, model: type[M], *, key_expr: str | None, role: Role, id: str | None,
@@ -563,7 +577,7 @@ class Verifier:
         except ProtocolError as exc:
             raise TrustError("malformed", f"signed payload is not a valid {model.__name__}: {str(exc).splitlines()[0]}") from None
         if fresh:
-            self._check_fresh(env)
+            self._check_fresh(env, ident)
         return Verified(msg, ident, env.epoch, env.seq, env.stamp_s, bytes(raw))
 
     def _identity(self, env: Envelope, now: float) -> Identity:
@@ -588,8 +602,8 @@ class Verifier:
                 return p
         raise TrustError("unknown-signer", f"{env.role.value} {env.id}: not pinned and no certificate")
 
-    def _check_fresh(self, env: Envelope) -> None:
-        who = (env.role, env.id)
+    def _check_fresh(self, env: Envelope, ident: Identity) -> None:
+        who = (env.role, env.id, ident.public_key)
         with self._lock:
             f = self._fresh.get(who)
             if f is None or env.epoch != f.epoch:
@@ -651,28 +665,90 @@ class Credentials:
         return Verifier(self.trust, name=name, **kw)
 
 
+class Fleet:
+    """A fleet provisioned in one directory: root key, trust store, device keys made on demand.
+    What ``tland keys`` does step by step, in one object, for simulation and tests (a field
+    fleet's root key never lives next to its devices)::
+
+        fleet = make_fleet(dir, pads=["pad-01"], vehicles=["uav-01"])
+        fleet.key("pad-01")                       # key path (certificate beside it, .cert)
+        fleet.credentials(Role.VEHICLE, "uav-01") # Credentials (one Signer per id per object)
+        fleet.args("uav-01", Role.VEHICLE)        # ["--key", ..., "--trust", ...]
+        fleet["trust"], fleet["root"], fleet["pad-01"]   # paths
+    """
+
+    def __init__(self, directory: Path | str, fleet_id: str = "fleet-dev"):
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.root_path = self.dir / "fleet-root.key"
+        self.trust = self.dir / "trust.toml"
+        if self.root_path.exists():
+            self._root = DeviceKey.load(self.root_path)
+        else:
+            self._root = DeviceKey.generate(Role.ROOT, fleet_id)
+            self._root.save(self.root_path)
+            TrustStore(fleet_id, self._root.public_key).save(self.trust)
+        self.fleet_id = self._root.id
+        self._creds: dict[tuple[Role, str], Credentials] = {}
+        self._lock = threading.Lock()
+
+    def key(self, id: str, role: Role | str = Role.PAD) -> Path:
+        """The key file of device ``id`` (made and certified on first use)."""
+        path = self.dir / f"{validate_id(id)}.key"
+        with self._lock:
+            if not path.exists():
+                k = DeviceKey.generate(role, id)
+                k.save_public(path.with_suffix(".pub"))
+                Certificate.issue(self._root, self.fleet_id, k.identity).save(path.with_suffix(".cert"))
+                k.save(path)
+        return path
+
+    def credentials(self, role: Role | str, id: str) -> Credentials:
+        role = Role(role)
+        c = self._creds.get((role, id))
+        if c is None:
+            c = self._creds[(role, id)] = Credentials(Signer.load(self.key(id, role)), TrustStore.load(self.trust))
+        return c
+
+    def vehicle(self, id: str) -> Credentials:
+        return self.credentials(Role.VEHICLE, id)
+
+    def signer(self, id: str, role: Role | str = Role.PAD) -> Signer:
+        return self.credentials(role, id).signer
+
+    def args(self, id: str, role: Role | str = Role.PAD) -> list[str]:
+        """``--key FILE --trust FILE`` for a device's command line."""
+        return ["--key", str(self.key(id, role)), "--trust", str(self.trust)]
+
+    def read(self, model: type[M], raw: bytes, role: Role | str = Role.PAD) -> M:
+        """The message in a signed payload, verified against this fleet (signature and signer;
+        freshness is a receiver's business). TrustError if it does not verify."""
+        return Verifier(TrustStore.load(self.trust), name="fleet.read").verify(
+            raw, model, key_expr=None, role=Role(role), fresh=False).message
+
+    def __getitem__(self, name: str) -> Path:
+        if name == "trust":
+            return self.trust
+        if name == "root":
+            return self.root_path
+        path = self.dir / f"{name}.key"
+        if not path.exists():
+            raise KeyError(name)
+        return path
+
+
 def make_fleet(out: Path | str, *, fleet: str = "fleet-dev", pads: tuple[str, ...] | list[str] = (),
-               vehicles: tuple[str, ...] | list[str] = (), registries: tuple[str, ...] | list[str] = ()) -> dict[str, Path]:
-    """Provision a whole fleet in ``out``: root key, trust store, one certified key per device.
-    Returns ``{"trust": path, "root": path, "<id>": key path, ...}``. What ``tland keys`` does
-    step by step; simulation and tests use it for throw-away fleets."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    root = DeviceKey.generate(Role.ROOT, fleet)
-    paths = {"root": root.save(out / "fleet-root.key")}
-    paths["trust"] = TrustStore(fleet, root.public_key).save(out / "trust.toml")
+               vehicles: tuple[str, ...] | list[str] = (), registries: tuple[str, ...] | list[str] = ()) -> Fleet:
+    """Provision a whole fleet in ``out`` (see :class:`Fleet`)."""
+    f = Fleet(out, fleet)
     for role, ids in ((Role.PAD, pads), (Role.VEHICLE, vehicles), (Role.REGISTRY, registries)):
         for i in ids:
-            k = DeviceKey.generate(role, i)
-            kp = k.save(out / f"{i}.key")
-            k.save_public(out / f"{i}.pub")
-            Certificate.issue(root, fleet, k.identity).save(kp.with_suffix(".cert"))
-            paths[i] = kp
-    return paths
+            f.key(i, role)
+    return f
 
 
 __all__ = [
-    "Certificate", "Credentials", "DeviceKey", "Envelope", "Identity", "KeyFileError", "Refusals", "Role", "Signer",
+    "Certificate", "Credentials", "DeviceKey", "Envelope", "Fleet", "Identity", "KeyFileError", "Refusals", "Role", "Signer",
     "TrustError", "TrustStore", "Verified", "Verifier", "fingerprint", "is_signed", "load_public", "make_fleet",
     "open_envelope",
 ]

@@ -123,6 +123,11 @@ def serve_main(argv: list[str]) -> int:
     p.add_argument("--dashboard-url", metavar="TEMPLATE",
                    help="link for pads whose info has no dashboard_url, e.g. http://{pad_id}.pads.lan:8080/")
     p.add_argument("--web-dir", type=Path, default=None, help="fleet page directory (default: web/fleet in the repo)")
+    trust = p.add_argument_group("trust (registry/README.md, Trust)")
+    trust.add_argument("--key", type=Path, metavar="FILE", help="the registry's own private key, which signs its answers "
+                       "(tland keys new --role registry; its certificate FILE.cert beside it); required (default: none)")
+    trust.add_argument("--trust", type=Path, metavar="FILE", help="the fleet trust store pads are verified against "
+                       "(tland keys fleet-init); required (default: none)")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     args = p.parse_args(argv)
     _logging(args.log_level)
@@ -145,12 +150,23 @@ def serve_main(argv: list[str]) -> int:
         if args.history_keep_days is not None:
             kw["history_keep_s"] = args.history_keep_days * 86400.0
         config = RegistryConfig(zenoh=settings, dashboard_url_template=args.dashboard_url, **kw)  # type: ignore[arg-type]
+    except RegistryError as exc:
+        print(f"tland registry: {exc}", file=sys.stderr)
+        return 2
+    try:
         store_ = open_store(db=args.db, dsn=args.dsn)
     except RegistryError as exc:
         print(f"tland registry: {exc}", file=sys.stderr)
         return 2
+    from protocol.trust import Credentials, KeyFileError, Role
+    try:
+        credentials = Credentials.load(args.key, args.trust, role=Role.REGISTRY)
+    except KeyFileError as exc:
+        store_.close()
+        print(f"tland registry: {exc}", file=sys.stderr)
+        return 2
 
-    registry = Registry(config, store_)
+    registry = Registry(config, store_, credentials=credentials)
     try:
         registry.start()
     except RegistryError as exc:
@@ -233,6 +249,9 @@ def simpads_main(argv: list[str]) -> int:
     p.add_argument("--ready-fraction", type=float, default=0.7)
     p.add_argument("--period-s", type=float, default=1.0)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--fleet", type=Path, required=True, metavar="DIR",
+                   help="a fleet directory with fleet-root.key (tland keys fleet-init): each simulated pad gets its "
+                        "own certified key there, made on first use (required; simulation only)")
     _add_zenoh(p, "peer")
     p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
     args = p.parse_args(argv)
@@ -246,8 +265,11 @@ def simpads_main(argv: list[str]) -> int:
 
     try:
         settings = _settings(args)
+        from protocol.trust import Fleet
+        keys_dir = Fleet(args.fleet)
         fleet = SimPadFleet(fleet_infos(args.count, center=args.site, spread_m=args.spread_m, seed=args.seed,
-                                        prefix=args.prefix), settings=settings, period_s=args.period_s)
+                                        prefix=args.prefix), settings=settings, period_s=args.period_s,
+                            signer_for=keys_dir.signer)
         rng = random.Random(args.seed)
         for pad_id in fleet.pad_ids:
             fleet.set_state(pad_id, PadState.READY if rng.random() < args.ready_fraction else PadState.WARMING,

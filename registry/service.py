@@ -14,10 +14,27 @@ Discovery (all keys from :mod:`protocol.keys`)::
     queryable tland/registry/pad/{id}    ?since=UNIX_S;limit=N -> RegistryPadHistory
                                           (a wildcard id: one reply per known pad)
 
+Trust (protocol.trust, pad_service/README.md "Trust"): a pad's info and status count only when
+they verify as signed by that pad's own key in the fleet trust store, for their key, fresh by
+the pad's (boot epoch, seq); everything else is dropped and counted (``stats.refused``, logged
+once per cause per minute). So a fake pad is never admitted, a spoofed FAULT (or READY) never
+reaches the table or the store, and a replayed old status cannot pin a pad. Answers are signed
+by the registry's key and carry each pad's own signed info and status (``info_signed``,
+``status_signed``), so a vehicle verifies the pad itself and trusts the registry only for the
+ranking.
+
+Discovery under abuse: info is fetched by *sweeps*, one wildcard ``get`` of
+``tland/pad/*/info`` whose verified replies are taken as they stream in, never one get per
+token. One sweep slot serves new tokens (an honest pad's reply arrives in milliseconds whatever
+else is on the network), one serves retries; an id that did not answer backs off (doubling from
+``info_retry_s`` up to ``MAX_BACKOFF_S``), and an id whose token goes away without ever having
+sent verified info is forgotten. So 10,000 bogus tokens and a silent queryable cost a sweep a
+minute, not a core.
+
 Zenoh delivers samples on its own threads; they only touch the in-memory table (under a lock)
 and queue store writes. One writer thread applies those writes in batches (one transaction per
-burst), one small pool fetches pad info (a blocking ``get`` must not run on a Zenoh callback
-thread), and a maintenance tick retries info that did not come and writes periodic history.
+burst), two sweep threads fetch pad info (a blocking ``get`` must not run on a Zenoh callback
+thread), and a maintenance tick starts retry sweeps and writes periodic history.
 
 History: a sample is written when a pad's state, ready flag or online flag changes, and at
 least every ``history_interval_s`` while nothing changes; samples older than
@@ -39,8 +56,11 @@ from dataclasses import dataclass, field
 
 import zenoh
 
+import base64
+
 from protocol import keys
 from protocol.errors import InvalidIdError, MessageValidationError
+from protocol.trust import Credentials, Role, TrustError, Verified, Verifier
 from protocol.messages import (
     REGISTRY_DEFAULT_LIMIT,
     ErrorReply,
@@ -67,6 +87,9 @@ DEFAULT_INFO_RETRY_S = 1.0
 DEFAULT_TICK_S = 0.25
 DEFAULT_HISTORY_KEEP_S = 30 * 86400.0
 PRUNE_EVERY_S = 600.0
+MAX_BACKOFF_S = 60.0
+NEW_SWEEP_TIMEOUT_S = 0.5
+"""An id that never answers with verified info is asked at most this rarely."""
 MAX_HISTORY_LIMIT = 10_000
 
 
@@ -106,8 +129,10 @@ class _Entry:
     first_seen_s: float | None = None
     last_seen_s: float = 0.0
     info_wanted: bool = False
-    info_inflight: bool = False
     info_next_try_mono: float = 0.0
+    info_backoff_s: float = 0.0
+    info_raw: bytes | None = None
+    status_ver: Verified[PadStatus] | None = None
     last_sample: tuple[PadState, bool, bool] | None = None
     last_sample_mono: float = float("-inf")
     record: RegistryPadRecord | None = None  # cached view, rebuilt on change
@@ -119,6 +144,8 @@ class _Entry:
         self.record = RegistryPadRecord.model_construct(
             pad_id=self.pad_id, info=self.info, last_status=self.status, online=self.online,
             first_seen_s=self.first_seen_s, last_seen_s=self.last_seen_s, distance_m=None,
+            info_signed=None if self.info_raw is None else base64.b64encode(self.info_raw).decode(),
+            status_signed=None if self.status_ver is None else base64.b64encode(self.status_ver.raw).decode(),
         )
 
 
@@ -134,6 +161,11 @@ class RegistryStats:
     queries: int = 0
     bad_queries: int = 0
     write_queue: int = 0
+    sweeps: int = 0
+    unknown_ids: int = 0
+    """Ids with a token but no verified info yet (bogus tokens land here and back off)."""
+    refused: dict[str, int] = field(default_factory=dict)
+    """Unverifiable info/status per cause (protocol.trust)."""
 
 
 def error_reply(exc: MessageValidationError | InvalidIdError | str, error: str = "bad registry query") -> ErrorReply:
@@ -151,10 +183,16 @@ class Registry:
         store: RecordStore,
         *,
         session: zenoh.Session | None = None,
+        credentials: Credentials,
         wall: Callable[[], float] = time.time,
         monotonic: Callable[[], float] = time.monotonic,
     ):
+        if credentials.identity.role is not Role.REGISTRY:
+            raise RegistryConfigError(f"the registry signs with a registry key, got {credentials.identity}")
         self.config = config
+        self.credentials = credentials
+        self._signer = credentials.signer
+        self.verifier = Verifier(credentials.trust, name="registry", wall=wall, monotonic=monotonic, logger=log)
         self.store = store
         self._wall = wall
         self._mono = monotonic
@@ -165,7 +203,9 @@ class Registry:
         self._writes: queue.Queue[Callable[[RecordStore], None] | None] = queue.Queue()
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
-        self._pool = ThreadPoolExecutor(max_workers=4, thread_name_prefix="registry-info")
+        self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="registry-sweep")
+        self._sweeping = {"new": False, "retry": False}
+        self._sweep_again = False
         self._decls: list[object] = []
         self.stats = RegistryStats()
         self._started = False
@@ -308,16 +348,20 @@ class Registry:
                 e.last_seen_s = max(e.last_seen_s, now)
                 e.info_wanted = True  # a pad that comes back may have new geometry
                 e.info_next_try_mono = 0.0
+                e.info_backoff_s = 0.0
                 e.rebuild()
                 known = e.info is not None
-            log.info("pad %s online", pad_id)
+            log.debug("token of pad %s", pad_id)
             if known:
                 self._write(lambda st: st.set_online(pad_id, True, now))
-            self._fetch_info(pad_id)
+            self._sweep("new")
         else:
             with self._lock:
                 e = self._entries.get(pad_id)
                 if e is None:
+                    return
+                if e.info is None:  # never verified: forget it (a bogus token leaves nothing behind)
+                    del self._entries[pad_id]
                     return
                 e.online = False
                 e.last_seen_s = max(e.last_seen_s, now)
@@ -330,59 +374,102 @@ class Registry:
                 if sample_ is not None:
                     self._write(lambda st: st.append_history(pad_id, sample_))
 
-    def _fetch_info(self, pad_id: str) -> None:
+    def _sweep(self, slot: str) -> None:
+        """Start a sweep in ``slot`` ("new" or "retry") unless one is running there; a "new"
+        request while its sweep runs makes it run once more when done (the new pad may have
+        declared its queryable after the running sweep's query went out)."""
         with self._lock:
-            e = self._entry(pad_id)
-            if e.info_inflight or self._stop.is_set():
+            if self._stop.is_set():
                 return
-            e.info_inflight = True
+            if self._sweeping[slot]:
+                if slot == "new":
+                    self._sweep_again = True
+                return
+            self._sweeping[slot] = True
         try:
-            self._pool.submit(self._fetch_info_now, pad_id)
+            self._pool.submit(self._sweep_now, slot)
         except RuntimeError:  # pool shut down: closing
             with self._lock:
-                e.info_inflight = False
+                self._sweeping[slot] = False
 
-    def _get_one(self, selector: str) -> bytes | None:
-        try:
-            for reply in self.session.get(selector, timeout=self.config.info_timeout_s):
-                if reply.ok is not None:
-                    return reply.ok.payload.to_bytes()
-                log.warning("%s answered with an error: %r", selector, reply.err.payload.to_bytes()[:200])
-        except zenoh.ZError as exc:
-            log.warning("get %s failed: %s", selector, exc)
-        return None
+    def _sweep_now(self, slot: str) -> None:
+        while True:
+            started = self._mono()
+            with self._lock:
+                self.stats.sweeps += 1
+                if slot == "new":
+                    self._sweep_again = False
+            found: set[str] = set()
+            try:
+                # a new pad answers within milliseconds: the "new" slot does not wait for stragglers
+                # (a silent queryable), the retry slot gives them the full info timeout
+                timeout_s = min(NEW_SWEEP_TIMEOUT_S, self.config.info_timeout_s) if slot == "new" else self.config.info_timeout_s
+                for reply in self.session.get(keys.ALL_PADS_INFO, timeout=timeout_s,
+                                              consolidation=zenoh.ConsolidationMode.NONE):
+                    if self._stop.is_set():
+                        break
+                    if reply.ok is None:
+                        continue
+                    pid = self._take_info(str(reply.ok.key_expr), reply.ok.payload.to_bytes())
+                    if pid is not None:
+                        found.add(pid)
+            except zenoh.ZError as exc:
+                log.warning("info sweep failed: %s", exc)
+            except Exception:
+                log.exception("info sweep failed")
+            mono = self._mono()
+            with self._lock:
+                for e in self._entries.values():
+                    # ids that were due and did not answer back off (doubling, capped)
+                    if e.info_wanted and e.pad_id not in found and e.info_next_try_mono <= started:
+                        e.info_backoff_s = min(MAX_BACKOFF_S, max(self.config.info_retry_s, 2 * e.info_backoff_s))
+                        e.info_next_try_mono = mono + e.info_backoff_s
+                        self.stats.info_failed += 1
+                again = slot == "new" and self._sweep_again and not self._stop.is_set()
+                if not again:
+                    self._sweeping[slot] = False
+                    return
 
-    def _fetch_info_now(self, pad_id: str) -> None:
-        info: PadInfo | None = None
-        status: PadStatus | None = None
+    def _take_info(self, key: str, raw: bytes) -> str | None:
+        """One sweep reply: the pad id if it verified as that pad's signed info."""
         try:
-            raw = self._get_one(keys.pad_info(pad_id))
-            if raw is not None:
-                try:
-                    info = parse(PadInfo, raw)
-                    if info.pad_id != pad_id:
-                        log.warning("pad %s: info names pad %s; ignored", pad_id, info.pad_id)
-                        info = None
-                except MessageValidationError as exc:
-                    log.warning("pad %s: bad info: %s", pad_id, exc)
-            raw_status = self._get_one(keys.pad_status(pad_id)) if info is not None else None
-            if raw_status is not None:
-                try:
-                    status = parse(PadStatus, raw_status)
-                except MessageValidationError as exc:
-                    log.warning("pad %s: bad status reply: %s", pad_id, exc)
-        finally:
-            with self._lock:
-                e = self._entry(pad_id)
-                e.info_inflight = False
-        if info is None:
-            with self._lock:
-                self.stats.info_failed += 1
-                e.info_next_try_mono = self._mono() + self.config.info_retry_s
-            return
+            pad_id = keys.pad_id_from_key(key)
+            v = self.verifier.verify(raw, PadInfo, key_expr=keys.pad_info(pad_id), role=Role.PAD, id=pad_id)
+        except (InvalidIdError, TrustError):
+            return None
+        info = v.message
+        if info.pad_id != pad_id:
+            self.verifier.refusals.add("wrong-signer", f"info on {key} names pad {info.pad_id}")
+            return None
+        with self._lock:
+            e = self._entry(pad_id)
+            e.info_raw = v.raw
+            e.info_backoff_s = 0.0
         self._set_info(info)
-        if status is not None:
-            self._apply_status(status)
+        try:
+            for reply in self.session.get(keys.pad_status(pad_id), timeout=self.config.info_timeout_s,
+                                          consolidation=zenoh.ConsolidationMode.NONE):
+                if reply.ok is not None and self._take_status(pad_id, reply.ok.payload.to_bytes()):
+                    break
+        except zenoh.ZError as exc:
+            log.warning("status of pad %s: %s", pad_id, exc)
+        return pad_id
+
+    def _take_status(self, pad_id: str, raw: bytes) -> bool:
+        try:
+            v = self.verifier.verify(raw, PadStatus, key_expr=keys.pad_status(pad_id), role=Role.PAD, id=pad_id)
+        except TrustError as exc:
+            if exc.cause != "duplicate":
+                with self._lock:
+                    self.stats.status_rejected += 1
+            return False
+        if v.message.pad_id != pad_id:
+            self.verifier.refusals.add("wrong-signer", f"status on {pad_id}'s key names pad {v.message.pad_id}")
+            with self._lock:
+                self.stats.status_rejected += 1
+            return False
+        self._apply_status(v)
+        return True
 
     def _set_info(self, info: PadInfo) -> None:
         now = self._wall()
@@ -414,35 +501,33 @@ class Registry:
     def _on_status(self, sample: zenoh.Sample) -> None:
         try:
             pad_id = keys.pad_id_from_key(str(sample.key_expr))
-            status = parse(PadStatus, sample.payload.to_bytes())
-        except (InvalidIdError, MessageValidationError) as exc:
+        except InvalidIdError:
             with self._lock:
                 self.stats.status_rejected += 1
-            log.warning("ignoring status on %s: %s", sample.key_expr, exc)
+            self.verifier.refusals.add("bad-key", str(sample.key_expr))
             return
-        if status.pad_id != pad_id:
-            with self._lock:
-                self.stats.status_rejected += 1
-            log.warning("ignoring status on %s: it names pad %s", sample.key_expr, status.pad_id)
-            return
-        self._apply_status(status)
+        self._take_status(pad_id, sample.payload.to_bytes())
 
-    def _apply_status(self, status: PadStatus) -> None:
+    def _apply_status(self, v: Verified[PadStatus]) -> None:
+        status = v.message
         pad_id = status.pad_id
         now, mono = self._wall(), self._mono()
         with self._lock:
             self.stats.status_received += 1
             e = self._entry(pad_id)
-            if e.status is not None and status.seq < e.status.seq and status.stamp_s <= e.status.stamp_s:
+            cur = e.status_ver
+            # order by the signed (epoch, seq): the verifier let a new epoch through only when newer
+            if cur is not None and v.epoch == cur.epoch and v.seq < cur.seq:
                 return  # an older status arriving late (e.g. the get racing the publisher)
             e.status = status
+            e.status_ver = v
             e.status_rx_mono = mono
             e.last_seen_s = max(e.last_seen_s, now)
             e.rebuild()
             known = e.info is not None
             sample_ = self._history_sample(e, now) if known else None
             if not known:
-                # Status from a pad whose info we lack: the ticker fetches its geometry.
+                # Status from a pad whose info we lack: the ticker sweeps for its geometry.
                 e.info_wanted = True
         if known:
             self._write(lambda st: st.update_status(pad_id, status, now))
@@ -472,18 +557,18 @@ class Registry:
                 next_prune = mono + PRUNE_EVERY_S
                 cutoff = now - self.config.history_keep_s
                 self._write(lambda st, c=cutoff: log.info("pruned %d history samples", st.prune_history(c)))
-            retry: list[str] = []
+            retry = False
             periodic: list[tuple[str, StatusSample]] = []
             with self._lock:
                 for e in self._entries.values():
-                    if e.info_wanted and not e.info_inflight and mono >= e.info_next_try_mono:
-                        retry.append(e.pad_id)
+                    if e.info_wanted and mono >= e.info_next_try_mono:
+                        retry = True
                     if e.online and e.info is not None and mono - e.last_sample_mono >= self.config.history_interval_s:
                         s = self._history_sample(e, now, force=True)
                         if s is not None:
                             periodic.append((e.pad_id, s))
-            for pad_id in retry:
-                self._fetch_info(pad_id)
+            if retry:
+                self._sweep("retry")
             for pad_id, s in periodic:
                 self._write(lambda st, p=pad_id, s=s: st.append_history(p, s))
 
@@ -503,6 +588,10 @@ class Registry:
         with self._lock:
             self.stats.queries += 1
         return RegistryAnswer.model_construct(query=query, pads=pads, schema_version=1)
+
+    def signed(self, message, key_expr: str) -> bytes:
+        """``message`` signed by the registry's key for ``key_expr`` (what goes on the wire)."""
+        return self._signer.sign_message(message, key_expr)
 
     def query_params(self, params: dict[str, str]) -> RegistryAnswer:
         """Raises MessageValidationError for bad parameters."""
@@ -534,6 +623,8 @@ class Registry:
         with self._lock:
             s = RegistryStats(**vars(self.stats))
             s.pads = sum(1 for e in self._entries.values() if e.record is not None)
+            s.unknown_ids = sum(1 for e in self._entries.values() if e.info is None)
+            s.refused = self.verifier.refusals.snapshot()
             s.online = sum(1 for e in self._entries.values() if e.online)
             s.ready = sum(
                 1 for e in self._entries.values()
@@ -559,9 +650,9 @@ class Registry:
         except MessageValidationError as exc:
             with self._lock:
                 self.stats.bad_queries += 1
-            query.reply_err(error_reply(exc).to_bytes())
+            query.reply_err(self.signed(error_reply(exc), keys.REGISTRY_PADS))
             return
-        query.reply(keys.REGISTRY_PADS, answer.to_bytes())
+        query.reply(keys.REGISTRY_PADS, self.signed(answer, keys.REGISTRY_PADS))
 
     def _on_pad_query(self, query: zenoh.Query) -> None:
         key = str(query.key_expr)
@@ -574,7 +665,7 @@ class Registry:
         except (InvalidIdError, MessageValidationError) as exc:
             with self._lock:
                 self.stats.bad_queries += 1
-            query.reply_err(error_reply(exc, "bad registry pad query").to_bytes())
+            query.reply_err(self.signed(error_reply(exc, "bad registry pad query"), key))
             return
         if wildcard:
             # e.g. tland/registry/** or tland/registry/pad/*: one reply per known pad that matches.
@@ -585,13 +676,13 @@ class Registry:
                 if query.key_expr.intersects(zenoh.KeyExpr(k)):
                     h = self.pad_history(pid, since_s, limit)
                     if h is not None:
-                        query.reply(k, h.to_bytes())
+                        query.reply(k, self.signed(h, k))
             return
         hist = self.pad_history(pad_id, since_s, limit)
         if hist is None:
-            query.reply_err(ErrorReply(error=f"unknown pad {pad_id!r}", details=["the registry has never seen this pad"]).to_bytes())
+            query.reply_err(self.signed(ErrorReply(error=f"unknown pad {pad_id!r}", details=["the registry has never seen this pad"]), key))
             return
-        query.reply(keys.registry_pad(pad_id), hist.to_bytes())
+        query.reply(keys.registry_pad(pad_id), self.signed(hist, keys.registry_pad(pad_id)))
 
 
 def parse_history_params(params: dict[str, str]) -> tuple[float | None, int]:

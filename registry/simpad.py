@@ -9,7 +9,9 @@ Each simulated pad speaks the pad contract exactly as far as the registry and ve
     publisher         tland/pad/{id}/status   every ``period_s`` (default 1 s), the pads'
                                                phases spread evenly over the period
 
-There is no thermal model: a pad's state is what the test or benchmark sets
+Each pad signs its info and status with its own key (``signer_for(pad_id)`` gives its
+:class:`protocol.trust.Signer`; tests and ``tland registry simpads --fleet DIR`` use a
+:class:`protocol.trust.Fleet`). There is no thermal model: a pad's state is what the test or benchmark sets
 (:meth:`SimPadFleet.set_state`, :meth:`SimPadFleet.reserve`); :meth:`SimPadFleet.kill` drops a
 pad's token and entities as a crashed pad would. Used by the registry's tests, the 200-pad load
 benchmark and ``tland registry simpads``.
@@ -36,6 +38,7 @@ from protocol.messages import (
     SessionSummary,
     default_pad_info,
 )
+from protocol.trust import Signer
 from registry.geo import offset_deg
 from registry.zenoh_config import ZenohSettings, open_session
 
@@ -108,6 +111,7 @@ class SimPadFleet:
         session: zenoh.Session | None = None,
         period_s: float = DEFAULT_PERIOD_S,
         wall: Callable[[], float] = time.time,
+        signer_for: Callable[[str], Signer],
     ):
         if settings is None and session is None:
             raise ValueError("SimPadFleet needs settings or a session")
@@ -122,6 +126,7 @@ class SimPadFleet:
         self.period_s = period_s
         self._wall = wall
         self._pads = {i.pad_id: _SimPad(info=i) for i in infos}
+        self._signers = {i.pad_id: signer_for(i.pad_id) for i in infos}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.published = 0
@@ -199,16 +204,16 @@ class SimPadFleet:
         if p.alive:
             return
         s = self.session
-        info_bytes = p.info.to_bytes()
+        signer = self._signers[pad_id]
         pub = s.declare_publisher(keys.pad_status(pad_id))
 
         def on_info(q: zenoh.Query) -> None:
-            q.reply(keys.pad_info(pad_id), info_bytes)
+            q.reply(keys.pad_info(pad_id), signer.sign_message(p.info, keys.pad_info(pad_id)))
 
         def on_status(q: zenoh.Query) -> None:
             with p.lock:
                 st = _status(p, self._wall())
-            q.reply(keys.pad_status(pad_id), st.to_bytes())
+            q.reply(keys.pad_status(pad_id), signer.sign_message(st, keys.pad_status(pad_id)))
 
         ents: list[object] = [
             pub,
@@ -224,7 +229,7 @@ class SimPadFleet:
         with p.lock:
             if not p.alive or p.publisher is None:
                 return
-            payload = _status(p, self._wall()).to_bytes()
+            payload = self._signers[pad_id].sign_message(_status(p, self._wall()), keys.pad_status(pad_id))
             pub = p.publisher
         try:
             pub.put(payload)

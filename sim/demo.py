@@ -142,8 +142,13 @@ class Demo:
         a = self.a
         zport = _free_port()
         http = a.http or f"127.0.0.1:{_free_port()}"
+        from sim.testing.fleet import make_fleet
+
+        self.fleet = make_fleet(self.out / "fleet", pads=[a.pad_id], vehicles=[a.vehicle_id])
+        self.say(f"generated a throw-away fleet (root, trust store, keys of {a.pad_id} and {a.vehicle_id}) in {self.fleet.dir}")
         self.say("starting the pad: padfw-sim (firmware on the plant model) + pad service")
-        pad = self.start("pad", [*_tland(), "pad", "--sim", "--pad-id", a.pad_id, "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
+        pad = self.start("pad", [*_tland(), "pad", "--sim", "--pad-id", a.pad_id, *self.fleet.args(a.pad_id),
+                                 "--zenoh-listen", f"tcp/127.0.0.1:{zport}",
                                  "--http", http, "--data-dir", str(self.out / "pad-data"), "--time-scale", f"{a.pad_time_scale:g}",
                                  "--ambient-c", f"{a.ambient_c:g}"], events=False)
         deadline = time.monotonic() + 120.0
@@ -211,7 +216,8 @@ class Demo:
             time.sleep(0.05)
         ob = self.start("onboard", [*_tland(), "onboard", "--mavlink", f"udpout:127.0.0.1:{port}", "--pad", a.pad_id,
                                     "--vehicle-id", a.vehicle_id, "--camera", f"sim:{a.vehicle_id}", "--radar", "mavlink",
-                                    "--zenoh-connect", self.pad_zenoh, "--dev-fleet-key", "--speed", f"{a.speed:g}",
+                                    "--zenoh-connect", self.pad_zenoh, *self.fleet.args(a.vehicle_id, "vehicle"),
+                                    "--speed", f"{a.speed:g}",
                                     "--mode", a.mode, "--mission", "takeoff-land", "--takeoff-height", f"{a.height:g}", "--hover-s", f"{a.hover_s:g}",
                                     "--no-status-line"])
         return fc, ob

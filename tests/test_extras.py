@@ -82,8 +82,9 @@ def test_a_machine_does_not_install_another_machines_stack(extra):
     assert not allowed(extra) & NOT_IN[extra]
 
 
-def test_the_contract_alone_needs_only_pydantic():
-    assert _dists(PROJECT["dependencies"]) == {"pydantic"}
+def test_the_contract_alone_needs_only_pydantic_and_cryptography():
+    # cryptography: Ed25519 device keys and signed messages (protocol.trust), needed on every machine
+    assert _dists(PROJECT["dependencies"]) == {"pydantic", "cryptography"}
 
 
 def test_dev_installs_the_simulator_and_the_test_tools():

@@ -157,7 +157,8 @@ class MissionSequence:
 
         site = self.pad.info.site
         choice = choose_divert_pad(self._zenoh, site.lat_deg, site.lon_deg, current_pad_id=self.cfg.pad_id,
-                                   vehicle_id=self.cfg.vehicle_id, config=DivertConfig(radius_m=self.cfg.divert_radius_m))
+                                   vehicle_id=self.cfg.vehicle_id, config=DivertConfig(radius_m=self.cfg.divert_radius_m),
+                                   trust=self.pad.credentials.trust)
         if choice.pad is None:
             self.emit("divert", ok=False, why=why, reason=f"{choice.reason}: holding over {self.cfg.pad_id}")
             return

@@ -1,6 +1,6 @@
 """Pad client: the vehicle's side of the pad contract over Zenoh.
 
-    PadClient(session, pad_id=, vehicle_id=, fleet_key=)   info, sessions, status gate, phase hints
+    PadClient(session, pad_id=, vehicle_id=, credentials=)  info, sessions, status gate, phase hints (signed, verified)
     fetch_pad_info(session, pad_id) -> PadInfo;  check_geometry(info)
     open_session(mode=, connect=, listen=)                 Zenoh with multicast scouting off
 """

@@ -1,6 +1,6 @@
 """The vehicle's side of the pad contract (Zenoh): info, signed sessions, status, phase hints.
 
-    client = PadClient(session, pad_id="pad-01", vehicle_id="uav-01", fleet_key=KEY)
+    client = PadClient(session, pad_id="pad-01", vehicle_id="uav-01", credentials=Credentials.load(KEY, TRUST, role=Role.VEHICLE))
     info = client.fetch_info()                    # PadInfo, geometry checked usable
     client.start()                                # subscribe to the pad's status
     grant = client.reserve(Intent.LANDING)        # SessionError with the pad's reason if refused
@@ -13,6 +13,13 @@ Time: the pad stamps in Unix time and leases in wall seconds, so the client meas
 and lease expiry on the wall clock (``wall``), whatever speed the vehicle's simulation runs at.
 A status older than ``status_max_age_s`` counts as no status: the approach is not allowed on
 stale information (DESIGN.md: "never descend blind").
+
+Trust (protocol.trust): everything the client sends is signed by the vehicle's own key, and
+everything it acts on (info, status, session replies, even the pad's error replies) must verify
+as signed by pad ``pad_id`` in the fleet trust store, for the key it came on, fresh by the pad's
+(boot epoch, seq). What does not verify is dropped and counted (``client.refusals``, logged once
+per cause per minute); a query keeps waiting for a verified reply, so a rogue queryable's forged
+grant or forged error does not decide anything.
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ import zenoh
 from onboard.pad.errors import PadInfoError, PadLinkError, SessionError
 from protocol import keys
 from protocol.errors import InvalidIdError, MessageValidationError
+from protocol.trust import Credentials, Refusals, Role, TrustError, Verified, Verifier, open_envelope
 from protocol.messages import (
     ErrorReply,
     Intent,
@@ -74,35 +82,50 @@ def check_geometry(info: PadInfo) -> None:
         raise PadInfoError(f"pad {info.pad_id} geometry is not usable for landing: " + "; ".join(problems))
 
 
-def _get_one(session: zenoh.Session, selector: str, payload: bytes | None, timeout_s: float) -> bytes:
+def _get_verified(session: zenoh.Session, selector: str, payload: bytes | None, timeout_s: float, model: type,
+                  verifier: Verifier | None, pad_id: str, fresh: bool = True) -> Verified:
+    """The first reply that verifies as ``model`` signed by pad ``pad_id`` for ``selector``;
+    unverifiable replies (a rogue queryable's) are counted and skipped. A verified ErrorReply
+    raises SessionError with the pad's reason. ``verifier=None``: the envelope is opened WITHOUT
+    verification (the simulated world's renderer only, never a flying path)."""
     try:
-        replies = session.get(selector, payload=payload, timeout=timeout_s)
+        replies = session.get(selector, payload=payload, timeout=timeout_s, consolidation=zenoh.ConsolidationMode.NONE)
         for reply in replies:
-            if reply.ok is not None:
-                return reply.ok.payload.to_bytes()
-            err = reply.err.payload.to_bytes() if reply.err is not None else b""
+            ok = reply.ok is not None
+            raw = reply.ok.payload.to_bytes() if ok else (reply.err.payload.to_bytes() if reply.err is not None else b"")
             try:
-                e = parse(ErrorReply, err)
-                detail = e.error + ("".join(f"; {d}" for d in e.details))
-            except MessageValidationError:
-                detail = err.decode(errors="replace")
+                if verifier is None:
+                    env = open_envelope(raw)
+                    v = Verified(parse(model if ok else ErrorReply, env.payload), None, env.epoch, env.seq, env.stamp_s, raw)  # type: ignore[arg-type]
+                else:
+                    v = verifier.verify(raw, model if ok else ErrorReply, key_expr=selector, role=Role.PAD, id=pad_id,
+                                        fresh=fresh)
+            except (TrustError, MessageValidationError):
+                continue
+            if ok:
+                return v
+            e = v.message
+            detail = e.error + ("".join(f"; {d}" for d in e.details))
             raise SessionError(f"{selector}: {detail}", reason=detail)
     except zenoh.ZError as exc:
         raise PadLinkError(f"query {selector} failed: {exc}") from exc
-    raise PadLinkError(f"no answer from {selector} within {timeout_s:g} s")
+    raise PadLinkError(f"no verified answer from {selector} within {timeout_s:g} s")
 
 
-def fetch_pad_info(session: zenoh.Session, pad_id: str, timeout_s: float = DEFAULT_QUERY_TIMEOUT_S) -> PadInfo:
+def fetch_pad_info(session: zenoh.Session, pad_id: str, timeout_s: float = DEFAULT_QUERY_TIMEOUT_S,
+                   verifier: Verifier | None = None) -> PadInfo:
+    """The pad's info, verified with ``verifier`` (the client passes one; ``None`` is for the
+    simulated world only, which draws whatever pad it is told to)."""
     deadline = time.monotonic() + timeout_s
     last: Exception | None = None
     while time.monotonic() < deadline:
         try:
-            raw = _get_one(session, keys.pad_info(pad_id), None, min(2.0, max(0.2, deadline - time.monotonic())))
-            return parse(PadInfo, raw)
+            return _get_verified(session, keys.pad_info(pad_id), None, min(2.0, max(0.2, deadline - time.monotonic())),
+                                 PadInfo, verifier, pad_id).message
         except PadLinkError as exc:
             last = exc
             time.sleep(0.2)
-        except (MessageValidationError, SessionError) as exc:
+        except SessionError as exc:
             raise PadInfoError(f"pad {pad_id} sent unusable info: {exc}") from exc
     raise PadLinkError(_no_info_answer(session, pad_id, timeout_s, last))
 
@@ -148,15 +171,26 @@ def _no_info_answer(session: zenoh.Session, pad_id: str, timeout_s: float, last:
 
 
 class PadClient:
-    def __init__(self, session: zenoh.Session, *, pad_id: str, vehicle_id: str, fleet_key: bytes,
+    def __init__(self, session: zenoh.Session, *, pad_id: str, vehicle_id: str, credentials: Credentials | None = None,
                  status_max_age_s: float = DEFAULT_STATUS_MAX_AGE_S, query_timeout_s: float = DEFAULT_QUERY_TIMEOUT_S,
-                 wall: Callable[[], float] = time.time, monotonic: Callable[[], float] = time.monotonic) -> None:
+                 wall: Callable[[], float] = time.time, monotonic: Callable[[], float] = time.monotonic,
+                 fleet_key: Credentials | None = None) -> None:
+        """``credentials``: the vehicle's signer and the fleet trust store (``fleet_key`` is its
+        old name, kept while callers move over; a bare shared key is refused)."""
         keys.validate_id(pad_id, "pad id")
         keys.validate_id(vehicle_id, "vehicle id")
+        creds = credentials if credentials is not None else fleet_key
+        if not isinstance(creds, Credentials):
+            raise TypeError("PadClient needs the vehicle's credentials (protocol.trust.Credentials: its own key and "
+                            "the fleet trust store), not a shared fleet key")
+        if creds.identity.role is not Role.VEHICLE or creds.identity.id != vehicle_id:
+            raise TypeError(f"the credentials are {creds.identity}, this client is vehicle {vehicle_id}")
         self.session = session
         self.pad_id = pad_id
         self.vehicle_id = vehicle_id
-        self._key = fleet_key
+        self.credentials = creds
+        self._signer = creds.signer
+        self.verifier = creds.verifier(f"vehicle {vehicle_id} <- pad {pad_id}", wall=wall)
         self.status_max_age_s = status_max_age_s
         self.query_timeout_s = query_timeout_s
         self._wall = wall
@@ -164,6 +198,7 @@ class PadClient:
         self.info: PadInfo | None = None
         self.grant: Grant | None = None
         self._status: PadStatus | None = None
+        self._status_ver: Verified[PadStatus] | None = None
         self._status_rx_s: float | None = None
         self._lock = threading.Lock()
         self._sub = None
@@ -171,8 +206,12 @@ class PadClient:
         self.bad_status = 0
 
     # ------------------------------------------------------------------ info and status
+    @property
+    def refusals(self) -> Refusals:
+        return self.verifier.refusals
+
     def fetch_info(self) -> PadInfo:
-        info = fetch_pad_info(self.session, self.pad_id, self.query_timeout_s)
+        info = fetch_pad_info(self.session, self.pad_id, self.query_timeout_s, verifier=self.verifier)
         if info.pad_id != self.pad_id:
             raise PadInfoError(f"asked pad {self.pad_id}, info is for {info.pad_id}")
         check_geometry(info)
@@ -183,7 +222,8 @@ class PadClient:
         if self._sub is None:
             self._sub = self.session.declare_subscriber(keys.pad_status(self.pad_id), self._on_status)
             try:  # the status is also a latest-value queryable: do not wait for the next publication
-                self._take_status(_get_one(self.session, keys.pad_status(self.pad_id), None, 1.0))
+                self._take_verified(_get_verified(self.session, keys.pad_status(self.pad_id), None, 1.0, PadStatus,
+                                                  self.verifier, self.pad_id))
             except (PadLinkError, SessionError):
                 pass
         return self
@@ -193,16 +233,23 @@ class PadClient:
 
     def _take_status(self, raw: bytes) -> None:
         try:
-            st = parse(PadStatus, raw)
-        except MessageValidationError:
+            v = self.verifier.verify(raw, PadStatus, key_expr=keys.pad_status(self.pad_id), role=Role.PAD, id=self.pad_id)
+        except TrustError:
             self.bad_status += 1
             return
-        if st.pad_id != self.pad_id:
+        self._take_verified(v)
+
+    def _take_verified(self, v: Verified[PadStatus]) -> None:
+        if v.message.pad_id != self.pad_id:
             return
         with self._lock:
-            if self._status is not None and st.seq < self._status.seq and st.stamp_s <= self._status.stamp_s:
-                return  # out of order
-            self._status = st
+            cur = self._status_ver
+            # order by the signed (epoch, seq), never by the payload's own seq: the verifier let
+            # this one through, so a new epoch is newer; within an epoch a late one is older
+            if cur is not None and v.epoch == cur.epoch and v.seq < cur.seq:
+                return
+            self._status_ver = v
+            self._status = v.message
             self._status_rx_s = self._mono()
 
     def status(self) -> tuple[PadStatus | None, float | None]:
@@ -240,13 +287,11 @@ class PadClient:
     # ------------------------------------------------------------------ sessions
     def _request(self, action: SessionAction, intent: Intent, session_id: str | None = None) -> SessionReply:
         req = SessionRequest(pad_id=self.pad_id, vehicle_id=self.vehicle_id, intent=intent, action=action,
-                             session_id=session_id, nonce=secrets.token_urlsafe(12), stamp_s=self._wall()).signed(self._key)
-        raw = _get_one(self.session, keys.pad_session(self.pad_id), req.to_bytes(), self.query_timeout_s)
-        try:
-            rep = parse(SessionReply, raw)
-        except MessageValidationError as exc:
-            raise SessionError(f"pad {self.pad_id} sent an invalid session reply: {exc}") from exc
-        if rep.nonce != req.nonce:
+                             session_id=session_id, nonce=secrets.token_urlsafe(12), stamp_s=self._wall())
+        k = keys.pad_session(self.pad_id)
+        rep = _get_verified(self.session, k, self._signer.sign_message(req, k), self.query_timeout_s, SessionReply,
+                            self.verifier, self.pad_id).message
+        if rep.nonce != req.nonce or rep.vehicle_id != self.vehicle_id:
             raise SessionError(f"pad {self.pad_id} answered another request (nonce mismatch)")
         return rep
 
@@ -292,7 +337,8 @@ class PadClient:
         hint = PhaseHint(pad_id=self.pad_id, session_id=g.session_id, vehicle_id=self.vehicle_id, phase=phase,
                          height_m=h, stamp_s=self._wall())
         try:
-            self.session.put(keys.pad_session_phase(self.pad_id, g.session_id), hint.to_bytes())
+            k = keys.pad_session_phase(self.pad_id, g.session_id)
+            self.session.put(k, self._signer.sign_message(hint, k))
         except zenoh.ZError as exc:
             self.events.append(f"phase hint failed: {exc}")
 
@@ -302,7 +348,8 @@ class PadClient:
             return
         rel = SessionRelease(pad_id=self.pad_id, session_id=g.session_id, vehicle_id=self.vehicle_id, stamp_s=self._wall())
         try:
-            self.session.put(keys.pad_session_release(self.pad_id, g.session_id), rel.to_bytes())
+            k = keys.pad_session_release(self.pad_id, g.session_id)
+            self.session.put(k, self._signer.sign_message(rel, k))
             self._request(SessionAction.RELEASE, g.intent, g.session_id)
         except (zenoh.ZError, SessionError, PadLinkError) as exc:
             self.events.append(f"release: {exc}")

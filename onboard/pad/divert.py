@@ -14,6 +14,13 @@ not ready or is reserved by someone else; it must never block the control loop, 
 the link thread with a short ``timeout_s`` and treat :class:`RegistryUnavailable` as "no divert
 target, keep holding".
 
+Trust: the answer must verify as signed by a registry of the fleet (``trust``, the vehicle's
+trust store), and each pad in it must carry its own signed info and a signed status that
+verifies as that pad's, READY and no older than ``max_status_age_s`` by the pad's own stamp;
+the pad's verified records replace the registry's copies. Anything else is dropped, so a rogue
+or compromised registry can reorder real pads but never add one, make one ready or move it.
+Without a trust store there is no divert target.
+
 Errors::
 
     DivertError               base (a RuntimeError)
@@ -23,19 +30,31 @@ Errors::
 
 from __future__ import annotations
 
+import base64
 import math
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 
 import zenoh
 
 from protocol import keys
-from protocol.errors import MessageValidationError
-from protocol.messages import REGISTRY_MAX_LIMIT, ErrorReply, RegistryAnswer, RegistryPadRecord, parse
+from protocol.messages import (
+    REGISTRY_MAX_LIMIT,
+    ErrorReply,
+    PadInfo,
+    PadState,
+    PadStatus,
+    RegistryAnswer,
+    RegistryPadRecord,
+)
+from protocol.trust import Role, TrustError, TrustStore, Verifier
 
 DEFAULT_LIMIT = 5
 DEFAULT_TIMEOUT_S = 2.0
 DEFAULT_DIVERT_RADIUS_M = 5_000.0
+DEFAULT_MAX_STATUS_AGE_S = 10.0
+"""A divert target's signed READY status may be at most this old (by the pad's own stamp)."""
 
 
 class DivertError(RuntimeError):
@@ -67,28 +86,48 @@ def registry_selector(lat_deg: float, lon_deg: float, radius_m: float, limit: in
             f"ready=true;online=true;limit={limit}")
 
 
-def _query(session: zenoh.Session, selector: str, timeout_s: float) -> RegistryAnswer:
+def _query(session: zenoh.Session, selector: str, timeout_s: float, verifier: Verifier) -> RegistryAnswer:
     refusal: RegistryRefused | None = None
     try:
-        replies = session.get(selector, timeout=timeout_s)
+        replies = session.get(selector, timeout=timeout_s, consolidation=zenoh.ConsolidationMode.NONE)
         for reply in replies:
-            if reply.ok is not None:
-                try:
-                    return parse(RegistryAnswer, reply.ok.payload.to_bytes())
-                except MessageValidationError as exc:
-                    refusal = RegistryRefused(f"registry answer does not parse: {exc}", None)
-                    continue
-            raw = reply.err.payload.to_bytes()
+            ok = reply.ok is not None
+            raw = reply.ok.payload.to_bytes() if ok else reply.err.payload.to_bytes()
             try:
-                err = parse(ErrorReply, raw)
-                refusal = RegistryRefused(f"registry refused {selector!r}: {err.error}: {'; '.join(err.details)}", err)
-            except MessageValidationError:
-                refusal = RegistryRefused(f"registry refused {selector!r}: {raw[:200]!r}", None)
+                v = verifier.verify(raw, RegistryAnswer if ok else ErrorReply, key_expr=keys.REGISTRY_PADS, role=Role.REGISTRY)
+            except TrustError as exc:
+                refusal = refusal or RegistryRefused(f"registry answer does not verify: {exc}", None)
+                continue
+            if ok:
+                return v.message
+            err = v.message
+            refusal = RegistryRefused(f"registry refused {selector!r}: {err.error}: {'; '.join(err.details)}", err)
     except zenoh.ZError as exc:
         raise RegistryUnavailable(f"query {selector!r} failed: {exc}") from exc
     if refusal is not None:
         raise refusal
     raise RegistryUnavailable(f"no registry answered {keys.REGISTRY_PADS} within {timeout_s:g} s")
+
+
+def _verified_record(rec: RegistryPadRecord, verifier: Verifier, max_status_age_s: float) -> RegistryPadRecord | None:
+    """``rec`` with the pad's own verified info and status, or None if they do not verify, or the
+    status is not a fresh READY."""
+    if not rec.info_signed or not rec.status_signed:
+        verifier.refusals.add("unsigned", f"registry record of {rec.pad_id} without the pad's signed records")
+        return None
+    try:
+        info = verifier.verify(base64.b64decode(rec.info_signed), PadInfo, key_expr=keys.pad_info(rec.pad_id),
+                               role=Role.PAD, id=rec.pad_id, fresh=False)
+        st = verifier.verify(base64.b64decode(rec.status_signed), PadStatus, key_expr=keys.pad_status(rec.pad_id),
+                             role=Role.PAD, id=rec.pad_id, fresh=False)
+    except (TrustError, ValueError):
+        return None
+    if info.message.pad_id != rec.pad_id or st.message.pad_id != rec.pad_id:
+        return None
+    age = time.time() - st.stamp_s
+    if st.message.state is not PadState.READY or not -5.0 <= age <= max_status_age_s:
+        return None
+    return rec.model_copy(update={"info": info.message, "last_status": st.message})
 
 
 def nearest_ready_pads(
@@ -102,14 +141,21 @@ def nearest_ready_pads(
     exclude: Iterable[str] = (),
     include_reserved: bool = False,
     timeout_s: float = DEFAULT_TIMEOUT_S,
+    trust: TrustStore | Verifier | None = None,
+    max_status_age_s: float = DEFAULT_MAX_STATUS_AGE_S,
 ) -> list[RegistryPadRecord]:
     """Ready pads within ``radius_m`` of (lat, lon), nearest first, at most ``limit``.
 
     ``session_or_config``: an open Zenoh session (the onboard link's), or a Config to open a
     short-lived session for this one query. Pads reserved by a vehicle other than
     ``vehicle_id`` are dropped unless ``include_reserved``; pads in ``exclude`` are dropped.
-    Raises ValueError for bad arguments, RegistryUnavailable, RegistryRefused.
+    ``trust``: the fleet trust store (or a Verifier on it) the answer and every pad in it must
+    verify against (see the module docstring); without it: DivertError.
+    Raises ValueError for bad arguments, RegistryUnavailable, RegistryRefused, DivertError.
     """
+    if trust is None:
+        raise DivertError("no trust store to verify the registry's answer and its pads against")
+    verifier = trust if isinstance(trust, Verifier) else Verifier(trust, name="divert")
     if not 1 <= limit <= REGISTRY_MAX_LIMIT:
         raise ValueError(f"limit must be 1..{REGISTRY_MAX_LIMIT}, got {limit!r}")
     skip = set(exclude)
@@ -122,14 +168,17 @@ def nearest_ready_pads(
         except zenoh.ZError as exc:
             raise RegistryUnavailable(f"cannot open Zenoh: {exc}") from exc
         try:
-            answer = _query(session, selector, timeout_s)
+            answer = _query(session, selector, timeout_s, verifier)
         finally:
             session.close()
     else:
-        answer = _query(session_or_config, selector, timeout_s)
+        answer = _query(session_or_config, selector, timeout_s, verifier)
     out: list[RegistryPadRecord] = []
-    for rec in answer.pads:
-        if rec.pad_id in skip:
+    for rec_ in answer.pads:
+        if rec_.pad_id in skip:
+            continue
+        rec = _verified_record(rec_, verifier, max_status_age_s)
+        if rec is None:
             continue
         st = rec.last_status
         if not include_reserved and st is not None and st.session is not None and st.session.vehicle_id != vehicle_id:
@@ -176,6 +225,7 @@ def choose_divert_pad(
     current_pad_id: str | None,
     vehicle_id: str | None,
     config: DivertConfig = DivertConfig(),
+    trust: TrustStore | Verifier | None = None,
 ) -> DivertChoice:
     """The nearest ready pad other than ``current_pad_id`` that nobody else holds.
 
@@ -186,6 +236,7 @@ def choose_divert_pad(
         pads = nearest_ready_pads(
             session_or_config, lat_deg, lon_deg, config.radius_m, config.limit,
             vehicle_id=vehicle_id, exclude=[current_pad_id] if current_pad_id else [], timeout_s=config.timeout_s,
+            trust=trust,
         )
     except DivertError as exc:
         return DivertChoice(None, (), f"no divert target: {exc}")

@@ -33,7 +33,6 @@ def _free_udp_port() -> int:
 
 def run(*, speed: float, height_m: float, autopilot: str, hover_s: float) -> dict:
     from onboard.mission import Mission, OnboardApp, OnboardConfig
-    from protocol.devkeys import DEV_FLEET_KEY
     from sim.testing.pad import start_sim_pad, tland_command
 
     tmp = Path(tempfile.mkdtemp(prefix="tland-bench-latency-"))
@@ -46,7 +45,7 @@ def run(*, speed: float, height_m: float, autopilot: str, hover_s: float) -> dic
         try:
             time.sleep(2.0)
             cfg = OnboardConfig(mavlink_url=f"udpout:127.0.0.1:{port}", camera="sim:uav-01", pad_id=pad.pad_id,
-                                zenoh_connect=(pad.zenoh_endpoint,), fleet_key=DEV_FLEET_KEY, speed=speed,
+                                zenoh_connect=(pad.zenoh_endpoint,), fleet_key=pad.vehicle("uav-01"), speed=speed,
                                 takeoff_height_m=height_m, hover_s=hover_s, mission=Mission.TAKEOFF_LAND,
                                 status_line=False)
             events = io.StringIO()

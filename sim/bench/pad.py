@@ -23,8 +23,41 @@ from pathlib import Path
 from typing import Any
 
 from protocol import keys
-from protocol.messages import Intent, PadState, PadStatus, PlantState, SessionAction, SessionReply, SessionRequest, parse
+from protocol.messages import Intent, PadState, PadStatus, PlantState, SessionAction, parse
+from protocol.trust import Role, TrustError, TrustStore, Verifier
 from sim.testing.pad import start_sim_pad
+
+
+def _status_reader(pad):
+    """PadStatus from the pad's signed samples (verified against its fleet; others are None)."""
+    v = Verifier(TrustStore.load(pad.fleet.trust), name="bench")
+
+    def read(raw: bytes) -> PadStatus | None:
+        try:
+            return v.verify(raw, PadStatus, key_expr=keys.pad_status(pad.pad_id), role=Role.PAD, id=pad.pad_id).message
+        except TrustError:
+            return None
+    return read
+
+
+def trust_cost(n: int = 2000) -> dict[str, Any]:
+    """Signing and verifying one PadStatus (µs): the cost every status publication now carries."""
+    from protocol.trust import Certificate, DeviceKey, Signer
+    root, k = DeviceKey.generate(Role.ROOT, "bench"), DeviceKey.generate(Role.PAD, "pad-bench")
+    signer = Signer(k, Certificate.issue(root, "bench", k.identity))
+    v = Verifier(TrustStore("bench", root.public_key), name="bench")
+    st = PadStatus(pad_id="pad-bench", seq=1, stamp_s=time.time(), state=PadState.READY, ready=True)
+    key = keys.pad_status("pad-bench")
+    sign_us, verify_us = [], []
+    for _ in range(n):
+        t = time.perf_counter()
+        raw = signer.sign_message(st, key)
+        sign_us.append((time.perf_counter() - t) * 1e6)
+        t = time.perf_counter()
+        v.verify(raw, PadStatus, key_expr=key, role=Role.PAD, id="pad-bench")
+        verify_us.append((time.perf_counter() - t) * 1e6)
+    return {"sign_us_p50": round(statistics.median(sign_us), 1), "verify_us_p50": round(statistics.median(verify_us), 1),
+            "signed_bytes": len(raw), "plain_bytes": len(st.to_bytes())}
 
 WARM_TIMEOUT_S = 120.0
 
@@ -54,12 +87,16 @@ def cold_start(tmp: Path, *, ambient_c: float, background_c: float | None, time_
     etas: list[tuple[float, float]] = []  # (sim time, estimated seconds to READY) while warming
 
     def on_plant(sample):
-        p = parse(PlantState, sample.payload.to_bytes())
+        p = parse(PlantState, sample.payload.to_bytes())  # simulation-only topic, unsigned
         with lock:
             plant["t"] = p.sim_time_s
 
+    read = _status_reader(pad)
+
     def on_status(sample):
-        st = parse(PadStatus, sample.payload.to_bytes())
+        st = read(sample.payload.to_bytes())
+        if st is None:
+            return
         with lock:
             if "t" in plant and st.state is not PadState.STALE and "t" not in first_status:
                 first_status["t"] = plant["t"]  # the service's first good poll: heating starts here
@@ -107,8 +144,13 @@ def kill_and_recover(pad, z) -> tuple[float | None, float | None]:
     import os
     import signal
     seen: list[tuple[float, PadStatus]] = []
-    sub = z.declare_subscriber(keys.pad_status(pad.pad_id),
-                               lambda s: seen.append((time.monotonic(), parse(PadStatus, s.payload.to_bytes()))))
+    read = _status_reader(pad)
+
+    def on_status(s):
+        st = read(s.payload.to_bytes())
+        if st is not None:
+            seen.append((time.monotonic(), st))
+    sub = z.declare_subscriber(keys.pad_status(pad.pad_id), on_status)
     try:
         t0 = time.monotonic()
         while time.monotonic() - t0 < 30 and not (seen and seen[-1][1].ready):
@@ -148,24 +190,22 @@ def latencies(tmp: Path, *, n: int, time_scale: float) -> dict[str, Any]:
             replies = list(z.get(keys.pad_info(pad.pad_id), timeout=5))
             info_ms.append((time.perf_counter() - t) * 1e3)
             assert replies and replies[0].ok is not None
+        from onboard.pad.client import PadClient
         grant_ms = []
         for i in range(n):
-            req = SessionRequest(pad_id=pad.pad_id, vehicle_id=f"bench-uav-{i}", intent=Intent.LANDING,
-                                 nonce=uuid.uuid4().hex, stamp_s=time.time()).signed(pad.fleet_key)
+            # the whole handshake a vehicle makes: signed request, signed reply verified
+            c = PadClient(z, pad_id=pad.pad_id, vehicle_id=f"bench-uav-{i % 8}", credentials=pad.vehicle(f"bench-uav-{i % 8}"))
             t = time.perf_counter()
-            replies = list(z.get(keys.pad_session(pad.pad_id), payload=req.to_bytes(), timeout=5))
+            c.reserve(Intent.LANDING)
             grant_ms.append((time.perf_counter() - t) * 1e3)
-            reply = parse(SessionReply, replies[0].ok.payload.to_bytes())
-            assert reply.granted, reply.reason
-            rel = SessionRequest(pad_id=pad.pad_id, vehicle_id=f"bench-uav-{i}", intent=Intent.LANDING,
-                                 action=SessionAction.RELEASE, session_id=reply.session_id, nonce=uuid.uuid4().hex,
-                                 stamp_s=time.time()).signed(pad.fleet_key)
-            list(z.get(keys.pad_session(pad.pad_id), payload=rel.to_bytes(), timeout=5))
+            c._request(SessionAction.RELEASE, Intent.LANDING, c.grant.session_id)
         pub_ms: list[float] = []
+        read = _status_reader(pad)
 
         def on_status(sample):
-            st = parse(PadStatus, sample.payload.to_bytes())
-            pub_ms.append((time.time() - st.stamp_s) * 1e3)
+            st = read(sample.payload.to_bytes())
+            if st is not None:
+                pub_ms.append((time.time() - st.stamp_s) * 1e3)
 
         sub = z.declare_subscriber(keys.pad_status(pad.pad_id), on_status)
         time.sleep(max(3.0, n / 50))
@@ -193,11 +233,12 @@ def main(argv: list[str]) -> int:
                    help="padfw-sim time scale for the warm-ups (default 10: at 10 polls/s the READY time resolves to ~1 simulated s)")
     p.add_argument("-n", type=int, default=200, help="queries per latency figure (default 200)")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p.add_argument("--no-cold-start", action="store_true", help="skip the three warm-ups (latencies and trust cost only)")
     args = p.parse_args(argv)
-    out: dict[str, Any] = {"cold_start": []}
+    out: dict[str, Any] = {"cold_start": [], "trust": trust_cost()}
     with tempfile.TemporaryDirectory(prefix="tland-bench-pad-") as d:
         tmp = Path(d)
-        for amb, bg in ((20.0, None), (35.0, None), (35.0, 50.0)):
+        for amb, bg in (() if args.no_cold_start else ((20.0, None), (35.0, None), (35.0, 50.0))):
             out["cold_start"].append(cold_start(tmp / f"cold-{amb:g}-{bg}", ambient_c=amb, background_c=bg, time_scale=args.time_scale))
         out.update(latencies(tmp / "lat", n=args.n, time_scale=args.time_scale))
     print("tland bench pad")
@@ -213,10 +254,13 @@ def main(argv: list[str]) -> int:
         eta = "-" if med is None else f"{med:+.1f} / {'-' if half is None else f'{half:+.1f}'}"
         print(f"  {r['ambient_c']:>9.1f} {r['background_c']:>8.1f} {r.get('polarity', '-'):>8} {ready:>8} {boot:>10} "
               f"{eta:>12} {r.get('max_total_power_w', 0):>6.2f}")
-    for name, label in (("info_query_ms", "Zenoh info query"), ("session_grant_ms", "session grant"),
+    for name, label in (("info_query_ms", "Zenoh info query"), ("session_grant_ms", "handshake (signed grant)"),
                         ("status_publish_ms", "status publish -> receive")):
         f = out[name]
         print(f"  {label:<28} p50 {f['p50']} ms   p99 {f['p99']} ms   (n={f['n']})")
+    t = out["trust"]
+    print(f"  {'sign / verify a PadStatus':<28} p50 {t['sign_us_p50']} / {t['verify_us_p50']} us   "
+          f"({t['plain_bytes']} -> {t['signed_bytes']} bytes signed, certificate included)")
     print(f"  {'Modbus status poll rate':<28} {out['modbus_poll_rate_hz']} Hz (target >= 5 Hz)")
     print(f"  {'padfw-sim killed -> STALE':<28} {out['kill_to_stale_s']} s (target <= 1 s)")
     print(f"  {'padfw-sim restart -> READY':<28} {out['restart_to_ready_s']} s real (time scale {args.time_scale:g})")

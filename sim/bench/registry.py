@@ -87,7 +87,8 @@ def run(pads: int, period_s: float, window_s: float, queries: int, seed: int) ->
         sim_log = open(tmp_path / "simpads.log", "wb")
         sim = subprocess.Popen(
             [TLAND, "registry", "simpads", "--count", str(pads), "--period-s", str(period_s), "--seed", str(seed),
-             "--site", f"{CENTER[0]},{CENTER[1]}", "--spread-m", "20000", "--zenoh-listen", sim_ep],
+             "--site", f"{CENTER[0]},{CENTER[1]}", "--spread-m", "20000", "--zenoh-listen", sim_ep,
+             "--fleet", str(tmp_path / "fleet")],
             stdout=subprocess.PIPE, stderr=sim_log, text=True)
         try:
             line = sim.stdout.readline() if sim.stdout else ""
@@ -122,7 +123,7 @@ def run(pads: int, period_s: float, window_s: float, queries: int, seed: int) ->
                         if now >= next_age_sample:
                             _, raw = _zget(client, f"{keys.REGISTRY_PADS}?{all_}")
                             wall = time.time()
-                            ans = parse(RegistryAnswer, raw)
+                            ans = reg.fleet.read(RegistryAnswer, raw, role="registry")
                             ages += [wall - r.last_status.stamp_s for r in ans.pads if r.last_status is not None and r.online]
                             next_age_sample = now + 1.0
                         if i < queries:

@@ -257,7 +257,7 @@ class Flight:
         s = self.spec
         cmd = [*_tland(), "onboard", "--mavlink", url, "--pad", "pad-01", "--vehicle-id", "uav-01",
                "--camera", "sim:uav-01", "--radar", "mavlink", "--zenoh-connect", self.pad.zenoh_endpoint,
-               "--dev-fleet-key", "--speed", f"{s.speed:g}", "--mode", s.mode, "--mission", "takeoff-land",
+               *self.pad.fleet.args("uav-01", "vehicle"), "--speed", f"{s.speed:g}", "--mode", s.mode, "--mission", "takeoff-land",
                "--takeoff-height", f"{s.takeoff_height_m:g}", "--hover-s", f"{s.hover_s:g}", *s.onboard_args]
         self.onboard = Proc("onboard", cmd, self.dir)
         self.parts.append(self.onboard)

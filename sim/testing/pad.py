@@ -9,9 +9,11 @@
 The process listens for Zenoh on a free ``tcp/127.0.0.1`` port and serves HTTP on a free port;
 ``start_sim_pad`` returns once the service printed its ``tland-pad ready ...`` line (or raises
 :class:`SimPadError` with the process's stderr tail). ``stop()`` sends SIGINT and waits
-(SIGKILL after ``timeout_s``); ``kill()`` kills at once. The sim pad signs sessions with
-:data:`protocol.devkeys.DEV_FLEET_KEY` unless ``fleet_key_file`` is given, and accepts the
-operator token :data:`pad_service.config.DEV_OPERATOR_TOKEN` unless ``operator_token`` is given.
+(SIGKILL after ``timeout_s``); ``kill()`` kills at once. The pad signs with its own key from
+``fleet`` (a :class:`sim.testing.fleet.Fleet`; default: a throw-away fleet in ``tmp_path/fleet``,
+shared by every pad started under the same ``tmp_path``); ``pad.vehicle("uav-01")`` gives a
+vehicle's credentials in that fleet. It accepts the operator token
+:data:`pad_service.config.DEV_OPERATOR_TOKEN` unless ``operator_token`` is given.
 """
 
 from __future__ import annotations
@@ -29,7 +31,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pad_service.config import DEV_OPERATOR_TOKEN
-from protocol.devkeys import DEV_FLEET_KEY
+from protocol.trust import Credentials
+from sim.testing.fleet import Fleet, fleet_at
 
 READY_RE = re.compile(r"^tland-pad ready http=(\S+) zenoh=(\S+) pad_id=(\S+)")
 DEFAULT_START_TIMEOUT_S = 60.0
@@ -54,12 +57,12 @@ class SimPadProcess:
     """A running ``tland pad --sim``. Use as a context manager, or call :meth:`stop`."""
 
     def __init__(self, proc: subprocess.Popen[str], *, pad_id: str, data_dir: Path, log_path: Path,
-                 fleet_key: bytes, operator_token: str):
+                 fleet: Fleet, operator_token: str):
         self.proc = proc
         self.pad_id = pad_id
         self.data_dir = data_dir
         self.log_path = log_path
-        self.fleet_key = fleet_key
+        self.fleet = fleet
         self.operator_token = operator_token
         self.http_url = ""
         self.zenoh_endpoint = ""
@@ -117,6 +120,10 @@ class SimPadProcess:
         from sim.padrun import kill_stale_padfw
         kill_stale_padfw(self.data_dir / "padfw-sim.pid")
 
+    def vehicle(self, vehicle_id: str) -> Credentials:
+        """Credentials of vehicle ``vehicle_id`` in this pad's fleet (made on first use)."""
+        return self.fleet.vehicle(vehicle_id)
+
     def __enter__(self) -> SimPadProcess:
         return self
 
@@ -127,7 +134,7 @@ class SimPadProcess:
 def start_sim_pad(tmp_path: Path | str, pad_id: str = "pad-01", site: tuple[float, float] | None = None,
                   time_scale: float = 20.0, extra_args: Sequence[str] = (), *, name: str | None = None,
                   zenoh_port: int | None = None, http_port: int | None = None,
-                  fleet_key_file: Path | str | None = None, operator_token: str | None = None,
+                  fleet: Fleet | None = None, operator_token: str | None = None,
                   ambient_c: float | None = None, start_timeout_s: float = DEFAULT_START_TIMEOUT_S,
                   env: dict[str, str] | None = None) -> SimPadProcess:
     """Start ``tland pad --sim`` with its data under ``tmp_path/<pad_id>`` and wait until ready.
@@ -139,7 +146,7 @@ def start_sim_pad(tmp_path: Path | str, pad_id: str = "pad-01", site: tuple[floa
         try:
             return _start_sim_pad_once(tmp_path, pad_id, site, time_scale, extra_args, name=name,
                                        zenoh_port=zenoh_port or _free_port(), http_port=http_port or _free_port(),
-                                       fleet_key_file=fleet_key_file, operator_token=operator_token,
+                                       fleet=fleet, operator_token=operator_token,
                                        ambient_c=ambient_c, start_timeout_s=start_timeout_s, env=env)
         except SimPadError as exc:
             ours = zenoh_port is None or http_port is None
@@ -153,7 +160,7 @@ PORT_RETRIES = 3
 
 def _start_sim_pad_once(tmp_path: Path | str, pad_id: str, site: tuple[float, float] | None, time_scale: float,
                         extra_args: Sequence[str], *, name: str | None, zenoh_port: int, http_port: int,
-                        fleet_key_file: Path | str | None, operator_token: str | None, ambient_c: float | None,
+                        fleet: Fleet | None, operator_token: str | None, ambient_c: float | None,
                         start_timeout_s: float, env: dict[str, str] | None) -> SimPadProcess:
     base = Path(tmp_path) / pad_id
     data_dir = base / "data"
@@ -172,10 +179,9 @@ def _start_sim_pad_once(tmp_path: Path | str, pad_id: str, site: tuple[float, fl
         cmd += ["--name", name]
     if ambient_c is not None:
         cmd += ["--ambient-c", f"{ambient_c:g}"]
-    fleet_key = DEV_FLEET_KEY
-    if fleet_key_file is not None:
-        cmd += ["--fleet-key-file", str(fleet_key_file)]
-        fleet_key = Path(fleet_key_file).read_bytes().strip()
+    fleet = fleet or fleet_at(Path(tmp_path) / "fleet")
+    if "--key" not in extra:
+        cmd += fleet.args(pad_id)
     token = operator_token or DEV_OPERATOR_TOKEN
     if operator_token is not None:
         cmd += ["--operator-token", operator_token]
@@ -185,7 +191,7 @@ def _start_sim_pad_once(tmp_path: Path | str, pad_id: str, site: tuple[float, fl
     full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True, env=full_env, cwd=str(base))
     log.close()
-    pad = SimPadProcess(proc, pad_id=pad_id, data_dir=data_dir, log_path=log_path, fleet_key=fleet_key, operator_token=token)
+    pad = SimPadProcess(proc, pad_id=pad_id, data_dir=data_dir, log_path=log_path, fleet=fleet, operator_token=token)
     try:
         pad.wait_ready(start_timeout_s)
     except BaseException:

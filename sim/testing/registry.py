@@ -22,6 +22,9 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from protocol.trust import Fleet
+from sim.testing.fleet import fleet_at
+
 TLAND = str(Path(sys.executable).with_name("tland"))
 READY_TIMEOUT_S = 20.0
 
@@ -137,18 +140,26 @@ def start_registry(
     mode: str = "peer",
     extra_args: Sequence[str] = (),
     name: str = "registry",
+    fleet: Fleet | None = None,
 ) -> RegistryProcess:
     """``tland registry`` with its own SQLite file (``db_path``, default tmp_path/NAME.db),
-    HTTP on a free port, listening on a free Zenoh endpoint (or ``listen``)."""
+    HTTP on a free port, listening on a free Zenoh endpoint (or ``listen``), signing with the
+    key of registry NAME in ``fleet`` (default: the throw-away fleet in tmp_path/fleet, the one
+    :func:`sim.testing.pad.start_sim_pad` uses for the same tmp_path)."""
     db = db_path or (tmp_path / f"{name}.db")
+    fleet = fleet or fleet_at(Path(tmp_path) / "fleet")
     ep = listen or free_endpoint()
     argv = [TLAND, "registry", "--db", str(db), "--http", "127.0.0.1:0", "--zenoh-mode", mode]
     if mode != "client":
         argv += ["--zenoh-listen", ep]
     for c in connect:
         argv += ["--zenoh-connect", c]
+    if "--key" not in extra_args:
+        argv += fleet.args(name, "registry")
     argv += list(extra_args)
-    return RegistryProcess(argv, tmp_path / f"{name}.log", db, ep)
+    proc = RegistryProcess(argv, tmp_path / f"{name}.log", db, ep)
+    proc.fleet = fleet
+    return proc
 
 
 def start_router(tmp_path: Path, *, listen: str | None = None, connect: Sequence[str] = (), name: str = "router") -> RouterProcess:

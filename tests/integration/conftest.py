@@ -137,7 +137,8 @@ class World:
     def onboard(self, fc: Proc, *extra: str, vehicle_id: str = "uav-01") -> Proc:
         p = Proc(f"onboard-{vehicle_id}", [TLAND, "onboard", "--mavlink", fc.mavlink_out, "--pad", self.pad.pad_id,
                                            "--vehicle-id", vehicle_id, "--camera", f"sim:{vehicle_id}",
-                                           "--zenoh-connect", self.pad.zenoh_endpoint, "--dev-fleet-key",
+                                           "--zenoh-connect", self.pad.zenoh_endpoint,
+                                           *self.pad.fleet.args(vehicle_id, "vehicle"),
                                            "--speed", str(SPEED), "--no-status-line",
                                            *(() if "--mission" in extra else ("--mission", "takeoff-land")), *extra],
                  self.tmp)

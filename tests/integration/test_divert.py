@@ -10,6 +10,7 @@ import httpx
 
 from onboard.pad import PadClient, open_session
 from protocol.messages import Intent
+from sim.testing.fleet import fleet_at
 from sim.testing.pad import start_sim_pad
 from sim.testing.registry import start_registry
 
@@ -31,12 +32,12 @@ def _wait_ready_in_registry(reg, pad_id: str, near: tuple[float, float], timeout
 def test_refused_landing_diverts_to_the_nearest_ready_pad(tmp_path, make_world, pad_time_scale):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
-    with start_sim_pad(tmp_path / "a", pad_id="pad-busy", time_scale=pad_time_scale) as busy, \
-         start_sim_pad(tmp_path / "b", pad_id="pad-free", site=SECOND_SITE, time_scale=pad_time_scale) as free, \
+    with start_sim_pad(tmp_path / "a", pad_id="pad-busy", time_scale=pad_time_scale, fleet=fleet_at(tmp_path / "fleet")) as busy, \
+         start_sim_pad(tmp_path / "b", pad_id="pad-free", site=SECOND_SITE, time_scale=pad_time_scale, fleet=fleet_at(tmp_path / "fleet")) as free, \
          start_registry(tmp_path, connect=[busy.zenoh_endpoint, free.zenoh_endpoint]) as reg:
         _wait_ready_in_registry(reg, "pad-free", (48.0803, 11.6380), 60)
         peer = open_session(mode="peer", connect=[busy.zenoh_endpoint], listen=["tcp/127.0.0.1:0"])
-        holder = PadClient(peer, pad_id="pad-busy", vehicle_id="uav-holder", fleet_key=busy.fleet_key)
+        holder = PadClient(peer, pad_id="pad-busy", vehicle_id="uav-holder", credentials=busy.vehicle("uav-holder"))
         holder.fetch_info()
         holder.reserve(Intent.LANDING)  # another vehicle holds the first pad
         world = make_world(busy)
@@ -68,7 +69,7 @@ def test_refused_landing_diverts_to_the_nearest_ready_pad(tmp_path, make_world, 
 def test_without_a_ready_alternative_the_vehicle_keeps_holding(fresh_world):
     w = fresh_world
     peer = open_session(mode="peer", connect=[w.pad.zenoh_endpoint], listen=["tcp/127.0.0.1:0"])
-    holder = PadClient(peer, pad_id=w.pad.pad_id, vehicle_id="uav-holder", fleet_key=w.pad.fleet_key)
+    holder = PadClient(peer, pad_id=w.pad.pad_id, vehicle_id="uav-holder", credentials=w.pad.vehicle("uav-holder"))
     holder.fetch_info()
     holder.reserve(Intent.LANDING)
     try:
@@ -90,8 +91,8 @@ def test_without_a_ready_alternative_the_vehicle_keeps_holding(fresh_world):
 def test_pad_lost_mid_approach_diverts_after_the_configured_wait(tmp_path, make_world, pad_time_scale):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
-    with start_sim_pad(tmp_path / "a", pad_id="pad-cooling", time_scale=pad_time_scale) as first, \
-         start_sim_pad(tmp_path / "b", pad_id="pad-other", site=SECOND_SITE, time_scale=pad_time_scale) as other, \
+    with start_sim_pad(tmp_path / "a", pad_id="pad-cooling", time_scale=pad_time_scale, fleet=fleet_at(tmp_path / "fleet")) as first, \
+         start_sim_pad(tmp_path / "b", pad_id="pad-other", site=SECOND_SITE, time_scale=pad_time_scale, fleet=fleet_at(tmp_path / "fleet")) as other, \
          start_registry(tmp_path, connect=[first.zenoh_endpoint, other.zenoh_endpoint]) as reg:
         _wait_ready_in_registry(reg, "pad-other", (48.0803, 11.6380), 60)
         world = make_world(first)

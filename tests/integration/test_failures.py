@@ -51,7 +51,7 @@ def test_ardupilot_link_loss_mid_approach_lands_per_policy(fresh_world):
 
 
 def test_no_flight_without_a_session_and_a_second_vehicle_is_refused(world, zenoh_peer):
-    other = PadClient(zenoh_peer, pad_id=world.pad.pad_id, vehicle_id="uav-other", fleet_key=world.pad.fleet_key)
+    other = PadClient(zenoh_peer, pad_id=world.pad.pad_id, vehicle_id="uav-other", credentials=world.pad.vehicle("uav-other"))
     other.reserve(Intent.LANDING)
     try:
         fc = world.sim_fc("px4")
@@ -71,7 +71,7 @@ def test_second_vehicle_refused_while_the_first_holds_the_pad(world, zenoh_peer)
     fc = world.sim_fc("px4")
     ob = world.onboard(fc, "--takeoff-height", "2", "--hover-s", "1")
     ob.wait_event(lambda e: e["event"] == "session" and e.get("granted"), 60)
-    other = PadClient(zenoh_peer, pad_id=world.pad.pad_id, vehicle_id="uav-other", fleet_key=world.pad.fleet_key)
+    other = PadClient(zenoh_peer, pad_id=world.pad.pad_id, vehicle_id="uav-other", credentials=world.pad.vehicle("uav-other"))
     with pytest.raises(SessionError) as ei:
         other.reserve(Intent.LANDING)
     assert ei.value.reason

@@ -18,7 +18,15 @@ from onboard.mission.status import Reporter
 
 REPO = Path(__file__).resolve().parents[2]
 TLAND = [sys.executable, "-m", "tland.cli"]
-GOOD = ["--camera", "sim:uav-01", "--radar", "mavlink", "--pad", "pad-01", "--zenoh-connect", "tcp/127.0.0.1:7447"]
+def _fleet_args() -> list[str]:
+    import tempfile
+
+    from sim.testing.fleet import make_fleet
+    return make_fleet(tempfile.mkdtemp(prefix="tland-test-fleet-"), vehicles=["uav-01"]).args("uav-01", "vehicle")
+
+
+GOOD = ["--camera", "sim:uav-01", "--radar", "mavlink", "--pad", "pad-01", "--zenoh-connect", "tcp/127.0.0.1:7447",
+        *_fleet_args()]
 
 
 @pytest.fixture
@@ -91,7 +99,7 @@ def test_epilog_examples_use_the_right_ports():
     (["--radar", "/dev/tland-no-radar"], "serial device /dev/tland-no-radar does not exist"),
     (["--pad", "pad 02"], "whitespace"),
     (["--zenoh-connect", "tcp://127.0.0.1:7447"], "e.g. tcp/127.0.0.1:7447"),
-    (["--mission", "land"], "needs the fleet key"),
+    (["--vehicle-id", "uav-02"], "the key of vehicle uav-01"),
     (["--radar-cfg", "x.cfg"], "go together"),
     (["--landing-yaw", "north"], "expected auto, keep or degrees"),
 ])
@@ -102,11 +110,24 @@ def test_bad_input_is_refused_with_exit_2_before_anything_starts(argv, expected,
     assert out == "" and no_app == []
 
 
-def test_missing_zenoh_connect_says_how_the_pad_is_reached(capsys, no_app):
-    rc, out, err = run_main(["--camera", "sim:uav-01", "--mission", "takeoff-land", "--dev-fleet-key"], capsys)
+def test_missing_zenoh_connect_says_how_the_pad_is_reached(capsys, no_app, tmp_path):
+    from sim.testing.fleet import make_fleet
+    keys = make_fleet(tmp_path / "fleet", vehicles=["uav-01"]).args("uav-01", "vehicle")
+    rc, out, err = run_main(["--camera", "sim:uav-01", "--mission", "takeoff-land", *keys], capsys)
     assert rc == 2 and no_app == []
     assert "no --zenoh-connect: tland reaches the pad over Zenoh" in err
     assert "--zenoh-connect tcp/127.0.0.1:7447" in err
+    assert "--key" not in err
+
+
+def test_no_key_is_a_clear_startup_error_that_says_how_to_make_one(capsys, no_app, tmp_path):
+    rc, _, err = run_main(["--camera", "sim:uav-01", "--zenoh-connect", "tcp/127.0.0.1:7447"], capsys)
+    assert rc == 2 and no_app == []
+    assert "no --key FILE and --trust FILE" in err and "tland keys new --role ROLE" in err
+    from sim.testing.fleet import make_fleet
+    f = make_fleet(tmp_path / "fleet", pads=["pad-01"])
+    rc, _, err = run_main(["--camera", "sim:uav-01", "--zenoh-connect", "tcp/127.0.0.1:7447", *f.args("pad-01")], capsys)
+    assert rc == 2 and "a vehicle key is needed" in err  # a pad's key cannot fly a vehicle
 
 
 def test_all_problems_are_listed_at_once(capsys, no_app):

@@ -27,9 +27,9 @@ def _closed_tcp_port() -> int:
 def test_unknown_pad_id_names_the_endpoint_and_the_pads_that_answered(pad):
     s = open_session(connect=[pad.zenoh_endpoint], listen=["tcp/127.0.0.1:0"])
     try:
-        PadClient(s, pad_id="pad-01", vehicle_id="uav-01", fleet_key=pad.fleet_key).fetch_info()  # it is there
+        PadClient(s, pad_id="pad-01", vehicle_id="uav-01", credentials=pad.vehicle("uav-01")).fetch_info()  # it is there
         with pytest.raises(PadLinkError) as err:
-            PadClient(s, pad_id="pad-02", vehicle_id="uav-01", fleet_key=pad.fleet_key,
+            PadClient(s, pad_id="pad-02", vehicle_id="uav-01", credentials=pad.vehicle("uav-01"),
                       query_timeout_s=QUERY_TIMEOUT_S).fetch_info()
     finally:
         s.close()
@@ -37,11 +37,16 @@ def test_unknown_pad_id_names_the_endpoint_and_the_pads_that_answered(pad):
                               f"pads seen: pad-01")
 
 
-def test_unreachable_endpoint_says_no_pad_answered_at_all():
+def _creds(tmp_path):
+    from sim.testing.fleet import Fleet
+    return Fleet(tmp_path / "fleet").vehicle("uav-01")
+
+
+def test_unreachable_endpoint_says_no_pad_answered_at_all(tmp_path):
     s = open_session(connect=[f"tcp/127.0.0.1:{_closed_tcp_port()}"], listen=["tcp/127.0.0.1:0"])
     try:
         with pytest.raises(PadLinkError) as err:
-            PadClient(s, pad_id="pad-01", vehicle_id="uav-01", fleet_key=b"k", query_timeout_s=QUERY_TIMEOUT_S).fetch_info()
+            PadClient(s, pad_id="pad-01", vehicle_id="uav-01", credentials=_creds(tmp_path), query_timeout_s=QUERY_TIMEOUT_S).fetch_info()
     finally:
         s.close()
     msg = str(err.value)

@@ -13,6 +13,7 @@ import zenoh
 
 from protocol import keys
 from protocol.messages import Intent, SessionAction, SessionRequest
+from protocol.trust import Signer
 from sim.testing.pad import SimPadProcess, start_sim_pad
 
 # padfw-sim runs the plant this many times faster than real time, so a cold start takes seconds.
@@ -33,10 +34,16 @@ def query(session: zenoh.Session, key: str, payload: bytes | None = None, timeou
 
 
 def signed_request(pad: SimPadProcess, vehicle_id: str, action: SessionAction = SessionAction.RESERVE,
-                   session_id: str | None = None, stamp_s: float | None = None, key: bytes | None = None) -> SessionRequest:
+                   session_id: str | None = None, signer: Signer | None = None) -> bytes:
+    """A SessionRequest signed by ``vehicle_id``'s key in the pad's fleet (or by ``signer``)."""
     req = SessionRequest(pad_id=pad.pad_id, vehicle_id=vehicle_id, intent=Intent.LANDING, action=action,
-                         session_id=session_id, nonce=uuid.uuid4().hex, stamp_s=time.time() if stamp_s is None else stamp_s)
-    return req.signed(key or pad.fleet_key)
+                         session_id=session_id, nonce=uuid.uuid4().hex, stamp_s=time.time())
+    return (signer or pad.vehicle(vehicle_id).signer).sign_message(req, keys.pad_session(pad.pad_id))
+
+
+def read(pad: SimPadProcess, model, raw: bytes):
+    """A message the pad signed, verified against its fleet."""
+    return pad.fleet.read(model, raw)
 
 
 def wait_for(pred: Callable[[], object], timeout_s: float, what: str, period_s: float = 0.05) -> object:
@@ -69,4 +76,4 @@ def zsession(sim_pad) -> Iterator[zenoh.Session]:
         s.close()
 
 
-__all__ = ["TIME_SCALE", "keys", "query", "signed_request", "wait_for", "zenoh_client"]
+__all__ = ["TIME_SCALE", "keys", "query", "read", "signed_request", "wait_for", "zenoh_client"]

@@ -15,7 +15,7 @@ def run(*args: str, timeout_s: float = 30.0) -> subprocess.CompletedProcess[str]
 def test_help_explains_itself():
     r = run("--help")
     assert r.returncode == 0
-    for flag in ("--sim", "--config", "--pad-id", "--zenoh-listen", "--http", "--time-scale", "--fleet-key-file"):
+    for flag in ("--sim", "--config", "--pad-id", "--zenoh-listen", "--http", "--time-scale", "--key", "--trust"):
         assert flag in r.stdout
 
 
@@ -41,11 +41,9 @@ def test_bad_overrides_are_rejected():
 
 
 def test_overrides_reach_the_configuration(tmp_path):
-    key = tmp_path / "fleet.key"
-    key.write_text("a-fleet-key-of-enough-length\n")
     r = run("--sim", "--pad-id", "pad-x", "--name", "Roof", "--site", "47.5,8.25", "--zenoh-listen", "tcp/127.0.0.1:7999",
             "--zenoh-connect", "tcp/127.0.0.1:7000", "--http", "127.0.0.1:0", "--data-dir", str(tmp_path / "d"),
-            "--time-scale", "7", "--ambient-c", "31", "--operator-token", "secret-token-1", "--fleet-key-file", str(key),
+            "--time-scale", "7", "--ambient-c", "31", "--operator-token", "secret-token-1",
             "--print-config")
     assert r.returncode == 0, r.stderr
     cfg = json.loads(r.stdout)
@@ -54,7 +52,19 @@ def test_overrides_reach_the_configuration(tmp_path):
     assert cfg["zenoh"]["listen"] == ["tcp/127.0.0.1:7999"] and cfg["zenoh"]["connect"] == ["tcp/127.0.0.1:7000"]
     assert cfg["http"]["port"] == 0 and cfg["http"]["operator_token"] == "<redacted>"
     assert cfg["sim"]["time_scale"] == 7 and cfg["sim"]["ambient_c"] == 31
-    assert cfg["fleet_key"] == "<redacted>"
+    assert "tland-sim-fleet-" in cfg["key_file"] and cfg["trust_file"].endswith("trust.toml")  # a throw-away fleet
+    assert "generated a throw-away fleet" in r.stderr
+
+
+def test_keys_from_the_command_line_and_a_missing_key_says_how_to_make_one(tmp_path):
+    from protocol.trust import make_fleet
+    f = make_fleet(tmp_path / "fleet", pads=["pad-x"])
+    r = run("--sim", "--pad-id", "pad-x", "--key", str(f["pad-x"]), "--trust", str(f["trust"]), "--print-config")
+    assert r.returncode == 0 and json.loads(r.stdout)["key_file"] == str(f["pad-x"])
+    cfg = tmp_path / "pad.toml"
+    cfg.write_text('[store]\ndata_dir = "data"\n')
+    r = run("--config", str(cfg), "--print-config")
+    assert r.returncode == 2 and "tland keys" in r.stderr
 
 
 def test_pad_file_sets_the_geometry(tmp_path):
@@ -79,11 +89,11 @@ def test_hardware_mode_without_hardware_keeps_serving_stale(tmp_path):
     import httpx
 
     from tests.conftest import free_tcp_port
-    key = tmp_path / "fleet.key"
-    key.write_text("a-fleet-key-of-enough-length\n")
+    from protocol.trust import make_fleet
+    make_fleet(tmp_path / "fleet", pads=["pad-01"])
     cfg = tmp_path / "pad.toml"
     cfg.write_text(f'[firmware]\nport = "{tmp_path}/no-such-tty"\n[i2c]\nbus = 250\n'
-                   f'[sessions]\nfleet_key_file = "fleet.key"\n[store]\ndata_dir = "data"\n')
+                   f'[trust]\nkey_file = "fleet/pad-01.key"\ntrust_file = "fleet/trust.toml"\n[store]\ndata_dir = "data"\n')
     proc = subprocess.Popen([*tland_command(), "pad", "--config", str(cfg), "--http", "127.0.0.1:0",
                              "--zenoh-listen", f"tcp/127.0.0.1:{free_tcp_port()}"],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)

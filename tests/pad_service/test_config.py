@@ -8,7 +8,6 @@ import pytest
 
 from pad_service.config import load_config
 from pad_service.errors import ConfigError
-from protocol.devkeys import DEV_FLEET_KEY
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "pad_service" / "examples" / "pad.toml"
 
@@ -16,14 +15,13 @@ EXAMPLE = Path(__file__).resolve().parents[2] / "pad_service" / "examples" / "pa
 def write(tmp_path, text, name="pad.toml"):
     p = tmp_path / name
     p.write_text(text)
-    (tmp_path / "fleet.key").write_text("0123456789abcdef0123456789abcdef\n")
     return p
 
 
 def test_the_example_config_loads(tmp_path):
     cfg = load_config(EXAMPLE)
     assert cfg.pad_id == "pad-01" and cfg.firmware.baudrate == 115200
-    assert cfg.fleet_key != DEV_FLEET_KEY
+    assert cfg.key_file.name == "pad-01.key" and cfg.trust_file.name == "trust.toml"
     assert len(cfg.pad.markers) == 4
 
 
@@ -42,12 +40,11 @@ def test_the_example_config_loads(tmp_path):
     ("[zenoh]\nmode = 'client'\n", "zenoh.connect", "router"),
     ("[http]\nbind = 'localhost'\n", "http.bind", "HOST:PORT"),
     ("[i2c]\nina226_address = 0x10\n", "i2c.ina226_address", "64..79"),
-    ("[sessions]\nfleet_key_file = 'missing.key'\n", "sessions.fleet_key_file", "cannot be read"),
+    ("[sessions]\nfleet_key_file = 'fleet.key'\n", "sessions.fleet_key_file", "is gone"),
     ("[firmware]\nparity = 'E'\n", "firmware.parity", "not a known setting"),
 ])
 def test_bad_values_name_file_field_and_reason(tmp_path, text, field, reason):
-    if "fleet_key_file" not in text:
-        text = "[sessions]\nfleet_key_file = 'fleet.key'\n" + text
+    text = "[trust]\nkey_file = 'pad.key'\ntrust_file = 'trust.toml'\n" + text
     path = write(tmp_path, text)
     with pytest.raises(ConfigError) as info:
         load_config(path)
@@ -58,11 +55,11 @@ def test_bad_values_name_file_field_and_reason(tmp_path, text, field, reason):
     assert str(err).startswith(f"{path}: {field} ")
 
 
-def test_hardware_mode_requires_a_fleet_key(tmp_path):
+def test_hardware_mode_requires_its_own_key_and_says_how_to_make_one(tmp_path):
     path = write(tmp_path, "[pad]\nname = 'x'\n")
-    with pytest.raises(ConfigError, match="fleet_key_file"):
+    with pytest.raises(ConfigError, match="trust.key_file.*tland keys"):
         load_config(path)
-    assert load_config(path, sim=True).fleet_key == DEV_FLEET_KEY
+    assert load_config(path, sim=True).key_file is None  # tland pad --sim makes a throw-away fleet
 
 
 def test_toml_syntax_error_names_the_file(tmp_path):

@@ -35,8 +35,11 @@ def rig(tmp_path):
     clock = ManualClock()
     truth = {"supply_w": 4.0}
     bus = SimSMBus([SimINA226(lambda: (12.0, truth["supply_w"] / 12.0)), SimMLX90614(lambda: (BG_C, AMB_C))])
-    cfg = load_config(None, sim=True)  # defaults; the dev fleet key
-    cfg = dataclasses.replace(cfg, store=dataclasses.replace(cfg.store, data_dir=tmp_path))
+    from protocol.trust import make_fleet
+    cfg = load_config(None, sim=True)  # defaults
+    fleet = make_fleet(tmp_path / "fleet", pads=[cfg.pad_id])
+    cfg = dataclasses.replace(cfg, store=dataclasses.replace(cfg.store, data_dir=tmp_path), key_file=fleet[cfg.pad_id],
+                              trust_file=fleet["trust"])
     svc = PadService(cfg, link=FirmwareLink(port="/dev/null"), bus=bus, clock=clock)
     return clock, svc, truth
 

@@ -32,12 +32,13 @@ class StatusWatch:
 
     def __init__(self, pad):
         self.z = zenoh_client(pad.zenoh_endpoint)
+        self.fleet = pad.fleet
         self.seen: list[tuple[float, PadStatus]] = []
         self.lock = threading.Lock()
         self.sub = self.z.declare_subscriber(keys.pad_status(pad.pad_id), self._on)
 
     def _on(self, sample) -> None:
-        st = parse(PadStatus, sample.payload.to_bytes())
+        st = self.fleet.read(PadStatus, sample.payload.to_bytes())
         with self.lock:
             self.seen.append((time.monotonic(), st))
 
@@ -152,16 +153,17 @@ def test_supply_power_disagreement_is_degraded(pad):
 def test_phase_hints_shift_the_budget(pad):
     z = zenoh_client(pad.zenoh_endpoint)
     try:
-        replies = list(z.get(keys.pad_session(pad.pad_id), payload=signed_request(pad, "uav-b").to_bytes(), timeout=5))
-        grant = parse(SessionReply, replies[0].ok.payload.to_bytes())
+        replies = list(z.get(keys.pad_session(pad.pad_id), payload=signed_request(pad, "uav-b"), timeout=5))
+        grant = pad.fleet.read(SessionReply, replies[0].ok.payload.to_bytes())
         assert grant.granted
         for height_m, band in ((9.0, "high"), (2.0, "mid"), (0.5, "low")):
             hint = PhaseHint(pad_id=pad.pad_id, session_id=grant.session_id, vehicle_id="uav-b",
                              phase=VehiclePhase.APPROACH, height_m=height_m, stamp_s=time.time())
-            z.put(keys.pad_session_phase(pad.pad_id, grant.session_id), hint.to_bytes())
+            k = keys.pad_session_phase(pad.pad_id, grant.session_id)
+            z.put(k, pad.vehicle("uav-b").signer.sign_message(hint, k))
             wait_for(lambda: httpx.get(pad.http_url + "/api/health", timeout=5).json()["plan"]["band"] == band, 5, f"{band} band")
         rel = signed_request(pad, "uav-b", SessionAction.RELEASE, grant.session_id)
-        list(z.get(keys.pad_session(pad.pad_id), payload=rel.to_bytes(), timeout=5))
+        list(z.get(keys.pad_session(pad.pad_id), payload=rel, timeout=5))
     finally:
         z.close()
 
@@ -197,8 +199,8 @@ def test_corrupted_and_dropped_bytes_never_crash_the_service(tmp_path):
 
 def _session(z, pad, vehicle, action=SessionAction.RESERVE, session_id=None) -> SessionReply:
     req = signed_request(pad, vehicle, action, session_id)
-    replies = list(z.get(keys.pad_session(pad.pad_id), payload=req.to_bytes(), timeout=5))
-    return parse(SessionReply, replies[0].ok.payload.to_bytes())
+    replies = list(z.get(keys.pad_session(pad.pad_id), payload=req, timeout=5))
+    return pad.fleet.read(SessionReply, replies[0].ok.payload.to_bytes())
 
 
 def test_idle_off_heats_only_for_a_session(tmp_path):

@@ -8,6 +8,7 @@ import zenoh
 
 from protocol import keys
 from protocol.messages import PadInfo, parse
+from protocol.trust import open_envelope  # these tests are about reachability, not signatures
 from sim.testing.pad import start_sim_pad
 from tests.conftest import free_tcp_port
 from tests.pad_service.conftest import TIME_SCALE, wait_for, zenoh_client
@@ -29,7 +30,7 @@ def test_pad_in_client_mode_is_reachable_through_a_router(tmp_path):
             try:
                 def info():
                     oks = [r.ok for r in other.get(keys.pad_info("pad-client"), timeout=2) if r.ok is not None]
-                    return [parse(PadInfo, o.payload.to_bytes()) for o in oks]
+                    return [parse(PadInfo, open_envelope(o.payload.to_bytes()).payload) for o in oks]
                 got = wait_for(info, 10, "the pad's info through the router", 0.2)
                 assert got[0].pad_id == "pad-client"
                 alive = [str(r.ok.key_expr) for r in other.liveliness().get(keys.ALL_PADS_ALIVE, timeout=2) if r.ok]

@@ -29,10 +29,19 @@ LEASE_S = 2.0
 def sim_pad(tmp_path_factory):
     from sim.testing.pad import start_sim_pad
     pad = start_sim_pad(tmp_path_factory.mktemp("zpad"), pad_id="pad-zen", time_scale=50.0, extra_args=["--lease-s", str(LEASE_S)])
+    _PAD.append(pad)
     try:
         yield pad
     finally:
         pad.stop()
+
+
+_PAD: list = []
+
+
+def signed(model, raw: bytes):
+    """A payload signed by the module's pad, verified against its fleet."""
+    return _PAD[-1].fleet.read(model, raw)
 
 
 def ok_payloads(replies):
@@ -40,17 +49,17 @@ def ok_payloads(replies):
 
 
 def err_payloads(replies):
-    return [parse(ErrorReply, r.err.payload.to_bytes()) for r in replies if r.err is not None]
+    return [signed(ErrorReply, r.err.payload.to_bytes()) for r in replies if r.err is not None]
 
 
-def session_call(z, pad, req: SessionRequest):
-    replies = query(z, keys.pad_session(pad.pad_id), req.to_bytes())
+def session_call(z, pad, req: bytes):
+    replies = query(z, keys.pad_session(pad.pad_id), req)
     assert len(replies) == 1
     r = replies[0]
     if r.ok is not None:
         assert str(r.ok.key_expr) == keys.pad_session(pad.pad_id)
-        return parse(SessionReply, r.ok.payload.to_bytes())
-    return parse(ErrorReply, r.err.payload.to_bytes())
+        return signed(SessionReply, r.ok.payload.to_bytes())
+    return signed(ErrorReply, r.err.payload.to_bytes())
 
 
 def test_info_answers_with_the_concrete_key_even_for_a_wildcard_query(sim_pad, zsession):
@@ -58,19 +67,19 @@ def test_info_answers_with_the_concrete_key_even_for_a_wildcard_query(sim_pad, z
     oks = ok_payloads(replies)
     assert len(oks) == 1
     assert str(oks[0].key_expr) == keys.pad_info(sim_pad.pad_id)
-    info = parse(PadInfo, oks[0].payload.to_bytes())
+    info = signed(PadInfo, oks[0].payload.to_bytes())
     assert info.pad_id == sim_pad.pad_id and len(info.markers) == 4
 
 
 def test_status_queryable_and_publisher(sim_pad, zsession):
     oks = ok_payloads(query(zsession, keys.pad_status(sim_pad.pad_id)))
-    st = parse(PadStatus, oks[0].payload.to_bytes())
+    st = signed(PadStatus, oks[0].payload.to_bytes())
     assert st.pad_id == sim_pad.pad_id
     got: list[PadStatus] = []
     times: list[float] = []
 
     def on(sample):
-        got.append(parse(PadStatus, sample.payload.to_bytes()))
+        got.append(signed(PadStatus, sample.payload.to_bytes()))
         times.append(time.monotonic())
     sub = zsession.declare_subscriber(keys.pad_status(sim_pad.pad_id), on)
     try:
@@ -130,22 +139,24 @@ def test_replayed_and_badly_signed_requests_get_reply_err(sim_pad, zsession):
     first = session_call(zsession, sim_pad, req)
     assert isinstance(first, SessionReply) and first.granted
     again = session_call(zsession, sim_pad, req)
-    assert isinstance(again, ErrorReply) and "replayed" in again.error
-    forged = signed_request(sim_pad, "uav-x", key=b"not-the-fleet-key-0123456789")
+    assert isinstance(again, ErrorReply) and "duplicate" in again.error
+    from protocol.trust import DeviceKey, Role, Signer
+    forged = signed_request(sim_pad, "uav-x", signer=Signer(DeviceKey.generate(Role.VEHICLE, "uav-x")))  # no certificate
     bad = session_call(zsession, sim_pad, forged)
-    assert isinstance(bad, ErrorReply) and "signature" in bad.error
-    old = signed_request(sim_pad, "uav-x", stamp_s=time.time() - 3600)
-    assert "expired" in session_call(zsession, sim_pad, old).error
+    assert isinstance(bad, ErrorReply) and "unknown-signer" in bad.error
+    old_signer = Signer(sim_pad.vehicle("uav-x").signer.key, sim_pad.vehicle("uav-x").signer.cert, wall=lambda: time.time() - 3600)
+    assert "stale" in session_call(zsession, sim_pad, signed_request(sim_pad, "uav-x", signer=old_signer)).error
     # none of that changed the holder
-    st = parse(PadStatus, ok_payloads(query(zsession, keys.pad_status(sim_pad.pad_id)))[0].payload.to_bytes())
+    st = signed(PadStatus, ok_payloads(query(zsession, keys.pad_status(sim_pad.pad_id)))[0].payload.to_bytes())
     assert st.session is not None and st.session.vehicle_id == "uav-r"
     # a phase hint from the holder shows up in the status
     hint = PhaseHint(pad_id=sim_pad.pad_id, session_id=first.session_id, vehicle_id="uav-r", phase=VehiclePhase.APPROACH,
                      height_m=7.5, stamp_s=time.time())
-    zsession.put(keys.pad_session_phase(sim_pad.pad_id, first.session_id), hint.to_bytes())
+    k = keys.pad_session_phase(sim_pad.pad_id, first.session_id)
+    zsession.put(k, sim_pad.vehicle("uav-r").signer.sign_message(hint, k))
 
     def phase_seen():
-        st = parse(PadStatus, ok_payloads(query(zsession, keys.pad_status(sim_pad.pad_id)))[0].payload.to_bytes())
+        st = signed(PadStatus, ok_payloads(query(zsession, keys.pad_status(sim_pad.pad_id)))[0].payload.to_bytes())
         return st.session is not None and st.session.height_m == 7.5 and st.session.phase is VehiclePhase.APPROACH
     wait_for(phase_seen, 3.0, "the phase hint in the status")
     rel = session_call(zsession, sim_pad, signed_request(sim_pad, "uav-r", SessionAction.RELEASE, first.session_id))

@@ -16,6 +16,7 @@ import zenoh
 
 from protocol import keys
 from protocol.messages import PadInfo, parse
+from protocol.trust import open_envelope  # these tests are about reachability, not signatures
 from sim.testing.pad import start_sim_pad
 from tests.conftest import free_tcp_port
 
@@ -93,7 +94,7 @@ def client(d, port: int, cert: str | None, ca: str = "fleet-ca") -> zenoh.Sessio
 
 
 def infos(session: zenoh.Session) -> list[PadInfo]:
-    return [parse(PadInfo, r.ok.payload.to_bytes()) for r in session.get(keys.ALL_PADS_INFO, timeout=3.0) if r.ok is not None]
+    return [parse(PadInfo, open_envelope(r.ok.payload.to_bytes()).payload) for r in session.get(keys.ALL_PADS_INFO, timeout=3.0) if r.ok is not None]
 
 
 def test_a_fleet_certificate_gets_the_pad_info(tls_pad):

@@ -37,7 +37,6 @@ from protocol.messages import (
     parse,
 )
 
-KEY = b"fleet-key-for-tests"
 STAMP_S = 1_765_000_000.0
 
 
@@ -61,7 +60,7 @@ def _record() -> RegistryPadRecord:
 
 
 def _examples():
-    req = SessionRequest(pad_id="pad-01", vehicle_id="v1", intent=Intent.LANDING, nonce="n0nce-123", stamp_s=STAMP_S).signed(KEY)
+    req = SessionRequest(pad_id="pad-01", vehicle_id="v1", intent=Intent.LANDING, nonce="n0nce-123", stamp_s=STAMP_S)
     q = RegistryQuery(near_lat_deg=48.1, near_lon_deg=11.6, radius_m=5000, ready_only=True, limit=3)
     return [
         default_pad_info(),
@@ -191,15 +190,6 @@ def test_refusal_needs_a_reason_and_grant_needs_session():
         parse(SessionReply, dict(pad_id="p", vehicle_id="v", nonce="n", action="reserve", granted=False))
     with pytest.raises(MessageValidationError):
         parse(SessionReply, dict(pad_id="p", vehicle_id="v", nonce="n", action="reserve", granted=True))
-
-
-def test_signature_covers_every_signed_field():
-    req = SessionRequest(pad_id="pad-01", vehicle_id="v1", intent=Intent.LANDING, nonce="n0nce-123", stamp_s=STAMP_S).signed(KEY)
-    assert req.signature_valid(KEY)
-    assert not req.signature_valid(b"another key")
-    for change in (dict(pad_id="pad-02"), dict(vehicle_id="v2"), dict(intent=Intent.TAKEOFF), dict(nonce="n0nce-999"),
-                   dict(stamp_s=STAMP_S + 1), dict(action=SessionAction.RENEW, session_id="s1")):
-        assert not req.model_copy(update=change).signature_valid(KEY), change
 
 
 def test_renew_without_session_id_is_rejected():

@@ -12,6 +12,7 @@ from registry.service import Registry, RegistryConfig
 from registry.simpad import SimPadFleet, fleet_infos
 from registry.store import SqliteStore
 from registry.zenoh_config import ZenohSettings, open_session
+from sim.testing.fleet import fleet_at
 from sim.testing.registry import free_endpoint
 
 HOME = (48.0803, 11.6380)
@@ -33,13 +34,20 @@ def endpoint() -> str:
 
 
 @pytest.fixture
-def registry_factory(tmp_path) -> Iterator[Callable[..., Registry]]:
+def fleet(tmp_path):
+    """The test's throw-away fleet (pads, the registry and vehicles all in it)."""
+    return fleet_at(tmp_path / "fleet")
+
+
+@pytest.fixture
+def registry_factory(tmp_path, fleet) -> Iterator[Callable[..., Registry]]:
     """Registry in this process, listening on an endpoint; closes what it made."""
     made: list[tuple[Registry, SqliteStore]] = []
 
     def make(listen: str, db_name: str = "reg.db", **config: object) -> Registry:
         store = SqliteStore(tmp_path / db_name)
-        reg = Registry(RegistryConfig(zenoh=ZenohSettings(listen=(listen,)), **config), store).start()  # type: ignore[arg-type]
+        reg = Registry(RegistryConfig(zenoh=ZenohSettings(listen=(listen,)), **config), store,  # type: ignore[arg-type]
+                       credentials=fleet.credentials("registry", "registry")).start()
         made.append((reg, store))
         return reg
 
@@ -50,13 +58,14 @@ def registry_factory(tmp_path) -> Iterator[Callable[..., Registry]]:
 
 
 @pytest.fixture
-def fleet_factory() -> Iterator[Callable[..., SimPadFleet]]:
+def fleet_factory(fleet) -> Iterator[Callable[..., SimPadFleet]]:
     made: list[SimPadFleet] = []
 
     def make(connect: str, count: int = 5, seed: int = 1, prefix: str = "sim", period_s: float = 0.5,
              center: tuple[float, float] = HOME, spread_m: float = 20_000.0, mode: str = "peer") -> SimPadFleet:
         f = SimPadFleet(fleet_infos(count, center=center, spread_m=spread_m, seed=seed, prefix=prefix),
-                        settings=ZenohSettings(mode=mode, connect=(connect,)), period_s=period_s).start()
+                        settings=ZenohSettings(mode=mode, connect=(connect,)), period_s=period_s,
+                        signer_for=fleet.signer).start()
         made.append(f)
         return f
 

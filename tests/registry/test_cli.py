@@ -76,7 +76,9 @@ def test_zenoh_config_file_supplies_the_endpoints(tmp_path, fleet_factory):
     cfg = tmp_path / "zenoh.json5"
     cfg.write_text('{ // what a TLS deployment would extend with transport/link/tls\n'
                    f'  listen: {{ endpoints: ["{ep}"] }},\n}}\n')
-    argv = [TLAND, "registry", "--db", str(tmp_path / "r.db"), "--http", "127.0.0.1:0", "--zenoh-config", str(cfg)]
+    from sim.testing.fleet import fleet_at
+    argv = [TLAND, "registry", "--db", str(tmp_path / "r.db"), "--http", "127.0.0.1:0", "--zenoh-config", str(cfg),
+            *fleet_at(tmp_path / "fleet").args("registry", "registry")]
     with RegistryProcess(argv, tmp_path / "reg.log", tmp_path / "r.db", ep) as reg:
         fleet = fleet_factory(ep, count=2)
         from .conftest import wait_until

@@ -22,7 +22,7 @@ def _shared(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("http")
     with start_registry(tmp, extra_args=["--dashboard-url", DASH]) as reg:
-        fleet = SimPadFleet(fleet_infos(6, center=HOME, seed=3), period_s=0.5,
+        fleet = SimPadFleet(fleet_infos(6, center=HOME, seed=3), period_s=0.5, signer_for=reg.fleet.signer,
                             settings=ZenohSettings(connect=(reg.zenoh_endpoint,))).start()
         http = httpx.Client(base_url=reg.http_url, timeout=5.0)
         try:

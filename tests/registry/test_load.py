@@ -6,12 +6,23 @@ from __future__ import annotations
 import time
 
 from protocol import keys
-from protocol.messages import RegistryAnswer, parse
+from protocol.messages import RegistryAnswer
 
 from .conftest import HOME, wait_until
 
 PADS = 200
 PERIOD_S = 1.0
+
+
+def parse(model, raw: bytes):
+    """The registry signs everything it sends: the message inside its envelope (the signature is
+    checked in tests/security and test_answers_are_signed_and_carry_the_pads_own_records)."""
+    from protocol.messages import parse as parse_plain
+    from protocol.trust import Role, open_envelope
+    env = open_envelope(raw)
+    assert env.role is Role.REGISTRY
+    return parse_plain(model, env.payload)
+
 
 
 def test_registry_keeps_up_with_200_pads(endpoint, registry_factory, fleet_factory, client_factory):

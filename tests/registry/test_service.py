@@ -8,7 +8,7 @@ import time
 import pytest
 
 from protocol import keys
-from protocol.messages import ErrorReply, PadState, RegistryAnswer, RegistryPadHistory, parse
+from protocol.messages import ErrorReply, PadState, RegistryAnswer, RegistryPadHistory
 from registry.geo import great_circle_m
 from registry.service import RegistryConfig
 from registry.errors import RegistryConfigError
@@ -16,6 +16,17 @@ from registry.errors import RegistryConfigError
 from .conftest import HOME, wait_until
 
 OFFLINE_BOUND_S = 2.0
+
+
+def parse(model, raw: bytes):
+    """The registry signs everything it sends: the message inside its envelope (the signature is
+    checked in tests/security and test_answers_are_signed_and_carry_the_pads_own_records)."""
+    from protocol.messages import parse as parse_plain
+    from protocol.trust import Role, open_envelope
+    env = open_envelope(raw)
+    assert env.role is Role.REGISTRY
+    return parse_plain(model, env.payload)
+
 
 
 def _get(session, selector: str):
@@ -37,17 +48,19 @@ def test_discovers_pads_with_their_geometry(endpoint, registry_factory, fleet_fa
     wait_until(lambda: all(reg.is_ready(p) for p in fleet.pad_ids), what="statuses")
 
 
-def test_pads_already_alive_are_found_on_start(endpoint, registry_factory, fleet_factory, tmp_path):
+def test_pads_already_alive_are_found_on_start(endpoint, registry_factory, fleet_factory, tmp_path, fleet):
     # The fleet listens, the registry starts later and connects: liveliness history replays tokens.
     from registry.service import Registry
     from registry.store import SqliteStore
     from registry.zenoh_config import ZenohSettings
     from registry.simpad import SimPadFleet, fleet_infos
 
-    fleet = SimPadFleet(fleet_infos(3, seed=4), settings=ZenohSettings(listen=(endpoint,))).start()
+    keys_ = fleet
+    fleet = SimPadFleet(fleet_infos(3, seed=4), settings=ZenohSettings(listen=(endpoint,)), signer_for=keys_.signer).start()
     try:
         time.sleep(0.2)
-        with SqliteStore(tmp_path / "late.db") as store, Registry(RegistryConfig(zenoh=ZenohSettings(connect=(endpoint,))), store) as reg:
+        with SqliteStore(tmp_path / "late.db") as store, Registry(RegistryConfig(zenoh=ZenohSettings(connect=(endpoint,))), store,
+                                                                  credentials=keys_.credentials("registry", "registry")) as reg:
             wait_until(lambda: reg.snapshot_stats().online == 3 and reg.snapshot_stats().pads == 3, what="history replay")
     finally:
         fleet.close()
@@ -157,14 +170,15 @@ def test_malformed_and_mismatched_status_is_ignored_not_fatal(endpoint, registry
     wait_until(lambda: reg.record(pad).last_status.seq > seq_before, what="real statuses still flowing")
 
 
-def test_registry_restart_keeps_records_and_history(endpoint, tmp_path, fleet_factory):
+def test_registry_restart_keeps_records_and_history(endpoint, tmp_path, fleet_factory, fleet):
     from registry.service import Registry
     from registry.store import SqliteStore
     from registry.zenoh_config import ZenohSettings
 
     settings = ZenohSettings(listen=(endpoint,))
     store = SqliteStore(tmp_path / "keep.db")
-    reg = Registry(RegistryConfig(zenoh=settings), store).start()
+    creds = fleet.credentials("registry", "registry")
+    reg = Registry(RegistryConfig(zenoh=settings), store, credentials=creds).start()
     fleet = fleet_factory(endpoint, count=3)
     wait_until(lambda: reg.snapshot_stats().ready == 3, what="ready")
     fleet.set_state(fleet.pad_ids[0], PadState.DEGRADED)
@@ -176,7 +190,7 @@ def test_registry_restart_keeps_records_and_history(endpoint, tmp_path, fleet_fa
     fleet.close()  # the pads go away while the registry is down
 
     store = SqliteStore(tmp_path / "keep.db")
-    reg = Registry(RegistryConfig(zenoh=settings), store).start()
+    reg = Registry(RegistryConfig(zenoh=settings), store, credentials=creds).start()
     try:
         for p, rec in before.items():
             again = reg.record(p)
@@ -222,3 +236,22 @@ def test_old_history_is_pruned_on_start(endpoint, registry_factory, tmp_path):
     reg = registry_factory(endpoint, db_name="prune.db", history_keep_s=86400.0)
     wait_until(lambda: len(reg.pad_history("old").history) == 1, what="pruned")
     assert reg.pad_history("old").history[0].state is PadState.OFF
+
+
+def test_answers_are_signed_and_carry_the_pads_own_records(endpoint, registry_factory, fleet_factory, client_factory, fleet):
+    import base64
+
+    from protocol.messages import PadInfo, PadStatus
+    from protocol.trust import Role, TrustStore, Verifier
+    reg = registry_factory(endpoint)
+    pads = fleet_factory(endpoint, count=2)
+    wait_until(lambda: reg.snapshot_stats().ready == 2, what="2 ready pads")
+    ok, _ = _get(client_factory(endpoint), f"{keys.REGISTRY_PADS}?near={HOME[0]},{HOME[1]}")
+    v = Verifier(TrustStore.load(fleet.trust))
+    ans = v.verify(ok[0], RegistryAnswer, key_expr=keys.REGISTRY_PADS, role=Role.REGISTRY, id="registry")
+    for rec in ans.message.pads:
+        info = v.verify(base64.b64decode(rec.info_signed), PadInfo, key_expr=keys.pad_info(rec.pad_id), role=Role.PAD,
+                        id=rec.pad_id, fresh=False)
+        st = v.verify(base64.b64decode(rec.status_signed), PadStatus, key_expr=keys.pad_status(rec.pad_id),
+                      role=Role.PAD, id=rec.pad_id, fresh=False)
+        assert info.message == pads.info(rec.pad_id) and st.message.ready

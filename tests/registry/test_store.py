@@ -148,15 +148,20 @@ def test_statuses_before_the_info_start_the_history_when_the_info_comes(tmp_path
     """A pad's statuses can arrive before its geometry: the history must start with the state the
     pad was in when the registry learned it, not with the next change (a READY pad that faults at
     once would otherwise have a history of FAULT alone)."""
+    from protocol.trust import Verified
     from registry.service import Registry, RegistryConfig
+    from sim.testing.fleet import make_fleet
+
+    def verified(st):  # what the registry's verifier hands on (its checks are tests/security's business)
+        return Verified(st, None, "e0e0e0e0", st.seq, st.stamp_s, b"")
 
     with SqliteStore(tmp_path / "r.db") as st:
-        reg = Registry(RegistryConfig(), st)
-        reg._apply_status(_status("a", 1))            # no info yet: kept, not sampled
+        reg = Registry(RegistryConfig(), st, credentials=make_fleet(tmp_path / "fleet").credentials("registry", "registry"))
+        reg._apply_status(verified(_status("a", 1)))            # no info yet: kept, not sampled
         reg._drain_writes()
         assert st.history("a", None, 10) == []
         reg._set_info(default_pad_info("a"))
-        reg._apply_status(_status("a", 2, PadState.FAULT))
+        reg._apply_status(verified(_status("a", 2, PadState.FAULT)))
         reg._drain_writes()
         states = [s.state for s in st.history("a", None, 10)]
     assert states == [PadState.READY, PadState.FAULT]

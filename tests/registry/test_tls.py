@@ -62,7 +62,8 @@ def tls_fleet(tmp_path):
         "listen_certificate": str(tmp_path / "pads-cert.pem"),
         "enable_mtls": True,
     }}}}))
-    fleet = SimPadFleet(fleet_infos(3, seed=9), period_s=0.5,
+    from sim.testing.fleet import fleet_at
+    fleet = SimPadFleet(fleet_infos(3, seed=9), period_s=0.5, signer_for=fleet_at(tmp_path / "fleet").signer,
                         settings=ZenohSettings(listen=(ep,), config_file=str(pads_cfg))).start()
     try:
         yield tmp_path, ep, fleet
@@ -83,8 +84,9 @@ def _registry_cfg(d, who: str, ca: str):
 
 def _start(d, name, cfg, ep) -> RegistryProcess:
     db = d / f"{name}.db"
+    from sim.testing.fleet import fleet_at
     argv = [TLAND, "registry", "--db", str(db), "--http", "127.0.0.1:0", "--zenoh-config", str(cfg),
-            "--zenoh-connect", ep]
+            "--zenoh-connect", ep, *fleet_at(d / "fleet").args("registry", "registry")]
     return RegistryProcess(argv, d / f"{name}.log", db, ep)
 
 

@@ -62,7 +62,7 @@ def _pads(http: httpx.Client, **params) -> dict:
 def test_three_pad_services_registry_offline_and_restart(tmp_path, pads):
     db = tmp_path / "fleet.db"
     endpoints = [p.zenoh_endpoint for p in pads.values()]
-    reg = start_registry(tmp_path, connect=endpoints, db_path=db, name="registry-1")
+    reg = start_registry(tmp_path, connect=endpoints, db_path=db, name="registry-1", fleet=pads["pad-mid"].fleet)
     try:
         http = httpx.Client(base_url=reg.http_url, timeout=5.0)
         wait_until(lambda: set(_pads(http)) == set(SITES) and all(r.online for r in _pads(http).values()),
@@ -99,7 +99,7 @@ def test_three_pad_services_registry_offline_and_restart(tmp_path, pads):
         assert reg.stop() == 0
 
     # Restart the registry on the same database: records and history are still there.
-    reg = start_registry(tmp_path, connect=endpoints, db_path=db, name="registry-2")
+    reg = start_registry(tmp_path, connect=endpoints, db_path=db, name="registry-2", fleet=pads["pad-mid"].fleet)
     try:
         with httpx.Client(base_url=reg.http_url, timeout=5.0) as http:
             again = _pads(http)

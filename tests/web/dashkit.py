@@ -42,7 +42,7 @@ def start_pad(tmp: Path, **kw) -> SimPadProcess:
 
 class TestVehicle:
     """A vehicle on Zenoh, as far as the dashboard's session panel needs one: reserve a session
-    (signed with the fleet key), send phase hints, release. Scouting off, connects to the pad."""
+    (signed with its own key in the pad's fleet), send phase hints, release. Scouting off, connects to the pad."""
 
     __test__ = False  # not a pytest class
 
@@ -60,14 +60,15 @@ class TestVehicle:
         import secrets
 
         from protocol import keys
-        from protocol.messages import SessionReply, SessionRequest, parse
+        from protocol.messages import SessionReply, SessionRequest
 
         req = SessionRequest(pad_id=self.pad.pad_id, vehicle_id=self.vehicle_id, intent=intent, action=action,
-                             session_id=session_id, nonce=secrets.token_urlsafe(12), stamp_s=time.time()).signed(self.pad.fleet_key)
-        for reply in self._z.get(keys.pad_session(self.pad.pad_id), payload=req.to_bytes(), timeout=5.0):
+                             session_id=session_id, nonce=secrets.token_urlsafe(12), stamp_s=time.time())
+        k = keys.pad_session(self.pad.pad_id)
+        for reply in self._z.get(k, payload=self.pad.vehicle(self.vehicle_id).signer.sign_message(req, k), timeout=5.0):
             if reply.ok is None:
                 raise AssertionError(f"session query refused: {reply.err.payload.to_bytes()!r}")
-            return parse(SessionReply, reply.ok.payload.to_bytes())
+            return self.pad.fleet.read(SessionReply, reply.ok.payload.to_bytes())
         raise AssertionError("no answer to the session query")
 
     def reserve(self, intent_value: str = "landing"):
@@ -85,7 +86,8 @@ class TestVehicle:
 
         hint = PhaseHint(pad_id=self.pad.pad_id, session_id=self.session_id, vehicle_id=self.vehicle_id,
                          phase=VehiclePhase(phase_value), height_m=height_m, stamp_s=time.time())
-        self._z.put(keys.pad_session_phase(self.pad.pad_id, self.session_id), hint.to_bytes())
+        k = keys.pad_session_phase(self.pad.pad_id, self.session_id)
+        self._z.put(k, self.pad.vehicle(self.vehicle_id).signer.sign_message(hint, k))
 
     def release(self):
         from protocol.messages import SessionAction

@@ -19,9 +19,11 @@ def test_a_mission_without_the_fleet_key_is_refused():
     OnboardConfig(mission=Mission.NONE)  # estimating only needs no key
 
 
-def test_cli_maps_onto_the_config():
+def test_cli_maps_onto_the_config(tmp_path):
+    from sim.testing.fleet import make_fleet
+    keys = make_fleet(tmp_path / "fleet", vehicles=["uav-01"]).args("uav-01", "vehicle")
     a = build_parser().parse_args(["--mavlink", "udpout:127.0.0.1:14600", "--mode", "autopilot", "--pad", "pad-7",
-                                   "--radar", "/dev/ttyACM1", "--dev-fleet-key", "--speed", "2",
+                                   "--radar", "/dev/ttyACM1", *keys, "--speed", "2",
                                    "--zenoh-connect", "tcp/127.0.0.1:7447"])
     cfg = config_from_args(a)
     assert cfg.fly_mode is FlyMode.AUTOPILOT and cfg.pad_id == "pad-7" and cfg.radar == "/dev/ttyACM1"

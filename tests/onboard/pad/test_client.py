@@ -8,6 +8,7 @@ import pytest
 
 from onboard.pad import PadClient, PadInfoError, SessionError, check_geometry, open_session
 from protocol.messages import Intent, Marker, MarkerKind, PadState, VehiclePhase, default_pad_info
+from protocol.trust import Credentials
 from sim.testing.pad import start_sim_pad
 
 
@@ -43,7 +44,7 @@ def test_geometry_check_needs_an_aruco_plate_and_three_blobs():
 
 
 def test_info_status_gate_and_phase_hints(pad, session):
-    c = PadClient(session, pad_id=pad.pad_id, vehicle_id="uav-c1", fleet_key=pad.fleet_key)
+    c = PadClient(session, pad_id=pad.pad_id, vehicle_id="uav-c1", credentials=pad.vehicle("uav-c1"))
     info = c.fetch_info()
     assert info.pad_id == pad.pad_id and len(info.blob_markers()) == 3
     c.start()
@@ -64,7 +65,7 @@ def test_info_status_gate_and_phase_hints(pad, session):
 
 
 def test_stale_status_closes_the_gate(pad, session):
-    c = PadClient(session, pad_id=pad.pad_id, vehicle_id="uav-c2", fleet_key=pad.fleet_key, status_max_age_s=0.0)
+    c = PadClient(session, pad_id=pad.pad_id, vehicle_id="uav-c2", credentials=pad.vehicle("uav-c2"), status_max_age_s=0.0)
     c.start()
     assert wait_for(lambda: c.status()[0] is not None, 5.0)
     gate = c.ready_fresh()
@@ -76,7 +77,7 @@ def test_lease_is_renewed_at_half_life_and_release_frees_the_pad(tmp_path):
     with start_sim_pad(tmp_path, pad_id="pad-lease", time_scale=60.0, extra_args=["--lease-s", "2"]) as pad:
         s = open_session(connect=[pad.zenoh_endpoint], listen=["tcp/127.0.0.1:0"])
         try:
-            c = PadClient(s, pad_id=pad.pad_id, vehicle_id="uav-c3", fleet_key=pad.fleet_key)
+            c = PadClient(s, pad_id=pad.pad_id, vehicle_id="uav-c3", credentials=pad.vehicle("uav-c3"))
             g1 = c.reserve(Intent.TAKEOFF)
             assert g1.lease_s == pytest.approx(2.0)
             c.tick()
@@ -86,7 +87,7 @@ def test_lease_is_renewed_at_half_life_and_release_frees_the_pad(tmp_path):
                 c.tick()
                 time.sleep(0.2)
             assert c.session_ok().ok and c.grant.expires_s > g1.expires_s + 2.0
-            other = PadClient(s, pad_id=pad.pad_id, vehicle_id="uav-c4", fleet_key=pad.fleet_key)
+            other = PadClient(s, pad_id=pad.pad_id, vehicle_id="uav-c4", credentials=pad.vehicle("uav-c4"))
             with pytest.raises(SessionError, match="uav-c3"):
                 other.reserve(Intent.LANDING)
             c.release()
@@ -97,8 +98,16 @@ def test_lease_is_renewed_at_half_life_and_release_frees_the_pad(tmp_path):
             s.close()
 
 
-def test_wrong_fleet_key_is_refused_with_the_pads_reason(pad, session):
-    c = PadClient(session, pad_id=pad.pad_id, vehicle_id="uav-c5", fleet_key=b"not-the-fleet-key")
+def test_a_key_from_another_fleet_is_refused_with_the_pads_reason(pad, session, tmp_path):
+    from sim.testing.fleet import Fleet
+    other = Fleet(tmp_path / "other-fleet", "other")
+    mixed = Credentials(other.vehicle("uav-c5").signer, pad.vehicle("uav-c5").trust)  # our trust, a foreign key
+    c = PadClient(session, pad_id=pad.pad_id, vehicle_id="uav-c5", credentials=mixed)
     with pytest.raises(SessionError) as ei:
         c.reserve(Intent.LANDING)
-    assert "signature" in ei.value.reason.lower()
+    assert "bad-signature" in ei.value.reason.lower()
+
+
+def test_a_shared_fleet_key_is_not_accepted_any_more(session):
+    with pytest.raises(TypeError, match="credentials"):
+        PadClient(session, pad_id="pad-c", vehicle_id="uav-c6", fleet_key=b"tland-dev-fleet-key-NOT-FOR-FIELD-USE")
