@@ -32,7 +32,7 @@ NOW_S = float(int(time.time()))
 
 class Clock:
     def __init__(self) -> None:
-        self.t = NOW_S
+        self.t = time.time()  # not NOW_S: the fleet's certificates are issued when the test runs
 
     def __call__(self) -> float:
         return self.t
