@@ -19,11 +19,13 @@ def _free_port(kind: int) -> int:
         return s.getsockname()[1]
 
 
-def test_sigterm_while_waiting_for_the_autopilot_ends_within_a_second_with_143():
+def test_sigterm_while_waiting_for_the_autopilot_ends_within_a_second_with_143(tmp_path):
+    from sim.testing.fleet import make_fleet
+    keys = make_fleet(tmp_path / "fleet", vehicles=["uav-01"]).args("uav-01", "vehicle")  # no built-in key
     udp = _free_port(socket.SOCK_DGRAM)
     zport = _free_port(socket.SOCK_STREAM)
     p = subprocess.Popen([TLAND, "onboard", "--mavlink", f"udpin:127.0.0.1:{udp}", "--zenoh-connect",
-                          f"tcp/127.0.0.1:{zport}", "--no-status-line"], stdout=subprocess.PIPE,
+                          f"tcp/127.0.0.1:{zport}", "--no-status-line", *keys], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     try:
         time.sleep(3.0)  # well inside the 20 s heartbeat wait
