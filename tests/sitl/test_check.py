@@ -78,12 +78,16 @@ INNER_PX4 = textwrap.dedent("""
     # PX4 keeps its instance lock and socket in /tmp: a private /tmp (this mount namespace's own), so
     # another PX4 on this machine does not make this one "already running"; the test's folder is
     # mounted back at its own path inside it
-    keep = os.open(workdir, os.O_RDONLY | os.O_DIRECTORY)
+    # (and so is the repository with its virtualenv, when the clone itself lives under /tmp, as in CI)
+    dirs = [workdir] + [d for d in os.environ.get("TLAND_KEEP_DIRS", "").split(os.pathsep) if d]
+    dirs = [d for d in dict.fromkeys(dirs) if os.path.realpath(d).startswith("/tmp/")]
+    keep = {d: os.open(d, os.O_RDONLY | os.O_DIRECTORY) for d in dirs}
     subprocess.run(["mount", "-t", "tmpfs", "tmpfs", "/tmp"], check=True)
-    os.makedirs(workdir)
     libc = ctypes.CDLL(None, use_errno=True)
-    if libc.mount(f"/proc/self/fd/{keep}".encode(), workdir.encode(), None, 4096, None) != 0:  # MS_BIND
-        raise OSError(ctypes.get_errno(), "bind-mounting the test folder into the private /tmp")
+    for d, fd in keep.items():
+        os.makedirs(d, exist_ok=True)
+        if libc.mount(f"/proc/self/fd/{fd}".encode(), d.encode(), None, 4096, None) != 0:  # MS_BIND
+            raise OSError(ctypes.get_errno(), f"bind-mounting {d} into the private /tmp")
     os.chdir(work)
     log = open(os.path.join(workdir, "px4.log"), "w")
     bin_dir = os.path.join(root, "px4-sitl-sih", "bin")
@@ -144,7 +148,7 @@ def in_netns(tmp_path: Path, script: str, *args: str) -> list[dict]:
     inner.write_text(script)
     cmd = ["unshare", "-n", "-m", "--", "sh", "-c", 'ip link set lo up && exec "$@"', "sh", sys.executable, str(inner), *args]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=240, cwd=REPO,
-                       env={**os.environ, "PYTHONPATH": str(REPO)})
+                       env={**os.environ, "PYTHONPATH": str(REPO), "TLAND_KEEP_DIRS": str(REPO)})
     logs = "".join(f"\n--- {f.name} ---\n{f.read_text(errors='replace')[-2000:]}" for f in tmp_path.glob("*.log"))
     assert p.returncode == 0, f"SITL run failed: {p.stderr[-3000:]}{logs}"
     return json.loads(p.stdout.strip().splitlines()[-1])
