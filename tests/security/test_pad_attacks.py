@@ -115,7 +115,11 @@ def test_replayed_holder_hints_and_requests_are_refused(pad, holder, z):
     captured: list[tuple[str, bytes]] = []
     sub = z.declare_subscriber(keys.pad_session_all(pad.pad_id), lambda s: captured.append((str(s.key_expr), s.payload.to_bytes())))
     try:
-        holder.send_phase(VehiclePhase.APPROACH, height_m=5.0)
+        # the subscription goes live asynchronously: send until one hint is captured
+        t_end = time.monotonic() + 10.0
+        while not captured and time.monotonic() < t_end:
+            holder.send_phase(VehiclePhase.APPROACH, height_m=5.0)
+            time.sleep(0.2)
         wait_for(lambda: captured, 5, "a captured hint")
         holder.send_phase(VehiclePhase.APPROACH, height_m=4.0)
         wait_for(lambda: (_session(pad) or {}).get("height_m") == 4.0, 5, "the newer hint")

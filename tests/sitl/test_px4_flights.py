@@ -90,7 +90,9 @@ def test_px4_takeoff_and_landing_in_calm_air_from_the_pad(flight, mode):
     r = flight(autopilot=PX4, mode=mode)
     assert r["frames"] and r["fixes"], explain(r)
     assert r["outcome"] in ("landed", "failsafe"), explain(r)  # a stated outcome, never a timeout
-    assert r["max_height_m"] <= 5.0 + 5.0, explain(r)  # the default ceiling: takeoff height + 5 m
+    # the default ceiling (takeoff height + 5 m) on the radar; PX4's velocity loop overshoots a stop
+    # by up to ~0.6 m (measured), which the truth sees
+    assert r["max_height_m"] <= 5.0 + 5.0 + 1.0, explain(r)
     assert r["pad_session_released"], explain(r)
     if r["outcome"] == "failsafe":
         acts = [e for e in r["events"] if e["event"] == "exit_action"]
