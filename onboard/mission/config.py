@@ -170,7 +170,8 @@ class OnboardConfig:
             if not (math.isfinite(v) and v > 0):
                 problems.append(f"{name} must be > 0, got {v}")
         if self.mission is not Mission.NONE and not self.fleet_key:
-            problems.append("a mission needs the fleet key (--fleet-key-file, or --dev-fleet-key in simulation)")
+            problems.append("a mission needs the vehicle's fleet key and trust store (--key FILE --trust FILE; "
+                            "tland keys new --role vehicle --id ID makes the key)")
         if problems:
             raise ValueError("onboard: " + "; ".join(problems))
 
