@@ -9,17 +9,14 @@ simulated seconds. The pad runs its plant with ``--time-scale`` so it is READY w
 from __future__ import annotations
 
 import json
-import signal
 import socket
-import subprocess
 import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
 
 from sim.testing.pad import start_sim_pad
+from sim.testing.proc import Proc
 
 TLAND = str(Path(sys.executable).with_name("tland"))
 SPEED = 2.0
@@ -30,87 +27,6 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-class Proc:
-    """A child process whose stdout JSON lines are collected as events."""
-
-    def __init__(self, name: str, cmd: list[str], log_dir: Path) -> None:
-        self.name = name
-        self.err_path = log_dir / f"{name}.err"
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=open(self.err_path, "w"), text=True)
-        self.events: list[dict] = []
-        self.lines: list[str] = []
-        self._cv = threading.Condition()
-        self._t = threading.Thread(target=self._read, daemon=True)
-        self._t.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            with self._cv:
-                self.lines.append(line)
-                if line.startswith("{"):
-                    try:
-                        self.events.append(json.loads(line))
-                    except ValueError:
-                        pass
-                self._cv.notify_all()
-
-    def wait_event(self, pred, timeout_s: float) -> dict:
-        t_end = time.monotonic() + timeout_s
-        with self._cv:
-            seen = 0
-            while True:
-                for ev in self.events[seen:]:
-                    if pred(ev):
-                        return ev
-                seen = len(self.events)
-                left = t_end - time.monotonic()
-                if left <= 0 or (self.proc.poll() is not None and seen == len(self.events)):
-                    raise AssertionError(f"{self.name}: event not seen within {timeout_s:g} s; last events:\n"
-                                         + "\n".join(json.dumps(e)[:300] for e in self.events[-15:])
-                                         + f"\nstderr tail:\n{self.stderr_tail()}")
-                self._cv.wait(min(left, 0.2))
-
-    def wait_line(self, prefix: str, timeout_s: float) -> str:
-        t_end = time.monotonic() + timeout_s
-        while time.monotonic() < t_end:
-            for line in list(self.lines):
-                if line.startswith(prefix):
-                    return line
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f"{self.name}: no line {prefix!r}; stderr:\n{self.stderr_tail()}")
-
-    def wait_exit(self, timeout_s: float) -> int:
-        try:
-            return self.proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            raise AssertionError(f"{self.name} did not exit within {timeout_s:g} s; events:\n"
-                                 + "\n".join(json.dumps(e)[:300] for e in self.events[-15:])) from None
-
-    def result(self) -> dict:
-        res = [e for e in self.events if e.get("event") == "result"]
-        assert res, f"{self.name} printed no result; stderr:\n{self.stderr_tail()}"
-        return res[-1]
-
-    def stderr_tail(self, n: int = 25) -> str:
-        try:
-            return "\n".join(self.err_path.read_text(errors="replace").splitlines()[-n:])
-        except OSError:
-            return ""
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        self._t.join(2)
-
 
 class World:
     """One pad, and helpers to start a flight controller and an onboard client against it."""
