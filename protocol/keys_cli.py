@@ -6,6 +6,8 @@
                                                          the fleet root certifies a device key (.cert)
     tland keys show FILE                                 what a key / public key / certificate / trust store says
     tland keys revoke --trust DIR/trust.toml FINGERPRINT add a key to the trust store's revocations
+    tland keys zenoh-acl --pad pad-01 --vehicle vehicle-01 --registry registry
+                                                         the role-scoped zenoh access_control section
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+from protocol import zenoh_acl
 from protocol.trust import (
     DEFAULT_CERT_DAYS,
     Certificate,
@@ -142,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("fingerprint", help="16-hex fingerprint (tland keys show) or a .pub file")
     r.add_argument("--trust", required=True, help="the trust store to edit")
     r.set_defaults(fn=_revoke)
+    zenoh_acl.add_parser(sub)
     return p
 
 
