@@ -30,19 +30,15 @@ endpoints from pad.toml / the command line are applied on top. Example
           listen_certificate: "pad-cert.pem",
           enable_mtls: true,
       } } },
-      access_control: {
-        enabled: true,
-        default_permission: "deny",
-        rules: [{ id: "fleet", messages: ["query", "reply", "put", "declare_subscriber", "declare_queryable",
-                                          "liveliness_token", "liveliness_query", "declare_liveliness_subscriber"],
-                  flows: ["ingress", "egress"], permission: "allow", key_exprs: ["tland/**"] }],
-        subjects: [{ id: "fleet-vehicles", cert_common_names: ["vehicle-01", "registry"] }],
-        policies: [{ rules: ["fleet"], subjects: ["fleet-vehicles"] }],
-      },
+      access_control: { ... },                    // role-scoped, by certificate common name: see the file
     }
 
 A client without a certificate signed by that CA cannot open a session to the pad at all, so
 its queries get no replies (tests/pad_service/test_zenoh_tls.py).
+
+With a fleet router instead, the pad is a client (``--zenoh-mode client``) and the router
+enforces the access control for every role: ``protocol/zenoh_examples/`` (``router.json5``,
+``pad-01.json5``; the rules are built by ``protocol/zenoh_acl.py``).
 """
 
 from __future__ import annotations

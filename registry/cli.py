@@ -215,13 +215,17 @@ def router_main(argv: list[str]) -> int:
                     "See registry/README.md.")
     p.add_argument("--listen", action="append", required=True, metavar="EP", help="endpoint to listen on (repeatable)")
     p.add_argument("--connect", action="append", default=[], metavar="EP", help="another site's router (repeatable)")
+    p.add_argument("--zenoh-config", metavar="FILE", default=None,
+                   help="zenoh JSON5 file for mTLS and the fleet's access control "
+                        "(protocol/zenoh_examples/router.json5); mode and endpoints above go on top")
     p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
     args = p.parse_args(argv)
     _logging(args.log_level)
     from registry.zenoh_config import open_session
 
     try:
-        settings = ZenohSettings(mode="router", listen=tuple(args.listen), connect=tuple(args.connect), where="router")
+        settings = ZenohSettings(mode="router", listen=tuple(args.listen), connect=tuple(args.connect),
+                                 config_file=args.zenoh_config, where="router")
         session = open_session(settings)
     except RegistryError as exc:
         print(f"tland registry router: {exc}", file=sys.stderr)
