@@ -28,8 +28,9 @@ What each role may send (ingress), by key (see :mod:`protocol.keys`):
 
 and what it is sent (egress) is what those let the others send it: a pad gets queries and its
 sessions' puts, a vehicle and the registry get replies, status puts and liveliness tokens (the
-replies of a liveliness query are ``liveliness_token`` messages). Clients need no declarations
-sent to them. Zenoh matches a rule only when the rule's key expression *includes* the message's
+replies of a liveliness query are ``liveliness_token`` messages). Of the declarations, a pad needs
+the status subscribers' (a client's declared publisher sends only when it knows of one); the
+others need none. Zenoh matches a rule only when the rule's key expression *includes* the message's
 (a wildcard query ``tland/pad/*/info`` is not included in ``tland/pad/P/**``), so the egress rules
 that carry other devices' wildcards are written with wildcards too; for the same reason a pad's
 wildcard queryable (``tland/pad/*/info``) is refused, not just narrowed.
@@ -92,9 +93,12 @@ def member_rules(m: Member) -> list[dict]:
             _rule(f"{p}/in", INGRESS, ["put", "reply", "declare_queryable", "liveliness_token"], [own]),
             _rule(f"{p}/in-sub", INGRESS, ["declare_subscriber"], [f"{keys.pad_session(m.device_id)}/**"]),
             # Queries reach the pad with the querier's key (often tland/pad/*/info), hints and
-            # releases with the vehicle's concrete key.
+            # releases with the vehicle's concrete key. The status subscribers' declarations
+            # (tland/pad/*/status from the registry) tell the pad's declared publisher that
+            # someone listens: without them a client's publisher sends nothing.
             _rule(f"{p}/out-query", EGRESS, ["query"], [_ALL_PADS]),
             _rule(f"{p}/out-put", EGRESS, ["put"], [f"{keys.pad_session(m.device_id)}/**"]),
+            _rule(f"{p}/out-decl", EGRESS, ["declare_subscriber"], [keys.ALL_PADS_STATUS]),
         ]
     if m.role is Role.VEHICLE:
         own = f"{keys.ROOT}/vehicle/{m.device_id}/**"

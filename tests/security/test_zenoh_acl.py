@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
 
+import httpx
 import pytest
 import zenoh
 from cryptography import x509
@@ -33,9 +34,11 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from protocol import keys
-from protocol.trust import Role
+from protocol.messages import PadInfo, parse
+from protocol.trust import Role, open_envelope  # reachability here; the signatures have their own suite
 from protocol.zenoh_acl import Member, access_control
-from sim.testing.registry import TLAND, RouterProcess
+from sim.testing.pad import start_sim_pad
+from sim.testing.registry import TLAND, RouterProcess, start_registry
 from tests.conftest import REPO, free_tcp_port
 
 from .conftest import record, wait_for
@@ -117,9 +120,6 @@ class Net:
 
     def __getitem__(self, name: str) -> zenoh.Session:
         return self.s[name]
-
-    def __contains__(self, name: str) -> bool:
-        return name in self.s
 
     def hold(self, *decls: object) -> None:
         self.keep.extend(decls)
@@ -252,8 +252,8 @@ def forged_replies(net: Net, *, attacker: str, served: list[str], queries: list[
 def forged_puts(net: Net, *, attacker: str, puts: list[str], subs: list[tuple[str, str]],
                 sentinel: tuple[str, str]) -> tuple[int, int]:
     """``attacker`` puts FORGED on keys it may not write; each (observer, key expr) subscribes;
-    the ``sentinel`` (who, key) then puts REAL where every observer listens. Accepted: forged puts
-    that reached an observer."""
+    the ``sentinel`` (who, key) then puts REAL through a declared publisher where every observer
+    listens. Accepted: forged puts that reached an observer."""
     got: dict[str, list[bytes]] = {}
     for o, ke in subs:
         bucket = got.setdefault(f"{o} {ke}", [])
@@ -265,8 +265,10 @@ def forged_puts(net: Net, *, attacker: str, puts: list[str], subs: list[tuple[st
             net[attacker].put(k, FORGED + b"-%d" % attempts)
             attempts += 1
     who, key = sentinel
+    pub = net[who].declare_publisher(key)  # as the pad's status publisher (it sends only to known subscribers)
+    net.hold(pub)
     for i in range(ROUNDS):
-        net[who].put(key, REAL)
+        pub.put(REAL)
     wait_for(lambda: all(REAL in b for b in got.values()), SEEN_TIMEOUT_S, f"{who}'s put on {key} at every observer")
     time.sleep(SETTLE_S)
     return attempts, len({p for b in got.values() for p in b if p.startswith(FORGED)})
@@ -373,7 +375,9 @@ def test_each_role_still_does_its_job_through_the_router(acl_net):
     assert gather(net["registry"], keys.pad_status(P1)) == [("ok", REAL)]
     assert gather(net["vehicle-01"], keys.pad_session(P1), b"{}") == [("err", b"refused: not signed")]
     assert gather(net["vehicle-01"], keys.REGISTRY_PADS) == [("ok", REAL)]
-    net[P1].put(keys.pad_status(P1), REAL)
+    pub = net[P1].declare_publisher(keys.pad_status(P1))
+    net.hold(pub)
+    pub.put(REAL)
     wait_for(lambda: status, SEEN_TIMEOUT_S, "pad-01's status at vehicle-01")
     net["vehicle-01"].put(keys.pad_session_phase(P1, "s1"), b"{}")
     net["vehicle-02"].put(keys.pad_session_release(P1, "s2"), b"{}")
@@ -419,9 +423,43 @@ def test_a_listening_pad_enforces_the_roles_itself(pki):
                 subs=[("registry", keys.ALL_PADS_STATUS)], sentinel=(P1, keys.pad_status(P1))),
         }
         for name, run in runs.items():
+            net.reached = None
             attempts, accepted = run(net)
             record(name, attempts, accepted)
             print(f"\n{name}: {attempts} attempts, {accepted} accepted{_reached(net)}")
             assert accepted == 0 and net.reached in (None, 0), name
     finally:
         net.close()
+
+
+def test_a_real_pad_and_registry_work_through_the_router(acl_router, tmp_path):
+    """``tland pad --sim`` as pad-01 and ``tland registry`` in client mode with their example
+    files (protocol/zenoh_examples/): the vehicle gets the pad's signed info and status, the
+    registry lists the pad, and the vehicle gets the registry's answer."""
+    d = acl_router.d
+    files = {}
+    for who in ("pad-01", "registry"):
+        files[who] = tmp_path / f"{who}.json5"
+        files[who].write_text(absolute_paths((EXAMPLES / f"{who}.json5").read_text(), d))
+    pad = start_sim_pad(tmp_path, pad_id=P1, time_scale=50.0, extra_args=[
+        "--zenoh-mode", "client", "--zenoh-connect", acl_router.endpoint, "--zenoh-config", str(files["pad-01"]),
+        "--firmware-port", "/dev/nonexistent"])  # no firmware link: the pad is STALE, which keeps it light
+    reg = start_registry(tmp_path, mode="client", connect=[acl_router.endpoint],
+                         extra_args=["--zenoh-config", str(files["registry"])])
+    net = acl_router.net(("vehicle-01",))
+    try:
+        status: list[bytes] = []
+        net.hold(net["vehicle-01"].declare_subscriber(keys.pad_status(P1), lambda s: status.append(s.payload.to_bytes())))
+        info = [open_envelope(p).payload for ok, p in gather(net["vehicle-01"], keys.pad_info(P1)) if ok == "ok"]
+        assert [parse(PadInfo, p).pad_id for p in info] == [P1]
+        wait_for(lambda: status, SEEN_TIMEOUT_S, "the real pad's status at vehicle-01")
+        env = open_envelope(status[0])
+        assert (env.role, env.id, env.key) == (Role.PAD, P1, keys.pad_status(P1))
+        wait_for(lambda: [p["pad_id"] for p in httpx.get(f"{reg.http_url}/api/pads", timeout=5).json()["pads"]] == [P1],
+                 SEEN_TIMEOUT_S, "pad-01 in the registry")
+        answers = [open_envelope(p) for ok, p in gather(net["vehicle-01"], keys.REGISTRY_PADS) if ok == "ok"]
+        assert [(a.role, a.key) for a in answers] == [(Role.REGISTRY, keys.REGISTRY_PADS)]
+    finally:
+        net.close()
+        reg.stop()
+        pad.stop()
