@@ -159,6 +159,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "touchdown; keep = the yaw the landing began with; or degrees from the pad's x axis")
     p.add_argument("--vision-position", action="store_true",
                    help="also send VISION_POSITION_ESTIMATE (for an autopilot set up GNSS-denied, see onboard/README.md)")
+    p.add_argument("--log-fixes", action="store_true",
+                   help="one 'fix' event per vision fix on stdout (exposure on the autopilot's clock, the pad-relative "
+                        "position and yaw, the attitude and height it used): to compare with a recording or a simulator's truth")
     p.add_argument("--no-status-line", action="store_true", help="no status line on stderr")
     p.add_argument("-v", "--verbose", action="store_true", help="log INFO and above to stderr")
     return p
@@ -284,7 +287,7 @@ def config_from_args(a: argparse.Namespace) -> OnboardConfig:
         fly_mode=FlyMode(a.mode), mission=Mission(a.mission), autopilot=Autopilot(a.autopilot) if a.autopilot else None,
         zenoh_connect=tuple(a.zenoh_connect), zenoh_listen=tuple(a.zenoh_listen or ["tcp/127.0.0.1:0"]), fleet_key=key, speed=a.speed,
         takeoff_height_m=a.takeoff_height, search_height_m=a.search_height, hover_s=a.hover_s, max_height_m=a.max_height, on_exit=ExitAction(a.on_exit), ready_timeout_s=a.ready_timeout,
-        status_max_age_s=a.status_max_age, camera_file=a.camera_model, vision_position=a.vision_position,
+        status_max_age_s=a.status_max_age, camera_file=a.camera_model, vision_position=a.vision_position, log_fixes=a.log_fixes,
         status_line=not a.no_status_line, on_pad_lost=PadLostPolicy(a.on_pad_lost), divert_after_s=a.divert_after,
         divert_radius_m=a.divert_radius, landing_yaw=a.landing_yaw)
 

@@ -40,8 +40,10 @@ or not newer than the last fused one (a frozen camera repeats itself), is reject
 Outages: between fixes the IMU carries the state; :meth:`Ekf.output` says how long the filter
 has been blind to vision (``blind_s``) and whether it is healthy (initialised, blind for less
 than ``blind_max_s``, horizontal position std below ``pos_std_max_m``). After
-``reset_after_rejections`` consecutive gated fixes the filter re-initialises from the newest
-one (counted in ``counters["resets"]``), so a wrong state cannot lock the camera out forever.
+``reset_after_rejections`` consecutive gated fixes (a single one after an outage longer than
+``blind_max_s``, whose IMU-only prediction is what is wrong) the filter re-initialises from the
+newest one (counted in ``counters["resets"]``), so a wrong state cannot lock the camera out
+forever; after such an outage the velocity comes from the agreeing fixes, not the prediction.
 Both the first initialisation and a reset need ``confirm_fixes`` recent fixes that agree with
 each other (position and yaw), so a single outlier never becomes the state.
 
@@ -391,7 +393,10 @@ class Ekf:
                 self._fuse_at(idx, z_u, H_VISION, R_u, True, x, P)
             else:
                 self._consecutive_rejections += 1
-                if self._consecutive_rejections >= c.reset_after_rejections and self._confirmed(t_m, z):
+                # after an outage the prediction is what is wrong, not the camera: fixes that agree
+                # with each other replace it at once instead of after reset_after_rejections
+                needed = c.reset_after_rejections if t_m - self._last_vision_exposure_s <= c.blind_max_s else 1
+                if self._consecutive_rejections >= needed and self._confirmed(t_m, z):
                     self._reinitialise(idx, z, R)
                     self.counters["resets"] += 1
                     inn = dataclasses.replace(inn, status=InnovationStatus.RESET)
@@ -413,13 +418,33 @@ class Ekf:
         self._candidates.append((t_m, z.copy()))
         return agree + 1 >= c.confirm_fixes
 
+    def _candidate_velocity(self, t_m: float, z: np.ndarray) -> np.ndarray:
+        """Least-squares slope of the recent candidate fixes that agree with ``z`` (zero when they
+        span under 0.3 s), limited to ``confirm_speed_mps``."""
+        c = self.config
+        pts = [(t_o, z_o[0:3]) for t_o, z_o in self._candidates  # z is among them (_confirmed)
+               if np.linalg.norm(z[0:3] - z_o[0:3]) < c.confirm_agree_m + c.confirm_speed_mps * abs(t_m - t_o)]
+        ts = np.array([p[0] for p in pts])
+        if ts.max() - ts.min() < 0.3:
+            return np.zeros(3)
+        ps = np.array([p[1] for p in pts])
+        dt = ts - ts.mean()
+        v = (dt[:, None] * (ps - ps.mean(axis=0))).sum(axis=0) / float((dt * dt).sum())
+        n = float(np.linalg.norm(v))
+        return v * (c.confirm_speed_mps / n) if n > c.confirm_speed_mps else v
+
     def _reinitialise(self, idx: int, z: np.ndarray, R: np.ndarray) -> None:
+        """The state from fix ``z``. The velocity is kept only across a short outage (at most
+        ``blind_max_s``): after a longer one it is the IMU's integration, which is what went wrong,
+        so it is taken from the agreeing candidate fixes (their slope over time) or zero."""
         slot = self._hist[idx]
+        t_m = slot.t_s
+        keep_v = self._initialised and t_m - self._last_vision_exposure_s <= self.config.blind_max_s
         x = slot.x.copy() if self._initialised else np.zeros(N_STATES)
         x[IP] = z[0:3]
         x[IYAW] = z[3]
-        if not self._initialised:
-            x[IV] = 0.0
+        if not keep_v:
+            x[IV] = self._candidate_velocity(t_m, z)
         P = self._initial_P(R)
         if self._initialised:  # keep the bias knowledge across a reset
             P[IBA, IBA] = slot.P[IBA, IBA]

@@ -83,6 +83,10 @@ class FailsafeAction(enum.Enum):
     """Climb to ``failsafe_height_m`` and hover there."""
 
 
+AIRBORNE_MARGIN_M = 0.3
+"""A takeoff that starts this far above the standing height starts in the air."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class GuidanceConfig:
     max_climb_mps: float = 1.0
@@ -91,6 +95,13 @@ class GuidanceConfig:
     max_speed_xy_low_mps: float = 0.4
     """Horizontal speed limit below the refine height."""
     kp_xy_per_s: float = 2.0
+    ki_xy_per_s2: float = 0.6
+    """Integral gain of the centring loop. An autopilot flies tland's velocity on its own velocity
+    estimate; where that is biased (PX4 SIH: 0.1-0.5 m/s, measured against the truth) a P loop
+    holds the vehicle bias/kp off centre, outside the narrow low-height footprint. The integral
+    of tland's pad-relative error takes the bias out."""
+    ki_xy_max_mps: float = 0.5
+    """The most the integral term may add to the horizontal velocity command (anti-windup)."""
     kp_z_per_s: float = 1.0
     takeoff_height_m: float = 15.0
     height_tolerance_m: float = 0.15
@@ -218,11 +229,17 @@ class Guidance:
         self._airborne = False
         self._touchdown_aborts = 0
         self._t_landing_start: float | None = None
+        self._i_xy = np.zeros(2)
+        """Integral of the pad-relative horizontal error while centring on a healthy estimate, m s."""
+        self._t_centre: float | None = None
+        self._h = 0.0
 
     # -- commands ------------------------------------------------------------------------------
     def start_takeoff(self, target_height_m: float | None = None) -> None:
         """Climb centred over the pad to ``target_height_m`` (default: the configured height)."""
         self._target_height_m = self.config.takeoff_height_m if target_height_m is None else float(target_height_m)
+        if self.phase in (GuidancePhase.IDLE, GuidancePhase.LANDED):
+            self._i_xy = np.zeros(2)  # a new flight: the last one's bias compensation is not this one's
         self._retries = 0
         self._t_landing_start = None
         self._airborne = self._airborne and self.phase is not GuidancePhase.LANDED and self.phase is not GuidancePhase.IDLE
@@ -276,13 +293,37 @@ class Guidance:
         return -min(max(v_up, -c.max_descent_mps), c.max_climb_mps)
 
     def _centre_xy(self, est: EkfOutput, low: bool) -> np.ndarray:
+        """Horizontal command towards the pad centre: P on tland's error (limited to the phase's
+        speed) plus the learnt compensation of the autopilot's velocity bias (:meth:`_bias_xy`).
+        Blind for longer than ``touchdown_blind_max_s``: the compensation alone."""
         c = self.config
         if not est.initialised or est.blind_s > c.touchdown_blind_max_s:
-            return np.zeros(2)
-        v = -c.kp_xy_per_s * est.position_m[:2]
+            self._t_centre = None
+            return self._bias_xy()
+        e = est.position_m[:2]
         vmax = c.max_speed_xy_low_mps if low else c.max_speed_xy_mps
+        v = -c.kp_xy_per_s * e
         n = float(np.hypot(v[0], v[1]))
-        return v * (vmax / n) if n > vmax else v
+        saturated = n > vmax
+        if saturated:
+            v = v * (vmax / n)
+        # integrated only in free flight (on the ground or with the gear touching the vehicle cannot
+        # follow, and the integral would wind up) and only while the P command is not saturated
+        if (est.healthy and c.ki_xy_per_s2 > 0 and not saturated
+                and self._h > c.ground_height_m + c.touchdown_commit_m + 0.2):
+            dt = 0.0 if self._t_centre is None else min(max(self._t - self._t_centre, 0.0), 0.2)
+            i_max = c.ki_xy_max_mps / c.ki_xy_per_s2
+            self._i_xy = np.clip(self._i_xy + e * dt, -i_max, i_max)
+            self._t_centre = self._t
+        else:
+            self._t_centre = None
+        return v + self._bias_xy()
+
+    def _bias_xy(self) -> np.ndarray:
+        """The integral term: what the autopilot must be asked for on top of tland's command so that
+        it flies the command (its velocity estimate's bias, learnt while centring). Kept through
+        blind phases, so a hold or a climb without the target does not drift at that bias."""
+        return -self.config.ki_xy_per_s2 * self._i_xy
 
     # -- the step ------------------------------------------------------------------------------
     def step(self, t_s: float, est: EkfOutput, height_m: float | None, pad_ready: bool, session_ok: bool,
@@ -310,6 +351,7 @@ class Guidance:
             h = est.height_m
         else:
             h = height_m if height_m is not None else 0.0
+        self._h = h
         lost = (not est.initialised) or est.blind_s > c.target_lost_after_s
         fresh = est.initialised and est.healthy and est.blind_s < 0.5 * c.target_lost_after_s
         pad_ok = pad_ready and session_ok
@@ -346,6 +388,8 @@ class Guidance:
         if ph is GuidancePhase.IDLE or ph is GuidancePhase.LANDED:
             pass
         elif ph is GuidancePhase.TAKEOFF:
+            if not self._airborne and h > c.ground_height_m + AIRBORNE_MARGIN_M:
+                self._airborne = True  # handed over in the air (PX4's AUTO.TAKEOFF lifts off first)
             if not self._airborne and not (est.initialised and est.healthy):
                 if c.blind_liftoff_height_m > 0.0:
                     self._airborne = True  # a narrow lens sees nothing on the ground: lift off vertically
@@ -354,8 +398,11 @@ class Guidance:
             else:
                 self._airborne = True
             if self._airborne and not est.initialised:
-                vz = self._vz_to(h, c.blind_liftoff_height_m)
-                note = f"no fix yet: vertical climb to {c.blind_liftoff_height_m:.1f} m"
+                # up to the search height, or holding the height it was handed over at: never a
+                # descent without a fix
+                vz = min(self._vz_to(h, c.blind_liftoff_height_m), 0.0)
+                note = (f"no fix yet: vertical climb to {c.blind_liftoff_height_m:.1f} m" if h < c.blind_liftoff_height_m
+                        else "no fix yet: holding the height")
                 search_s = c.acquire_timeout_s + c.blind_liftoff_height_m / c.max_climb_mps
                 if t_s - self._t_phase > search_s:
                     self._failsafe(f"no fix within {search_s:.0f} s of lifting off", h, t_s)
@@ -374,7 +421,7 @@ class Guidance:
                 self._go(GuidancePhase.APPROACH, "pad acquired: estimate healthy, pad ready, session held", t_s)
             elif t_s - self._t_phase > c.acquire_timeout_s:
                 self._hold(HoldCause.TARGET_LOST, h, t_s, f"pad not acquired within {c.acquire_timeout_s:.0f} s")
-            vxy = self._centre_xy(est, low=False) if est.initialised and not lost else np.zeros(2)
+            vxy = self._centre_xy(est, low=False) if est.initialised and not lost else self._bias_xy()
         elif ph is GuidancePhase.APPROACH:
             vxy = self._centre_xy(est, low=False)
             cone = c.cone_base_m + c.cone_slope * h
@@ -424,7 +471,7 @@ class Guidance:
             cause = self._hold_cause or HoldCause.COMMANDED
             target = self._hold_height_m if self._hold_height_m is not None else h
             vz = self._vz_to(h, target)
-            vxy = self._centre_xy(est, low=h < c.refine_height_m) if not lost else np.zeros(2)
+            vxy = self._centre_xy(est, low=h < c.refine_height_m) if not lost else self._bias_xy()
             if cause in (HoldCause.PAD_NOT_READY, HoldCause.SESSION_LOST):
                 if pad_ok:
                     self._go(GuidancePhase.ACQUIRE, f"{cause.value} cleared: re-acquire", t_s)
@@ -442,6 +489,7 @@ class Guidance:
                         self._go(GuidancePhase.CLIMB, f"re-acquire attempt {self._retries}: climb to "
                                                       f"{self._climb_target_m:.1f} m", t_s)
         elif ph is GuidancePhase.CLIMB:
+            vxy = self._bias_xy()
             vz = -c.reacquire_climb_mps if h < self._climb_target_m - c.height_tolerance_m else self._vz_to(h, self._climb_target_m)
             if fresh:
                 self._go(self._resume_phase(), "target re-acquired during climb", t_s)
@@ -450,7 +498,7 @@ class Guidance:
         elif ph is GuidancePhase.FAILSAFE:
             target = self._hold_height_m if self._hold_height_m is not None else h
             vz = self._vz_to(h, target)
-            vxy = self._centre_xy(est, low=False) if not lost else np.zeros(2)
+            vxy = self._centre_xy(est, low=False) if not lost else self._bias_xy()
 
         # never below the hold height without a ready pad (whatever the phase decided)
         if self.phase in LANDING_PHASES | {GuidancePhase.HOLD} and not pad_ok and h <= c.hold_height_m + c.hold_margin_m:

@@ -116,6 +116,8 @@ class OnboardConfig:
     link_lost_giveup_s: float = 10.0
     camera_file: str | None = None
     vision_position: bool = False
+    log_fixes: bool = False
+    """Emit a ``fix`` event for every vision fix (diagnosis against a truth)."""
     status_line: bool = True
     max_mission_s: float = 900.0
     on_pad_lost: PadLostPolicy = PadLostPolicy.HOLD

@@ -101,6 +101,12 @@ class RealtimeLoops:
                 continue
             self.fixes += 1
             self.latency.frame_to_measurement_s.append(self.clock() - frame.t_capture_s)
+            if self.cfg.log_fixes:
+                m = res.measurement
+                self.emit("fix", t_exposure_ap_s=round(self.link.timesync.to_autopilot_s(frame.t_capture_s), 4),
+                          frame=frame.index, method=m.method.value, position_m=[round(float(v), 4) for v in m.position_m],
+                          yaw_rad=round(float(m.yaw_rad), 4), std_m=round(float(np.sqrt(np.trace(m.cov[:2, :2]) / 2)), 4),
+                          roll_rad=round(att[0], 4), pitch_rad=round(att[1], 4), height_m=round(h, 3))
             if self._precland_active:
                 self._send_landing_target(frame.t_capture_s, res.measurement, att)
             self._meas_q.append((frame.t_capture_s, res.measurement, att))

@@ -32,6 +32,7 @@ import struct
 import sys
 import threading
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 from onboard.link._mav import mavlink
@@ -102,6 +103,7 @@ class Px4Bridge(SitlBridge):
         self._frame_pose: tuple[float, VehiclePose] | None = None
         self._frame_ready = threading.Event()
         self.frames_skipped = 0
+        self._frames_f = None
         """Poses for a frame replaced by a newer one before the renderer took them."""
 
     # ------------------------------------------------------------------ lifecycle
@@ -131,6 +133,8 @@ class Px4Bridge(SitlBridge):
         for th in (self._hb_thread, self._render_thread):
             if th is not None:
                 th.join(2.0)
+        if self._frames_f is not None:
+            self._frames_f.close()
         super().close()
 
     def _set_interval(self, msg_id: int, interval_us: float) -> None:
@@ -278,6 +282,18 @@ class Px4Bridge(SitlBridge):
             if job is not None:
                 self._feed.publish(job[1], t_exposure_s=job[0])
                 self.frames += 1
+                self._log_frame(*job)
+
+    def _log_frame(self, t_s: float, pose: VehiclePose) -> None:
+        """frames.jsonl beside the truth log: the true pose of every frame at its exposure (PX4's
+        clock), to hold tland's ``--log-fixes`` against."""
+        if self._truth_f is None:
+            return
+        if self._frames_f is None:
+            self._frames_f = open(Path(self._truth_f.name).with_name("frames.jsonl"), "w")
+        self._frames_f.write(json.dumps({"t_s": round(t_s, 4), "frame": self.frames - 1, "x_m": pose.x_m,
+                                         "y_m": pose.y_m, "z_m": pose.z_m, "roll_rad": pose.roll_rad,
+                                         "pitch_rad": pose.pitch_rad, "yaw_rad": pose.yaw_rad}) + "\n")
 
 
 # ---------------------------------------------------------------------- probe

@@ -278,3 +278,32 @@ def test_config_errors_name_the_field() -> None:
         EkfConfig(accel_noise_mps2_per_sqrt_hz=-1.0)
     with pytest.raises(EkfConfigError, match="history_s"):
         EkfConfig(history_s=0.05, camera_delay_s=0.08)
+
+
+def test_after_a_long_outage_with_a_biased_imu_the_camera_takes_over_at_once() -> None:
+    # A hover with the accelerometer reading 0.3 m/s^2 too much to the north (a tilt error of
+    # ~1.8 deg, as on an autopilot whose attitude is off) after 10 s of fixes have made the filter
+    # sure of its bias: 12 s without vision run the prediction some 20 m away at ~3.6 m/s, beyond
+    # what its covariance allows, so fixes are gated. The first
+    # three fixes that agree with each other must replace the state, velocity included (~0 here,
+    # from their slope), at once, not after ten rejections, and the state must not run off again.
+    ekf = Ekf(EkfConfig(), 0.0)
+    truth = np.array([0.3, -0.2, -8.0])
+    biased = HOVER_ACCEL_B + np.array([0.3, 0.0, 0.0])
+    statuses = []
+    t = 0.0
+    for k in range(1, 2601):
+        t = k * DT_S
+        ekf.predict_imu(t, HOVER_ACCEL_B if t <= 10.0 else biased, np.zeros(3), 0.0, 0.0)
+        if k % 10 == 0 and (t <= 10.0 or t > 22.0):
+            inn = ekf.update_vision(fix(t, truth, std_m=0.05))
+            if t > 22.0:
+                statuses.append(inn.status)
+        if k == 2200:
+            drifted = ekf.output(t)
+            assert np.linalg.norm(drifted.position_m[:2] - truth[:2]) > 10.0  # the outage did run away
+    assert statuses[:3] == [InnovationStatus.REJECTED_GATE, InnovationStatus.REJECTED_GATE, InnovationStatus.RESET]
+    assert ekf.counters["resets"] == 1
+    assert all(s is InnovationStatus.ACCEPTED for s in statuses[3:])  # and it holds from then on
+    out = ekf.output(t)
+    assert np.linalg.norm(out.position_m[:2] - truth[:2]) < 0.1 and out.healthy

@@ -31,14 +31,16 @@ def est(pos, vel=(0.0, 0.0, 0.0), yaw=0.0, healthy=True, blind_s=0.05, initialis
 
 
 class Kinematic:
-    """Follows the pad-frame velocity setpoint exactly (perfect autopilot), stands on the ground."""
+    """Follows the pad-frame velocity setpoint exactly (perfect autopilot), stands on the ground;
+    ``bias_mps``: flies that much on top of every command (an autopilot whose velocity estimate is off)."""
 
-    def __init__(self, pos) -> None:
+    def __init__(self, pos, bias_mps=(0.0, 0.0, 0.0)) -> None:
         self.p = np.array(pos, dtype=float)
         self.v = np.zeros(3)
+        self.bias = np.array(bias_mps, dtype=float)
 
     def apply(self, out: GuidanceOutput) -> None:
-        self.v = out.velocity_sp_pad_mps.copy()
+        self.v = out.velocity_sp_pad_mps.copy() + self.bias
         self.p = self.p + self.v * DT_S
         if self.p[2] > -GROUND_M:
             self.p[2] = -GROUND_M
@@ -100,7 +102,7 @@ def test_landing_goes_through_every_phase_in_order_with_reasons() -> None:
 
 
 def test_refine_holds_until_centred_for_the_settle_time() -> None:
-    g = Guidance(GuidanceConfig(kp_xy_per_s=1e-6))  # cannot correct: stays 6 cm off
+    g = Guidance(GuidanceConfig(kp_xy_per_s=1e-6, ki_xy_per_s2=0.0))  # cannot correct: stays 6 cm off
     veh = Kinematic([0.06, 0.0, -0.8])
     g.start_landing()
     fly(g, veh, 0.0, 5.0)
@@ -338,3 +340,67 @@ def test_a_target_lost_on_the_way_up_resumes_the_takeoff_not_a_landing() -> None
     t += DT_S
     g.step(t, est([0, 0, -1.5], blind_s=0.05, t_s=t), 1.5, True, True)
     assert g.phase is GuidancePhase.TAKEOFF, g.transitions[-1]
+
+
+@pytest.mark.parametrize("ki", [0.0, GuidanceConfig().ki_xy_per_s2])
+def test_the_centring_integral_takes_out_an_autopilots_velocity_bias(ki: float) -> None:
+    # An autopilot flying 0.3 m/s off every command (PX4 SIH's velocity estimate was 0.1-0.5 m/s off
+    # the truth): the P loop alone holds the vehicle bias/kp = 15 cm off centre, REFINE never
+    # settles and times out into the failsafe; with the integral the landing completes within 5 cm.
+    g = Guidance(GuidanceConfig(ki_xy_per_s2=ki))
+    veh = Kinematic([0.0, 0.0, -4.0], bias_mps=(0.3, 0.0, 0.0))
+    g.start_landing()
+    _, outs = fly(g, veh, 0.0, 40.0, stop=lambda g: g.phase is GuidancePhase.LANDED)
+    if ki == 0.0:
+        assert g.phase is GuidancePhase.FAILSAFE and "refine" in g.failsafe_reason
+        assert abs(veh.p[0] - 0.3 / g.config.kp_xy_per_s) < 0.01
+    else:
+        assert g.phase is GuidancePhase.LANDED
+        assert np.hypot(*veh.p[:2]) < 0.05
+        assert max(np.hypot(*o.velocity_sp_pad_mps[:2]) for o in outs) <= g.config.max_speed_xy_mps + 1e-9
+
+
+def test_the_centring_integral_does_not_wind_up_on_the_ground() -> None:
+    # standing 5 cm off centre before a takeoff: nothing may build up until the vehicle is in free flight
+    g = Guidance(GuidanceConfig(takeoff_height_m=5.0))
+    g.start_takeoff()
+    for k in range(200):  # 10 s on the ground (the estimate healthy, the vehicle cannot move)
+        g.step(k * DT_S, est([0.05, 0.0, -GROUND_M]), GROUND_M, True, True)
+    assert np.allclose(g._i_xy, 0.0)
+
+
+def test_the_learnt_bias_compensation_is_kept_while_blind() -> None:
+    # the same biased autopilot: once the integral has learnt the bias, losing the target (a hold,
+    # then a climb) must not let the vehicle drift away at the bias: it keeps being compensated
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -12.0], bias_mps=(0.3, 0.0, 0.0))
+    g.start_landing()
+    t, _ = fly(g, veh, 0.0, 6.0)
+    assert g.phase is GuidancePhase.APPROACH
+    p0 = veh.p.copy()
+    t, _ = fly(g, veh, t, 6.0, visible=lambda t, p: False, t_last_fix=t)
+    assert g.phase in (GuidancePhase.HOLD, GuidancePhase.CLIMB)
+    assert np.hypot(*(veh.p[:2] - p0[:2])) < 0.3  # 6 s at 0.3 m/s would be 1.8 m
+
+
+def test_a_takeoff_handed_over_in_the_air_without_the_target_holds_and_climbs_to_find_it() -> None:
+    # PX4's AUTO.TAKEOFF has lifted the vehicle to 1.2 m and the plate went out of view before tland
+    # took over: not "waiting on the ground for an estimate" (a hover at 1.2 m until the blind limit),
+    # but the target-lost rule of a takeoff: hold, then climb to re-acquire
+    g = Guidance(GuidanceConfig(takeoff_height_m=5.0))
+    veh = Kinematic([0.6, 0.0, -1.2])
+    t, _ = fly(g, veh, 0.0, 1.0, t_last_fix=-3.0, visible=lambda t, p: False)
+    g.start_takeoff()
+    t, _ = fly(g, veh, t, 8.0, visible=lambda t, p: False, t_last_fix=-3.0)
+    assert phases(g)[:3] == [GuidancePhase.TAKEOFF, GuidancePhase.HOLD, GuidancePhase.CLIMB]
+    assert "target lost during takeoff" in g.transitions[1].reason
+    assert -veh.p[2] > 1.5
+
+
+def test_a_takeoff_handed_over_in_the_air_with_no_fix_ever_never_descends() -> None:
+    g = Guidance(GuidanceConfig(takeoff_height_m=5.0))
+    g.start_takeoff()
+    outs = [g.step(k * DT_S, est([0, 0, -1.0], initialised=False, healthy=False, blind_s=math.inf), 1.0, True, True)
+            for k in range(1, 300)]
+    assert all(o.velocity_sp_pad_mps[2] <= 0.0 for o in outs)
+    assert g.phase is GuidancePhase.FAILSAFE and "no fix within" in g.failsafe_reason
