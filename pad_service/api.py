@@ -15,7 +15,10 @@ Read endpoints (no authentication):
                                    power_w}]}; ``since`` = Unix time; at most ``limit`` (1000) rows
     GET  /api/session              {"current": SessionSummary | null, "recent": [{session_id,
                                    vehicle_id, intent, granted_s, ended_s, end}]}
-    GET  /api/health               link and sensor health: {link: {...}, sensors: {...},
+    GET  /api/health               link and sensor health: {link: {connected, last_good_age_s, problem,
+                                   reconnects, errors, polls, poll_rate_hz, missed_polls (polls
+                                   lost to line noise), requests, crc_errors, timeouts, retries,
+                                   failed (Modbus requests: see pad_service.modbus), port}, sensors: {...},
                                    trust: {refused: {cause: count}, signer}} (unverifiable
                                    session requests and puts, counted per cause)
     GET  /api/controls             the operator settings now: {heating_on, standby,
@@ -40,6 +43,10 @@ Simulation only (``tland pad --sim``; 404 otherwise), no token:
                                    so the INA226 cross-check disagrees)
 
 The dashboard (the repository's ``web/`` directory, or ``--web-dir``) is served at ``/``.
+
+Every request first passes :mod:`pad_service.httpsafe`: a Host header of this pad (400
+otherwise), a body of at most 4 KiB (413), one JSON object with known fields, finite numbers and
+at most 8 levels (400/422 ``{ok: false, message, field}``); query parameters out of range are 400.
 """
 
 from __future__ import annotations
@@ -47,19 +54,35 @@ from __future__ import annotations
 import asyncio
 import hmac
 import logging
-import math
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from fastapi import FastAPI, Header, HTTPException, Query, Request, WebSocket, WebSocketDisconnect
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
+from pad_service.httpsafe import (
+    MAX_BODY_BYTES,
+    BodyLimit,
+    ContrastBody,
+    EmptyBody,
+    InjectFaultBody,
+    OnOff,
+    Refusal,
+    WorldBody,
+    query_refusal,
+    read_model,
+)
 from pad_service.service import PadService
 from protocol.messages import PadStatus
 
 log = logging.getLogger("tland.pad.http")
 LIVE_QUEUE_MAX = 200
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
+SQLITE_MAX_ID = 2**63 - 1
 
 
 class LiveHub:
@@ -126,35 +149,53 @@ def _check_token(expected: str | None, authorization: str | None) -> None:
         raise HTTPException(403, detail={"ok": False, "message": "wrong operator token"})
 
 
-async def _json_body(request: Request) -> dict[str, Any]:
-    try:
-        body = await request.json()
-    except ValueError:
-        raise HTTPException(400, detail={"ok": False, "message": "body must be JSON"}) from None
-    if not isinstance(body, dict):
-        raise HTTPException(400, detail={"ok": False, "message": "body must be a JSON object"})
-    return body
+async def _body(request: Request, model: type[Any]) -> Any:
+    """The request's body as ``model`` (the size limit is :class:`~pad_service.httpsafe.BodyLimit`'s)."""
+    raw = await request.body()
+    if model is EmptyBody and not raw.strip():
+        raw = b"{}"  # `curl -X POST` with no body means no arguments
+    return read_model(raw, model)
 
 
-def _bool(body: dict[str, Any], name: str) -> bool:
-    v = body.get(name)
-    if not isinstance(v, bool):
-        raise HTTPException(422, detail={"ok": False, "message": f"{name} must be true or false, got {v!r}"})
-    return v
+def default_allowed_hosts(bind_host: str, public_url: str | None = None) -> tuple[str, ...]:
+    """Host header values the API answers: the loopback names, the bound address unless it is a
+    wildcard, and the host of the advertised URL."""
+    hosts = list(LOOPBACK_HOSTS)
+    if bind_host not in ("0.0.0.0", "::", ""):
+        hosts.append(f"[{bind_host}]" if ":" in bind_host else bind_host)
+    if public_url:
+        h = urlsplit(public_url).hostname
+        if h:
+            hosts.append(f"[{h}]" if ":" in h else h)
+    return tuple(dict.fromkeys(h.lower() for h in hosts))
 
 
 def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path | None = None,
-               operator_token: str | None = None, sim_controls: Any = None) -> FastAPI:
+               operator_token: str | None = None, sim_controls: Any = None,
+               allowed_hosts: tuple[str, ...] = LOOPBACK_HOSTS, max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
     """The FastAPI app over ``service``. ``sim_controls``: an object with ``inject_fault`` and
-    ``set_world`` (``--sim`` only)."""
+    ``set_world`` (``--sim`` only). ``allowed_hosts``: the Host header values answered (400
+    otherwise: DNS rebinding); ``"*"`` answers any."""
     app = FastAPI(title=f"tland pad {service.pad_id}", docs_url="/api/docs", openapi_url="/api/openapi.json")
     hub = hub or LiveHub()
     app.state.hub = hub
+    # Outermost first: a foreign Host is refused before a byte of its body is read.
+    app.add_middleware(BodyLimit, max_bytes=max_body_bytes)
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=list(allowed_hosts), www_redirect=False)
 
     @app.exception_handler(HTTPException)
     async def _http_error(request: Request, exc: HTTPException) -> JSONResponse:
         detail = exc.detail if isinstance(exc.detail, dict) else {"ok": False, "message": str(exc.detail)}
         return JSONResponse(detail, status_code=exc.status_code, headers=exc.headers)
+
+    @app.exception_handler(Refusal)
+    async def _refusal(request: Request, exc: Refusal) -> JSONResponse:
+        return JSONResponse(exc.reply(), status_code=exc.status)
+
+    @app.exception_handler(RequestValidationError)
+    async def _bad_parameter(request: Request, exc: RequestValidationError) -> JSONResponse:
+        r = query_refusal(list(exc.errors()))
+        return JSONResponse(r.reply(), status_code=r.status)
 
     @app.get("/api/info")
     def info() -> dict[str, Any]:
@@ -165,16 +206,14 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
         return service.latest_status().model_dump(mode="json")
 
     @app.get("/api/events")
-    def events(since: int | None = Query(None, ge=0), since_s: float | None = None, kind: str | None = None,
-               limit: int = Query(200, ge=1, le=5000)) -> list[dict[str, Any]]:
-        if since_s is not None and not math.isfinite(since_s):
-            raise HTTPException(422, detail={"ok": False, "message": "since_s must be finite"})
+    def events(since: int | None = Query(None, ge=0, le=SQLITE_MAX_ID),
+               since_s: float | None = Query(None, allow_inf_nan=False, ge=0.0, le=1e11),
+               kind: str | None = Query(None, max_length=64), limit: int = Query(200, ge=1, le=5000)) -> list[dict[str, Any]]:
         return service.store.events(after_id=since, since_s=since_s, kind=kind, limit=limit)
 
     @app.get("/api/telemetry")
-    def telemetry(since: float | None = None, limit: int = Query(1000, ge=1, le=5000)) -> list[dict[str, Any]]:
-        if since is not None and not math.isfinite(since):
-            raise HTTPException(422, detail={"ok": False, "message": "since must be finite"})
+    def telemetry(since: float | None = Query(None, allow_inf_nan=False, ge=0.0, le=1e11),
+                  limit: int = Query(1000, ge=1, le=5000)) -> list[dict[str, Any]]:
         return service.store.telemetry(since_s=since, limit=limit)
 
     @app.get("/api/session")
@@ -187,7 +226,7 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
         h = service.link_health()
         return {"link": {"connected": h.connected, "last_good_age_s": h.last_good_age_s, "problem": h.problem,
                          "reconnects": h.reconnects, "errors": h.errors, "polls": h.polls, "poll_rate_hz": h.poll_rate_hz,
-                         "port": service.link.port},
+                         "missed_polls": h.missed_polls, **h.counters, "port": service.link.port},
                 "sensors": {"problems": list(service._sensor_problems.values()), "background_c": service.background_c,
                             "ambient_c": service.ambient_c, "supply_power_w": service.supply_power_w},
                 "trust": {"refused": service.sessions.verifier.refusals.snapshot(),
@@ -208,53 +247,51 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
     @app.post("/api/control/heating")
     async def heating(request: Request, authorization: str | None = Header(None)) -> dict[str, Any]:
         _check_token(operator_token, authorization)
-        body = await _json_body(request)
-        return {"ok": True, "message": service.set_heating(_bool(body, "on"))}
+        body = await _body(request, OnOff)
+        return {"ok": True, "message": service.set_heating(body.on)}
 
     @app.post("/api/control/standby")
     async def standby(request: Request, authorization: str | None = Header(None)) -> dict[str, Any]:
         _check_token(operator_token, authorization)
-        body = await _json_body(request)
-        return {"ok": True, "message": service.set_standby(_bool(body, "on"))}
+        body = await _body(request, OnOff)
+        return {"ok": True, "message": service.set_standby(body.on)}
 
     @app.post("/api/control/contrast")
     async def contrast(request: Request, authorization: str | None = Header(None)) -> dict[str, Any]:
         _check_token(operator_token, authorization)
-        body = await _json_body(request)
-        value = body.get("contrast_k")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise HTTPException(422, detail={"ok": False, "message": f"contrast_k must be a number, got {value!r}"})
+        body = await _body(request, ContrastBody)
         try:
-            return {"ok": True, "message": service.set_contrast(float(value))}
+            return {"ok": True, "message": service.set_contrast(body.contrast_k)}
         except ValueError as exc:
-            raise HTTPException(422, detail={"ok": False, "message": str(exc)}) from None
+            raise Refusal(422, str(exc), "contrast_k") from None
 
     @app.post("/api/control/clear-faults")
     async def clear_faults(request: Request, authorization: str | None = Header(None)) -> dict[str, Any]:
         _check_token(operator_token, authorization)
+        await _body(request, EmptyBody)
         return {"ok": True, "message": service.clear_faults()}
 
     @app.post("/api/sim/inject-fault")
     async def sim_inject(request: Request) -> dict[str, Any]:
         if sim_controls is None:
             raise HTTPException(404, detail={"ok": False, "message": "simulation controls exist only with --sim"})
-        body = await _json_body(request)
+        body = await _body(request, InjectFaultBody)
         try:
-            msg = sim_controls.inject_fault(int(body.get("marker_id", -1)), list(body.get("faults", [])))
+            msg = sim_controls.inject_fault(body.marker_id, list(body.faults))
         except (ValueError, TypeError) as exc:
-            raise HTTPException(422, detail={"ok": False, "message": str(exc)}) from None
+            raise Refusal(422, str(exc), "marker_id" if "marker" in str(exc) else "faults") from None
         return {"ok": True, "message": msg}
 
     @app.post("/api/sim/world")
     async def sim_world(request: Request) -> dict[str, Any]:
         if sim_controls is None:
             raise HTTPException(404, detail={"ok": False, "message": "simulation controls exist only with --sim"})
-        body = await _json_body(request)
+        body = await _body(request, WorldBody)
         try:
-            msg = sim_controls.set_world(ambient_c=body.get("ambient_c"), background_c=body.get("background_c"),
-                                         extra_load_w=body.get("extra_load_w"))
+            msg = sim_controls.set_world(ambient_c=body.ambient_c, background_c=body.background_c,
+                                         extra_load_w=body.extra_load_w)
         except (ValueError, TypeError) as exc:
-            raise HTTPException(422, detail={"ok": False, "message": str(exc)}) from None
+            raise Refusal(422, str(exc)) from None
         return {"ok": True, "message": msg}
 
     @app.websocket("/api/live")

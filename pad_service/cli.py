@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     net.add_argument("--http", metavar="HOST:PORT", help=f"HTTP bind (default {DEFAULT_HTTP}; port 0 picks a free one)")
     net.add_argument("--no-http", action="store_true", help="do not serve HTTP")
     net.add_argument("--public-url", metavar="URL", help="dashboard URL advertised in the pad info (default: the bound one)")
+    net.add_argument("--allowed-host", metavar="HOST", action="append",
+                     help="a Host header value the HTTP API answers (repeatable; default: loopback, the bound address "
+                          "and the --public-url host; '*' answers any): requests naming another host get 400")
     net.add_argument("--web-dir", type=Path, help=f"dashboard directory served at / (default {REPO_WEB_DIR})")
     hw = p.add_argument_group("hardware")
     hw.add_argument("--firmware-port", metavar="DEV", help="serial port of the firmware (with --sim: attach to this "
@@ -148,6 +151,8 @@ def config_from_args(args: argparse.Namespace) -> ServiceConfig:
         if not args.public_url.startswith(("http://", "https://")):
             raise ConfigError("command line", "--public-url", f"must start with http:// or https://, got {args.public_url!r}")
         http = dataclasses.replace(http, public_url=args.public_url)
+    if args.allowed_host:
+        http = dataclasses.replace(http, allowed_hosts=tuple(h.lower() for h in args.allowed_host))
     if args.operator_token:
         if len(args.operator_token) < 8:
             raise ConfigError("command line", "--operator-token", "must be at least 8 characters")

@@ -93,6 +93,9 @@ class HttpConfig:
     enabled: bool = True
     public_url: str | None = None
     """The dashboard URL advertised in PadInfo.dashboard_url (default: the bound address)."""
+    allowed_hosts: tuple[str, ...] | None = None
+    """Host header values answered (DNS rebinding); default: loopback, the bound address and the
+    public URL's host (:func:`pad_service.api.default_allowed_hosts`); ``["*"]`` answers any."""
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -426,8 +429,14 @@ def config_from_dict(doc: dict[str, Any], *, source: str = "pad.toml", base_dir:
     public = hs.get("public_url", str, None)
     if public is not None and not public.startswith(("http://", "https://")):
         raise hs.err("public_url", f"must start with http:// or https://, got {public!r}")
+    hosts = hs.get("allowed_hosts", list, None)
+    if hosts is not None:
+        for i, h in enumerate(hosts):
+            if not isinstance(h, str) or not h or (h != "*" and ("*" in h[1:] or (h.startswith("*") and not h.startswith("*.")))):
+                raise hs.err(f"allowed_hosts[{i}]", f"must be a host name, an address, '*.domain' or '*', got {h!r}")
+        hosts = tuple(h.lower() for h in hosts)
     http = HttpConfig(host=host, port=port, operator_token=token, web_dir=(base_dir / web) if web else None,
-                      enabled=hs.get("enabled", bool, True), public_url=public)
+                      enabled=hs.get("enabled", bool, True), public_url=public, allowed_hosts=hosts)
     hs.check_unknown()
     # ---- store
     st = root.sub("store")

@@ -3,6 +3,8 @@
     PadServiceError               everything this package raises on purpose
     ├── ConfigError               a bad pad.toml / command line (names the file, field and reason)
     ├── PadLinkError              the Modbus link to the firmware failed (timeout, lost port, CRC)
+    │   ├── PadLinkNoise          one request got no valid reply (CRC/framing error, timeout)
+    │   │                         after its retries; the port itself is fine
     │   └── PadLinkExceptionReply the firmware answered with a Modbus exception
     ├── SensorError               an I2C sensor failed or flagged its reading as invalid
     │   ├── SensorBusError        the bus transfer itself failed (NACK, I/O error)
@@ -34,6 +36,11 @@ class ConfigError(PadServiceError, ValueError):
 
 class PadLinkError(PadServiceError):
     """The Modbus RTU link to the pad firmware failed."""
+
+
+class PadLinkNoise(PadLinkError):
+    """No valid reply to one request, after its retries: a corrupted frame or none at all. The
+    port is open; the next request may well get through (a noisy line is not a lost one)."""
 
 
 class PadLinkExceptionReply(PadLinkError):

@@ -13,9 +13,18 @@ serial failure translated to :class:`~pad_service.errors.PadLinkError`.
     await link.clear_faults()                    # mask 0xFFFF
     plant = await link.read_sim_state()          # padfw-sim only (host build)
 
+Line noise is handled here: a reply that fails its CRC or framing is noticed as soon as a
+reply's worth of bytes has arrived without a valid frame (not after the timeout), and the
+request is sent again, up to ``retries`` times (reads and writes alike: every write the service
+makes is idempotent). :attr:`FirmwareLink.counters` counts CRC/framing errors, timeouts and
+retries. What still fails raises :class:`~pad_service.errors.PadLinkNoise`: the caller skips that
+poll, it does not reconnect. A frame is accepted only with a valid CRC-16 (pymodbus), the
+expected function code and register count; CRC-16 catches every corruption of an odd number
+of bits and every burst up to 16 bits.
+
 Reconnection with backoff is the caller's loop (:class:`pad_service.service.PadService`): after
-an error the link is closed and reopened, so a port that vanished (USB unplugged, padfw-sim
-restarted behind a stable symlink) is found again.
+a port error (or noise that lasts past the stale bound) the link is closed and reopened, so a
+port that vanished (USB unplugged, padfw-sim restarted behind a stable symlink) is found again.
 """
 
 from __future__ import annotations
@@ -27,14 +36,42 @@ from typing import Any
 
 from pymodbus.client import AsyncModbusSerialClient
 from pymodbus.exceptions import ModbusException
+from pymodbus.framer import FramerRTU
 
 from pad_service.budget import BudgetPlan
-from pad_service.errors import PadLinkError, PadLinkExceptionReply
+from pad_service.errors import PadLinkError, PadLinkExceptionReply, PadLinkNoise
 from protocol.errors import RegisterMapError
 from protocol.messages import Polarity
 from protocol.regmap import RegisterMap, load_register_map
 
 MODBUS_EXCEPTIONS = {1: "illegal function", 2: "illegal data address", 3: "illegal data value", 4: "server device failure"}
+DEFAULT_RETRIES = 5
+RETRY_WINDOW_TIMEOUTS = 2.0  # no new attempt after this many timeouts' worth of time on one request
+WRITE_REPLY_BYTES = 8  # FC 06 / FC 16 echo: id, fc, address, value|count, crc
+EXCEPTION_REPLY_BYTES = 5
+LATE_REPLY_S = 0.02
+
+
+class _BadFrame(Exception):
+    """A reply's worth of bytes arrived and none of it is a valid frame (CRC or framing error)."""
+
+
+@dataclasses.dataclass
+class LinkCounters:
+    """Since the service started (kept across reconnects)."""
+
+    requests: int = 0
+    crc_errors: int = 0
+    """Replies that arrived whole but failed the CRC or framing check."""
+    timeouts: int = 0
+    """Requests with no (complete) reply within the timeout."""
+    retries: int = 0
+    """Requests sent again after one of the above."""
+    failed: int = 0
+    """Requests that failed after all their retries."""
+
+    def snapshot(self) -> dict[str, int]:
+        return dataclasses.asdict(self)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -105,13 +142,16 @@ def _opt(v: float | int) -> float | None:
 
 class FirmwareLink:
     def __init__(self, *, port: str, baudrate: int = 115200, device_id: int = 1, timeout_s: float = 0.25,
-                 regmap: RegisterMap | None = None):
+                 regmap: RegisterMap | None = None, retries: int = DEFAULT_RETRIES):
         self.port = port
         self.baudrate = baudrate
         self.device_id = device_id
         self.timeout_s = timeout_s
+        self.retries = retries
         self.rm = regmap or load_register_map()
+        self.counters = LinkCounters()
         self._client: AsyncModbusSerialClient | None = None
+        self._expect_bytes = 0  # length of the reply to the request in flight
 
     @property
     def connected(self) -> bool:
@@ -130,7 +170,38 @@ class FirmwareLink:
         if not ok:
             client.close()
             raise PadLinkError(f"cannot open {self.port}")
+        self._watch_frames(client)
         self._client = client
+
+    def _watch_frames(self, client: AsyncModbusSerialClient) -> None:
+        """Fail a request as soon as its reply has arrived corrupted. pymodbus alone waits for the
+        timeout (a corrupted frame is just "not complete yet" to its framer) and closes the port
+        itself after a few timeouts in a row; the retries and reconnects are this class's and the
+        service's. Hooks pymodbus's transaction manager (3.10/3.11); without it the timeout
+        still catches a corrupted reply, only later."""
+        ctx = getattr(client, "ctx", None)
+        original = getattr(ctx, "callback_data", None)
+        if ctx is None or original is None or not hasattr(ctx, "response_future"):
+            return
+        if hasattr(ctx, "max_until_disconnect"):
+            ctx.max_until_disconnect = ctx.count_until_disconnect = 1 << 30
+
+        def callback_data(data: bytes, addr: Any = None) -> int:
+            fut = ctx.response_future
+            expect = self._expect_bytes
+            if expect and not fut.done() and len(data) >= expect and not data[1] & 0x80:
+                # A whole reply's worth: check its CRC here, in one pass (pymodbus's framer would
+                # re-scan every offset and length of a bad frame, ~20 ms in Python per arrival).
+                if not FramerRTU.check_CRC(data[:expect - 2], int.from_bytes(data[expect - 2:expect], "big")):
+                    fut.set_exception(_BadFrame(f"{len(data)} bytes, CRC mismatch"))
+                    return len(data)
+            used = original(data, addr)
+            if expect and not fut.done() and len(data) - used >= max(expect, EXCEPTION_REPLY_BYTES):
+                fut.set_exception(_BadFrame(f"{len(data) - used} bytes without a valid frame"))
+                return len(data)
+            return used
+
+        ctx.callback_data = callback_data
 
     def close(self) -> None:
         if self._client is not None:
@@ -146,17 +217,50 @@ class FirmwareLink:
             raise PadLinkError(f"not connected to {self.port}")
         return self._client
 
-    async def _call(self, what: str, coro: Any) -> Any:
-        task = asyncio.ensure_future(coro)
-        # On shutdown the request is cancelled and pymodbus turns that into its own exception:
-        # retrieve it, so asyncio does not report it as never retrieved.
-        task.add_done_callback(lambda t: t.cancelled() or t.exception())
-        try:
-            rr = await asyncio.wait_for(task, timeout=self.timeout_s * 2 + 0.2)
-        except asyncio.TimeoutError as exc:
-            raise PadLinkError(f"{what}: no reply within {self.timeout_s:g} s") from exc
-        except (ModbusException, OSError) as exc:
-            raise PadLinkError(f"{what}: {exc}") from exc
+    async def _call(self, what: str, request: Any, reply_bytes: int) -> Any:
+        """``request(client)`` makes the pymodbus coroutine; sent again on a corrupted or missing
+        reply, up to ``retries`` times and while the request is younger than two timeouts."""
+        c = self.counters
+        c.requests += 1
+        loop = asyncio.get_running_loop()
+        give_up = loop.time() + self.timeout_s * RETRY_WINDOW_TIMEOUTS
+        problem, attempts, rr = "", 0, None
+        while True:
+            if attempts and (attempts > self.retries or loop.time() > give_up):
+                c.failed += 1
+                raise PadLinkNoise(f"{what}: {problem} ({attempts} attempts)")
+            if attempts:
+                c.retries += 1
+            attempts += 1
+            client = self._need()
+            self._expect_bytes = reply_bytes
+            task = asyncio.ensure_future(request(client))
+            # On shutdown the request is cancelled and pymodbus turns that into its own exception:
+            # retrieve it, so asyncio does not report it as never retrieved.
+            task.add_done_callback(lambda t: t.cancelled() or t.exception())
+            try:
+                rr = await asyncio.wait_for(task, timeout=self.timeout_s * 2 + 0.2)
+            except _BadFrame as exc:
+                c.crc_errors += 1
+                problem = f"CRC or framing error ({exc})"
+                continue
+            except asyncio.TimeoutError:
+                c.timeouts += 1
+                problem = f"no reply within {self.timeout_s:g} s"
+                await self._flush()
+                continue
+            except (ModbusException, OSError) as exc:
+                if self._client is None or not self._client.connected:
+                    raise PadLinkError(f"{what}: {exc}") from exc
+                # pymodbus's own timeout (ModbusIOException "No response received"): the port is
+                # still open, so it is noise, not a lost link
+                c.timeouts += 1
+                problem = f"no valid reply within {self.timeout_s:g} s"
+                await self._flush()
+                continue
+            finally:
+                self._expect_bytes = 0
+            break
         if rr is None:
             raise PadLinkError(f"{what}: no reply")
         if rr.isError():
@@ -164,25 +268,34 @@ class FirmwareLink:
             raise PadLinkExceptionReply(f"{what}: Modbus exception {code} ({MODBUS_EXCEPTIONS.get(code, 'unknown')})", code)
         return rr
 
+    async def _flush(self) -> None:
+        """After a timeout: let a late reply arrive and drop it, so it cannot be taken for the
+        reply to the next request (RTU frames carry no transaction id)."""
+        await asyncio.sleep(LATE_REPLY_S)
+        ctx = getattr(self._client, "ctx", None)
+        if ctx is not None and hasattr(ctx, "recv_buffer"):
+            ctx.recv_buffer = b""
+
     async def read_input(self, start: int, count: int) -> list[int]:
-        c = self._need()
-        rr = await self._call(f"read input {start:#06x}+{count}", c.read_input_registers(start, count=count, device_id=self.device_id))
+        rr = await self._call(f"read input {start:#06x}+{count}",
+                              lambda c: c.read_input_registers(start, count=count, device_id=self.device_id), 5 + 2 * count)
         regs = list(rr.registers)
         if len(regs) != count:
             raise PadLinkError(f"read input {start:#06x}: got {len(regs)} registers, asked for {count}")
         return regs
 
     async def read_holding(self, start: int, count: int) -> list[int]:
-        c = self._need()
-        rr = await self._call(f"read holding {start:#06x}+{count}", c.read_holding_registers(start, count=count, device_id=self.device_id))
+        rr = await self._call(f"read holding {start:#06x}+{count}",
+                              lambda c: c.read_holding_registers(start, count=count, device_id=self.device_id), 5 + 2 * count)
         return list(rr.registers)
 
     async def write_words(self, start: int, words: list[int]) -> None:
-        c = self._need()
         if len(words) == 1:
-            await self._call(f"write {start:#06x}", c.write_register(start, words[0], device_id=self.device_id))
+            await self._call(f"write {start:#06x}", lambda c: c.write_register(start, words[0], device_id=self.device_id),
+                             WRITE_REPLY_BYTES)
         else:
-            await self._call(f"write {start:#06x}+{len(words)}", c.write_registers(start, words, device_id=self.device_id))
+            await self._call(f"write {start:#06x}+{len(words)}",
+                             lambda c: c.write_registers(start, words, device_id=self.device_id), WRITE_REPLY_BYTES)
 
     async def write_value(self, name: str, value: float) -> None:
         reg = self.rm.holding(name)

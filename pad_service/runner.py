@@ -20,10 +20,11 @@ from typing import Any, Protocol
 
 import uvicorn
 
-from pad_service.api import LiveHub, create_app
+from pad_service.api import LiveHub, create_app, default_allowed_hosts
 from pad_service.budget import BudgetPlan
 from pad_service.clock import SystemClock
 from pad_service.config import ServiceConfig, ZenohMode, to_json
+from pad_service.httpsafe import MAX_WS_MESSAGE_BYTES
 from pad_service.errors import ConfigError, PadLinkError, PadServiceError
 from pad_service.modbus import FirmwareLink
 from pad_service.node import PadNode, zenoh_config
@@ -126,9 +127,11 @@ async def _main(cfg: ServiceConfig, hardware: Hardware) -> int:
         sock.listen(64)
         sock.setblocking(False)
         port = sock.getsockname()[1]
+        hosts = cfg.http.allowed_hosts or default_allowed_hosts(cfg.http.host, cfg.http.public_url)
         app = create_app(service, hub=hub, web_dir=cfg.http.web_dir, operator_token=cfg.http.operator_token,
-                         sim_controls=service if sim else None)
-        uconf = uvicorn.Config(app, log_level="warning", lifespan="off", access_log=False, ws="websockets-sansio")
+                         sim_controls=service if sim else None, allowed_hosts=hosts)
+        uconf = uvicorn.Config(app, log_level="warning", lifespan="off", access_log=False, ws="websockets-sansio",
+                               ws_max_size=MAX_WS_MESSAGE_BYTES)
         server = _Server(uconf)
         uconf.load()
         server.lifespan = uconf.lifespan_class(uconf)
@@ -183,17 +186,30 @@ async def _main(cfg: ServiceConfig, hardware: Hardware) -> int:
     return rc
 
 
+HEATERS_OFF_ATTEMPTS = 3
+HEATERS_OFF_TIMEOUT_S = 2.0
+
+
 async def _heaters_off(service: PadService) -> None:
+    """Every channel disabled and the power limit at 0 W, acknowledged by the firmware, before the
+    hardware is stopped. The firmware loop was cancelled, maybe mid-request (a late reply could be
+    taken for the answer to this write): the port is reopened first, and a failed write retried."""
     plan = service.plan
     if plan is None:
         return
     off = BudgetPlan(power_limit_w=0.0, channels=tuple(dataclasses.replace(c, enabled=False) for c in plan.channels),
                      heating_on=False, band=None, polarity=plan.polarity, reason="service stopping", estimated_power_w={})
+    problem: Exception | None = None
     try:
-        if not service.link.connected:
-            await asyncio.wait_for(service.link.connect(), 2.0)
-        await asyncio.wait_for(service.link.write_plan(off, reference_temp_c=None), 2.0)
-    except (PadLinkError, PadServiceError, asyncio.TimeoutError, OSError) as exc:
-        log.warning("could not switch the heaters off on the way out: %s (the firmware watchdog will)", exc)
+        for _ in range(HEATERS_OFF_ATTEMPTS):
+            try:
+                await asyncio.wait_for(service.link.connect(), HEATERS_OFF_TIMEOUT_S)
+                await asyncio.wait_for(service.link.write_plan(off, reference_temp_c=None), HEATERS_OFF_TIMEOUT_S)
+            except (PadLinkError, PadServiceError, asyncio.TimeoutError, OSError) as exc:
+                problem = exc
+                continue
+            service.event("service", "heaters switched off (the firmware acknowledged every channel disabled, 0 W)")
+            return
+        log.warning("could not switch the heaters off on the way out: %s (the firmware watchdog will)", problem)
     finally:
         service.link.close()

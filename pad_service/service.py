@@ -9,9 +9,11 @@ or go through the thread-safe :class:`~pad_service.sessions.SessionManager`.
 
 Firmware loop (>= 5 Hz, default 10 Hz): read the status block (and in simulation the plant
 block), heartbeat every ``heartbeat_s``, write the budget plan when it changes (and every
-``PLAN_REASSERT_S`` in case the firmware restarted). Any link error closes the port and
-reopens it with exponential backoff (``reconnect_min_s`` doubling to ``reconnect_max_s``);
-without a good poll for ``stale_after_s`` the status is STALE.
+``PLAN_REASSERT_S`` in case the firmware restarted). Line noise (a corrupted or missing reply,
+after :class:`~pad_service.modbus.FirmwareLink`'s own retries) skips the rest of that poll and
+counts it (``missed_polls``); the port stays open. A port error, or noise that lasts longer than
+the stale bound, closes the port and reopens it with exponential backoff (``reconnect_min_s``
+doubling to ``reconnect_max_s``). Without a good poll for ``stale_after_s`` the status is STALE.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from typing import Any
 from pad_service.budget import BudgetPlan, plan_budget
 from pad_service.clock import Clock, SystemClock
 from pad_service.config import ServiceConfig, load_credentials
-from pad_service.errors import PadLinkError, SensorError, StoreError
+from pad_service.errors import PadLinkError, PadLinkNoise, SensorError, StoreError
 from pad_service.i2c import INA226, MLX90614, SMBusLike
 from pad_service.modbus import FirmwareInfo, FirmwareLink, FirmwareStatus, SimPlant
 from pad_service.readiness import MarkerSample, Readiness, ReadinessInputs, ReadinessTracker
@@ -72,6 +74,10 @@ class LinkHealth:
     errors: int
     polls: int
     poll_rate_hz: float | None
+    missed_polls: int = 0
+    """Polls skipped because the line was noisy (no reconnect)."""
+    counters: dict[str, int] = dataclasses.field(default_factory=dict)
+    """The link's requests, crc_errors, timeouts, retries, failed (:class:`~pad_service.modbus.LinkCounters`)."""
 
 
 class PadService:
@@ -109,6 +115,8 @@ class PadService:
         self._reconnects = 0
         self._link_errors = 0
         self._polls = 0
+        self._missed_polls = 0
+        self._last_noise: str | None = None
         self._prev_poll_mono: float | None = None
         self._poll_period_s: float | None = None
         self._last_uptime: int | None = None
@@ -166,7 +174,8 @@ class PadService:
         age = None if self._last_good_mono is None else self.clock.monotonic_s() - self._last_good_mono
         return LinkHealth(connected=self._link_connected, last_good_age_s=age, problem=self._link_problem,
                           reconnects=self._reconnects, errors=self._link_errors, polls=self._polls,
-                          poll_rate_hz=None if self._poll_period_s is None else round(1.0 / self._poll_period_s, 2))
+                          poll_rate_hz=None if self._poll_period_s is None else round(1.0 / self._poll_period_s, 2),
+                          missed_polls=self._missed_polls, counters=self.link.counters.snapshot())
 
     # ---- events ---------------------------------------------------------------------------------
     def event(self, kind: str, message: str, severity: Severity = Severity.INFO, data: dict[str, Any] | None = None) -> None:
@@ -338,41 +347,22 @@ class PadService:
                 last_plan: tuple | None = None
                 last_ref: float | None = None
                 first = True
+                noisy_since: float | None = None
                 while not self._stopping:
                     t0 = self.clock.monotonic_s()
-                    status = await self.link.read_status()
-                    plant = await self.link.read_sim_state() if self.sim else None
-                    self._on_fw_status(status, plant, first)
-                    first = False
-                    now = self.clock.monotonic_s()
-                    if now - last_hb >= fw.heartbeat_s:
-                        hb += 1
-                        await self.link.heartbeat(hb)
-                        last_hb = now
-                    if self._pending_clear:
-                        self._pending_clear = False
-                        await self.link.clear_faults(0xFFFF)
-                        self.readiness.reset()
-                        self.event("faults", "latched faults cleared in the firmware")
-                    while self._sim_ops:
-                        op, kw = self._sim_ops.pop(0)
-                        if op == "inject":
-                            await self.link.inject_sim_fault(kw["channel"], kw["names"])
-                        else:
-                            await self.link.write_sim_world(**kw)
-                    plan = self.compute_plan()
-                    ref = self._fresh_background()
-                    if ref is not None and last_ref is not None and abs(ref - last_ref) < REFERENCE_DEADBAND_K:
-                        ref = last_ref  # sensor noise is not worth a bus write
-                    key = (plan.power_limit_w, plan.channels, plan.heating_on, ref)
-                    if key != last_plan or self._plan_dirty or now - last_plan_mono >= PLAN_REASSERT_S:
-                        self._plan_dirty = False
-                        await self.link.write_plan(plan, reference_temp_c=ref)
-                        last_ref = ref
-                        if self.plan is None or self.plan.reason != plan.reason:
-                            self.event("budget", f"budget: {plan.reason} (limit {plan.power_limit_w:g} W)")
-                        self.plan, last_plan, last_plan_mono = plan, key, now
-                    self._evaluate(fresh=True)
+                    try:
+                        last_hb, last_plan_mono, last_plan, last_ref, hb = await self._poll_once(
+                            first, hb, last_hb, last_plan_mono, last_plan, last_ref)
+                        first, noisy_since = False, None
+                    except PadLinkNoise as exc:
+                        # One poll lost to a noisy line: counted and skipped, the port stays open.
+                        # Only noise that outlasts the stale bound is treated as a lost link.
+                        self._missed_polls += 1
+                        noisy_since = t0 if noisy_since is None else noisy_since
+                        if t0 - noisy_since >= self.config.readiness.stale_after_s:
+                            raise
+                        self._last_noise = str(exc)
+                        self._evaluate(fresh=False)
                     await self._sleep(max(0.0, period - (self.clock.monotonic_s() - t0)))
             except (PadLinkError, Exception) as exc:  # the loop must outlive any single failure
                 if not isinstance(exc, PadLinkError):
@@ -391,6 +381,56 @@ class PadService:
                 await self._sleep(backoff)
                 backoff = min(backoff * 2.0, fw.reconnect_max_s)
         self.link.close()
+
+    async def _poll_once(self, first: bool, hb: int, last_hb: float, last_plan_mono: float, last_plan: tuple | None,
+                         last_ref: float | None) -> tuple[float, float, tuple | None, float | None, int]:
+        """One poll: status (and plant), heartbeat, pending operator/sim writes, the plan. Each
+        step's bookkeeping changes only after its write was acknowledged, so a poll cut short
+        by :class:`PadLinkNoise` is simply done again next time."""
+        fw = self.config.firmware
+        status = await self.link.read_status()
+        plant = None
+        if self.sim:
+            try:
+                plant = await self.link.read_sim_state()
+            except PadLinkNoise:
+                plant = None  # the status is fresh all the same; the plant view waits a poll
+        self._on_fw_status(status, plant, first)
+        now = self.clock.monotonic_s()
+        if now - last_hb >= fw.heartbeat_s:
+            await self.link.heartbeat(hb + 1)
+            hb, last_hb = hb + 1, now
+        if self._pending_clear:
+            await self.link.clear_faults(0xFFFF)
+            self._pending_clear = False
+            self.readiness.reset()
+            self.event("faults", "latched faults cleared in the firmware")
+        while self._sim_ops:
+            op, kw = self._sim_ops[0]
+            if op == "inject":
+                await self.link.inject_sim_fault(kw["channel"], kw["names"])
+            else:
+                await self.link.write_sim_world(**kw)
+            self._sim_ops.pop(0)
+        plan = self.compute_plan()
+        ref = self._fresh_background()
+        if ref is not None and last_ref is not None and abs(ref - last_ref) < REFERENCE_DEADBAND_K:
+            ref = last_ref  # sensor noise is not worth a bus write
+        key = (plan.power_limit_w, plan.channels, plan.heating_on, ref)
+        if key != last_plan or self._plan_dirty or now - last_plan_mono >= PLAN_REASSERT_S:
+            dirty_before = self._plan_dirty
+            self._plan_dirty = False  # a poke during the write sets it again
+            try:
+                await self.link.write_plan(plan, reference_temp_c=ref)
+            except PadLinkError:
+                self._plan_dirty = self._plan_dirty or dirty_before
+                raise
+            last_ref = ref
+            if self.plan is None or self.plan.reason != plan.reason:
+                self.event("budget", f"budget: {plan.reason} (limit {plan.power_limit_w:g} W)")
+            self.plan, last_plan, last_plan_mono = plan, key, now
+        self._evaluate(fresh=True)
+        return last_hb, last_plan_mono, last_plan, last_ref, hb
 
     async def _sleep(self, dt_s: float) -> None:
         await asyncio.sleep(dt_s)

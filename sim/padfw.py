@@ -13,8 +13,9 @@ Public API::
         goes to stderr. Concurrent callers serialise on a lock file. Raises PadfwBuildError.
 
     PadfwSim(*, time_scale=1.0, ambient_c=20.0, seed=1, port=None, emulate_line=False,
-             extra_args=(), binary=None, start_timeout_s=15.0)
-        One padfw-sim process. Use as a context manager or call .start() / .stop().
+             extra_args=(), binary=None, start_timeout_s=15.0, new_session=False)
+        One padfw-sim process (new_session: in its own session and process group, so a terminal's
+        SIGINT reaches only its supervisor). Use as a context manager or call .start() / .stop().
           .start() -> PadfwSim     spawn, wait for the first stdout line (the device path)
           .port -> str             the pty path (or `port` when attaching to a device)
           .pid -> int | None, .running -> bool, .returncode -> int | None
@@ -138,6 +139,7 @@ class PadfwSim:
         extra_args: Sequence[str] = (),
         binary: Path | str | None = None,
         start_timeout_s: float = DEFAULT_START_TIMEOUT_S,
+        new_session: bool = False,
     ) -> None:
         if not 0.1 <= time_scale <= 1000.0:
             raise ValueError(f"time_scale must be in 0.1..1000, got {time_scale}")
@@ -151,6 +153,9 @@ class PadfwSim:
         self.extra_args = tuple(extra_args)
         self._binary = Path(binary) if binary is not None else None
         self.start_timeout_s = start_timeout_s
+        # Its own session and process group: a Ctrl-C at the supervisor's terminal reaches the
+        # supervisor only, which switches the heaters off through this firmware before stopping it.
+        self.new_session = new_session
         self._proc: subprocess.Popen[bytes] | None = None
         self._port: str | None = None
         self._log = None
@@ -176,7 +181,8 @@ class PadfwSim:
         os.close(fd)
         self.log_path = Path(name)
         self._log = open(self.log_path, "wb")
-        self._proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, stdin=subprocess.DEVNULL)
+        self._proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, stdin=subprocess.DEVNULL,
+                                      start_new_session=self.new_session)
         assert self._proc.stdout is not None
         line = b""
         deadline = time.monotonic() + self.start_timeout_s

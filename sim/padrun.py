@@ -10,6 +10,9 @@ pseudo-terminal, points the stable symlink ``<data_dir>/padfw.tty`` at it, write
 limit, so a crash is always visible as STALE) whenever it exits
 (killed by a test, crashed): the service keeps opening the symlink and so recovers on its own.
 ``TLAND_PADFW_SIM=/path/to/padfw-sim`` uses a prebuilt executable instead of building one.
+padfw-sim runs in its own session (process group): a signal to the service's group (Ctrl-C at a
+terminal, the demo's ``killpg``) reaches the service alone, which switches the heaters off through
+the firmware and only then stops it (:meth:`PadfwSupervisor.stop`, from the runner's shutdown).
 
 :func:`make_sim_bus` wires a :class:`~sim.padbus.SimSMBus` whose INA226 measures the
 plant's true electrical power (plus ``quiescent_w`` of electronics) at the supply voltage, and
@@ -102,7 +105,10 @@ class PadfwSupervisor:
         try:
             if self._exe is None:
                 self._exe = find_padfw_sim()
-            sim = PadfwSim(time_scale=self.time_scale, ambient_c=self.ambient_c, binary=self._exe).start()
+            # Own process group: Ctrl-C of `tland pad --sim` (SIGINT to the whole foreground group)
+            # must not stop the firmware before the service has switched the heaters off through it.
+            sim = PadfwSim(time_scale=self.time_scale, ambient_c=self.ambient_c, binary=self._exe,
+                           new_session=True).start()
         except (PadfwBuildError, PadfwSimError, ValueError, OSError) as exc:
             raise PadServiceError(f"cannot start padfw-sim: {exc}") from exc
         tmp = self.link_path.with_suffix(".tmp")

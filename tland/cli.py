@@ -46,6 +46,8 @@ BENCHES: dict[str, tuple[str, str]] = {
     "perception": ("sim.bench.perception:main", "detector + estimator per-frame time vs a naive baseline, replay RSS"),
     "registry": ("sim.bench.registry:main", "registry under 200 simulated pads: query latency p50/p99"),
     "latency": ("sim.bench.latency:main", "onboard real-time path: frame-to-setpoint latency and setpoint rate"),
+    "abuse": ("sim.bench.abuse:main", "pad service under abuse: /api/status p50/p99 with 200 dashboards and 300 malformed puts/s"),
+    "noise": ("sim.bench.noise:main", "pad service on a byte-corrupting serial line: fresh status fraction, time STALE"),
 }
 
 

@@ -39,6 +39,8 @@ def test_the_example_config_loads(tmp_path):
     ("[zenoh]\nlisten = ['127.0.0.1:7447']\n", "zenoh.listen[0]", "endpoint"),
     ("[zenoh]\nmode = 'client'\n", "zenoh.connect", "router"),
     ("[http]\nbind = 'localhost'\n", "http.bind", "HOST:PORT"),
+    ("[http]\nallowed_hosts = ['a.*.example']\n", "http.allowed_hosts[0]", "host name"),
+    ("[http]\nallowed_hosts = [7]\n", "http.allowed_hosts[0]", "host name"),
     ("[i2c]\nina226_address = 0x10\n", "i2c.ina226_address", "64..79"),
     ("[sessions]\nfleet_key_file = 'fleet.key'\n", "sessions.fleet_key_file", "is gone"),
     ("[firmware]\nparity = 'E'\n", "firmware.parity", "not a known setting"),
@@ -74,3 +76,12 @@ def test_the_example_zenoh_security_config_is_valid_zenoh():
     cfg = zenoh.Config.from_file(str(EXAMPLE.with_name("zenoh-mtls.json5")))
     assert cfg.get_json("transport/link/tls/enable_mtls") == "true"
     assert cfg.get_json("access_control/default_permission") == '"deny"'
+
+
+def test_allowed_hosts_default_to_loopback_the_bind_address_and_the_public_host(tmp_path):
+    from pad_service.api import default_allowed_hosts
+    assert default_allowed_hosts("127.0.0.1") == ("127.0.0.1", "localhost", "[::1]")
+    assert "10.0.7.1" in default_allowed_hosts("10.0.7.1")
+    assert default_allowed_hosts("0.0.0.0", "http://Pad-07.local:8080/") == ("127.0.0.1", "localhost", "[::1]", "pad-07.local")
+    path = write(tmp_path, "[trust]\nkey_file = 'pad.key'\ntrust_file = 'trust.toml'\n[http]\nallowed_hosts = ['Pad.LOCAL', '*.fleet']\n")
+    assert load_config(path).http.allowed_hosts == ("pad.local", "*.fleet")

@@ -17,7 +17,7 @@ from protocol.messages import PadState, PadStatus, PhaseHint, PlantState, Sessio
 from sim.padrun import PadfwSupervisor
 from sim.testing.pad import start_sim_pad
 from tests.pad_service.conftest import TIME_SCALE, signed_request, wait_for, zenoh_client
-from tests.pad_service.ptyproxy import PtyProxy
+from sim.testing.ptyproxy import PtyProxy
 
 WARM_TIMEOUT_S = 60.0
 STALE_WITHIN_S = 1.0

@@ -143,6 +143,11 @@ def make_app(token: str, time_scale: float) -> FastAPI:
     def get_session() -> dict:
         return {"current": sim["session"], "recent": sim["sessions"]}
 
+    @app.get("/api/health")
+    def get_health() -> dict:
+        return {"link": {"connected": True, "polls": 0, "missed_polls": 0, "crc_errors": 0, "timeouts": 0,
+                         "retries": 0, "reconnects": 0}}
+
     @app.get("/api/auth/check")
     def check(authorization: str | None = Header(None)) -> dict:
         auth(authorization)

@@ -394,3 +394,13 @@ def test_disconnected_banner_when_the_service_dies_and_cleared_after_restart(tmp
         pad.stop()
         # a killed service leaves its padfw-sim running, as a real pad's firmware would; end it
         kill_stale_padfw(pad.data_dir / "padfw-sim.pid")
+
+
+def test_link_panel_shows_the_modbus_counters(sim_pad, page):
+    open_dashboard(page, sim_pad)
+    page.wait_for_function("document.querySelector('#link-rows tr[data-key=\"crc_errors\"] td') !== null", timeout=10_000)
+    link = httpx.get(sim_pad.http_url + "/api/health", timeout=5).json()["link"]
+    for key in ("crc_errors", "timeouts", "retries", "reconnects", "missed_polls"):
+        shown = page.inner_text(f'#link-rows tr[data-key="{key}"] td')
+        assert shown.isdigit() and int(shown) <= link[key] + 5, (key, shown, link[key])
+    assert int(page.inner_text('#link-rows tr[data-key="polls"] td')) > 0

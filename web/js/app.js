@@ -402,6 +402,30 @@ async function refreshSessions() {
 // ---------------------------------------------------------------------------------------------
 // data in
 
+// The Modbus link's counters from /api/health: a noisy line shows as CRC errors and retries.
+const LINK_REFRESH_MS = 2000;
+const LINK_ROWS = [
+  ['polls', 'status polls'], ['missed_polls', 'polls lost to line noise'], ['crc_errors', 'CRC / framing errors'],
+  ['timeouts', 'timeouts'], ['retries', 'retries'], ['reconnects', 'reconnects'],
+];
+
+async function refreshLink() {
+  let body;
+  try { body = await api.get('/api/health'); } catch { return; }
+  const link = (body && body.link) || {};
+  $('link-rows').replaceChildren(...LINK_ROWS.map(([key, label]) => {
+    const tr = document.createElement('tr');
+    tr.dataset.key = key;
+    const th = document.createElement('th');
+    th.scope = 'row';
+    th.textContent = label;
+    const td = document.createElement('td');
+    td.textContent = link[key] ?? '–';
+    tr.append(th, td);
+    return tr;
+  }));
+}
+
 function eventList(body) {
   if (Array.isArray(body)) return body;
   return body?.events ?? [];
@@ -497,6 +521,8 @@ setInterval(() => {
   drawCharts();
 }, 1000);
 setInterval(refreshSessions, 15000);
+refreshLink();
+setInterval(refreshLink, LINK_REFRESH_MS);
 window.addEventListener('resize', drawCharts);
 for (const radio of document.querySelectorAll('input[name="chart-window"]')) {
   radio.addEventListener('change', () => {

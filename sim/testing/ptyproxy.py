@@ -3,6 +3,7 @@
 The service opens :attr:`PtyProxy.path` (a fresh pty's slave side); the proxy copies bytes to and
 from the firmware's serial device. While :attr:`mode` is ``"corrupt"`` it flips a bit in a
 fraction of the bytes (seeded), while ``"drop"`` it throws bytes away; ``"pass"`` is a clean wire.
+Used by the serial-noise tests and ``tland bench noise``.
 """
 
 from __future__ import annotations
