@@ -134,6 +134,10 @@ class FcConfig:
     (ArduPilot: until PrecLand reports the target lost, 2 s)."""
     max_speed_xy_mps: float = 3.0
     max_speed_z_mps: float = 2.0
+    velocity_estimate_bias_mps: tuple[float, float] = (0.0, 0.0)
+    """North, east error of the autopilot's own velocity estimate: a velocity setpoint (OFFBOARD,
+    GUIDED) is flown this much off in the truth. PX4 v1.15 SIH flew 0.2-0.3 m/s off (LOCAL_POSITION_NED
+    against its ground truth); its position holds stay anchored to GNSS, so they are not biased."""
 
     def __post_init__(self) -> None:
         for name in ("offboard_loss_s", "offboard_min_rate_hz", "guided_timeout_s", "land_speed_mps",
@@ -520,7 +524,7 @@ class AutopilotLogic:
             if self._sp is None:
                 return VehicleCommand(velocity_ned_mps=np.zeros(3), motors_off=False)
             vel, yaw, yaw_rate = self._sp
-            return VehicleCommand(velocity_ned_mps=self._clip(vel), yaw_rad=yaw, yaw_rate_rps=yaw_rate, motors_off=False)
+            return VehicleCommand(velocity_ned_mps=self._flown(vel, view), yaw_rad=yaw, yaw_rate_rps=yaw_rate, motors_off=False)
         if mode is FlightMode.TAKEOFF:
             alt = self._takeoff_alt_m or cfg.default_takeoff_alt_m
             if -view.position_ned_m[2] >= alt - 0.05:
@@ -562,7 +566,14 @@ class AutopilotLogic:
             return VehicleCommand(position_ned_m=hold, motors_off=False)
         self._hold_pos = None
         vel, yaw, yaw_rate = self._sp
-        return VehicleCommand(velocity_ned_mps=self._clip(vel), yaw_rad=yaw, yaw_rate_rps=yaw_rate, motors_off=False)
+        return VehicleCommand(velocity_ned_mps=self._flown(vel, view), yaw_rad=yaw, yaw_rate_rps=yaw_rate, motors_off=False)
+
+    def _flown(self, vel: np.ndarray, view: VehicleView) -> np.ndarray:
+        """The velocity a setpoint becomes in the truth: clipped, and in the air off by the estimate's bias."""
+        if view.on_ground:
+            return self._clip(vel)
+        b = self.cfg.velocity_estimate_bias_mps
+        return self._clip(vel) + np.array([b[0], b[1], 0.0])
 
     def _land(self, view: VehicleView, mode: FlightMode) -> VehicleCommand:
         cfg = self.cfg

@@ -52,6 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ffc-every-s", type=float, default=0.0, help="simulate the Boson's flat-field correction: freeze "
                    "the image for --ffc-s every this many simulated seconds (default 0: never)")
     p.add_argument("--ffc-s", type=float, default=0.5)
+    p.add_argument("--attitude-bias-deg", metavar="ROLL,PITCH",
+                   help="the roll and pitch the autopilot reports are off the truth by this much, in degrees (default: "
+                        "a random offset of at most 0.3 deg; PX4 v1.15 SIH was measured 1-4 deg off)")
+    p.add_argument("--velocity-bias", default="0,0", metavar="N,E",
+                   help="the autopilot's velocity estimate is off by this, m/s: it flies velocity setpoints this much "
+                        "off in the truth (PX4 v1.15 SIH: 0.2-0.3 m/s measured)")
     p.add_argument("--truth-log", help="write the true state at 10 Hz as JSON lines to this file")
     p.add_argument("--radar-pty", action="store_true", help="emulate a TI IWR6843 data port on a pseudo-terminal")
     p.add_argument("--drop-link-below-m", type=float, help="inject a MAVLink outage once descending below this height")
@@ -78,7 +84,9 @@ def main(argv: list[str]) -> int:
             start_yaw_rad=math.radians(a.start_yaw_deg), heading_deg=a.heading_deg, wind_mps=_pair(a.wind, "--wind"),
             gust_std_mps=a.gust_std, truth_log=a.truth_log, radar_pty=a.radar_pty, drop_link_below_m=a.drop_link_below_m,
             drop_link_for_s=a.drop_link_for_s, max_duration_s=a.duration, ffc_every_s=a.ffc_every_s, ffc_s=a.ffc_s,
-            fc=FcConfig(loss_action=LossAction(a.loss_action), prearm_s=a.prearm_s))
+            attitude_bias_deg=None if a.attitude_bias_deg is None else _pair(a.attitude_bias_deg, "--attitude-bias-deg"),
+            fc=FcConfig(loss_action=LossAction(a.loss_action), prearm_s=a.prearm_s,
+                        velocity_estimate_bias_mps=_pair(a.velocity_bias, "--velocity-bias")))
     except ValueError as exc:
         print(f"tland sim-fc: {exc}", file=sys.stderr)
         return 2

@@ -85,6 +85,8 @@ class SimFcConfig:
     ffc_s: float = 0.5
     drop_link_below_m: float | None = None
     drop_link_for_s: float = math.inf
+    attitude_bias_deg: tuple[float, float] | None = None
+    """Roll and pitch offset of the reported attitude (None: random, at most AttitudeConfig's 0.3 deg)."""
     wind_mps: tuple[float, float] = (0.0, 0.0)
     gust_std_mps: float = 0.0
     fc: FcConfig = field(default_factory=FcConfig)
@@ -151,6 +153,8 @@ class FcServer:
         self._imu_samples: list = [None, None]
         self._statustext_id = 0
         self.att = AutopilotAttitude(AttitudeConfig(), rng)
+        if cfg.attitude_bias_deg is not None:
+            self.att.roll_bias_rad, self.att.pitch_bias_rad = (math.radians(v) for v in cfg.attitude_bias_deg)
         self.radar = RadarAltimeter(RadarConfig(dropout_probability=0.0), rng)
         self._pos_noise_rng = np.random.default_rng(cfg.seed + 2)
         self.truth = self.vehicle.truth()

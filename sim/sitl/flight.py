@@ -81,6 +81,8 @@ class FlightSpec:
     gnss_offset_north_east_m: tuple[float, float] = (20.0, 0.0)
     onboard_args: tuple[str, ...] = ()
     params: dict[str, float] = field(default_factory=dict)
+    sim_fc_args: tuple[str, ...] = ()
+    """Extra ``tland sim-fc`` options for the sim-fc backends (e.g. its estimate errors)."""
     timeout_s: float = 300.0
     """Wall seconds for the whole flight."""
     observe_after_exit_s: float = SETTLE_AFTER_EXIT_S
@@ -244,6 +246,7 @@ class Flight:
                "--speed", f"{s.speed:g}", "--pad-id", "pad-01", "--zenoh-connect", self.pad.zenoh_endpoint,
                "--truth-log", str(self.truth_path), f"--start={x:.3f},{y:.3f}", f"--start-yaw-deg={s.start_yaw_deg:g}",
                f"--wind={wind[0]:.3f},{wind[1]:.3f}"]
+        cmd += list(s.sim_fc_args)
         if s.cut_link_below_m is not None:
             cmd += ["--drop-link-below-m", f"{s.cut_link_below_m:g}", "--drop-link-for-s", f"{s.cut_link_for_s:g}"]
         self.fc = Proc("sim-fc", cmd, self.dir)

@@ -107,3 +107,20 @@ def test_a_camera_that_dies_mid_approach_ends_in_a_commanded_hold_below_the_ceil
     after = r["truth_after_exit"]
     assert after["armed"] and after["mode"] == "BRAKE" and after["max_height_m"] <= ceiling_m + 0.5, explain(r)
     assert not r["landed"], explain(r)
+
+
+# PX4 v1.15 SIH's own estimate, measured against its ground truth (tland onboard --log-fixes with
+# the PX4 bridge's frames.jsonl): roll and pitch 1-4 deg off, horizontal velocity 0.2-0.3 m/s off
+# for seconds at a time. sim-fc models both, so the flight that exposes them runs in every suite.
+PX4_SIH_ESTIMATE_ERRORS = ("--attitude-bias-deg=2.5,-1.5", "--velocity-bias=0.25,-0.15")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["own"])
+def test_landing_with_the_autopilots_estimate_off_by_what_px4_sih_showed(flight, mode):
+    # the centring loop learns the velocity bias (without it the P loop hovers bias/kp ~15 cm off and
+    # the plate leaves the 0.8 m footprint); the attitude offset costs h * tan(2.9 deg), ~1.5 cm at 0.3 m
+    r = flight(autopilot="sim-fc-px4", mode=mode, sim_fc_args=PX4_SIH_ESTIMATE_ERRORS)
+    assert r["exit_code"] == 0 and r["landed"], explain(r)
+    assert r["touchdown_error_m"] is not None and r["touchdown_error_m"] <= 0.08, explain(r)
+    assert r["pad_session_released"], explain(r)
