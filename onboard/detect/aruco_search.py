@@ -20,7 +20,13 @@ from protocol.messages import Marker, Polarity
 
 
 EDGE_PAD_PX = 6
-"""Replicated pixels added on each side where a crop meets the frame edge."""
+"""Replicated pixels added on each side where a crop meets the frame edge, at the resolution the
+search runs at (a crop that is decimated by n gets n times as many)."""
+
+
+def decimation(edge_px: int, max_crop_px: int) -> int:
+    """The integer factor a crop of this edge is decimated by before the search (1: none)."""
+    return max(2, int(round(edge_px / max_crop_px))) if edge_px > 1.5 * max_crop_px else 1
 
 
 def side_lengths(pts: np.ndarray) -> np.ndarray:
@@ -91,8 +97,11 @@ class ArucoSearch:
             crop = img[by0:by1, bx0:bx1].astype(np.float32)
             # a crop cut by the frame edge: repeat the edge pixels, so a marker close to the edge
             # keeps OpenCV's distance to the border and its outer edge a bright side to refine on
-            pl, pt = (EDGE_PAD_PX if bx0 == 0 else 0), (EDGE_PAD_PX if by0 == 0 else 0)
-            pr, pb = (EDGE_PAD_PX if bx1 == W else 0), (EDGE_PAD_PX if by1 == H else 0)
+            # (in the decimated crop too: a plate filling a third of the frame, 15 cm at 0.6 m
+            # behind a 32 deg lens, was missed when its margin ended a few pixels from the edge)
+            ep = EDGE_PAD_PX * decimation(max(bx1 - bx0, by1 - by0), c.aruco_max_crop_px)
+            pl, pt = (ep if bx0 == 0 else 0), (ep if by0 == 0 else 0)
+            pr, pb = (ep if bx1 == W else 0), (ep if by1 == H else 0)
             if pl or pt or pr or pb:
                 crop = cv2.copyMakeBorder(crop, pt, pb, pl, pr, cv2.BORDER_REPLICATE)
             crops.append((crop, bx0 - pl, by0 - pt))
@@ -129,7 +138,7 @@ class ArucoSearch:
             img = cv2.resize(u8, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
         elif edge > 1.5 * max_crop:
             # an integer decimation: OpenCV's area resize has a fast path for it (about 30x faster)
-            n = max(2, int(round(edge / max_crop)))
+            n = decimation(edge, max_crop)
             hh, ww = (crop.shape[0] // n) * n, (crop.shape[1] // n) * n
             scale = 1.0 / n
             img = cv2.resize(u8[:hh, :ww], (ww // n, hh // n), interpolation=cv2.INTER_AREA)

@@ -163,17 +163,35 @@ def test_edge_refinement_beats_opencv_corner_refinement(camera, pad, renderer, t
     assert errs[True] < 0.5 * errs[False], errs
 
 
-def test_a_sharp_plate_the_fast_aruco_search_misses_is_found_by_the_fallback(camera, pad, temps):
-    """Issue 16: a fully visible, sharp plate at 0.84 m that the single-scale search on the
-    decimated crop misses; the fallback (a larger crop) reads it."""
+def test_a_sharp_plate_near_the_frame_edge_is_read_by_the_fast_search(camera, pad, temps):
+    """Issue 16: a fully visible, sharp plate at 0.84 m close to the bottom edge, once missed by
+    the single-scale search on the decimated crop: the crop's replicated edge was 6 px before the
+    decimation, too little after it; it is now 6 px at the search's resolution."""
     h_m = 0.84
     p = VehiclePose(x_m=-0.072, y_m=-0.019, z_m=-h_m, yaw_rad=3.1066860685499065)
     frame = ThermalRenderer(camera, pad, RenderConfig(psf_sigma_px=0.3), seed=5).render(p, temps, BACKGROUND_C)
-    fast_only = PadDetector(camera, pad, DetectorConfig(aruco_fallback_window_px=())).detect(frame, h_m, 0.0, 0.0)
-    assert not fast_only.aruco_found  # the case: if the fast search learns to read it, pick another
-    det = PadDetector(camera, pad)
+    det = PadDetector(camera, pad, DetectorConfig(aruco_fallback_window_px=()))
     out = det.detect(frame, h_m, 0.0, 0.0)
     assert out.ok and out.aruco_found, out.reason
-    assert det._aruco.n_fallback_found == 1
+    err = np.hypot(*(true_pixels(camera, out, p) - out.image_points_px).T)
+    assert np.all(err < 0.4), err
+
+
+def test_the_fallback_reads_a_plate_the_fast_search_misses(camera, pad, renderer, temps):
+    """When the fast search finds nothing on a plate that should hold a readable marker, the
+    fallback (more scales, a larger crop) runs on it (here the fast search is made to miss)."""
+    h_m = 0.84
+    p = pose(h_m, x_m=0.0, y_m=0.0, roll_deg=0.0, pitch_deg=0.0)
+    frame = renderer.render(p, temps, BACKGROUND_C)
+    det = PadDetector(camera, pad)
+
+    class Blind:
+        def detectMarkers(self, img):  # noqa: N802 - OpenCV's name
+            return (), None, ()
+
+    det._aruco._detector = Blind()
+    out = det.detect(frame, h_m, 0.0, 0.0)
+    assert out.ok and out.aruco_found, out.reason
+    assert det._aruco.n_fallback == 1 and det._aruco.n_fallback_found == 1
     err = np.hypot(*(true_pixels(camera, out, p) - out.image_points_px).T)
     assert np.all(err < 0.4), err
