@@ -43,7 +43,6 @@ enforces the access control for every role: ``protocol/zenoh_examples/`` (``rout
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Sequence
 from pathlib import Path
@@ -54,26 +53,20 @@ from pad_service.errors import ConfigError, SessionRefused
 from pad_service.service import PadService
 from protocol import keys
 from protocol.messages import ErrorReply, PadStatus, PhaseHint, PlantState, SessionAction, SessionRelease, SessionReply
+from protocol.zenoh_config import ZenohConfigError, ZenohSettings
 
 log = logging.getLogger("tland.pad.zenoh")
 
 
 def zenoh_config(*, mode: str = "peer", listen: Sequence[str] = (), connect: Sequence[str] = (),
                  config_file: Path | None = None, multicast: bool = False) -> zenoh.Config:
-    """A zenoh config: the optional file first, then mode, endpoints and scouting on top."""
+    """A zenoh config: the optional file first, then mode, endpoints and scouting on top
+    (:mod:`protocol.zenoh_config`, shared with the vehicle and the registry)."""
     try:
-        cfg = zenoh.Config.from_file(str(config_file)) if config_file else zenoh.Config()
-    except Exception as exc:  # zenoh raises ZError; its type is not public in every build
-        raise ConfigError(str(config_file), "", f"is not a valid zenoh config: {exc}") from exc
-    cfg.insert_json5("mode", json.dumps(mode))
-    if listen:
-        cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    if connect:
-        cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    cfg.insert_json5("scouting/multicast/enabled", "true" if multicast else "false")
-    return cfg
-
-
+        return ZenohSettings(mode=mode, listen=tuple(listen), connect=tuple(connect), config_file=config_file,
+                             multicast_scouting=multicast, where="zenoh").to_config(zenoh.Config)
+    except ZenohConfigError as exc:
+        raise ConfigError("zenoh", "", str(exc)) from exc
 
 
 def _payload(query: zenoh.Query) -> bytes | None:
