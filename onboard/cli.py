@@ -1,6 +1,6 @@
 """``tland onboard``: the landing system on the companion computer next to the flight controller.
 
-    tland onboard --mavlink URL --camera SPEC --radar DEV|mavlink --pad ID --zenoh-connect EP [--mission ...]
+    tland onboard --mavlink URL --camera SPEC --radar DEV|mavlink --pad ID --zenoh-connect EP|--zenoh-config FILE [--mission ...]
     tland onboard check --mavlink URL [--mode own|autopilot] [--timeout S]     (onboard.check)
 
 Everything given on the command line is checked here, before anything is opened or connected:
@@ -27,9 +27,9 @@ from pathlib import Path
 from onboard.check import HelpFormatter as _Formatter
 from onboard.link.modes import Autopilot
 from onboard.mission import DEFAULT_MAVLINK_URL, ExitAction, FlyMode, Mission, OnboardApp, OnboardConfig, PadLostPolicy
+from protocol.zenoh_config import ENDPOINT as ZENOH_ENDPOINT
 
 EXIT_BAD_INPUT = 2
-_ZENOH_ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws|unixsock-stream|unixpipe|serial|vsock)/\S+$")
 
 
 def _number(kind: str, *, minimum: float, inclusive: bool = True):
@@ -62,6 +62,9 @@ examples:
   the simulated flight controller (tland sim-fc --mavlink udpin:127.0.0.1:14560):
     tland onboard --mavlink udpout:127.0.0.1:14560 --camera sim:uav-01 --radar mavlink \\
         --pad pad-01 --zenoh-connect tcp/127.0.0.1:7447 --key KEYS/uav-01.key --trust KEYS/trust.toml --mission takeoff-land
+  a fleet with a Zenoh router over mutual TLS (protocol/zenoh_examples/vehicle-01.json5, its key and certificate beside it):
+    tland onboard --mavlink udpin:0.0.0.0:14540 --camera v4l2:/dev/video0 --radar /dev/ttyACM1 --pad pad-01 \\
+        --vehicle-id vehicle-01 --zenoh-config vehicle-01.json5 --key vehicle-01.key --trust trust.toml --mission land
   check the autopilot's parameters first (read-only):
     tland onboard check --mavlink tcp:127.0.0.1:5762 --mode autopilot
 
@@ -132,6 +135,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-listen", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint this process listens on, repeatable (default: tcp/127.0.0.1:0, an "
                         "ephemeral loopback port)")
+    p.add_argument("--zenoh-config", metavar="FILE",
+                   help="zenoh JSON5 file to join a fleet's router over mutual TLS with its role-scoped access control "
+                        "(protocol/zenoh_examples/vehicle-01.json5: client mode, this vehicle's certificate with CN = "
+                        "--vehicle-id, the router's address); its mode stays, --zenoh-connect/--zenoh-listen replace "
+                        "its endpoints (default: none, a peer with the endpoints above)")
     p.add_argument("--key", metavar="FILE",
                    help="this vehicle's private key, which signs its session requests, renewals, releases and phase "
                         "hints (tland keys new --role vehicle --id ID; its certificate FILE.cert beside it); required, "
@@ -242,10 +250,19 @@ def validate_args(a: argparse.Namespace) -> list[str]:
             problems.append(str(exc))
     for opt, endpoints in (("--zenoh-connect", a.zenoh_connect), ("--zenoh-listen", a.zenoh_listen)):
         for ep in endpoints:
-            if not _ZENOH_ENDPOINT.match(ep):
+            if not ZENOH_ENDPOINT.match(ep):
                 hint = ep.replace("://", "/") if "://" in ep else f"tcp/{ep}"
                 problems.append(f"{opt} {ep!r}: a Zenoh endpoint is PROTOCOL/ADDRESS, e.g. {hint}")
-    if not a.zenoh_connect and not a.zenoh_listen:
+    if a.zenoh_config and not Path(a.zenoh_config).is_file():
+        problems.append(f"--zenoh-config: file {a.zenoh_config} does not exist")
+    elif a.zenoh_config and not any(p.startswith("--zenoh-") for p in problems):
+        from onboard.pad import PadLinkError, zenoh_config
+
+        try:  # the file read and its certificates found now; nothing is connected
+            zenoh_config(mode=None, connect=a.zenoh_connect, listen=a.zenoh_listen, config_file=a.zenoh_config)
+        except PadLinkError as exc:
+            problems.append(f"--zenoh-config: {exc}")
+    elif not a.zenoh_config and not a.zenoh_connect and not a.zenoh_listen:
         problems.append("no --zenoh-connect: tland reaches the pad over Zenoh (multicast scouting is off), so it needs "
                         "the pad service's endpoint, e.g. --zenoh-connect tcp/127.0.0.1:7447 (tland pad's default) or "
                         "the pad's address on the link, tcp/PAD_IP:7447")
@@ -285,7 +302,8 @@ def config_from_args(a: argparse.Namespace) -> OnboardConfig:
     return OnboardConfig(
         mavlink_url=a.mavlink, camera=a.camera, radar=a.radar, radar_cli=a.radar_cli, radar_cfg=a.radar_cfg, pad_id=a.pad, vehicle_id=a.vehicle_id,
         fly_mode=FlyMode(a.mode), mission=Mission(a.mission), autopilot=Autopilot(a.autopilot) if a.autopilot else None,
-        zenoh_connect=tuple(a.zenoh_connect), zenoh_listen=tuple(a.zenoh_listen or ["tcp/127.0.0.1:0"]), fleet_key=key, speed=a.speed,
+        zenoh_connect=tuple(a.zenoh_connect), zenoh_listen=tuple(a.zenoh_listen or ([] if a.zenoh_config else ["tcp/127.0.0.1:0"])),
+        zenoh_config_file=a.zenoh_config, fleet_key=key, speed=a.speed,
         takeoff_height_m=a.takeoff_height, search_height_m=a.search_height, hover_s=a.hover_s, max_height_m=a.max_height, on_exit=ExitAction(a.on_exit), ready_timeout_s=a.ready_timeout,
         status_max_age_s=a.status_max_age, camera_file=a.camera_model, vision_position=a.vision_position, log_fixes=a.log_fixes,
         status_line=not a.no_status_line, on_pad_lost=PadLostPolicy(a.on_pad_lost), divert_after_s=a.divert_after,

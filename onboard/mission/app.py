@@ -32,6 +32,16 @@ EXIT_CODES = {Outcome.LANDED: 0, Outcome.DIVERT: 3}
 SIGNAL_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 
 
+def open_zenoh(cfg: OnboardConfig):
+    """The mission's Zenoh session: a peer on the configured endpoints, or, with
+    ``zenoh_config_file`` (``--zenoh-config``), the file's mode and certificates with those
+    endpoints on top. Raises :class:`onboard.pad.PadLinkError`."""
+    from onboard.pad import open_session
+
+    return open_session(mode=None if cfg.zenoh_config_file else "peer", connect=cfg.zenoh_connect,
+                        listen=cfg.zenoh_listen, config_file=cfg.zenoh_config_file)
+
+
 class OnboardApp(MissionSequence, RealtimeLoops):
     def __init__(self, cfg: OnboardConfig, *, out: TextIO = sys.stdout, err: TextIO = sys.stderr) -> None:
         self.cfg = cfg
@@ -97,14 +107,14 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         from onboard.camera.sources import open_source
         from onboard.estimate.ekf import Ekf, EkfConfig
         from onboard.guidance import Guidance, GuidanceConfig
-        from onboard.pad import PadClient, open_session
+        from onboard.pad import PadClient
         from onboard.perception import Perception
         from protocol.keys import vehicle_state
 
         cfg = self.cfg
         camera = CameraModel.from_json(cfg.camera_file) if cfg.camera_file else boson640()
         self.camera_model = camera
-        self._zenoh = open_session(mode="peer", connect=cfg.zenoh_connect, listen=cfg.zenoh_listen)
+        self._zenoh = open_zenoh(cfg)
         # local parts first: the link's URL and port, the camera, the radar
         self.link = MavLink(cfg.mavlink_url, clock=self.clock, autopilot=cfg.autopilot)
         self.source = open_source(cfg.camera, clock=self.clock, zenoh_session=self._zenoh,

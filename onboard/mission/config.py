@@ -77,6 +77,10 @@ class OnboardConfig:
     zenoh_connect: tuple[str, ...] = ()
     zenoh_listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     """Listening (even on an ephemeral loopback port) lets Zenoh gossip connect peers that share the pad."""
+    zenoh_config_file: str | None = None
+    """A zenoh JSON5 file to start from (a fleet router's mTLS client config,
+    protocol/zenoh_examples/vehicle-01.json5): its mode stays, the endpoints above (when given)
+    replace its own; None: a peer with the endpoints above only."""
     fleet_key: bytes = b""
     speed: float = 1.0
     takeoff_height_m: float = 15.0

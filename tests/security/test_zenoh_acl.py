@@ -463,3 +463,111 @@ def test_a_real_pad_and_registry_work_through_the_router(acl_router, tmp_path):
         net.close()
         reg.stop()
         pad.stop()
+
+
+# -- the vehicle: tland onboard --zenoh-config ----------------------------------------------
+
+def _onboard_zenoh(*argv: str):
+    """What ``tland onboard ARGV`` opens its Zenoh session with: the arguments checked as the CLI
+    checks them, then the mission's own opener (onboard.mission.app.open_zenoh)."""
+    from onboard.cli import build_parser, config_from_args, validate_args
+    from onboard.mission.app import open_zenoh
+
+    a = build_parser().parse_args(["--mavlink", "udpin:127.0.0.1:0", "--vehicle-id", "vehicle-01", *argv])
+    problems = [p for p in validate_args(a) if p.startswith("--zenoh")]
+    assert not problems, problems
+    return open_zenoh(config_from_args(a))
+
+
+@pytest.fixture(scope="module")
+def pad_behind_router(acl_router, tmp_path_factory):
+    """``tland pad --sim`` as pad-01, a client of the fleet's router with pad-01.json5."""
+    tmp = tmp_path_factory.mktemp("pad-behind-router")
+    f = tmp / "pad-01.json5"
+    f.write_text(absolute_paths((EXAMPLES / "pad-01.json5").read_text(), acl_router.d))
+    pad = start_sim_pad(tmp, pad_id=P1, time_scale=50.0, extra_args=[
+        "--zenoh-mode", "client", "--zenoh-connect", acl_router.endpoint, "--zenoh-config", str(f),
+        "--firmware-port", "/dev/nonexistent"])
+    try:
+        yield pad
+    finally:
+        pad.stop()
+
+
+def test_tland_onboard_reaches_a_pad_through_the_router_with_the_vehicle_example(acl_router, pad_behind_router, tmp_path):
+    """The vehicle's side of ``tland onboard --zenoh-config vehicle-01.json5 --zenoh-connect
+    ROUTER``: over mutual TLS and the router's access control it gets pad-01's signed info,
+    a landing session the pad then reports as vehicle-01's, and releases it."""
+    from onboard.pad import PadClient
+    from protocol.messages import Intent
+
+    f = tmp_path / "vehicle-01.json5"
+    f.write_text(absolute_paths((EXAMPLES / "vehicle-01.json5").read_text(), acl_router.d))
+    s = _onboard_zenoh("--zenoh-config", str(f), "--zenoh-connect", acl_router.endpoint)
+    c = PadClient(s, pad_id=P1, vehicle_id="vehicle-01", credentials=pad_behind_router.vehicle("vehicle-01"))
+    try:
+        assert len(list(s.info.routers_zid())) == 1 and not list(s.info.peers_zid())  # a client of the router
+        info = c.fetch_info()
+        assert info.pad_id == P1 and len(info.blob_markers()) == 3
+        c.start()
+        grant = c.reserve(Intent.LANDING)
+        assert grant.session_id and grant.lease_s > 0
+        wait_for(lambda: (st := c.status()[0]) is not None and st.session is not None
+                 and st.session.vehicle_id == "vehicle-01", SEEN_TIMEOUT_S, "pad-01's status naming vehicle-01's session")
+        c.release()
+        wait_for(lambda: c.status()[0].session is None, SEEN_TIMEOUT_S, "pad-01's status after the release")
+        assert c.refusals.total == 0
+    finally:
+        c.close()
+        s.close()
+
+
+def test_a_vehicle_certificate_the_fleet_ca_did_not_sign_opens_no_session(acl_router, pad_behind_router, tmp_path):
+    """The same vehicle-01.json5 with a key and certificate (CN vehicle-01) from another CA: the
+    router refuses the link, so the vehicle has no session and nothing reaches pad-01."""
+    from onboard.pad import PadLinkError
+
+    rogue = tmp_path / "rogue-ca"
+    rogue.mkdir()
+    make_pki(rogue, ["vehicle-01"])
+    f = tmp_path / "vehicle-01.json5"
+    f.write_text(absolute_paths((EXAMPLES / "vehicle-01.json5").read_text(), acl_router.d, {
+        "vehicle-01-key.pem": str(rogue / "vehicle-01-key.pem"), "vehicle-01-cert.pem": str(rogue / "vehicle-01-cert.pem")}))
+    t0 = time.monotonic()
+    with pytest.raises(PadLinkError, match=r"cannot open zenoh session .*vehicle-01\.json5") as refused:
+        _onboard_zenoh("--zenoh-config", str(f), "--zenoh-connect", acl_router.endpoint)
+    record("zenoh mTLS: vehicle with a certificate from another CA opens a session", 1, 0)
+    print(f"\nrogue vehicle refused in {time.monotonic() - t0:.1f} s: {refused.value}")
+    # the fleet's own vehicle-01 still gets through at the same moment: the refusal is the certificate's
+    good = tmp_path / "good.json5"
+    good.write_text(absolute_paths((EXAMPLES / "vehicle-01.json5").read_text(), acl_router.d))
+    s = _onboard_zenoh("--zenoh-config", str(good), "--zenoh-connect", acl_router.endpoint)
+    try:
+        assert [ok for ok, _ in gather(s, keys.pad_info(P1))] == ["ok"]
+    finally:
+        s.close()
+
+
+def test_tland_onboard_names_the_zenoh_config_file_and_what_is_wrong(tmp_path):
+    from onboard.cli import build_parser, validate_args
+
+    def problems(*argv: str) -> list[str]:
+        a = build_parser().parse_args(["--mavlink", "udpin:127.0.0.1:0", *argv])
+        return [p for p in validate_args(a) if "zenoh" in p]
+
+    assert problems("--zenoh-config", str(tmp_path / "nope.json5")) == [
+        f"--zenoh-config: file {tmp_path / 'nope.json5'} does not exist"]
+    broken = tmp_path / "broken.json5"
+    broken.write_text('{ mode: "client", connect: { endpoints: [')
+    [p] = problems("--zenoh-config", str(broken))
+    assert p.startswith(f"--zenoh-config: {broken}: not a valid zenoh config")
+    router_mode = tmp_path / "router.json5"
+    router_mode.write_text('{ mode: "router" }')
+    assert problems("--zenoh-config", str(router_mode)) == [
+        f"--zenoh-config: {router_mode}: mode \"router\" is not one of a vehicle's (peer, client)"]
+    no_certs = tmp_path / "vehicle-01.json5"
+    no_certs.write_text((EXAMPLES / "vehicle-01.json5").read_text())  # relative paths, no ca.pem here
+    [p] = problems("--zenoh-config", str(no_certs), "--zenoh-connect", "tls/127.0.0.1:7447")
+    assert p.startswith(f"--zenoh-config: {no_certs}: transport/link/tls/root_ca_certificate 'ca.pem' does not exist")
+    assert problems("--zenoh-config", str(no_certs), "--zenoh-connect", "127.0.0.1:7447") == [
+        "--zenoh-connect '127.0.0.1:7447': a Zenoh endpoint is PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447"]
