@@ -13,6 +13,13 @@ sensor readings the onboard computer would get:
                  blob-sized decoys just off the pad) over textured ground (1 K, 1.5-10 m wavelengths)
     aruco-range  a climb for each ArUco plate alone, 10/15/20/25 cm (Table 1); one sub-recording each
     ffc          hover at 3 m; the camera freezes for 0.5 s (flat-field correction) twice
+    descent      a landing without a takeoff: from 20 m straight down at 1 m/s to 0.4 m (issue 16)
+    takeover     a take-over at 12 m, 1.5 m off the pad: drift over it while descending at 1 m/s
+                 to 0.4 m (issue 16)
+
+Outside ``SCENARIO_NAMES``: :func:`matrix_descent` (the perception matrix of issue 16, one
+descent per lens x polarity x pad cell), :func:`alt_pad_info` (a second pad geometry) and
+:func:`with_polarity`.
 
 Sensor noise model (stated, seeded; :class:`SensorNoiseModel`):
     roll/pitch bias   0.3 deg in a random direction, constant per run (accelerometer offsets)
@@ -231,22 +238,108 @@ def make_scenario(name: str, seed: int = 0, pad_info: PadInfo | None = None, aru
                         trajectory=_climb(0.8, top, 10.0 * top - 1.0, ph), pad_info=aruco_only_pad(aruco_size_m),
                         description=f"climb over a {aruco_size_m * 100:.0f} cm ArUco plate alone (paper Table 1)",
                         detector_overrides={"aruco_only_below_m": 60.0, "blobs_only_above_m": 70.0})
+    if name == "descent":
+        return Scenario(name=name, duration_s=DESCENT_S, trajectory=_descent(20.0, (0.05, -0.04), ph), pad_info=pad,
+                        description="descent from 20 m at 1 m/s to 0.4 m, no takeoff before it")
+    if name == "takeover":
+        start = (1.5 * math.cos(ph), 1.5 * math.sin(ph))
+        return Scenario(name=name, duration_s=TAKEOVER_S, trajectory=_descent(12.0, start, ph), pad_info=pad,
+                        description="take-over at 12 m, 1.5 m off the pad, drifting over it while descending at 1 m/s")
     raise KeyError(name)
 
 
-SCENARIO_NAMES = ("hover", "step", "circle", "range", "clutter", "aruco-range", "ffc")
+SCENARIO_NAMES = ("hover", "step", "circle", "range", "clutter", "aruco-range", "ffc", "descent", "takeover")
+
+DESCENT_RATE_MPS = 1.0
+"""The paper's approach speed (section 4.5)."""
+DESCENT_END_M = 0.4
+DESCENT_S = (20.0 - DESCENT_END_M) / DESCENT_RATE_MPS + 2.0
+TAKEOVER_S = (12.0 - DESCENT_END_M) / DESCENT_RATE_MPS + 2.0
+
+
+def _descent(h0: float, start_xy: tuple[float, float], ph: float) -> Callable[[float], VehiclePose]:
+    """From ``h0`` straight down at 1 m/s to 0.4 m (then a hover); the horizontal offset
+    ``start_xy`` decays as the vehicle centres itself (time constant 4 s), with a small wander."""
+    def f(t: float) -> VehiclePose:
+        h = max(DESCENT_END_M, h0 - DESCENT_RATE_MPS * t)
+        r, p = _wobble(t, ph, math.radians(1.5))
+        k = math.exp(-t / 4.0)
+        wander = 0.01 + 0.005 * h
+        return VehiclePose(x_m=k * start_xy[0] + wander * math.sin(0.4 * t + ph),
+                           y_m=k * start_xy[1] + wander * math.cos(0.3 * t), z_m=-h, roll_rad=r, pitch_rad=p,
+                           yaw_rad=math.atan2(math.sin(0.05 * t + ph), math.cos(0.05 * t + ph)))
+    return f
+
+
+def matrix_descent(pad: PadInfo, lever_arm_m: np.ndarray | tuple[float, float, float], seed: int = 0,
+                   n_frames: int = 300, h0_m: float = 20.0, h1_m: float = 0.4) -> Scenario:
+    """One cell of the perception matrix: a descent from ``h0_m`` to ``h1_m`` with heights spaced
+    evenly in log(h) (as many frames between 1 and 2 m as between 10 and 20 m) and yaw through a
+    full turn. The camera looks at the pad's centre from high up and at the ArUco plate below
+    2.5 m (blended up to 5 m), so the plate is in view close to the pad whatever the lens and the
+    lever arm; it wanders off that aim point by 3 % of the height."""
+    rng = np.random.default_rng([seed, 17])
+    ph = float(rng.uniform(0, 2 * math.pi))
+    duration_s = n_frames / RATE_HZ
+    plate = pad.aruco_markers()
+    plate_xy = np.array([plate[0].x_m, plate[0].y_m]) if plate else np.zeros(2)
+    centre_xy = np.mean([[m.x_m, m.y_m] for m in pad.markers], axis=0)
+    lever = np.asarray(lever_arm_m, dtype=float)[:2]
+
+    def f(t: float) -> VehiclePose:
+        u = min(1.0, t / max(duration_s - 1.0 / RATE_HZ, 1e-9))
+        h = h0_m * (h1_m / h0_m) ** u
+        yaw = ph + 2 * math.pi * u
+        w = float(np.clip((5.0 - h) / 2.5, 0.0, 1.0))
+        aim = w * plate_xy + (1 - w) * centre_xy
+        aim = aim + 0.03 * h * np.array([math.sin(1.3 * t + ph), math.cos(0.9 * t)])
+        c, s = math.cos(yaw), math.sin(yaw)
+        body = aim - np.array([c * lever[0] - s * lever[1], s * lever[0] + c * lever[1]])
+        r, p = _wobble(t, ph, math.radians(1.5))
+        return VehiclePose(x_m=float(body[0]), y_m=float(body[1]), z_m=-h, roll_rad=r, pitch_rad=p,
+                           yaw_rad=math.atan2(s, c))
+
+    return Scenario(name="matrix", duration_s=duration_s, trajectory=f, pad_info=pad,
+                    description=f"descent {h0_m:g} -> {h1_m:g} m (log-spaced), yaw through 360 deg")
+
+
+def with_polarity(pad: PadInfo, polarity: Polarity) -> PadInfo:
+    """The same pad with every marker of the given polarity (cold: faces below the ground)."""
+    return pad.model_copy(update={"markers": [m.model_copy(update={"polarity": polarity}) for m in pad.markers],
+                                  "pad_id": f"{pad.pad_id}-{polarity.value.lower()}"})
+
+
+def alt_pad_info(polarity: Polarity = Polarity.HOT) -> PadInfo:
+    """A second geometry: a 15 cm ArUco plate (DICT_4X4_50 id 7) near the middle and three 5 cm
+    blobs at other places than the paper's, none of the distances centre -> blob alike."""
+    return PadInfo(pad_id="pad-alt", name="tland pad, 15 cm plate", site=Site(lat_deg=0.0, lon_deg=0.0),
+                   markers=[Marker(marker_id=0, kind=MarkerKind.ARUCO, x_m=-0.05, y_m=0.05, size_m=0.15, margin_m=0.015,
+                                   aruco_dictionary="DICT_4X4_50", aruco_id=7, polarity=polarity),
+                            Marker(marker_id=1, kind=MarkerKind.BLOB, x_m=0.44, y_m=-0.30, size_m=0.05, polarity=polarity),
+                            Marker(marker_id=2, kind=MarkerKind.BLOB, x_m=0.22, y_m=0.44, size_m=0.05, polarity=polarity),
+                            Marker(marker_id=3, kind=MarkerKind.BLOB, x_m=-0.40, y_m=-0.44, size_m=0.05,
+                                   polarity=polarity)],
+                   notes="issue 16 matrix: another geometry (15 cm plate, 5 cm blobs elsewhere)")
 
 
 def marker_temps(pad: PadInfo, background_c: float = BACKGROUND_C, contrast_k: float = CONTRAST_K) -> dict[int, float]:
     return {m.marker_id: background_c + (contrast_k if m.polarity is Polarity.HOT else -contrast_k) for m in pad.markers}
 
 
+def attitude_bias_rad(seed: int, noise: SensorNoiseModel | None = None,
+                      rng: np.random.Generator | None = None) -> tuple[float, float]:
+    """The constant (roll, pitch) error of a run's attitude readings (the direction is seeded)."""
+    noise = noise or SensorNoiseModel()
+    rng = rng if rng is not None else np.random.default_rng([seed, 11])
+    bias_dir = rng.uniform(0, 2 * math.pi)
+    return noise.att_bias_rad * math.cos(bias_dir), noise.att_bias_rad * math.sin(bias_dir)
+
+
 def samples(scn: Scenario, seed: int = 0, noise: SensorNoiseModel | None = None) -> Iterator[Sample]:
     """Truth and sensor readings for every frame, deterministic for the seed."""
     noise = noise or SensorNoiseModel()
     rng = np.random.default_rng([seed, 11])
-    bias_dir = rng.uniform(0, 2 * math.pi)
-    b_roll, b_pitch = noise.att_bias_rad * math.cos(bias_dir), noise.att_bias_rad * math.sin(bias_dir)
+    b_roll, b_pitch = attitude_bias_rad(seed, noise, rng)
     for k in range(scn.n_frames):
         t = k / scn.rate_hz
         pose = scn.trajectory(t)

@@ -12,6 +12,12 @@ Each scenario (sim.scenarios) is rendered in memory and run through the onboard 
     clutter      the same with 12 hot spots around the pad
     aruco-range  maximum ArUco detection height per plate size beside paper Table 1
     ffc          frozen frames during flat-field correction give no measurement
+    pnp-bands    PnP's error against its own claimed sigma by height band (sim.experiments.pnp_bands)
+    matrix       lenses 32/50/95 deg (95 deg with k1 = -0.3) x hot/cold x two pad geometries, each a
+                 descent 20 -> 0.4 m with yaw through 360 deg: detection rate, wrong associations,
+                 IMU and PnP error per cell beside the targets (sim.experiments.matrix)
+    bias         the autopilot's roll/pitch error in short passes: descent from 20 m and take-over
+                 at 12 m with 0.2 and 0.5 deg, learning off and on (sim.experiments.bias)
 
 Horizontal error norms are the vision's own figures; z comes from the radar (fused with the
 pattern scale), so the 3-D norm is printed beside them.
@@ -52,7 +58,7 @@ WRONG_ASSOCIATION_PX = 4.0  # or a quarter of the smallest marker's image size, 
 PAPER_TABLE2 = {"pnp": PAPER.PAPER_TABLE2["PnP"], "imu": PAPER.PAPER_TABLE2["IMU"]}
 PAPER_CIRCLE = {"norm_mean_m": PAPER.PAPER_CIRCLE["pos_mean_m"], "norm_max_m": PAPER.PAPER_CIRCLE["pos_max_m"],
                 "yaw_mean_deg": PAPER.PAPER_CIRCLE["yaw_mean_deg"], "yaw_max_deg": PAPER.PAPER_CIRCLE["yaw_max_deg"]}
-EXPERIMENTS = ("hover", "step", "circle", "range", "clutter", "aruco-range", "ffc", "pnp-bands")
+EXPERIMENTS = ("hover", "step", "circle", "range", "clutter", "aruco-range", "ffc", "pnp-bands", "matrix", "bias")
 
 
 def _wrap(a: float) -> float:
@@ -321,21 +327,51 @@ def exp_ffc(camera: CameraModel, seed: int, out: Path | None) -> dict[str, Any]:
             "measurements_from_frozen": meas_frozen, "fresh_flagged": false_flag, "fresh_detection_rate": rate}
 
 
+def _matrix(seed: int, frames_per_cell: int) -> dict[str, Any]:
+    from sim.experiments.matrix import exp_matrix  # it runs its cells through run() above
+
+    if "true" in RENDER_CAMERA:
+        print("matrix: --calib-error does not apply (each cell has its own lens)")
+    saved = RENDER_CAMERA.pop("true", None)
+    try:
+        return exp_matrix(seed, frames_per_cell)
+    finally:
+        if saved is not None:
+            RENDER_CAMERA["true"] = saved
+
+
+def _bias(camera: CameraModel, seed: int, runs: int) -> dict[str, Any]:
+    from sim.experiments.bias import exp_bias
+
+    return exp_bias(camera, seed, runs)
+
+
 def perception_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="tland experiment perception",
                                  description="Open-loop perception experiments vs the paper (hover = Table 2, step = "
                                              "Fig. 10a, circle = Fig. 10b, range/clutter = detection range, aruco-range "
-                                             "= Table 1, ffc = frozen frames). Noise: " + SensorNoiseModel().describe())
-    ap.add_argument("--scenario", required=True, choices=EXPERIMENTS + ("all",))
+                                             "= Table 1, ffc = frozen frames) and beyond it (pnp-bands = PnP's error vs "
+                                             "its claimed sigma by height; matrix = lenses 32/50/95 deg (95 deg with "
+                                             "k1 = -0.3) x hot/cold polarity x the paper's pad and a 15 cm-plate pad, "
+                                             "descents 20 -> 0.4 m through a full yaw turn: detection, wrong "
+                                             "associations, IMU/PnP/yaw error per cell vs the targets (0 wrong, IMU "
+                                             "<= 1 cm below 2 m); bias = the attitude error in a descent from 20 m and "
+                                             "a take-over at 12 m, 0.2/0.5 deg, learning off/on: error at 8 m, 2 m and "
+                                             "touchdown, and why 8 m is hard). Noise: " + SensorNoiseModel().describe())
+    ap.add_argument("--scenario", required=True, choices=EXPERIMENTS + ("all",),
+                    help="which experiment; 'all' runs every one (matrix and bias take about a minute each)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--camera", type=Path, help="camera JSON (default Boson 640 8.7 mm)")
     ap.add_argument("--out", type=Path, default=None, help="directory for plots and metrics JSON")
-    ap.add_argument("--runs", type=int, default=1, help="range/clutter: independent runs (seeds seed, seed+1, ...)")
+    ap.add_argument("--runs", type=int, default=None,
+                    help="range/clutter (default 1), bias (default 3): independent runs (seeds seed, seed+1, ...)")
+    ap.add_argument("--frames", type=int, default=300, help="matrix: frames per cell (one descent each)")
     ap.add_argument("--calib-error", action="store_true",
                     help="render with a camera that differs from the calibration (f 0.3 %%, c 0.5 px, k1 0.005, "
                          "mounting 0.2 deg, one sigma, seeded): what a real calibration leaves")
     ap.add_argument("--no-attitude-bias", action="store_true",
-                    help="do not learn the autopilot's roll/pitch error from PnP near the pad (onboard.perception)")
+                    help="do not learn the autopilot's roll/pitch error from PnP (onboard.estimate.attitude_bias); "
+                         "the bias scenario runs both ways regardless")
     ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
     args = ap.parse_args(argv)
     try:
@@ -344,9 +380,10 @@ def perception_main(argv: list[str]) -> int:
         print(f"tland experiment perception: {exc}", file=sys.stderr)
         return 2
     table = {"hover": exp_hover, "step": exp_step, "circle": exp_circle,
-             "range": lambda c, s, o: exp_range(c, s, o, "range", args.runs),
-             "clutter": lambda c, s, o: exp_range(c, s, o, "clutter", args.runs), "aruco-range": exp_aruco_range,
-             "ffc": exp_ffc, "pnp-bands": lambda c, s, o: exp_pnp_bands(c, s)}
+             "range": lambda c, s, o: exp_range(c, s, o, "range", args.runs or 1),
+             "clutter": lambda c, s, o: exp_range(c, s, o, "clutter", args.runs or 1), "aruco-range": exp_aruco_range,
+             "ffc": exp_ffc, "pnp-bands": lambda c, s, o: exp_pnp_bands(c, s),
+             "matrix": lambda c, s, o: _matrix(s, args.frames), "bias": lambda c, s, o: _bias(c, s, args.runs or 3)}
     OPTIONS["attitude_bias"] = not args.no_attitude_bias
     if args.no_attitude_bias:
         print("attitude bias learning off (the paper's IMU method as is)")
