@@ -23,8 +23,10 @@ Read endpoints (no authentication):
                                    session requests and puts, counted per cause)
     GET  /api/controls             the operator settings now: {heating_on, standby,
                                    contrast_target_k, contrast_target_is_default}
-    WS   /api/live                 pushes {"type": "status", "status": PadStatus} for every status
-                                   and {"type": "event", "event": {...event...}} for every event
+    WS   /api/live                 pushes {"type": "status", "status": PadStatus} (the newest one:
+                                   a burst of statuses is one message) and {"type": "event",
+                                   "event": {...event...}} for every event (a client that cannot
+                                   keep up loses the oldest, beyond 200 pending)
 
 Operator controls, each needs ``Authorization: Bearer <operator token>`` (401 without a token,
 403 with a wrong one) and answers {ok, message}:
@@ -52,7 +54,9 @@ at most 8 levels (400/422 ``{ok: false, message, field}``); query parameters out
 from __future__ import annotations
 
 import asyncio
+import collections
 import hmac
+import json
 import logging
 from pathlib import Path
 from typing import Any
@@ -85,54 +89,87 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
 SQLITE_MAX_ID = 2**63 - 1
 
 
-class LiveHub:
-    """Fans statuses and events out to WebSocket clients (callable from any thread)."""
+class LiveClient:
+    """One WebSocket client's pending messages: the newest status only (a burst of statuses is
+    one send) and at most ``LIVE_QUEUE_MAX`` events (a slow client loses the oldest). Messages are
+    JSON text, encoded once for every client."""
 
     def __init__(self) -> None:
-        self._queues: set[asyncio.Queue[dict[str, Any]]] = set()
+        self.status: str | None = None
+        self.events: collections.deque[str] = collections.deque(maxlen=LIVE_QUEUE_MAX)
+        self.dropped = 0
+        self.ready = asyncio.Event()
+
+    def put(self, kind: str, text: str) -> None:
+        if kind == "status":
+            self.status = text
+        else:
+            if len(self.events) == self.events.maxlen:
+                self.dropped += 1
+            self.events.append(text)
+        self.ready.set()
+
+    async def next_batch(self) -> list[str]:
+        """What to send now, oldest first (the status last: it is the newest state)."""
+        await self.ready.wait()
+        self.ready.clear()
+        batch = list(self.events)
+        self.events.clear()
+        if self.status is not None:
+            batch.append(self.status)
+            self.status = None
+        return batch
+
+
+class LiveHub:
+    """Fans statuses and events out to WebSocket clients (callable from any thread). The caller
+    only encodes the message and schedules the hand-out on the loop; sending is each client's own
+    task, so a slow or stalled client never holds up the service or another client."""
+
+    def __init__(self) -> None:
+        self._clients: set[LiveClient] = set()
         self._loop: asyncio.AbstractEventLoop | None = None
 
     def bind(self, loop: asyncio.AbstractEventLoop) -> None:
         self._loop = loop
 
-    def _push(self, msg: dict[str, Any]) -> None:
-        for q in list(self._queues):
-            if q.full():
-                try:
-                    q.get_nowait()  # a slow client loses the oldest message, not the newest
-                except asyncio.QueueEmpty:
-                    pass
-            q.put_nowait(msg)
+    def _push(self, kind: str, text: str) -> None:
+        for c in list(self._clients):
+            c.put(kind, text)
 
     def publish(self, msg: dict[str, Any]) -> None:
         loop = self._loop
-        if loop is None or not self._queues:
+        if loop is None or not self._clients:
             return
+        text = json.dumps(msg, separators=(",", ":"))
+        kind = "status" if msg.get("type") == "status" else "event"
         try:
             running = asyncio.get_running_loop()
         except RuntimeError:
             running = None
         if running is loop:
-            self._push(msg)
+            self._push(kind, text)
         else:
             try:
-                loop.call_soon_threadsafe(self._push, msg)
+                loop.call_soon_threadsafe(self._push, kind, text)
             except RuntimeError:
                 pass
 
     def on_status(self, status: PadStatus) -> None:
-        self.publish({"type": "status", "status": status.model_dump(mode="json")})
+        if self._clients:
+            self.publish({"type": "status", "status": status.model_dump(mode="json")})
 
     def on_event(self, event: dict[str, Any]) -> None:
-        self.publish({"type": "event", "event": event, **{k: v for k, v in event.items() if k != "type"}})
+        if self._clients:
+            self.publish({"type": "event", "event": event, **{k: v for k, v in event.items() if k != "type"}})
 
-    def subscribe(self) -> asyncio.Queue[dict[str, Any]]:
-        q: asyncio.Queue[dict[str, Any]] = asyncio.Queue(maxsize=LIVE_QUEUE_MAX)
-        self._queues.add(q)
-        return q
+    def subscribe(self) -> LiveClient:
+        c = LiveClient()
+        self._clients.add(c)
+        return c
 
-    def unsubscribe(self, q: asyncio.Queue[dict[str, Any]]) -> None:
-        self._queues.discard(q)
+    def unsubscribe(self, c: LiveClient) -> None:
+        self._clients.discard(c)
 
 
 def _check_token(expected: str | None, authorization: str | None) -> None:
@@ -297,15 +334,16 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
     @app.websocket("/api/live")
     async def live(ws: WebSocket) -> None:
         await ws.accept()
-        q = hub.subscribe()
+        client = hub.subscribe()
         try:
             await ws.send_json({"type": "status", "status": service.latest_status().model_dump(mode="json")})
             while True:
-                await ws.send_json(await q.get())
+                for text in await client.next_batch():
+                    await ws.send_text(text)
         except (WebSocketDisconnect, RuntimeError, ConnectionError):
             pass
         finally:
-            hub.unsubscribe(q)
+            hub.unsubscribe(client)
 
     if web_dir is not None and web_dir.is_dir():
         app.mount("/", StaticFiles(directory=str(web_dir), html=True), name="web")

@@ -69,6 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     net.add_argument("--http", metavar="HOST:PORT", help=f"HTTP bind (default {DEFAULT_HTTP}; port 0 picks a free one)")
     net.add_argument("--no-http", action="store_true", help="do not serve HTTP")
     net.add_argument("--public-url", metavar="URL", help="dashboard URL advertised in the pad info (default: the bound one)")
+    net.add_argument("--tls-cert", type=Path, metavar="PEM", help="serve HTTPS (and wss://) with this certificate; "
+                     "needs --tls-key ([http] tls_cert_file)")
+    net.add_argument("--tls-key", type=Path, metavar="PEM", help="the certificate's private key ([http] tls_key_file)")
     net.add_argument("--allowed-host", metavar="HOST", action="append",
                      help="a Host header value the HTTP API answers (repeatable; default: loopback, the bound address "
                           "and the --public-url host; '*' answers any): requests naming another host get 400")
@@ -151,6 +154,14 @@ def config_from_args(args: argparse.Namespace) -> ServiceConfig:
         if not args.public_url.startswith(("http://", "https://")):
             raise ConfigError("command line", "--public-url", f"must start with http:// or https://, got {args.public_url!r}")
         http = dataclasses.replace(http, public_url=args.public_url)
+    if args.tls_cert or args.tls_key:
+        for flag, path in (("--tls-cert", args.tls_cert), ("--tls-key", args.tls_key)):
+            if path is not None and not path.is_file():
+                raise ConfigError("command line", flag, f"does not exist: {path}")
+        http = dataclasses.replace(http, tls_cert_file=args.tls_cert or http.tls_cert_file,
+                                   tls_key_file=args.tls_key or http.tls_key_file)
+        if (http.tls_cert_file is None) != (http.tls_key_file is None):
+            raise ConfigError("command line", "--tls-cert/--tls-key", "HTTPS (tls) needs both the certificate and its key")
     if args.allowed_host:
         http = dataclasses.replace(http, allowed_hosts=tuple(h.lower() for h in args.allowed_host))
     if args.operator_token:

@@ -93,6 +93,9 @@ class HttpConfig:
     enabled: bool = True
     public_url: str | None = None
     """The dashboard URL advertised in PadInfo.dashboard_url (default: the bound address)."""
+    tls_cert_file: Path | None = None
+    """HTTPS: the server certificate (PEM, chain after it); with ``tls_key_file``."""
+    tls_key_file: Path | None = None
     allowed_hosts: tuple[str, ...] | None = None
     """Host header values answered (DNS rebinding); default: loopback, the bound address and the
     public URL's host (:func:`pad_service.api.default_allowed_hosts`); ``["*"]`` answers any."""
@@ -435,8 +438,18 @@ def config_from_dict(doc: dict[str, Any], *, source: str = "pad.toml", base_dir:
             if not isinstance(h, str) or not h or (h != "*" and ("*" in h[1:] or (h.startswith("*") and not h.startswith("*.")))):
                 raise hs.err(f"allowed_hosts[{i}]", f"must be a host name, an address, '*.domain' or '*', got {h!r}")
         hosts = tuple(h.lower() for h in hosts)
+    tls = {}
+    for name in ("tls_cert_file", "tls_key_file"):
+        v = hs.get(name, str, None)
+        if v is not None:
+            tls[name] = base_dir / v
+            if not tls[name].is_file():
+                raise hs.err(name, f"does not exist: {tls[name]}")
+    if len(tls) == 1:
+        raise hs.err("tls_key_file" if "tls_cert_file" in tls else "tls_cert_file",
+                     "is needed too: HTTPS takes tls_cert_file and tls_key_file together")
     http = HttpConfig(host=host, port=port, operator_token=token, web_dir=(base_dir / web) if web else None,
-                      enabled=hs.get("enabled", bool, True), public_url=public, allowed_hosts=hosts)
+                      enabled=hs.get("enabled", bool, True), public_url=public, allowed_hosts=hosts, **tls)
     hs.check_unknown()
     # ---- store
     st = root.sub("store")

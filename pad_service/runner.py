@@ -116,7 +116,10 @@ async def _main(cfg: ServiceConfig, hardware: Hardware) -> int:
     server = None
     http_url = "-"
     if cfg.http.enabled:
-        sock = socket.socket(socket.AF_INET6 if ":" in cfg.http.host else socket.AF_INET, socket.SOCK_STREAM)
+        # IPPROTO_TCP spelled out: asyncio sets TCP_NODELAY only on connections of a socket that
+        # says so; without it every reply's body waited ~40 ms for the client's delayed ACK (Nagle).
+        sock = socket.socket(socket.AF_INET6 if ":" in cfg.http.host else socket.AF_INET, socket.SOCK_STREAM,
+                             socket.IPPROTO_TCP)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             sock.bind((cfg.http.host, cfg.http.port))
@@ -130,14 +133,22 @@ async def _main(cfg: ServiceConfig, hardware: Hardware) -> int:
         hosts = cfg.http.allowed_hosts or default_allowed_hosts(cfg.http.host, cfg.http.public_url)
         app = create_app(service, hub=hub, web_dir=cfg.http.web_dir, operator_token=cfg.http.operator_token,
                          sim_controls=service if sim else None, allowed_hosts=hosts)
+        tls = cfg.http.tls_cert_file is not None
         uconf = uvicorn.Config(app, log_level="warning", lifespan="off", access_log=False, ws="websockets-sansio",
-                               ws_max_size=MAX_WS_MESSAGE_BYTES)
+                               ws_max_size=MAX_WS_MESSAGE_BYTES,
+                               ssl_certfile=str(cfg.http.tls_cert_file) if tls else None,
+                               ssl_keyfile=str(cfg.http.tls_key_file) if tls else None)
         server = _Server(uconf)
-        uconf.load()
+        try:
+            uconf.load()  # reads the certificate and key
+        except (OSError, ValueError) as exc:  # ssl.SSLError is an OSError
+            node.close()
+            hardware.stop()
+            raise ConfigError(cfg.source, "http.tls_cert_file", f"cannot use {cfg.http.tls_cert_file} with its key: {exc}") from None
         server.lifespan = uconf.lifespan_class(uconf)
         await server.startup(sockets=[sock])
         host = cfg.http.host if ":" not in cfg.http.host else f"[{cfg.http.host}]"
-        http_url = f"http://{host}:{port}"
+        http_url = f"{'https' if tls else 'http'}://{host}:{port}"
         if cfg.http.public_url:
             service.dashboard_url = cfg.http.public_url
         elif cfg.http.host not in ("0.0.0.0", "::"):

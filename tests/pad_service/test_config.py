@@ -41,6 +41,8 @@ def test_the_example_config_loads(tmp_path):
     ("[http]\nbind = 'localhost'\n", "http.bind", "HOST:PORT"),
     ("[http]\nallowed_hosts = ['a.*.example']\n", "http.allowed_hosts[0]", "host name"),
     ("[http]\nallowed_hosts = [7]\n", "http.allowed_hosts[0]", "host name"),
+    ("[http]\ntls_cert_file = 'missing.pem'\n", "http.tls_cert_file", "does not exist"),
+    ("[http]\ntls_key_file = 'pad.toml'\n", "http.tls_cert_file", "together"),
     ("[i2c]\nina226_address = 0x10\n", "i2c.ina226_address", "64..79"),
     ("[sessions]\nfleet_key_file = 'fleet.key'\n", "sessions.fleet_key_file", "is gone"),
     ("[firmware]\nparity = 'E'\n", "firmware.parity", "not a known setting"),

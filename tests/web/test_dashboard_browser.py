@@ -78,11 +78,13 @@ def test_page_shows_warming_then_ready_and_never_power_above_budget(sim_pad, pag
     open_dashboard(page, sim_pad)
     assert page.inner_text("#pad-id") == sim_pad.pad_id
     wait_until(lambda: shown_state(page) == "WARMING", 20, "WARMING on the page")
+    # state and reasons read together: the warm-up can end within the next second or two
+    shown, reasons = page.evaluate("[document.getElementById('state').dataset.state,"
+                                   " document.getElementById('reasons').innerText]")
+    assert shown != "WARMING" or reasons.strip(), "a WARMING pad must say why it is not ready"
     page.wait_for_function("document.querySelectorAll('#marker-tiles .tile').length > 0")
     page.wait_for_timeout(1500)  # let a few statuses and a chart redraw arrive
     page.screenshot(path=str(screenshot_dir / "01-warming.png"), full_page=True)
-    reasons = page.inner_text("#reasons")
-    assert reasons.strip(), "a WARMING pad must say why it is not ready"
 
     t_warm = time.monotonic()
     wait_until(lambda: shown_state(page) == "READY", WARM_TIMEOUT_S, "READY on the page", period_s=0.25)
