@@ -37,6 +37,10 @@ RADAR_MAX_AGE_S = 0.5
 BLIND_WARNING_S = 5.0
 MAV_CMD_SET_EKF_SOURCE_SET = 42007  # ardupilotmega.xml (not in the common dialect); param1 = set 1..3
 EXTNAV_SOURCE_SET = 2
+TARGET_LEAD_GAIN_PER_S = 0.5
+TARGET_LEAD_MAX_M = 0.6
+TARGET_LEAD_RANGE_M = 1.5
+TARGET_LEAD_MIN_HEIGHT_M = 0.4
 """The ArduPilot EKF source set whose horizontal position is ExternalNav (EK3_SRC2_*)."""
 EXTNAV_AFTER_FIXES = 10
 """Vision positions sent (~1 s at the camera rate) before tland asks for that source set."""
@@ -136,12 +140,35 @@ class RealtimeLoops:
                 off = att[2] - meas.yaw_rad
                 c, s = math.cos(off), math.sin(off)
                 C_L_P = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-                link.send_landing_target(t_exposure_s=t_cap, target_local_ned_m=lp.position_ned_m + C_L_P @ (-p),
+                target = lp.position_ned_m + C_L_P @ (-p)
+                target[:2] -= self._target_lead(t_cap, (C_L_P @ p)[:2], float(-p[2]))
+                link.send_landing_target(t_exposure_s=t_cap, target_local_ned_m=target,
                                          vehicle_local_ned_m=lp.position_ned_m)
         except LinkError as exc:
             self._count_reason(f"LANDING_TARGET not sent: {exc}"[:60])
             return
         self.latency.frame_to_landing_target_s.append(self.clock() - t_cap)
+
+    _lead_i = None
+    _lead_t: float | None = None
+
+    def _target_lead(self, t_cap: float, offset_local_m: np.ndarray, height_m: float) -> np.ndarray:
+        """PX4: how far to move the LANDING_TARGET sent in its local frame so that PX4 ends up over
+        the pad. PX4 holds a target with its own velocity estimate; where that is biased (SIH: 0.2-0.3
+        m/s) it sits bias / MPC_XY_P (~0.3 m) off the target and loses the plate below ~1.3 m. The
+        integral of the vehicle's offset from the pad (tland's fix, in the local frame) moves the
+        target against it, as the own-mode centring loop does (GuidanceConfig.ki_xy_per_s2); at
+        most TARGET_LEAD_MAX_M, and only in the air within TARGET_LEAD_RANGE_M of the pad."""
+        if self._lead_i is None:
+            self._lead_i = np.zeros(2)
+        e = np.asarray(offset_local_m, dtype=float)
+        if (self._lead_t is not None and height_m > TARGET_LEAD_MIN_HEIGHT_M
+                and float(np.hypot(*e)) < TARGET_LEAD_RANGE_M):
+            dt = min(max(t_cap - self._lead_t, 0.0), 0.3)
+            lim = TARGET_LEAD_MAX_M / TARGET_LEAD_GAIN_PER_S
+            self._lead_i = np.clip(self._lead_i + e * dt, -lim, lim)
+        self._lead_t = t_cap
+        return TARGET_LEAD_GAIN_PER_S * self._lead_i
 
     # ------------------------------------------------------------------ external navigation
     _vision_sent = 0

@@ -35,10 +35,17 @@ import math
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from onboard.link.errors import CommandRejectedError, CommandTimeoutError, LinkError, LinkLostError
 from onboard.link.mavlink import LandedState, LinkState
 from onboard.link.modes import Autopilot, FlightMode, mode_name
 from onboard.mission.config import ExitAction, FlyMode, Mission, MissionAbort, Outcome, PadLostPolicy
+
+ESTIMATE_STILL_MPS = 0.25
+"""A standing vehicle whose autopilot estimates it faster than this is not taken off. A settled
+estimator at rest reads a few cm/s; PX4 v1.15 SIH kept wandering at 0.1-0.5 m/s on the ground."""
+ESTIMATE_STILL_S = 3.0
 
 
 class MissionSequence:
@@ -197,6 +204,43 @@ class MissionSequence:
         except LinkError as exc:
             raise MissionAbort(Outcome.REFUSED, f"the autopilot is not ready to arm: {exc}") from exc
         self.emit("armable")
+        self._wait_estimate_still()
+
+    def _wait_estimate_still(self) -> None:
+        """Before a takeoff from the pad: the autopilot's own velocity estimate (LOCAL_POSITION_NED)
+        says the standing vehicle stands (below ``ESTIMATE_STILL_MPS``), ``ESTIMATE_STILL_S`` on end. PX4 SIH passed its pre-arm
+        checks while its estimate of the vehicle on the ground still ran at 0.2-0.5 m/s (and minutes
+        of metres before): a takeoff then follows the estimate settling and drifts 0.4-0.7 m off the
+        pad in the first metre, out of the camera's view. No LOCAL_POSITION_NED (an autopilot with
+        no position yet, GNSS-denied before tland's external navigation): said, and not waited for."""
+        link = self.link
+        t0 = self.clock()
+        t_end = t0 + self.cfg.armable_timeout_s
+        still_since: float | None = None
+        worst = 0.0
+        while True:
+            self._check()
+            now = self.clock()
+            lp = link.telemetry().local_position
+            if lp is None:
+                if now - t0 > 3.0:
+                    self.emit("estimate", still=None, note="no LOCAL_POSITION_NED from the autopilot: not waited for")
+                    return
+            elif now - lp.t_s <= 1.0:  # a gap in the stream neither passes nor ends the wait
+                speed = float(np.hypot(*lp.velocity_ned_mps[:2]))
+                worst = max(worst, speed)
+                if speed < ESTIMATE_STILL_MPS:
+                    still_since = now if still_since is None else still_since
+                    if now - still_since >= ESTIMATE_STILL_S:
+                        self.emit("estimate", still=True, waited_s=round(now - t0, 1), max_speed_mps=round(worst, 3))
+                        return
+                else:
+                    still_since = None
+                if now > t_end:
+                    raise MissionAbort(Outcome.REFUSED, f"the autopilot's own estimate says the vehicle standing on the "
+                                                        f"pad moves at {speed:.2f} m/s after {now - t0:.0f} s: its "
+                                                        f"estimator has not settled (no takeoff)")
+            self.clock.sleep(0.1)
 
     def _arm(self) -> None:
         """Arm, retried while the autopilot refuses for a reason that clears by itself (a position

@@ -134,9 +134,13 @@ class FcConfig:
     (ArduPilot: until PrecLand reports the target lost, 2 s)."""
     max_speed_xy_mps: float = 3.0
     max_speed_z_mps: float = 2.0
+    estimate_settle_s: float = 0.0
+    """For this long after boot the velocity estimate (LOCAL_POSITION_NED) is still settling: it says a
+    standing vehicle moves (sim.fc.server.SETTLE_ERROR_MPS, fading out)."""
     velocity_estimate_bias_mps: tuple[float, float] = (0.0, 0.0)
     """North, east error of the autopilot's own velocity estimate: a velocity setpoint (OFFBOARD,
-    GUIDED) is flown this much off in the truth. PX4 v1.15 SIH flew 0.2-0.3 m/s off (LOCAL_POSITION_NED
+    GUIDED) and its own precision landing are flown this much off in the truth (so a precision landing
+    settles bias / precland_gain_per_s off its target, as PX4's did: ~0.3-0.4 m). PX4 v1.15 SIH flew 0.2-0.3 m/s off (LOCAL_POSITION_NED
     against its ground truth); its position holds stay anchored to GNSS, so they are not biased."""
 
     def __post_init__(self) -> None:
@@ -145,6 +149,8 @@ class FcConfig:
                      "preflight_disarm_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"FcConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not self.estimate_settle_s >= 0:
+            raise ValueError(f"FcConfig.estimate_settle_s must be >= 0, got {self.estimate_settle_s}")
         if not self.prearm_s >= 0:
             raise ValueError(f"FcConfig.prearm_s must be >= 0, got {self.prearm_s}")
 
@@ -591,6 +597,8 @@ class AutopilotLogic:
             n = float(np.linalg.norm(v_xy))
             if n > cfg.precland_max_speed_mps:
                 v_xy *= cfg.precland_max_speed_mps / n
+        if not view.on_ground:  # its velocity loop flies on its own estimate
+            v_xy = v_xy + np.asarray(cfg.velocity_estimate_bias_mps, dtype=float)
         return VehicleCommand(velocity_ned_mps=np.array([v_xy[0], v_xy[1], vz]), motors_off=False)
 
     def _clip(self, v: np.ndarray) -> np.ndarray:

@@ -58,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--velocity-bias", default="0,0", metavar="N,E",
                    help="the autopilot's velocity estimate is off by this, m/s: it flies velocity setpoints this much "
                         "off in the truth (PX4 v1.15 SIH: 0.2-0.3 m/s measured)")
+    p.add_argument("--estimate-settle-s", type=float, default=0.0, metavar="S",
+                   help="the velocity estimate settles this long after boot: until then it says the standing vehicle "
+                        "moves (up to 0.5 m/s; PX4 SIH took some 40 s)")
     p.add_argument("--truth-log", help="write the true state at 10 Hz as JSON lines to this file")
     p.add_argument("--radar-pty", action="store_true", help="emulate a TI IWR6843 data port on a pseudo-terminal")
     p.add_argument("--drop-link-below-m", type=float, help="inject a MAVLink outage once descending below this height")
@@ -86,7 +89,8 @@ def main(argv: list[str]) -> int:
             drop_link_for_s=a.drop_link_for_s, max_duration_s=a.duration, ffc_every_s=a.ffc_every_s, ffc_s=a.ffc_s,
             attitude_bias_deg=None if a.attitude_bias_deg is None else _pair(a.attitude_bias_deg, "--attitude-bias-deg"),
             fc=FcConfig(loss_action=LossAction(a.loss_action), prearm_s=a.prearm_s,
-                        velocity_estimate_bias_mps=_pair(a.velocity_bias, "--velocity-bias")))
+                        velocity_estimate_bias_mps=_pair(a.velocity_bias, "--velocity-bias"),
+                        estimate_settle_s=a.estimate_settle_s))
     except ValueError as exc:
         print(f"tland sim-fc: {exc}", file=sys.stderr)
         return 2

@@ -58,6 +58,11 @@ _SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSO
             | mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION | mavlink.MAV_SYS_STATUS_AHRS)
 
 
+SETTLE_ERROR_MPS = 0.6
+"""Velocity error of a settling estimate at boot (PX4 SIH read 0.2-0.8 m/s, and worse, for a vehicle
+standing on the ground, until some 40 s after start)."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class SimFcConfig:
     flavour: Autopilot = Autopilot.PX4
@@ -446,6 +451,18 @@ class FcServer:
         if self._radar_master is not None and r["radar"].due(t):
             self._radar_frame(t)
 
+    def _estimated_velocity(self, t: float, tr) -> np.ndarray:
+        """The autopilot's velocity estimate in L: the truth, less the estimate's bias in the air (it
+        flies setpoints on the estimate), and while it settles after boot off by up to
+        SETTLE_ERROR_MPS, fading out over ``FcConfig.estimate_settle_s``."""
+        fc = self.cfg.fc
+        v = self.C_L_P @ tr.velocity_mps
+        if not tr.on_ground:
+            v[:2] -= np.asarray(fc.velocity_estimate_bias_mps, dtype=float)
+        if fc.estimate_settle_s > 0 and t < fc.estimate_settle_s:
+            v[1] += SETTLE_ERROR_MPS * (1.0 - t / fc.estimate_settle_s)
+        return v
+
     def _send_stream(self, name: str, t: float) -> None:
         """One message of a stream, now."""
         tr = self.truth
@@ -479,7 +496,7 @@ class FcServer:
                 self._send(enc(ms, *acc, *gyr, *_MAG_MGAUSS, temp))
         elif name == "LOCAL_POSITION_NED":
             p = self._local_pos(tr.position_m) + 0.005 * self._pos_noise_rng.standard_normal(3)
-            v = self.C_L_P @ tr.velocity_mps
+            v = self._estimated_velocity(t, tr)
             self._send(mav.local_position_ned_encode(ms, p[0], p[1], p[2], v[0], v[1], v[2]))
         elif name == "GLOBAL_POSITION_INT":
             p = self._local_pos(tr.position_m)

@@ -116,11 +116,27 @@ PX4_SIH_ESTIMATE_ERRORS = ("--attitude-bias-deg=2.5,-1.5", "--velocity-bias=0.25
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mode", ["own"])
+@pytest.mark.parametrize("mode", ["own", "autopilot"])
 def test_landing_with_the_autopilots_estimate_off_by_what_px4_sih_showed(flight, mode):
-    # the centring loop learns the velocity bias (without it the P loop hovers bias/kp ~15 cm off and
-    # the plate leaves the 0.8 m footprint); the attitude offset costs h * tan(2.9 deg), ~1.5 cm at 0.3 m
+    # own: the centring loop learns the velocity bias (without it the P loop hovers bias/kp ~15 cm
+    # off and REFINE times out); autopilot: PX4's precision landing sits bias/gain ~0.35 m off its
+    # target and loses the plate low down, unless tland leads the LANDING_TARGET by the learnt
+    # offset. The attitude offset costs h * tan(2.9 deg), ~1.5 cm at 0.3 m.
     r = flight(autopilot="sim-fc-px4", mode=mode, sim_fc_args=PX4_SIH_ESTIMATE_ERRORS)
     assert r["exit_code"] == 0 and r["landed"], explain(r)
     assert r["touchdown_error_m"] is not None and r["touchdown_error_m"] <= 0.08, explain(r)
     assert r["pad_session_released"], explain(r)
+
+
+@pytest.mark.slow
+def test_no_takeoff_until_the_autopilots_estimate_of_the_standing_vehicle_has_settled(flight):
+    # PX4 SIH passed its pre-arm checks while its estimate of the vehicle standing on the pad still
+    # moved at 0.2-0.5 m/s; a takeoff then drifted 0.4-0.7 m in the first metre. sim-fc's estimate
+    # settles over 15 s after boot (pre-arm passes at 3 s): tland waits for it, then lands.
+    r = flight(autopilot="sim-fc-px4", sim_fc_args=("--estimate-settle-s=15",))
+    still = [e for e in r["events"] if e["event"] == "estimate"]
+    assert still and still[0]["still"] is True, explain(r)
+    assert still[0]["waited_s"] >= 6.0 and still[0]["max_speed_mps"] > 0.1, explain(r)
+    arm = [e for e in r["events"] if e["event"] == "command" and e.get("command") == "arm"]
+    assert arm and arm[0]["t_s"] >= still[0]["t_s"], explain(r)
+    assert r["exit_code"] == 0 and r["landed"], explain(r)
