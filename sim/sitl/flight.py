@@ -81,6 +81,10 @@ class FlightSpec:
     gnss_offset_north_east_m: tuple[float, float] = (20.0, 0.0)
     onboard_args: tuple[str, ...] = ()
     params: dict[str, float] = field(default_factory=dict)
+    mission: str = "takeoff-land"
+    """``takeoff-land`` (tland takes off from the pad and lands), or ``land``: the autopilot takes
+    off by itself to ``takeoff_height_m`` (PX4 only, AUTO.TAKEOFF) and tland lands from the hover,
+    as a vehicle arriving over the pad."""
     sim_fc_args: tuple[str, ...] = ()
     """Extra ``tland sim-fc`` options for the sim-fc backends (e.g. its estimate errors)."""
     timeout_s: float = 300.0
@@ -94,6 +98,10 @@ class FlightSpec:
             raise ValueError(f"mode must be own or autopilot, got {self.mode!r}")
         if not self.speed > 0 or not self.boot_speedup > 0:
             raise ValueError("speed and boot_speedup must be > 0")
+        if self.mission not in ("takeoff-land", "land"):
+            raise ValueError(f"mission must be takeoff-land or land, got {self.mission!r}")
+        if self.mission == "land" and self.autopilot != "px4-sitl":
+            raise ValueError(f"mission land (the autopilot's own takeoff first) is scripted for px4-sitl only")
         if self.gnss not in GNSS_STATES:
             raise ValueError(f"gnss must be one of {', '.join(GNSS_STATES)}, got {self.gnss!r}")
         if self.gnss != "on" and self.autopilot != "arducopter-sitl":
@@ -254,13 +262,28 @@ class Flight:
         self.fc.wait_line("tland-sim-fc ready", 60)
         return f"udpout:127.0.0.1:{port}"
 
+    def _arrive_px4(self) -> None:
+        """PX4 arms and takes off by itself (AUTO.TAKEOFF to ``takeoff_height_m``, then AUTO.LOITER):
+        the vehicle tland finds hovering over the pad."""
+        from onboard.link._mav import mavlink
+
+        s, b = self.spec, self.bridge
+        b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        b.wait(lambda: b.armed, 10.0, "PX4 armed (MAV_CMD_COMPONENT_ARM_DISARM)")
+        b.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
+                  self.pad_info.site.alt_m + s.takeoff_height_m)
+        b.wait(lambda: b.truth is not None and b.truth.height_m > s.takeoff_height_m - 0.4 and b.mode == "AUTO.LOITER",
+               60.0 / s.speed + 30.0, f"PX4's own takeoff to {s.takeoff_height_m:g} m")
+        self.marks["arrived"] = self._sim_now()
+        self.notes.append(f"PX4 took off by itself to {b.truth.height_m:.1f} m; tland lands from the hover")
+
     def _start_onboard(self, url: str):
         from sim.testing.proc import Proc
 
         s = self.spec
         cmd = [*_tland(), "onboard", "--mavlink", url, "--pad", "pad-01", "--vehicle-id", "uav-01",
                "--camera", "sim:uav-01", "--radar", "mavlink", "--zenoh-connect", self.pad.zenoh_endpoint,
-               *self.pad.fleet.args("uav-01", "vehicle"), "--speed", f"{s.speed:g}", "--mode", s.mode, "--mission", "takeoff-land",
+               *self.pad.fleet.args("uav-01", "vehicle"), "--speed", f"{s.speed:g}", "--mode", s.mode, "--mission", s.mission,
                "--takeoff-height", f"{s.takeoff_height_m:g}", "--hover-s", f"{s.hover_s:g}", *s.onboard_args]
         self.onboard = Proc("onboard", cmd, self.dir)
         self.parts.append(self.onboard)
@@ -345,6 +368,8 @@ class Flight:
             self._start_pad()
             url = {"arducopter-sitl": self._start_arducopter, "px4-sitl": self._start_px4}.get(
                 s.autopilot, self._start_sim_fc)()
+            if s.mission == "land":
+                self._arrive_px4()
             self._start_onboard(url)
             deadline = t0 + s.timeout_s
             while self.onboard.proc.poll() is None:
@@ -515,6 +540,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spec", help="FlightSpec JSON file (overrides the options below)")
     p.add_argument("--autopilot", choices=BACKENDS, default="arducopter-sitl")
     p.add_argument("--mode", choices=("own", "autopilot"), default="own")
+    p.add_argument("--mission", choices=("takeoff-land", "land"), default="takeoff-land",
+                   help="land: the autopilot takes off by itself to --height first (px4-sitl), tland lands from the hover")
     p.add_argument("--height", type=float, default=5.0, help="takeoff height [m]")
     p.add_argument("--wind", type=float, default=0.0, help="wind speed [m/s], from --wind-from")
     p.add_argument("--wind-from", type=float, default=90.0, help="wind direction it blows from [deg]")
@@ -541,7 +568,7 @@ def main(argv: list[str] | None = None) -> int:
         spec = spec_from_json(Path(a.spec).read_text())
     else:
         n, e = (float(v) for v in a.start.split(","))
-        spec = FlightSpec(autopilot=a.autopilot, mode=a.mode, takeoff_height_m=a.height, wind_mps=a.wind,
+        spec = FlightSpec(autopilot=a.autopilot, mode=a.mode, mission=a.mission, takeoff_height_m=a.height, wind_mps=a.wind,
                           wind_from_deg=a.wind_from, start_north_east_m=(n, e), speed=a.speed,
                           onboard_args=tuple(a.onboard_arg), gnss=a.gnss, gnss_fault_at_m=a.gnss_fault_at,
                           gnss_fault_in_descent=a.gnss_fault_in_descent,

@@ -75,15 +75,21 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
     assert "Armed by external command" in texts and "Disarmed by external command" in texts, why
 
 
-# Measured (this harness, PX4 v1.15.4 SIH, calm): --mode autopilot lands 24-79 cm off the centre
-# (no LANDING_TARGET below ~0.7 m, where the plate fills the view; PX4 then lands on its own
-# estimate, whose velocity is 0.1-0.45 m/s and heading 5-11 degrees off the truth in SIH);
-# --mode own ends in the failsafe "target not re-acquired after 3 climbs" (the plate lost below
-# 1 m once 0.2 m off; in one CI run SIH's estimator failed its preflight checks and the vehicle hovered
-# at 0.65 m with no fix until tland's 30 s blind limit held it). What must already hold is asserted
-# (frames, a stated outcome, the ceiling, the session released, the commanded hold); the 5 cm target
-# and any failsafe are expected failures
-# until those are fixed (issue: PX4 and GNSS denied).
+# Measured (this harness, PX4 v1.15.4 SIH, calm; tland onboard --log-fixes against the bridge's
+# frames.jsonl, the true pose of every rendered frame): PX4's own estimate is what limits these
+# flights. Standing on the pad after its pre-arm checks passed it still read 0.1-0.5 m/s and wandered
+# +-0.3 m (minutes after boot, and 20-125 m before the checks passed); in the air its roll and pitch
+# were 1-4 deg off the truth and its velocity 0.2-0.4 m/s off for seconds at a time. So the vehicle
+# slid 0.4-0.9 m on the ground while spooling up or in the first metre of AUTO.TAKEOFF (the plate
+# then out of view: no fix, the failsafe), and hovered +-0.25 m around where tland commanded: at
+# the 0.8 m refine height the plate leaves the 0.64 x 0.56 m footprint, so --mode own ends in
+# "target not re-acquired after 3 climbs"; --mode autopilot landed 24-88 cm off (PX4's precision
+# landing sits bias/gain off its target and lands blind below ~1.3 m). tland's fixes themselves
+# were within 1-5 cm below 1 m. What tland does about it is tested with sim-fc, which models these
+# errors (tests/sitl/test_flights.py: the centring integral, the LANDING_TARGET lead, the still-
+# estimate wait before takeoff); here what must already hold is asserted (frames, a stated outcome,
+# the ceiling, the session released, the commanded hold); the 5 cm target and any failsafe are
+# expected failures (issue: PX4 and GNSS denied).
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
 
 
@@ -91,6 +97,8 @@ PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the c
 @pytest.mark.parametrize("mode", ["own", "autopilot"])
 def test_px4_takeoff_and_landing_in_calm_air_from_the_pad(flight, mode):
     r = flight(autopilot=PX4, mode=mode)
+    if r["outcome"] == "refused" and "has not settled" in (r["reason"] or ""):
+        pytest.xfail(f"{PRECISION_NOT_YET}: {r['reason']}")  # no takeoff on a wandering estimate: by design
     assert r["frames"], explain(r)
     assert r["outcome"] in ("landed", "failsafe"), explain(r)  # a stated outcome, never a timeout
     # the default ceiling (takeoff height + 5 m) on the radar; PX4's velocity loop overshoots a stop
