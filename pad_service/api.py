@@ -28,10 +28,12 @@ Read endpoints (no authentication):
                                    "event": {...event...}} for every event (a client that cannot
                                    keep up loses the oldest, beyond 200 pending)
 
-Operator controls, each needs ``Authorization: Bearer <operator token>`` (401 without a token,
-403 with a wrong one) and answers {ok, message}:
+Operator controls, each needs ``Authorization: Bearer NAME:TOKEN`` of an operator account
+(:mod:`pad_service.operators`; ``Bearer TOKEN`` for the single ``operator_token``), 401 without,
+403 with a wrong one or a viewer's; each is in the event log with the operator's name; they
+answer {ok, message}:
 
-    GET  /api/auth/check                          200 {ok: true} with a valid token
+    GET  /api/auth/check                          200 {ok: true, name, role} for any account
     POST /api/control/heating      {"on": bool}
     POST /api/control/standby      {"on": bool}  (standby ends the session and refuses new ones)
     POST /api/control/contrast     {"contrast_k": float}   (1..30 K)
@@ -80,6 +82,7 @@ from pad_service.httpsafe import (
     query_refusal,
     read_model,
 )
+from pad_service.operators import AuthRefused, Operator, OperatorBook, Role
 from pad_service.service import PadService
 from protocol.messages import PadStatus
 
@@ -172,18 +175,20 @@ class LiveHub:
         self._clients.discard(c)
 
 
-def _check_token(expected: str | None, authorization: str | None) -> None:
-    if expected is None:
-        raise HTTPException(403, detail={"ok": False, "message": "operator controls are disabled (no operator token configured)"})
-    if not authorization:
-        raise HTTPException(401, detail={"ok": False, "message": "operator token required (Authorization: Bearer <token>)"},
-                            headers={"WWW-Authenticate": "Bearer"})
-    scheme, _, token = authorization.partition(" ")
-    if scheme.lower() != "bearer" or not token.strip():
-        raise HTTPException(401, detail={"ok": False, "message": "expected Authorization: Bearer <token>"},
-                            headers={"WWW-Authenticate": "Bearer"})
-    if not hmac.compare_digest(token.strip().encode(), expected.encode()):
-        raise HTTPException(403, detail={"ok": False, "message": "wrong operator token"})
+def _refuse(exc: AuthRefused) -> HTTPException:
+    headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+    return HTTPException(exc.status, detail={"ok": False, "message": str(exc)}, headers=headers)
+
+
+def _who(book: OperatorBook, authorization: str | None, *, act: bool) -> Operator:
+    """The operator behind ``authorization``; ``act``: one who may change the pad (not a viewer)."""
+    try:
+        op = book.authenticate(authorization)
+    except AuthRefused as exc:
+        raise _refuse(exc) from None
+    if act and op.role is not Role.OPERATOR:
+        raise HTTPException(403, detail={"ok": False, "message": f"{op.name} is a viewer: may watch, not act"})
+    return op
 
 
 async def _body(request: Request, model: type[Any]) -> Any:
@@ -208,7 +213,7 @@ def default_allowed_hosts(bind_host: str, public_url: str | None = None) -> tupl
 
 
 def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path | None = None,
-               operator_token: str | None = None, sim_controls: Any = None,
+               operator_token: str | None = None, operators: tuple[Operator, ...] = (), sim_controls: Any = None,
                allowed_hosts: tuple[str, ...] = LOOPBACK_HOSTS, max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
     """The FastAPI app over ``service``. ``sim_controls``: an object with ``inject_fault`` and
     ``set_world`` (``--sim`` only). ``allowed_hosts``: the Host header values answered (400
@@ -216,6 +221,11 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
     app = FastAPI(title=f"tland pad {service.pad_id}", docs_url="/api/docs", openapi_url="/api/openapi.json")
     hub = hub or LiveHub()
     app.state.hub = hub
+    book = OperatorBook(operators, legacy_token=operator_token)
+
+    async def who(authorization: str | None) -> Operator:
+        # a scrypt check is ~50 ms of CPU: off the event loop
+        return await asyncio.to_thread(_who, book, authorization, act=True)
     # Outermost first: a foreign Host is refused before a byte of its body is read.
     app.add_middleware(BodyLimit, max_bytes=max_body_bytes)
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=list(allowed_hosts), www_redirect=False)
@@ -278,35 +288,35 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
 
     @app.get("/api/auth/check")
     def auth_check(authorization: str | None = Header(None)) -> dict[str, Any]:
-        _check_token(operator_token, authorization)
-        return {"ok": True, "message": "operator token accepted"}
+        op = _who(book, authorization, act=False)
+        return {"ok": True, "message": f"logged in as {op.name} ({op.role.value})", "name": op.name, "role": op.role.value}
 
     @app.post("/api/control/heating")
     async def heating(request: Request, authorization: str | None = Header(None)) -> dict[str, Any]:
-        _check_token(operator_token, authorization)
+        op = await who(authorization)
         body = await _body(request, OnOff)
-        return {"ok": True, "message": service.set_heating(body.on)}
+        return {"ok": True, "message": service.set_heating(body.on, who=op.name)}
 
     @app.post("/api/control/standby")
     async def standby(request: Request, authorization: str | None = Header(None)) -> dict[str, Any]:
-        _check_token(operator_token, authorization)
+        op = await who(authorization)
         body = await _body(request, OnOff)
-        return {"ok": True, "message": service.set_standby(body.on)}
+        return {"ok": True, "message": service.set_standby(body.on, who=op.name)}
 
     @app.post("/api/control/contrast")
     async def contrast(request: Request, authorization: str | None = Header(None)) -> dict[str, Any]:
-        _check_token(operator_token, authorization)
+        op = await who(authorization)
         body = await _body(request, ContrastBody)
         try:
-            return {"ok": True, "message": service.set_contrast(body.contrast_k)}
+            return {"ok": True, "message": service.set_contrast(body.contrast_k, who=op.name)}
         except ValueError as exc:
             raise Refusal(422, str(exc), "contrast_k") from None
 
     @app.post("/api/control/clear-faults")
     async def clear_faults(request: Request, authorization: str | None = Header(None)) -> dict[str, Any]:
-        _check_token(operator_token, authorization)
+        op = await who(authorization)
         await _body(request, EmptyBody)
-        return {"ok": True, "message": service.clear_faults()}
+        return {"ok": True, "message": service.clear_faults(who=op.name)}
 
     @app.post("/api/sim/inject-fault")
     async def sim_inject(request: Request) -> dict[str, Any]:

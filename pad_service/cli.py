@@ -222,9 +222,43 @@ def _throwaway_fleet(cfg: ServiceConfig) -> ServiceConfig:
     return dataclasses.replace(cfg, key_file=fleet.key(cfg.pad_id), trust_file=fleet.trust)
 
 
+def operator_main(argv: list[str]) -> int:
+    """``tland pad operator add NAME``: a named account in the pad config (:mod:`pad_service.operators`)."""
+    from pad_service.operators import Role, account_toml, hash_token, new_token, validate_name
+    p = argparse.ArgumentParser(prog="tland pad operator", description="Manage the pad's named operator accounts.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    add = sub.add_parser("add", help="add an account: makes a token, prints it once, appends its salted hash to the config",
+                         description="Make a random token for NAME, print it once (it is stored nowhere), and append "
+                                     "[[http.operators]] with its scrypt hash to the config. The dashboard's login takes "
+                                     "NAME and the token; the API takes Authorization: Bearer NAME:TOKEN.")
+    add.add_argument("name")
+    add.add_argument("--config", type=Path, required=True, help="the pad.toml to add the account to")
+    add.add_argument("--role", choices=[r.value for r in Role], default=Role.OPERATOR.value,
+                     help="operator: may act; viewer: may log in and watch (default operator)")
+    args = p.parse_args(argv)
+    import tomllib
+    try:
+        name = validate_name(args.name)
+        doc = tomllib.loads(args.config.read_text()) if args.config.exists() else {}
+    except (ValueError, OSError) as exc:  # tomllib.TOMLDecodeError is a ValueError
+        print(f"tland pad operator: {args.config}: {exc}", file=sys.stderr)
+        return 2
+    if any(isinstance(o, dict) and o.get("name") == name for o in doc.get("http", {}).get("operators", [])):
+        print(f"tland pad operator: {args.config} already has an operator {name!r}", file=sys.stderr)
+        return 2
+    token = new_token()
+    with open(args.config, "a") as f:
+        f.write(account_toml(name, Role(args.role), hash_token(token)))
+    print(f"added {args.role} {name} to {args.config}; log in as {name} with this token (shown once):")
+    print(token)
+    return 0
+
+
 def main(argv: list[str], *, sim_hardware: Callable[[ServiceConfig, bool], Hardware] | None = None) -> int:
     """``sim_hardware(cfg, attach_port)`` makes the simulated hardware ``--sim`` runs on; the
     simulator passes it (``tland pad --sim`` runs :func:`sim.padrun.main`), this package cannot."""
+    if argv[:1] == ["operator"]:
+        return operator_main(argv[1:])
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")

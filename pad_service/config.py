@@ -27,6 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from pad_service.budget import BudgetConfig, IdleMode
+from pad_service.operators import Operator, parse_hash, validate_name
+from pad_service.operators import Role as OperatorRole
 from pad_service.errors import ConfigError
 from pad_service.readiness import ReadinessConfig
 from pad_service.sessions import SessionConfig
@@ -93,6 +95,8 @@ class HttpConfig:
     enabled: bool = True
     public_url: str | None = None
     """The dashboard URL advertised in PadInfo.dashboard_url (default: the bound address)."""
+    operators: tuple[Operator, ...] = ()
+    """Named accounts (``[[http.operators]]``, :mod:`pad_service.operators`)."""
     tls_cert_file: Path | None = None
     """HTTPS: the server certificate (PEM, chain after it); with ``tls_key_file``."""
     tls_key_file: Path | None = None
@@ -438,6 +442,29 @@ def config_from_dict(doc: dict[str, Any], *, source: str = "pad.toml", base_dir:
             if not isinstance(h, str) or not h or (h != "*" and ("*" in h[1:] or (h.startswith("*") and not h.startswith("*.")))):
                 raise hs.err(f"allowed_hosts[{i}]", f"must be a host name, an address, '*.domain' or '*', got {h!r}")
         hosts = tuple(h.lower() for h in hosts)
+    operators = []
+    for i, entry in enumerate(hs.get("operators", list, [])):
+        field = f"operators[{i}]"
+        if not isinstance(entry, dict):
+            raise hs.err(field, "must be a table with name, role and token_hash")
+        unknown = set(entry) - {"name", "role", "token_hash"}
+        if unknown:
+            raise hs.err(f"{field}.{sorted(unknown)[0]}", "is not a known setting (name, role, token_hash)")
+        try:
+            name = validate_name(str(entry.get("name", "")))
+        except ValueError as exc:
+            raise hs.err(f"{field}.name", str(exc)) from None
+        if any(o.name == name for o in operators):
+            raise hs.err(f"{field}.name", f"{name!r} is there twice")
+        try:
+            role = OperatorRole(entry.get("role", "operator"))
+        except ValueError:
+            raise hs.err(f"{field}.role", f"must be viewer or operator, got {entry.get('role')!r}") from None
+        try:
+            parse_hash(str(entry.get("token_hash", "")))
+        except ValueError as exc:
+            raise hs.err(f"{field}.token_hash", str(exc)) from None
+        operators.append(Operator(name=name, role=role, token_hash=str(entry["token_hash"])))
     tls = {}
     for name in ("tls_cert_file", "tls_key_file"):
         v = hs.get(name, str, None)
@@ -449,7 +476,8 @@ def config_from_dict(doc: dict[str, Any], *, source: str = "pad.toml", base_dir:
         raise hs.err("tls_key_file" if "tls_cert_file" in tls else "tls_cert_file",
                      "is needed too: HTTPS takes tls_cert_file and tls_key_file together")
     http = HttpConfig(host=host, port=port, operator_token=token, web_dir=(base_dir / web) if web else None,
-                      enabled=hs.get("enabled", bool, True), public_url=public, allowed_hosts=hosts, **tls)
+                      enabled=hs.get("enabled", bool, True), public_url=public, allowed_hosts=hosts,
+                      operators=tuple(operators), **tls)
     hs.check_unknown()
     # ---- store
     st = root.sub("store")

@@ -132,7 +132,7 @@ async def _main(cfg: ServiceConfig, hardware: Hardware) -> int:
         port = sock.getsockname()[1]
         hosts = cfg.http.allowed_hosts or default_allowed_hosts(cfg.http.host, cfg.http.public_url)
         app = create_app(service, hub=hub, web_dir=cfg.http.web_dir, operator_token=cfg.http.operator_token,
-                         sim_controls=service if sim else None, allowed_hosts=hosts)
+                         operators=cfg.http.operators, sim_controls=service if sim else None, allowed_hosts=hosts)
         tls = cfg.http.tls_cert_file is not None
         uconf = uvicorn.Config(app, log_level="warning", lifespan="off", access_log=False, ws="websockets-sansio",
                                ws_max_size=MAX_WS_MESSAGE_BYTES,

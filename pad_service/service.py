@@ -211,7 +211,7 @@ class PadService:
     def set_heating(self, on: bool, who: str = "operator") -> str:
         self.controls.heating_on = bool(on)
         msg = f"heating switched {'on' if on else 'off'} by {who}"
-        self.event("control", msg)
+        self.event("control", msg, data={"operator": who})
         self.poke()
         return msg
 
@@ -220,7 +220,7 @@ class PadService:
         if on:
             self.sessions.force_release(f"pad put in standby by {who}: session ended")
         msg = f"standby {'on' if on else 'off'} ({who})"
-        self.event("control", msg)
+        self.event("control", msg, data={"operator": who})
         self.poke()
         return msg
 
@@ -230,14 +230,14 @@ class PadService:
         self.controls.contrast_target_k = float(contrast_k)
         self.readiness.reset()
         msg = f"contrast target set to {contrast_k:g} K by {who}"
-        self.event("control", msg)
+        self.event("control", msg, data={"operator": who})
         self.poke()
         return msg
 
     def clear_faults(self, who: str = "operator") -> str:
         self._pending_clear = True
         msg = f"fault clear requested by {who}"
-        self.event("control", msg)
+        self.event("control", msg, data={"operator": who})
         self.poke()
         return msg
 

@@ -406,3 +406,31 @@ def test_link_panel_shows_the_modbus_counters(sim_pad, page):
         shown = page.inner_text(f'#link-rows tr[data-key="{key}"] td')
         assert shown.isdigit() and int(shown) <= link[key] + 5, (key, shown, link[key])
     assert int(page.inner_text('#link-rows tr[data-key="polls"] td')) > 0
+
+
+def test_login_takes_the_operator_name_and_the_log_says_who_acted(tmp_path, page):
+    from tests.pad_service.test_operators import add_operator
+    cfg = tmp_path / "pad.toml"
+    cfg.write_text("[http]\n")
+    alice, bob = add_operator(cfg, "alice"), add_operator(cfg, "bob", "viewer")
+    pad = start_pad(tmp_path, pad_id="pad-names", extra_args=["--config", str(cfg)])
+    try:
+        open_dashboard(page, pad)
+        page.fill("#name-input", "bob")
+        login(page, bob)
+        page.wait_for_function("document.getElementById('login-result').textContent.includes('viewer')")
+        assert page.locator("#heating-off").count() == 0  # a viewer gets no controls
+        page.click("#logout-button")
+        page.fill("#name-input", "alice")
+        login(page, bob)
+        page.wait_for_function("document.getElementById('login-result').textContent.includes('Refused')")
+        page.fill("#name-input", "alice")
+        login(page, alice)
+        page.wait_for_selector("#heating-off")
+        assert "alice" in page.inner_text("#login-result")
+        confirm_action(page, "#heating-off")
+        wait_until(lambda: not httpx.get(pad.http_url + "/api/controls", timeout=5).json()["heating_on"], 5, "heating off")
+        ev = httpx.get(pad.http_url + "/api/events", params={"kind": "control"}, timeout=5).json()[-1]
+        assert ev["data"]["operator"] == "alice" and "by alice" in ev["message"]
+    finally:
+        pad.stop()

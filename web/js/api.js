@@ -61,7 +61,8 @@ export class PadApi {
       return { status: 0, ok: false, message: `the pad did not answer (${exc.message})` };
     }
     const body = await readBody(resp);
-    return { status: resp.status, ok: resp.ok, message: bodyMessage(body, `HTTP ${resp.status}`) };
+    return { status: resp.status, ok: resp.ok, message: bodyMessage(body, `HTTP ${resp.status}`),
+             name: body?.name, role: body?.role };
   }
 }
 

@@ -44,7 +44,7 @@ const events = new EventList({
 });
 
 const operator = new Operator({
-  api, form: $('login-form'), input: $('token-input'), loginResult: $('login-result'), slot: $('controls-slot'),
+  api, form: $('login-form'), input: $('token-input'), nameInput: $('name-input'), loginResult: $('login-result'), slot: $('controls-slot'),
   template: $('controls-template'), result: $('control-result'), dialog: $('confirm-dialog'),
   getStatus: () => state.status,
   onAction: () => { refreshEvents(); },

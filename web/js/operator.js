@@ -9,10 +9,16 @@ const TOKEN_KEY = 'tland.operatorToken';
 const CONTROLS_POLL_MS = 3000;
 
 export class Operator {
-  constructor({ api, form, input, loginResult, slot, template, result, dialog, onAction, getStatus }) {
-    Object.assign(this, { api, form, input, loginResult, slot, template, result, dialog, onAction, getStatus });
+  constructor({ api, form, input, nameInput, loginResult, slot, template, result, dialog, onAction, getStatus }) {
+    Object.assign(this, { api, form, input, nameInput, loginResult, slot, template, result, dialog, onAction, getStatus });
     this.token = null;
-    form.addEventListener('submit', (ev) => { ev.preventDefault(); this.login(input.value.trim()); });
+    // A named account sends NAME:TOKEN (pad_service/operators.py); no name: the pad's single token.
+    form.addEventListener('submit', (ev) => {
+      ev.preventDefault();
+      const name = nameInput ? nameInput.value.trim() : '';
+      const token = input.value.trim();
+      if (token) this.login(name ? `${name}:${token}` : token);
+    });
     const saved = sessionStorage.getItem(TOKEN_KEY);
     if (saved) this.login(saved, { quiet: true });
   }
@@ -22,19 +28,26 @@ export class Operator {
     this.loginResult.className = 'small';
     this.loginResult.textContent = 'checking token…';
     const r = await this.api.checkToken(token);
+    const named = token.includes(':');
     if (r.ok) {
       this.token = token;
       sessionStorage.setItem(TOKEN_KEY, token);
       this.input.value = '';
       this.form.hidden = true;
       this.loginResult.className = 'small result-ok';
-      this.loginResult.textContent = '✔ Logged in as operator.';
-      this._showControls();
+      const who = r.name ?? 'operator';
+      if (r.role === 'viewer') {
+        this.loginResult.textContent = `✔ Logged in as ${who} (viewer): watching only, no controls.`;
+        this._showLogoutOnly();
+      } else {
+        this.loginResult.textContent = `✔ Logged in as ${who}.`;
+        this._showControls();
+      }
     } else {
       this.logout({ keepMessage: true });
       this.loginResult.className = 'small result-bad';
       this.loginResult.textContent = r.status === 403
-        ? '✖ Token refused: this is not the operator token.'
+        ? (named ? '✖ Refused: wrong operator name or token.' : '✖ Token refused: this is not the operator token.')
         : r.status === 401 ? `✖ Token refused (${r.message}).` : `✖ Could not log in: ${r.message}`;
       if (quiet && r.status === 0) this.loginResult.textContent = '';
     }
@@ -52,6 +65,15 @@ export class Operator {
       this.loginResult.className = 'small';
       this.loginResult.textContent = 'Logged out.';
     }
+  }
+
+  _showLogoutOnly() {
+    const b = document.createElement('button');
+    b.id = 'logout-button';
+    b.type = 'button';
+    b.textContent = 'Log out';
+    b.addEventListener('click', () => { this.logout(); this.input.focus(); });
+    this.slot.replaceChildren(b);
   }
 
   _showControls() {
