@@ -5,6 +5,7 @@ which lives in its own process group."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import signal
 import socket
@@ -72,9 +73,12 @@ def test_signal_to_the_process_group_switches_the_heaters_off_before_the_firmwar
     proc, http_url, log_path = start_in_own_group(tmp_path)
     pid_file = tmp_path / "data" / "padfw-sim.pid"
     fw_pid = int(pid_file.read_text())
-    assert os.getpgid(fw_pid) != os.getpgid(proc.pid), "padfw-sim must run in its own process group"
-    wait_for(lambda: heating(http_url), 20, "the pad heating")
-    rc = stop_group(proc, sig)
+    try:
+        assert os.getpgid(fw_pid) != os.getpgid(proc.pid), "padfw-sim must run in its own process group"
+        wait_for(lambda: heating(http_url), 20, "the pad heating")
+        rc = stop_group(proc, sig)
+    finally:
+        _kill_leftovers(proc, fw_pid)
     log = log_path.read_text()
     assert rc == 0, log[-2000:]
     assert NOT_OFF not in log, log[-2000:]
@@ -83,6 +87,16 @@ def test_signal_to_the_process_group_switches_the_heaters_off_before_the_firmwar
     assert log.index("heaters switched off") < log.rindex("pad service stopped")
     assert not Path(f"/proc/{fw_pid}").exists() or _zombie(fw_pid)
     assert not pid_file.exists()
+
+
+def _kill_leftovers(proc: subprocess.Popen[str], fw_pid: int) -> None:
+    """A failed assertion must not leave the service or its firmware running."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(5)
+    if Path(f"/proc/{fw_pid}").exists() and not _zombie(fw_pid):
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(fw_pid, signal.SIGKILL)
 
 
 def _zombie(pid: int) -> bool:
@@ -99,8 +113,13 @@ def test_the_firmware_holds_every_channel_off_after_the_service_stopped(tmp_path
         proxy = PtyProxy(os.path.realpath(fw.port))
         try:
             proc, http_url, log_path = start_in_own_group(tmp_path, "--firmware-port", proxy.path)
-            wait_for(lambda: heating(http_url), 20, "the pad heating")
-            assert stop_group(proc, signal.SIGINT) == 0
+            try:
+                wait_for(lambda: heating(http_url), 20, "the pad heating")
+                assert stop_group(proc, signal.SIGINT) == 0
+            finally:
+                if proc.poll() is None:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.wait(5)
         finally:
             proxy.close()
         assert NOT_OFF not in log_path.read_text()
