@@ -66,9 +66,11 @@ from urllib.parse import urlsplit
 
 from fastapi import FastAPI, Header, HTTPException, Query, Request, WebSocket, WebSocketDisconnect
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.openapi.docs import get_swagger_ui_html
+from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 from starlette.middleware.trustedhost import TrustedHostMiddleware
+from swagger_ui_bundle import swagger_ui_path
 
 from pad_service.httpsafe import (
     MAX_BODY_BYTES,
@@ -212,13 +214,27 @@ def default_allowed_hosts(bind_host: str, public_url: str | None = None) -> tupl
     return tuple(dict.fromkeys(h.lower() for h in hosts))
 
 
+DOCS_ASSETS = "/api/docs-assets"
+"""Where the API page's Swagger UI scripts and styles are served from (the pad itself)."""
+
+
 def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path | None = None,
                operator_token: str | None = None, operators: tuple[Operator, ...] = (), sim_controls: Any = None,
                allowed_hosts: tuple[str, ...] = LOOPBACK_HOSTS, max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
     """The FastAPI app over ``service``. ``sim_controls``: an object with ``inject_fault`` and
     ``set_world`` (``--sim`` only). ``allowed_hosts``: the Host header values answered (400
     otherwise: DNS rebinding); ``"*"`` answers any."""
-    app = FastAPI(title=f"tland pad {service.pad_id}", docs_url="/api/docs", openapi_url="/api/openapi.json")
+    app = FastAPI(title=f"tland pad {service.pad_id}", docs_url=None, redoc_url=None, openapi_url="/api/openapi.json")
+    # /api/docs from the Swagger UI files of the installed swagger-ui-bundle, not a CDN: a pad's
+    # network is usually offline, and a page that loads scripts from the internet is one more way in
+    app.mount(DOCS_ASSETS, StaticFiles(directory=str(swagger_ui_path)), name="docs-assets")
+
+    @app.get("/api/docs", include_in_schema=False)
+    async def docs() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url="/api/openapi.json", title=f"tland pad {service.pad_id}: API",
+                                   swagger_js_url=f"{DOCS_ASSETS}/swagger-ui-bundle.js",
+                                   swagger_css_url=f"{DOCS_ASSETS}/swagger-ui.css",
+                                   swagger_favicon_url=f"{DOCS_ASSETS}/favicon-32x32.png")
     hub = hub or LiveHub()
     app.state.hub = hub
     book = OperatorBook(operators, legacy_token=operator_token)

@@ -171,3 +171,18 @@ def test_events_survive_a_restart(tmp_path):
     assert {e["id"] for e in before} <= ids
     assert any("7.5 K" in e["message"] for e in after)
     assert any(e["message"] == "pad service stopped" for e in after)
+
+
+def test_the_api_page_loads_nothing_from_outside_the_pad(pad):
+    # the pad network is offline: /api/docs must not point a browser at a CDN
+    import re
+
+    r = httpx.get(pad.http_url + "/api/docs", timeout=5)
+    assert r.status_code == 200 and "text/html" in r.headers["content-type"]
+    refs = re.findall(r"""(?:src|href)=["']([^"']+)["']""", r.text) + re.findall(r"""url: ?["']([^"']+)["']""", r.text)
+    assert refs, r.text
+    assert not [u for u in refs if re.match(r"^(https?:)?//", u)], refs  # nothing from another host
+    for u in refs:
+        a = httpx.get(pad.http_url + u, timeout=5)
+        assert a.status_code == 200 and len(a.content) > 100, (u, a.status_code)
+    assert "swagger-ui-bundle.js" in r.text and get(pad, "/api/openapi.json")["info"]["title"].startswith("tland pad")
