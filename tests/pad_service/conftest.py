@@ -57,6 +57,18 @@ def wait_for(pred: Callable[[], object], timeout_s: float, what: str, period_s: 
         time.sleep(period_s)
 
 
+def module_pad(pad_id: str, **kwargs):
+    """A module-scoped fixture named ``pad``: one ``tland pad --sim`` (``pad_id``, TIME_SCALE and
+    ``start_sim_pad``'s keywords) for the test module that assigns it (``pad = module_pad("pad-x")``)."""
+
+    @pytest.fixture(scope="module", name="pad")
+    def _pad(tmp_path_factory) -> Iterator[SimPadProcess]:
+        with start_sim_pad(tmp_path_factory.mktemp(pad_id), pad_id=pad_id, time_scale=TIME_SCALE, **kwargs) as p:
+            yield p
+
+    return _pad
+
+
 @pytest.fixture(scope="module")
 def sim_pad(tmp_path_factory) -> Iterator[SimPadProcess]:
     """One sim pad per test module."""

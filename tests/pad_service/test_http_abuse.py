@@ -17,8 +17,7 @@ import websockets
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sim.testing.pad import start_sim_pad
-from tests.pad_service.conftest import TIME_SCALE
+from tests.pad_service.conftest import module_pad
 
 TOKEN = "abuse-test-operator-token"
 BODY_LIMIT_BYTES = 4096  # pad_service.api.MAX_BODY_BYTES, the documented limit
@@ -31,13 +30,7 @@ GET_ROUTES = ("/api/info", "/api/status", "/api/events", "/api/telemetry", "/api
               "/api/controls", "/api/auth/check", "/", "/index.html", "/api/openapi.json")
 
 
-@pytest.fixture(scope="module")
-def pad(tmp_path_factory):
-    p = start_sim_pad(tmp_path_factory.mktemp("abuse"), pad_id="pad-abuse", time_scale=TIME_SCALE, operator_token=TOKEN)
-    try:
-        yield p
-    finally:
-        p.stop()
+pad = module_pad("pad-abuse", operator_token=TOKEN)
 
 
 def auth() -> dict[str, str]:

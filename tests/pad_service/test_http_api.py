@@ -12,18 +12,12 @@ import websockets
 
 from protocol.messages import PadInfo, PadState, PadStatus, parse
 from sim.testing.pad import start_sim_pad
-from tests.pad_service.conftest import TIME_SCALE, wait_for
+from tests.pad_service.conftest import TIME_SCALE, module_pad, wait_for
 
 TOKEN = "http-test-operator-token"
 
 
-@pytest.fixture(scope="module")
-def pad(tmp_path_factory):
-    p = start_sim_pad(tmp_path_factory.mktemp("http"), pad_id="pad-http", time_scale=TIME_SCALE, operator_token=TOKEN)
-    try:
-        yield p
-    finally:
-        p.stop()
+pad = module_pad("pad-http", operator_token=TOKEN)
 
 
 def get(pad, path, **params):

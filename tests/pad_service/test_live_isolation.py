@@ -13,8 +13,7 @@ import httpx
 import pytest
 
 from pad_service.api import LIVE_QUEUE_MAX, LiveHub
-from sim.testing.pad import start_sim_pad
-from tests.pad_service.conftest import TIME_SCALE
+from tests.pad_service.conftest import module_pad
 
 BURST = 10_000
 QUIET_REPLY_MS = 20.0  # ~1.5 ms on loopback; Nagle + delayed ACK made it 44 ms
@@ -41,13 +40,7 @@ def test_a_burst_is_one_status_and_bounded_events_per_client():
     assert stalled.dropped == BURST - LIVE_QUEUE_MAX and len(stalled.events) == LIVE_QUEUE_MAX
 
 
-@pytest.fixture(scope="module")
-def pad(tmp_path_factory):
-    p = start_sim_pad(tmp_path_factory.mktemp("live"), pad_id="pad-live", time_scale=TIME_SCALE)
-    try:
-        yield p
-    finally:
-        p.stop()
+pad = module_pad("pad-live")
 
 
 def test_a_reply_is_not_held_back_waiting_for_an_ack(pad):

@@ -16,7 +16,7 @@ from protocol import keys
 from protocol.messages import PadState, PadStatus, PhaseHint, PlantState, SessionAction, SessionReply, VehiclePhase, parse
 from sim.padrun import PadfwSupervisor
 from sim.testing.pad import start_sim_pad
-from tests.pad_service.conftest import TIME_SCALE, signed_request, wait_for, zenoh_client
+from tests.pad_service.conftest import TIME_SCALE, module_pad, signed_request, wait_for, zenoh_client
 from sim.testing.ptyproxy import PtyProxy
 
 WARM_TIMEOUT_S = 60.0
@@ -51,13 +51,7 @@ class StatusWatch:
         self.z.close()
 
 
-@pytest.fixture(scope="module")
-def pad(tmp_path_factory):
-    p = start_sim_pad(tmp_path_factory.mktemp("e2e"), pad_id="pad-e2e", time_scale=TIME_SCALE)
-    try:
-        yield p
-    finally:
-        p.stop()
+pad = module_pad("pad-e2e")
 
 
 def test_cold_start_reaches_ready(pad):
