@@ -410,20 +410,22 @@ class Ekf:
         c = self.config
         while self._candidates and self._candidates[0][0] < t_m - c.confirm_window_s:
             self._candidates.popleft()
-        agree = 0
-        for t_o, z_o in self._candidates:
-            tol = c.confirm_agree_m + c.confirm_speed_mps * abs(t_m - t_o)
-            if np.linalg.norm(z[0:3] - z_o[0:3]) < tol and abs(wrap_pi(z[3] - z_o[3])) < math.radians(10.0):
-                agree += 1
+        agree = sum(1 for t_o, z_o in self._candidates if self._agree(t_m, z, t_o, z_o))
         self._candidates.append((t_m, z.copy()))
         return agree + 1 >= c.confirm_fixes
+
+    def _agree(self, t_m: float, z: np.ndarray, t_o: float, z_o: np.ndarray) -> bool:
+        """Two fixes agree: positions within ``confirm_agree_m`` plus ``confirm_speed_mps`` times
+        their time apart, yaw within 10 degrees."""
+        c = self.config
+        tol = c.confirm_agree_m + c.confirm_speed_mps * abs(t_m - t_o)
+        return bool(np.linalg.norm(z[0:3] - z_o[0:3]) < tol and abs(wrap_pi(z[3] - z_o[3])) < math.radians(10.0))
 
     def _candidate_velocity(self, t_m: float, z: np.ndarray) -> np.ndarray:
         """Least-squares slope of the recent candidate fixes that agree with ``z`` (zero when they
         span under 0.3 s), limited to ``confirm_speed_mps``."""
         c = self.config
-        pts = [(t_o, z_o[0:3]) for t_o, z_o in self._candidates  # z is among them (_confirmed)
-               if np.linalg.norm(z[0:3] - z_o[0:3]) < c.confirm_agree_m + c.confirm_speed_mps * abs(t_m - t_o)]
+        pts = [(t_o, z_o[0:3]) for t_o, z_o in self._candidates if self._agree(t_m, z, t_o, z_o)]  # z among them
         ts = np.array([p[0] for p in pts])
         if ts.max() - ts.min() < 0.3:
             return np.zeros(3)
