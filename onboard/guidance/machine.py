@@ -40,6 +40,7 @@ import numpy as np
 
 from onboard.estimate.ekf import EkfOutput
 from onboard.estimate.ekf_math import rot_2d, wrap_pi
+from onboard.guidance.integral import BoundedIntegral
 from protocol.messages import VehiclePhase
 
 
@@ -229,9 +230,9 @@ class Guidance:
         self._airborne = False
         self._touchdown_aborts = 0
         self._t_landing_start: float | None = None
-        self._i_xy = np.zeros(2)
+        c = self.config
+        self._i_xy = BoundedIntegral(c.ki_xy_max_mps / c.ki_xy_per_s2 if c.ki_xy_per_s2 > 0 else 0.0, 0.2)
         """Integral of the pad-relative horizontal error while centring on a healthy estimate, m s."""
-        self._t_centre: float | None = None
         self._h = 0.0
 
     # -- commands ------------------------------------------------------------------------------
@@ -239,7 +240,7 @@ class Guidance:
         """Climb centred over the pad to ``target_height_m`` (default: the configured height)."""
         self._target_height_m = self.config.takeoff_height_m if target_height_m is None else float(target_height_m)
         if self.phase in (GuidancePhase.IDLE, GuidancePhase.LANDED):
-            self._i_xy = np.zeros(2)  # a new flight: the last one's bias compensation is not this one's
+            self._i_xy.reset()  # a new flight: the last one's bias compensation is not this one's
         self._retries = 0
         self._t_landing_start = None
         self._airborne = self._airborne and self.phase is not GuidancePhase.LANDED and self.phase is not GuidancePhase.IDLE
@@ -298,7 +299,7 @@ class Guidance:
         Blind for longer than ``touchdown_blind_max_s``: the compensation alone."""
         c = self.config
         if not est.initialised or est.blind_s > c.touchdown_blind_max_s:
-            self._t_centre = None
+            self._i_xy.pause()
             return self._bias_xy()
         e = est.position_m[:2]
         vmax = c.max_speed_xy_low_mps if low else c.max_speed_xy_mps
@@ -311,19 +312,16 @@ class Guidance:
         # follow, and the integral would wind up) and only while the P command is not saturated
         if (est.healthy and c.ki_xy_per_s2 > 0 and not saturated
                 and self._h > c.ground_height_m + c.touchdown_commit_m + 0.2):
-            dt = 0.0 if self._t_centre is None else min(max(self._t - self._t_centre, 0.0), 0.2)
-            i_max = c.ki_xy_max_mps / c.ki_xy_per_s2
-            self._i_xy = np.clip(self._i_xy + e * dt, -i_max, i_max)
-            self._t_centre = self._t
+            self._i_xy.advance(self._t, e)
         else:
-            self._t_centre = None
+            self._i_xy.pause()
         return v + self._bias_xy()
 
     def _bias_xy(self) -> np.ndarray:
         """The integral term: what the autopilot must be asked for on top of tland's command so that
         it flies the command (its velocity estimate's bias, learnt while centring). Kept through
         blind phases, so a hold or a climb without the target does not drift at that bias."""
-        return -self.config.ki_xy_per_s2 * self._i_xy
+        return -self.config.ki_xy_per_s2 * self._i_xy.value
 
     # -- the step ------------------------------------------------------------------------------
     def step(self, t_s: float, est: EkfOutput, height_m: float | None, pad_ready: bool, session_ok: bool,

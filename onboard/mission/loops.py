@@ -149,9 +149,6 @@ class RealtimeLoops:
             return
         self.latency.frame_to_landing_target_s.append(self.clock() - t_cap)
 
-    _lead_i = None
-    _lead_t: float | None = None
-
     def _target_lead(self, t_cap: float, offset_local_m: np.ndarray, height_m: float) -> np.ndarray:
         """PX4: how far to move the LANDING_TARGET sent in its local frame so that PX4 ends up over
         the pad. PX4 holds a target with its own velocity estimate; where that is biased (SIH: 0.2-0.3
@@ -159,16 +156,10 @@ class RealtimeLoops:
         integral of the vehicle's offset from the pad (tland's fix, in the local frame) moves the
         target against it, as the own-mode centring loop does (GuidanceConfig.ki_xy_per_s2); at
         most TARGET_LEAD_MAX_M, and only in the air within TARGET_LEAD_RANGE_M of the pad."""
-        if self._lead_i is None:
-            self._lead_i = np.zeros(2)
         e = np.asarray(offset_local_m, dtype=float)
-        if (self._lead_t is not None and height_m > TARGET_LEAD_MIN_HEIGHT_M
-                and float(np.hypot(*e)) < TARGET_LEAD_RANGE_M):
-            dt = min(max(t_cap - self._lead_t, 0.0), 0.3)
-            lim = TARGET_LEAD_MAX_M / TARGET_LEAD_GAIN_PER_S
-            self._lead_i = np.clip(self._lead_i + e * dt, -lim, lim)
-        self._lead_t = t_cap
-        return TARGET_LEAD_GAIN_PER_S * self._lead_i
+        if not (height_m > TARGET_LEAD_MIN_HEIGHT_M and float(np.hypot(*e)) < TARGET_LEAD_RANGE_M):
+            e = np.zeros(2)  # the time passes, nothing is added
+        return TARGET_LEAD_GAIN_PER_S * self._lead.advance(t_cap, e)
 
     # ------------------------------------------------------------------ external navigation
     _vision_sent = 0

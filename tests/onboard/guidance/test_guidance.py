@@ -366,7 +366,7 @@ def test_the_centring_integral_does_not_wind_up_on_the_ground() -> None:
     g.start_takeoff()
     for k in range(200):  # 10 s on the ground (the estimate healthy, the vehicle cannot move)
         g.step(k * DT_S, est([0.05, 0.0, -GROUND_M]), GROUND_M, True, True)
-    assert np.allclose(g._i_xy, 0.0)
+    assert np.allclose(g._i_xy.value, 0.0)
 
 
 def test_the_learnt_bias_compensation_is_kept_while_blind() -> None:
