@@ -40,6 +40,7 @@ import numpy as np
 
 from onboard.estimate.ekf import EkfOutput
 from onboard.estimate.ekf_math import rot_2d, wrap_pi
+from onboard.guidance.autopilot_error import AutopilotVelocityError
 from onboard.guidance.integral import BoundedIntegral
 from protocol.messages import VehiclePhase
 
@@ -103,6 +104,14 @@ class GuidanceConfig:
     of tland's pad-relative error takes the bias out."""
     ki_xy_max_mps: float = 0.5
     """The most the integral term may add to the horizontal velocity command (anti-windup)."""
+    autopilot_velocity_ff: float = 1.0
+    """Fraction of the autopilot's measured velocity-estimate error (its LOCAL_POSITION_NED velocity
+    minus tland's EKF velocity, :mod:`onboard.guidance.autopilot_error`) added to the horizontal
+    command; 0 turns it off."""
+    autopilot_velocity_tau_s: float = 0.2
+    """Time constant of the low-pass on that error."""
+    autopilot_velocity_max_mps: float = 0.6
+    """The most that compensation may add per axis."""
     kp_z_per_s: float = 1.0
     takeoff_height_m: float = 15.0
     height_tolerance_m: float = 0.15
@@ -233,6 +242,8 @@ class Guidance:
         c = self.config
         self._i_xy = BoundedIntegral(c.ki_xy_max_mps / c.ki_xy_per_s2 if c.ki_xy_per_s2 > 0 else 0.0, 0.2)
         """Integral of the pad-relative horizontal error while centring on a healthy estimate, m s."""
+        self._ap_err = AutopilotVelocityError(c.autopilot_velocity_tau_s, c.autopilot_velocity_max_mps,
+                                              c.touchdown_blind_max_s)
         self._h = 0.0
 
     # -- commands ------------------------------------------------------------------------------
@@ -318,19 +329,27 @@ class Guidance:
         return v + self._bias_xy()
 
     def _bias_xy(self) -> np.ndarray:
-        """The integral term: what the autopilot must be asked for on top of tland's command so that
-        it flies the command (its velocity estimate's bias, learnt while centring). Kept through
-        blind phases, so a hold or a climb without the target does not drift at that bias."""
-        return -self.config.ki_xy_per_s2 * self._i_xy.value
+        """What the autopilot must be asked for on top of tland's command so that it flies the
+        command: the integral term (its velocity estimate's bias, learnt while centring; kept through
+        blind phases, so a hold or a climb without the target does not drift at that bias) and the
+        autopilot's velocity error measured against tland's EKF (held ``touchdown_blind_max_s``)."""
+        c = self.config
+        bias = -c.ki_xy_per_s2 * self._i_xy.value
+        if self._h > c.ground_height_m + c.land_detect_margin_m:  # standing, the vehicle cannot follow it
+            bias = bias + c.autopilot_velocity_ff * self._ap_err.value(self._t)
+        return bias
 
     # -- the step ------------------------------------------------------------------------------
     def step(self, t_s: float, est: EkfOutput, height_m: float | None, pad_ready: bool, session_ok: bool,
-             yaw_local_rad: float | None = None) -> GuidanceOutput:
+             yaw_local_rad: float | None = None, autopilot_velocity_local_mps: np.ndarray | None = None,
+             ) -> GuidanceOutput:
         """One guidance cycle.
 
         ``height_m``: the radar's tilt-corrected height (None when it has no return); the EKF
         height is used when the filter is initialised and healthy, the radar's otherwise. ``yaw_local_rad``: the autopilot's yaw in
         its local frame, needed to rotate pad-frame velocities into L (without it L = P).
+        ``autopilot_velocity_local_mps``: the autopilot's own velocity estimate in L (LOCAL_POSITION_NED),
+        compared with tland's while the estimate is fresh (:class:`AutopilotVelocityError`).
         """
         c = self.config
         self._t = t_s
@@ -350,6 +369,10 @@ class Guidance:
         else:
             h = height_m if height_m is not None else 0.0
         self._h = h
+        if (autopilot_velocity_local_mps is not None and yaw_local_rad is not None and est.initialised
+                and est.healthy and est.blind_s < 0.5 * c.target_lost_after_s):
+            v_ap_pad = rot_2d(-wrap_pi(yaw_local_rad - est.yaw_rad)) @ np.asarray(autopilot_velocity_local_mps)[:2]
+            self._ap_err.update(t_s, v_ap_pad, est.velocity_mps[:2])
         lost = (not est.initialised) or est.blind_s > c.target_lost_after_s
         fresh = est.initialised and est.healthy and est.blind_s < 0.5 * c.target_lost_after_s
         pad_ok = pad_ready and session_ok

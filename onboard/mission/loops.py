@@ -35,13 +35,14 @@ from onboard.mission.status import status_line
 
 RADAR_MAX_AGE_S = 0.5
 BLIND_WARNING_S = 5.0
+AUTOPILOT_VELOCITY_MAX_AGE_S = 0.3  # LOCAL_POSITION_NED older than this is not compared with tland's velocity
 MAV_CMD_SET_EKF_SOURCE_SET = 42007  # ardupilotmega.xml (not in the common dialect); param1 = set 1..3
 EXTNAV_SOURCE_SET = 2
+"""The ArduPilot EKF source set whose horizontal position is ExternalNav (EK3_SRC2_*)."""
 TARGET_LEAD_GAIN_PER_S = 0.5
 TARGET_LEAD_MAX_M = 0.6
 TARGET_LEAD_RANGE_M = 1.5
 TARGET_LEAD_MIN_HEIGHT_M = 0.4
-"""The ArduPilot EKF source set whose horizontal position is ExternalNav (EK3_SRC2_*)."""
 EXTNAV_AFTER_FIXES = 10
 """Vision positions sent (~1 s at the camera rate) before tland asks for that source set."""
 VISION_TILT_VAR_RAD2 = 0.02 ** 2
@@ -266,10 +267,12 @@ class RealtimeLoops:
                 self._gate_closed_since = t
         session_ok = self.pad is not None and self.pad.session_ok().ok
         yaw_local = tel.attitude.yaw_rad if tel.attitude is not None else None
+        lp = tel.local_position
+        v_ap = lp.velocity_ned_mps if lp is not None and abs(t - lp.t_s) < AUTOPILOT_VELOCITY_MAX_AGE_S else None
         height = self._height()
         with self._guidance_lock:
             out = self.guidance.step(t, est, height, pad_ready=pad_ready, session_ok=session_ok,
-                                     yaw_local_rad=yaw_local)
+                                     yaw_local_rad=yaw_local, autopilot_velocity_local_mps=v_ap)
         self._record_transitions()
         self._phase_name = out.phase.value
         if not self._flying_own:

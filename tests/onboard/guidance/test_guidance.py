@@ -404,3 +404,48 @@ def test_a_takeoff_handed_over_in_the_air_with_no_fix_ever_never_descends() -> N
             for k in range(1, 300)]
     assert all(o.velocity_sp_pad_mps[2] <= 0.0 for o in outs)
     assert g.phase is GuidancePhase.FAILSAFE and "no fix within" in g.failsafe_reason
+
+
+@pytest.mark.parametrize("ff", [0.0, GuidanceConfig().autopilot_velocity_ff])
+def test_the_autopilots_measured_velocity_error_is_fed_forward(ff: float) -> None:
+    # PX4 SIH's velocity estimate wandered 0.2-0.7 m/s off the truth for seconds at a time: an
+    # autopilot that believes it flies the command (its LOCAL_POSITION_NED velocity = the setpoint)
+    # while it flies 0.5 m/s * sin(2 pi t / 6 s) off it. The P loop (2/s) and the integral alone
+    # leave the vehicle up to ~0.25 m off centre at the refine height; with the difference between
+    # the autopilot's velocity and tland's fed forward it stays within a few centimetres.
+    cfg = GuidanceConfig(autopilot_velocity_ff=ff, refine_timeout_s=200.0, landing_timeout_s=300.0)
+    g = Guidance(cfg)
+    g.hold_at(0.8)
+    veh = Kinematic([0.0, 0.0, -0.8])
+    worst = 0.0
+    t = 0.0
+    while t < 30.0:
+        t += DT_S
+        veh.bias = np.array([0.5 * math.sin(2 * math.pi * t / 6.0), 0.3 * math.cos(2 * math.pi * t / 9.0), 0.0])
+        out = g.step(t, est(veh.p, veh.v, t_s=t), -veh.p[2], True, True,
+                     yaw_local_rad=0.0, autopilot_velocity_local_mps=veh.v - veh.bias)
+        veh.apply(out)
+        if t > 5.0:
+            worst = max(worst, float(np.hypot(*veh.p[:2])))
+    if ff == 0.0:
+        assert worst > 0.15
+    else:
+        assert worst < 0.06
+        assert g.phase is GuidancePhase.HOLD  # the compensation moved nothing else
+
+
+def test_the_velocity_error_is_not_fed_forward_standing_or_from_a_stale_estimate() -> None:
+    g = Guidance(GuidanceConfig(takeoff_height_m=5.0))
+    g.start_takeoff()
+    # on the ground the autopilot's estimate reads 0.5 m/s: nothing may be commanded for it
+    for k in range(40):
+        out = g.step(k * DT_S, est([0.0, 0.0, -GROUND_M]), GROUND_M, True, True,
+                     yaw_local_rad=0.0, autopilot_velocity_local_mps=np.array([0.5, 0.0, 0.0]))
+    assert np.allclose(out.velocity_sp_pad_mps[:2], 0.0)
+    # airborne with a blind estimate: the error is not measured against it
+    g2 = Guidance()
+    g2.hold_at(3.0)
+    for k in range(40):
+        out = g2.step(k * DT_S, est([0.0, 0.0, -3.0], blind_s=2.0, healthy=False), 3.0, True, True,
+                      yaw_local_rad=0.0, autopilot_velocity_local_mps=np.array([0.5, 0.0, 0.0]))
+    assert np.allclose(g2._ap_err.value(40 * DT_S), 0.0)
