@@ -21,7 +21,6 @@ companion's HEARTBEAT and the two message intervals.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import textwrap
 import time
@@ -34,6 +33,7 @@ from onboard.link.modes import Autopilot, autopilot_of
 from onboard.link.params import read_params
 from onboard.link.url import parse_url, probe_url
 from onboard.mission.config import DEFAULT_MAVLINK_URL
+from protocol import clikit
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 MAV_TYPE_GCS = 6
@@ -49,19 +49,9 @@ DEFAULT_STREAM_WAIT_S = 5.0
 EXIT_OK, EXIT_NOT_READY, EXIT_BAD_INPUT = 0, 1, 2
 
 
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Every option's default shown, unless its help already says it or it is a flag; the epilog as written."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        text = action.help or ""
-        if "(default" in text or action.default in (None, argparse.SUPPRESS) or action.nargs == 0:
-            return text
-        return super()._get_help_string(action)
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="tland onboard check", formatter_class=HelpFormatter,
+        prog="tland onboard check", formatter_class=clikit.HelpFormatter,
         description=textwrap.fill(
             "Read the autopilot's parameters and say what to set for tland (read-only: nothing is armed, "
             "commanded or written). Exit code 0: ready; 1: something to set, or no answer; 2: bad input. "
@@ -83,24 +73,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--radar", default="mavlink", metavar="mavlink|DEVICE",
                    help="as for tland onboard --radar: 'mavlink' checks the autopilot's downward rangefinder, a "
                         "device path means tland reads its own radar")
-    p.add_argument("--timeout", type=_positive, default=10.0, metavar="S",
+    p.add_argument("--timeout", type=clikit.positive_float, default=10.0, metavar="S",
                    help="seconds to wait for the autopilot's HEARTBEAT")
-    p.add_argument("--param-timeout", type=_positive, default=0.7, metavar="S",
+    p.add_argument("--param-timeout", type=clikit.positive_float, default=0.7, metavar="S",
                    help="seconds to wait for each round of parameter answers (3 rounds)")
-    p.add_argument("--stream-timeout", type=_positive, default=DEFAULT_STREAM_WAIT_S, metavar="S",
+    p.add_argument("--stream-timeout", type=clikit.positive_float, default=DEFAULT_STREAM_WAIT_S, metavar="S",
                    help="seconds for each requested message to arrive (PX4 SIH sends ATTITUDE only ~30 s after boot)")
-    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    clikit.add_json(p, "the report (instead of the table)")
     return p
-
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not v > 0 or v != v or v == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -239,16 +219,6 @@ def run_check(url: str, *, mode: str, gnss_denied: bool, radar_mavlink: bool, ti
         conn.close()
 
 
-def _finite(v):
-    if isinstance(v, float):
-        return v if v == v and abs(v) != float("inf") else None
-    if isinstance(v, dict):
-        return {k: _finite(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_finite(x) for x in v]
-    return v
-
-
 def format_report(rep: CheckReport) -> str:
     name = {Autopilot.PX4: "PX4", Autopilot.ARDUPILOT: "ArduPilot"}.get(rep.autopilot, "?")
     head = (f"tland onboard check: {name}{' ' + rep.firmware if rep.firmware else ''} on {rep.url}"
@@ -298,7 +268,7 @@ def main(argv: Sequence[str]) -> int:
         print("tland onboard check: interrupted", file=sys.stderr)
         return 130
     if a.json:
-        print(json.dumps(_finite(rep.as_dict()), allow_nan=False))
+        print(clikit.dumps(rep.as_dict()))
     else:
         print(format_report(rep))
     if rep.error:

@@ -15,7 +15,6 @@ Exit codes: 0 landed (or ``--mission none`` stopped), 1 error or failsafe, 2 bad
 from __future__ import annotations
 
 import argparse
-import logging
 import math
 import os
 import re
@@ -24,31 +23,16 @@ import sys
 import textwrap
 from pathlib import Path
 
-from onboard.check import HelpFormatter as _Formatter
 from onboard.link.modes import Autopilot
 from onboard.mission import DEFAULT_MAVLINK_URL, ExitAction, FlyMode, Mission, OnboardApp, OnboardConfig, PadLostPolicy
+from protocol import clikit
 from protocol.zenoh_config import ENDPOINT as ZENOH_ENDPOINT
 
 EXIT_BAD_INPUT = 2
 
 
-def _number(kind: str, *, minimum: float, inclusive: bool = True):
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {kind}, got {text!r}") from None
-        if not math.isfinite(v) or (v < minimum if inclusive else v <= minimum):
-            raise argparse.ArgumentTypeError(f"must be {'>=' if inclusive else '>'} {minimum:g}, got {text}")
-        return v
-    return parse
-
-
-_positive_s = _number("seconds", minimum=0.0, inclusive=False)
-_nonneg_s = _number("seconds", minimum=0.0)
-_positive_m = _number("metres", minimum=0.0, inclusive=False)
-_nonneg_m = _number("metres", minimum=0.0)
-_speed = _number("a speed factor", minimum=0.0, inclusive=False)
+_positive_s = _positive_m = _speed = clikit.positive_float
+_nonneg_s = _nonneg_m = clikit.nonneg_float
 
 EPILOG = """\
 examples:
@@ -78,7 +62,7 @@ See onboard/README.md for the autopilot set-up."""
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="tland onboard", formatter_class=_Formatter,
+        prog="tland onboard", formatter_class=clikit.HelpFormatter,
         description=textwrap.fill(
             "Thermal precision takeoff and landing next to a PX4 or ArduPilot flight controller: reads the thermal "
             "camera and the radar altimeter, estimates the pose over the pad, agrees a session with the pad over "
@@ -171,7 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="one 'fix' event per vision fix on stdout (exposure on the autopilot's clock, the pad-relative "
                         "position and yaw, the attitude and height it used): to compare with a recording or a simulator's truth")
     p.add_argument("--no-status-line", action="store_true", help="no status line on stderr")
-    p.add_argument("-v", "--verbose", action="store_true", help="log INFO and above to stderr")
+    clikit.add_logging(p)
     return p
 
 
@@ -317,8 +301,7 @@ def main(argv: list[str]) -> int:
 
         return check_main(argv[1:])
     a = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.INFO if a.verbose else logging.WARNING, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    clikit.setup_logging(a, noisy=("zenoh", "pymavlink"))
     problems = validate_args(a)
     if not problems:
         try:

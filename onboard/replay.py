@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 from dataclasses import dataclass, field
@@ -20,6 +19,7 @@ import numpy as np
 from onboard.estimate.measurement import EstimateMethod
 from onboard.perception import Perception, PerceptionResult
 from onboard.recording import RecordedFrame, Recording, RecordingError
+from protocol import clikit
 
 CSV_COLUMNS = ("t_s", "frame", "detected", "mode", "x_m", "y_m", "z_m", "yaw_rad", "n_points", "reason")
 
@@ -110,18 +110,27 @@ def peak_rss_mb() -> float | None:
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="tland replay", description="Run the pad detector and an estimator on a recording "
-                                 "directory (camera.json, pad.json, telemetry.csv, frames/*.png) and write the estimates.")
-    ap.add_argument("recording", type=Path)
-    ap.add_argument("--method", choices=[m.value for m in EstimateMethod], default="imu")
-    ap.add_argument("--out", type=Path, default=Path("estimates.csv"), help="CSV to write (default estimates.csv)")
-    ap.add_argument("--json", action="store_true", help="print one JSON object with the statistics as the last line")
+    ap = clikit.parser("tland replay", "Run the pad detector and an estimator on a recording directory "
+                       "(camera.json, pad.json, telemetry.csv, frames/*.png) and write the estimates.")
+    ap.add_argument("recording", type=Path, help="the recording directory (tland render-sequence writes one)")
+    ap.add_argument("--method", choices=[m.value for m in EstimateMethod], default="imu",
+                    help="imu: the IMU/radar-aided estimate (paper eq. 8-10); pnp: OpenCV solvePnP")
+    ap.add_argument("--out", type=Path, default=clikit.default_out("replay", "estimates.csv"), metavar="CSV",
+                    help="CSV of the estimates to write (its directory is made)")
+    clikit.add_json(ap, "the statistics")
     args = ap.parse_args(argv)
     try:
         rec = Recording(args.recording)
     except (RecordingError, ValueError) as exc:
         print(f"tland replay: {exc}", file=sys.stderr)
         return 2
+    with clikit.JsonOutput(args.json) as out:
+        return _replay(rec, args, out)
+
+
+def _replay(rec: Recording, args: argparse.Namespace, out: clikit.JsonOutput) -> int:
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    clikit.announce("tland replay", "estimates", args.out)
     stats = replay(rec, EstimateMethod(args.method), args.out)
     s = stats.summary()
     print(f"{rec.root}: {s['frames']} frames, {s['measurements']} measurements ({args.method}), "
@@ -135,6 +144,5 @@ def main(argv: list[str]) -> int:
     if rss is not None:
         s["peak_rss_mb"] = rss
         print(f"  peak resident memory {rss:.0f} MB")
-    if args.json:
-        print(json.dumps(s))
+    out.emit(s)
     return 0

@@ -33,38 +33,43 @@ from pad_service.config import (
     parse_host_port,
 )
 from pad_service.errors import ConfigError, PadServiceError
+from protocol import clikit
 from protocol.errors import InvalidIdError
 from protocol.keys import validate_id
 from protocol.messages import Site
+from protocol.zenoh_config import open_error
 
 if TYPE_CHECKING:
     from pad_service.runner import Hardware
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="tland pad",
+    p = clikit.parser(
+        "tland pad",
         description="Run the landing pad service: Modbus master to the pad firmware, I2C sensors (INA226 supply "
                     "power, MLX90614 background), power budget, thermal readiness, landing sessions over Zenoh, "
                     "a persistent event log and the HTTP API + dashboard.",
         epilog="With --sim the service starts padfw-sim (the firmware on a plant model) on a pseudo-terminal and "
                "simulated I2C chips; without --key/--trust it generates a throw-away fleet (root, trust store, this pad's "
                f"key) in a temporary directory and prints where; the operator token defaults to {DEV_OPERATOR_TOKEN!r} "
-               "(never on a field pad). A field pad needs its own key: see `tland keys --help`.",
+               "(never on a field pad). A field pad needs its own key: see tland keys --help. "
+               f"With --sim and no --config the event log and padfw-sim's tty link go to {clikit.default_out('pad-data')}/ "
+               "under the current directory (--data-dir); a config's [store] data_dir is relative to the config file.",
     )
     src = p.add_argument_group("what to run")
     src.add_argument("--sim", action="store_true", help="simulated hardware: padfw-sim on a pty + simulated I2C")
     src.add_argument("--config", type=Path, help="pad.toml (see pad_service/examples/pad.toml); --sim may use one too")
     src.add_argument("--pad", type=Path, metavar="FILE", help="PadInfo JSON with the geometry (overrides the config's)")
     ident = p.add_argument_group("identity")
-    ident.add_argument("--pad-id", metavar="ID")
-    ident.add_argument("--name")
+    ident.add_argument("--pad-id", metavar="ID", help="this pad's id (default: the config's, else pad-01)")
+    ident.add_argument("--name", help="the pad's human-readable name in its info (default: the config's)")
     ident.add_argument("--site", metavar="LAT,LON", help="site in degrees, optionally LAT,LON,ALT_M,HEADING_DEG")
     net = p.add_argument_group("network")
     net.add_argument("--zenoh-listen", metavar="ENDPOINT", action="append",
                      help=f"zenoh listen endpoint (repeatable; default {DEFAULT_ZENOH_LISTEN})")
     net.add_argument("--zenoh-connect", metavar="ENDPOINT", action="append", help="zenoh endpoint to connect to (repeatable)")
-    net.add_argument("--zenoh-mode", choices=[m.value for m in ZenohMode])
+    net.add_argument("--zenoh-mode", choices=[m.value for m in ZenohMode],
+                     help="zenoh session mode; client needs --zenoh-connect (default: the config's, else peer)")
     net.add_argument("--zenoh-config", type=Path, metavar="FILE", help="zenoh JSON5 config (TLS/mTLS, access control)")
     net.add_argument("--http", metavar="HOST:PORT", help=f"HTTP bind (default {DEFAULT_HTTP}; port 0 picks a free one)")
     net.add_argument("--no-http", action="store_true", help="do not serve HTTP")
@@ -79,21 +84,27 @@ def build_parser() -> argparse.ArgumentParser:
     hw = p.add_argument_group("hardware")
     hw.add_argument("--firmware-port", metavar="DEV", help="serial port of the firmware (with --sim: attach to this "
                                                               "port, e.g. a running padfw-sim, instead of starting one)")
-    hw.add_argument("--baud", type=int, help="serial baud rate")
+    hw.add_argument("--baud", type=clikit.positive_int, metavar="BAUD",
+                    help="serial baud rate of the firmware link (default: the config's, else 115200)")
     data = p.add_argument_group("data and security")
-    data.add_argument("--data-dir", type=Path, help="where the SQLite log lives (default ./pad-data)")
+    data.add_argument("--data-dir", type=Path, metavar="DIR",
+                      help=f"where the SQLite event log (pad.db) and padfw-sim's tty link live; printed at start "
+                           f"(default: the config's [store] data_dir, else {clikit.default_out('pad-data')})")
     data.add_argument("--operator-token", metavar="TOKEN", help="bearer token for the HTTP controls")
-    data.add_argument("--lease-s", type=float, metavar="S", help="session lease (default 15 s)")
+    data.add_argument("--lease-s", type=clikit.positive_float, metavar="S", help="session lease in seconds (default 15 s)")
     data.add_argument("--key", type=Path, metavar="FILE", help="this pad's private key (tland keys new --role pad); "
                       "its certificate FILE.cert beside it (default: [trust] key_file of the config)")
     data.add_argument("--trust", type=Path, metavar="FILE", help="the fleet trust store (tland keys fleet-init; "
                       "default: [trust] trust_file of the config)")
     sim = p.add_argument_group("simulation (--sim)")
-    sim.add_argument("--time-scale", type=float, metavar="N", help="padfw-sim runs N simulated seconds per second")
-    sim.add_argument("--ambient-c", type=float, metavar="T", help="air temperature of the plant model")
-    sim.add_argument("--background-c", type=float, metavar="T", help="ground temperature (default: the ambient)")
+    sim.add_argument("--time-scale", type=clikit.float_in(0.1, 1000), metavar="N",
+                     help="padfw-sim runs N simulated seconds per wall second, 0.1..1000 (default 1)")
+    sim.add_argument("--ambient-c", type=clikit.float_in(-40, 60), metavar="T",
+                     help="air temperature of the plant model, degC, -40..60 (default 20)")
+    sim.add_argument("--background-c", type=clikit.float_in(-40, 80), metavar="T",
+                     help="ground temperature, degC, -40..80 (default: the ambient)")
     p.add_argument("--print-config", action="store_true", help="print the resulting configuration and exit")
-    p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    clikit.add_logging(p)
     return p
 
 
@@ -180,6 +191,8 @@ def config_from_args(args: argparse.Namespace) -> ServiceConfig:
     store = cfg.store
     if args.data_dir:
         store = dataclasses.replace(store, data_dir=args.data_dir)
+    elif args.config is None:  # --sim without a config: under ./out, not the current directory itself
+        store = dataclasses.replace(store, data_dir=clikit.default_out("pad-data"))
     key_file = args.key or cfg.key_file
     trust_file = args.trust or cfg.trust_file
     sessions = cfg.sessions
@@ -225,16 +238,16 @@ def _throwaway_fleet(cfg: ServiceConfig) -> ServiceConfig:
 def operator_main(argv: list[str]) -> int:
     """``tland pad operator add NAME``: a named account in the pad config (:mod:`pad_service.operators`)."""
     from pad_service.operators import Role, account_toml, hash_token, new_token, validate_name
-    p = argparse.ArgumentParser(prog="tland pad operator", description="Manage the pad's named operator accounts.")
+    p = clikit.parser("tland pad operator", "Manage the pad's named operator accounts.")
     sub = p.add_subparsers(dest="cmd", required=True)
     add = sub.add_parser("add", help="add an account: makes a token, prints it once, appends its salted hash to the config",
                          description="Make a random token for NAME, print it once (it is stored nowhere), and append "
                                      "[[http.operators]] with its scrypt hash to the config. The dashboard's login takes "
                                      "NAME and the token; the API takes Authorization: Bearer NAME:TOKEN.")
-    add.add_argument("name")
+    add.add_argument("name", help="the account name (the dashboard's login name)")
     add.add_argument("--config", type=Path, required=True, help="the pad.toml to add the account to")
     add.add_argument("--role", choices=[r.value for r in Role], default=Role.OPERATOR.value,
-                     help="operator: may act; viewer: may log in and watch (default operator)")
+                     help="operator: may act; viewer: may log in and watch")
     args = p.parse_args(argv)
     import tomllib
     try:
@@ -260,11 +273,8 @@ def main(argv: list[str], *, sim_hardware: Callable[[ServiceConfig, bool], Hardw
     if argv[:1] == ["operator"]:
         return operator_main(argv[1:])
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    for noisy in ("pymodbus", "uvicorn.access", "zenoh"):
-        logging.getLogger(noisy).setLevel(logging.WARNING if not args.verbose else logging.INFO)
-    logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    level = clikit.setup_logging(args, noisy=("uvicorn.access", "zenoh"))
+    logging.getLogger("pymodbus").setLevel(logging.CRITICAL if level > logging.DEBUG else logging.DEBUG)
     try:
         cfg = config_from_args(args)
     except ConfigError as exc:
@@ -276,6 +286,7 @@ def main(argv: list[str], *, sim_hardware: Callable[[ServiceConfig, bool], Hardw
         from pad_service.config import to_json
         print(to_json(cfg))
         return 0
+    clikit.announce("tland pad", "data (event log pad.db)", cfg.store.data_dir)
     from pad_service.runner import PadHardware, run
     if args.sim and sim_hardware is None:
         print("tland pad: --sim needs the simulator (sim.padrun), which `tland pad --sim` runs", file=sys.stderr)
@@ -284,5 +295,7 @@ def main(argv: list[str], *, sim_hardware: Callable[[ServiceConfig, bool], Hardw
         hardware = sim_hardware(cfg, args.firmware_port is not None) if sim_hardware and args.sim else PadHardware()
         return run(cfg, hardware=hardware)
     except PadServiceError as exc:
+        if isinstance(exc, ConfigError) and exc.source == "zenoh" and exc.__cause__ is not None:
+            exc = open_error(exc.__cause__, listen=cfg.zenoh.listen, connect=cfg.zenoh.connect)  # no Rust paths
         print(f"tland pad: {exc}", file=sys.stderr)
         return 1

@@ -13,6 +13,7 @@ import json
 import sys
 from pathlib import Path
 
+from protocol import clikit
 from protocol.errors import MessageValidationError
 from protocol.messages import ALL_MESSAGES, default_pad_info, json_schemas, parse, sniff_model
 
@@ -63,19 +64,18 @@ def _regmap(argv: list[str]) -> int:
 def main(argv: list[str]) -> int:
     if argv[:1] == ["regmap"]:
         return _regmap(argv[1:])
-    parser = argparse.ArgumentParser(prog="tland protocol", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = clikit.parser("tland protocol", __doc__)
     sub = parser.add_subparsers(dest="cmd", required=True)
     sub.add_parser("regmap", help="generate or check pad_firmware/include/regmap.h (see regmap --help)")
     p = sub.add_parser("schema", help="write JSON Schemas of all messages")
     p.add_argument("--out", required=True, help="directory to write NAME.schema.json files into")
     p.set_defaults(func=_schema)
     p = sub.add_parser("validate", help="validate a PadInfo or PadStatus JSON file; exit 2 if invalid")
-    p.add_argument("file")
+    p.add_argument("file", help="the JSON file to validate")
     p.add_argument("--type", choices=sorted(ALL_MESSAGES), help="message type (default: guessed from content)")
     p.set_defaults(func=_validate)
     p = sub.add_parser("default-pad", help="the paper's pad as PadInfo JSON")
-    p.add_argument("--pad-id", default="pad-01")
+    p.add_argument("--pad-id", default="pad-01", help="the pad id to put in the PadInfo")
     p.add_argument("--out", help="file to write (default: stdout)")
     p.set_defaults(func=_default_pad)
     args = parser.parse_args(argv)

@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from protocol import zenoh_acl
+from protocol import clikit, zenoh_acl
 from protocol.trust import (
     DEFAULT_CERT_DAYS,
     Certificate,
@@ -117,29 +117,27 @@ def _revoke(a: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tland keys", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = clikit.parser("tland keys", __doc__)
     sub = p.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
-    fi = sub.add_parser("fleet-init", help="create the fleet root key and the trust store",
-                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    fi = sub.add_parser("fleet-init", help="create the fleet root key and the trust store")
     fi.add_argument("--fleet", required=True, help="fleet id (goes into every certificate)")
     fi.add_argument("--out", default=DEFAULT_OUT, help="directory for fleet-root.key and trust.toml")
     fi.add_argument("--force", action="store_true", help="replace existing files")
     fi.set_defaults(fn=_fleet_init)
-    n = sub.add_parser("new", help="create a device key pair", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    n = sub.add_parser("new", help="create a device key pair")
     n.add_argument("--role", required=True, choices=[r.value for r in Role if r is not Role.ROOT], help="the device's role")
     n.add_argument("--id", required=True, help="the device id (pad id, vehicle id or registry id)")
     n.add_argument("--out", default=DEFAULT_OUT, help="directory for ID.key (0600) and ID.pub")
     n.add_argument("--force", action="store_true", help="replace existing files")
     n.set_defaults(fn=_new)
-    s = sub.add_parser("sign", help="certify a device's public key with the fleet root",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    s = sub.add_parser("sign", help="certify a device's public key with the fleet root")
     s.add_argument("public", help="the device's ID.pub")
     s.add_argument("--root", required=True, help="the fleet root key (fleet-root.key)")
-    s.add_argument("--days", type=float, default=DEFAULT_CERT_DAYS, help="validity in days")
+    s.add_argument("--days", type=clikit.positive_float, default=DEFAULT_CERT_DAYS, help="validity in days")
     s.add_argument("--out", default=None, help="certificate file (default: ID.cert next to ID.pub)")
     s.set_defaults(fn=_sign)
     sh = sub.add_parser("show", help="describe a key, public key, certificate or trust store file")
-    sh.add_argument("file")
+    sh.add_argument("file", help="a .key, .pub, .cert or trust store (.toml) file")
     sh.set_defaults(fn=_show)
     r = sub.add_parser("revoke", help="add a key fingerprint (or an ID.pub) to a trust store's revocations")
     r.add_argument("fingerprint", help="16-hex fingerprint (tland keys show) or a .pub file")

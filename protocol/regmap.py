@@ -682,16 +682,18 @@ def generate_header(rm: RegisterMap) -> str:
 # ---- command line ----------------------------------------------------------------------------
 def cli(argv: list[str]) -> int:
     """``tland protocol regmap --write | --check [--header PATH]``."""
-    parser = argparse.ArgumentParser(
-        prog="tland protocol regmap",
+    from protocol.clikit import parser as make_parser
+
+    parser = make_parser(
+        "tland protocol regmap",
         description="Generate pad_firmware/include/regmap.h from protocol/registers.toml "
         "(--write), or fail when the committed header is stale (--check).",
     )
     group = parser.add_mutually_exclusive_group(required=True)
     group.add_argument("--write", action="store_true", help="write the header")
     group.add_argument("--check", action="store_true", help="exit 1 when the header differs from the TOML")
-    parser.add_argument("--header", type=Path, default=HEADER_PATH, help=f"header path (default {HEADER_PATH})")
-    parser.add_argument("--toml", type=Path, default=REGISTERS_TOML, help="register map (default: the shipped one)")
+    parser.add_argument("--header", type=Path, default=HEADER_PATH, help="the C header to write or check")
+    parser.add_argument("--toml", type=Path, default=REGISTERS_TOML, help="the register map TOML")
     args = parser.parse_args(argv)
     try:
         rm = load_register_map(args.toml)

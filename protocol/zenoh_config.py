@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -41,6 +42,22 @@ class ConfigType(Protocol):
 
     @staticmethod
     def from_file(path: str) -> Any: ...
+
+
+_IN_USE = re.compile(r"(?:bound to|listener on)\s+(\S+?):?\s+\[.*Address already in use", re.S)
+
+
+def open_error(exc: Exception, *, listen: Sequence[str] = (), connect: Sequence[str] = ()) -> str:
+    """One line for a failed ``zenoh.open``: the endpoint and what is wrong, without zenoh's Rust
+    source locations (a port in use says which endpoint, and that another process has it)."""
+    text = str(exc)
+    m = _IN_USE.search(text)
+    if m or "Address already in use" in text:
+        ep = m.group(1) if m else ", ".join(listen) or "?"
+        return f"zenoh listen endpoint {ep} is already in use (another tland process or zenoh router listens there)"
+    reason = " ".join(_zenoh_reason(exc).split())
+    where = "; ".join(f"{k} {', '.join(v)}" for k, v in (("listen", listen), ("connect", connect)) if v)
+    return f"cannot open the zenoh session ({where or 'no endpoints'}): {reason}"
 
 
 def _zenoh_reason(exc: Exception) -> str:

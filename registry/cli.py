@@ -24,10 +24,12 @@ import threading
 from collections.abc import Sequence
 from pathlib import Path
 
+from protocol import clikit
 from registry.errors import RegistryError
 from registry.zenoh_config import DEFAULT_CONNECT, MODES, ZenohSettings
 
 DEFAULT_HTTP = "127.0.0.1:8090"
+DEFAULT_DB = clikit.default_out("registry", "registry.db")
 
 _DESCRIPTION = """\
 The fleet landing-site registry. It discovers pads over Zenoh by their liveliness tokens
@@ -69,7 +71,7 @@ def _lat_lon(text: str) -> tuple[float, float]:
 
 def _add_zenoh(p: argparse.ArgumentParser, default_mode: str) -> None:
     g = p.add_argument_group("zenoh (multicast scouting is off; give endpoints)")
-    g.add_argument("--zenoh-mode", choices=MODES, default=default_mode, help=f"session mode (default {default_mode})")
+    g.add_argument("--zenoh-mode", choices=MODES, default=default_mode, help="zenoh session mode")
     g.add_argument("--zenoh-listen", action="append", default=[], metavar="EP",
                    help="endpoint to listen on, e.g. tcp/127.0.0.1:7460 (repeatable)")
     g.add_argument("--zenoh-connect", action="append", default=[], metavar="EP",
@@ -89,9 +91,8 @@ def _settings(args: argparse.Namespace, default_connect: tuple[str, ...] = ()) -
                          config_file=args.zenoh_config, where="--zenoh-*")
 
 
-def _logging(level: str) -> None:
-    logging.basicConfig(level=getattr(logging, level.upper()), stream=sys.stderr,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+def _logging(args: argparse.Namespace) -> None:
+    clikit.setup_logging(args, noisy=("zenoh", "uvicorn"))
 
 
 def _wait_for_signal() -> None:
@@ -105,21 +106,21 @@ def _wait_for_signal() -> None:
 # -- serve -----------------------------------------------------------------------------------
 
 def serve_main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="tland registry", description=_DESCRIPTION,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = clikit.parser("tland registry", _DESCRIPTION)
     store = p.add_mutually_exclusive_group()
-    store.add_argument("--db", type=Path, help="SQLite database file (default ./registry.db)")
+    store.add_argument("--db", type=Path, metavar="PATH",
+                       help=f"SQLite database file, printed at start (default: {DEFAULT_DB} under the current directory)")
     store.add_argument("--dsn", help="store URL: sqlite:///ABS/PATH (postgresql:// is reserved for a later backend)")
     p.add_argument("--http", default=DEFAULT_HTTP, metavar="HOST:PORT",
                    help=f"HTTP API and fleet page (default {DEFAULT_HTTP}; port 0 = pick a free one and print it)")
     p.add_argument("--no-http", action="store_true", help="Zenoh only, no HTTP server")
     _add_zenoh(p, "peer")
-    p.add_argument("--max-status-age-s", type=float, default=None,
-                   help="a READY status older than this no longer counts as ready (default 5)")
-    p.add_argument("--history-interval-s", type=float, default=None,
-                   help="write a history sample at least this often per online pad (default 10)")
-    p.add_argument("--history-keep-days", type=float, default=None,
-                   help="delete status history older than this (default 30 days)")
+    p.add_argument("--max-status-age-s", type=clikit.positive_float, default=None, metavar="S",
+                   help="a READY status older than this many seconds no longer counts as ready (default 5 s)")
+    p.add_argument("--history-interval-s", type=clikit.positive_float, default=None, metavar="S",
+                   help="write a history sample at least this often per online pad, seconds (default 10 s)")
+    p.add_argument("--history-keep-days", type=clikit.positive_float, default=None, metavar="DAYS",
+                   help="delete status history older than this many days (default 30 days)")
     p.add_argument("--dashboard-url", metavar="TEMPLATE",
                    help="link for pads whose info has no dashboard_url, e.g. http://{pad_id}.pads.lan:8080/")
     p.add_argument("--web-dir", type=Path, default=None, help="fleet page directory (default: web/fleet in the repo)")
@@ -128,9 +129,9 @@ def serve_main(argv: list[str]) -> int:
                        "(tland keys new --role registry; its certificate FILE.cert beside it); required (default: none)")
     trust.add_argument("--trust", type=Path, metavar="FILE", help="the fleet trust store pads are verified against "
                        "(tland keys fleet-init); required (default: none)")
-    p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
+    clikit.add_logging(p)
     args = p.parse_args(argv)
-    _logging(args.log_level)
+    _logging(args)
     try:
         host, port = _host_port(args.http, "--http")
     except argparse.ArgumentTypeError as exc:
@@ -154,7 +155,11 @@ def serve_main(argv: list[str]) -> int:
         print(f"tland registry: {exc}", file=sys.stderr)
         return 2
     try:
-        store_ = open_store(db=args.db, dsn=args.dsn)
+        db = args.db if args.db is not None or args.dsn is not None else DEFAULT_DB
+        if db is not None:
+            db.parent.mkdir(parents=True, exist_ok=True)
+            clikit.announce("tland registry", "database", db)
+        store_ = open_store(db=db, dsn=args.dsn)
     except RegistryError as exc:
         print(f"tland registry: {exc}", file=sys.stderr)
         return 2
@@ -207,8 +212,8 @@ def serve_main(argv: list[str]) -> int:
 # -- router ----------------------------------------------------------------------------------
 
 def router_main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="tland registry router",
+    p = clikit.parser(
+        "tland registry router",
         description="Run one site's Zenoh router (a zenoh Python session in router mode). Pads of "
                     "the site connect to it; the registry connects to every site's router, or the "
                     "routers connect to each other (--connect) and the registry to any one. "
@@ -218,9 +223,9 @@ def router_main(argv: list[str]) -> int:
     p.add_argument("--zenoh-config", metavar="FILE", default=None,
                    help="zenoh JSON5 file for mTLS and the fleet's access control "
                         "(protocol/zenoh_examples/router.json5); mode and endpoints above go on top")
-    p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
+    clikit.add_logging(p)
     args = p.parse_args(argv)
-    _logging(args.log_level)
+    _logging(args)
     from registry.zenoh_config import open_session
 
     try:
@@ -241,27 +246,28 @@ def router_main(argv: list[str]) -> int:
 # -- simpads ---------------------------------------------------------------------------------
 
 def simpads_main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(
-        prog="tland registry simpads",
+    p = clikit.parser(
+        "tland registry simpads",
         description="Run N lightweight simulated pads in one process (liveliness token, info and "
                     "status queryables, status published every --period-s). No thermal model: a "
                     "seeded share of them is READY, the rest WARMING. For load tests of the registry.")
-    p.add_argument("--count", type=int, default=200)
+    p.add_argument("--count", type=clikit.positive_int, default=200, metavar="N", help="number of simulated pads")
     p.add_argument("--prefix", default="sim", help="pad ids are PREFIX-000, PREFIX-001, ...")
     p.add_argument("--site", type=_lat_lon, default=(48.0803, 11.6380), metavar="LAT,LON", help="centre of the fleet")
-    p.add_argument("--spread-m", type=float, default=20_000.0, help="pads are scattered in a disc of this radius")
-    p.add_argument("--ready-fraction", type=float, default=0.7)
-    p.add_argument("--period-s", type=float, default=1.0)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--spread-m", type=clikit.nonneg_float, default=20_000.0, metavar="M",
+                   help="pads are scattered in a disc of this radius, metres")
+    p.add_argument("--ready-fraction", type=clikit.fraction, default=0.7, metavar="F",
+                   help="share of the pads that are READY (0..1; the rest are WARMING)")
+    p.add_argument("--period-s", type=clikit.positive_float, default=1.0, metavar="S",
+                   help="each pad publishes its status every this many seconds")
+    p.add_argument("--seed", type=int, default=0, help="seed of the pads' positions and states")
     p.add_argument("--fleet", type=Path, required=True, metavar="DIR",
                    help="a fleet directory with fleet-root.key (tland keys fleet-init): each simulated pad gets its "
                         "own certified key there, made on first use (required; simulation only)")
     _add_zenoh(p, "peer")
-    p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
+    clikit.add_logging(p)
     args = p.parse_args(argv)
-    _logging(args.log_level)
-    if args.count < 1 or not 0.0 <= args.ready_fraction <= 1.0:
-        p.error("--count must be >= 1 and --ready-fraction within 0..1")
+    _logging(args)
     import random
 
     from protocol.messages import PadState

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import zenoh
 
 from protocol import zenoh_config as _shared
-from protocol.zenoh_config import MODES, ZenohConfigError
+from protocol.zenoh_config import MODES, ZenohConfigError, open_error
 from registry.errors import RegistryConfigError, RegistryLinkError
 
 __all__ = ["DEFAULT_CONNECT", "MODES", "ZenohSettings", "open_session"]
@@ -45,6 +45,5 @@ def open_session(settings: ZenohSettings) -> zenoh.Session:
     try:
         return zenoh.open(settings.to_config())
     except zenoh.ZError as exc:
-        raise RegistryLinkError(f"cannot open Zenoh ({settings.mode}, listen={list(settings.listen)}, "
-                                f"connect={list(settings.connect)}): {exc}") from exc
+        raise RegistryLinkError(open_error(exc, listen=settings.listen, connect=settings.connect)) from exc
 

@@ -69,7 +69,10 @@ def _resolve(target: str) -> Callable[[list[str]], int]:
 
 def _usage(prog: str, table: dict[str, tuple[str, str]], what: str) -> str:
     width = max(len(name) for name in table)
-    lines = [f"usage: {prog} {what} [options]   ({prog} {what} --help for its options)", "", f"{what}s:"]
+    lines = [f"usage: {prog} {what} [options]   ({prog} {what} --help for its options)"]
+    if prog == "tland":
+        lines.append("       tland --version")
+    lines += ["", f"{what}s:"]
     lines += [f"  {name:<{width}}  {help_}" for name, (_, help_) in table.items()]
     return "\n".join(lines)
 
@@ -118,6 +121,11 @@ def bench_main(argv: list[str]) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     if argv is None:
         argv = sys.argv[1:]
+    if list(argv[:1]) in (["--version"], ["-V"]):
+        from protocol.clikit import version
+
+        print(f"tland {version()}")
+        return 0
     try:
         return _dispatch("tland", COMMANDS, "COMMAND", argv)
     except KeyboardInterrupt:

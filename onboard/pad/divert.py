@@ -49,6 +49,7 @@ from protocol.messages import (
     RegistryPadRecord,
 )
 from protocol.trust import Role, TrustError, TrustStore, Verifier
+from protocol.zenoh_config import open_error
 
 DEFAULT_LIMIT = 5
 DEFAULT_TIMEOUT_S = 2.0
@@ -166,7 +167,7 @@ def nearest_ready_pads(
         try:
             session = zenoh.open(session_or_config)
         except zenoh.ZError as exc:
-            raise RegistryUnavailable(f"cannot open Zenoh: {exc}") from exc
+            raise RegistryUnavailable(open_error(exc)) from exc
         try:
             answer = _query(session, selector, timeout_s, verifier)
         finally:

@@ -16,7 +16,7 @@ from pathlib import Path
 import zenoh
 
 from onboard.pad.errors import PadLinkError
-from protocol.zenoh_config import ZenohConfigError, ZenohSettings
+from protocol.zenoh_config import ZenohConfigError, ZenohSettings, open_error
 
 VEHICLE_MODES = ("peer", "client")
 
@@ -44,6 +44,5 @@ def open_session(*, mode: str | None = "peer", connect: Sequence[str] = (), list
     try:
         return zenoh.open(conf)
     except zenoh.ZError as exc:
-        via = f", config {config_file}" if config_file else ""
-        raise PadLinkError(f"cannot open zenoh session (connect={list(connect)}, listen={list(listen)}{via}): "
-                           f"{exc}") from exc
+        via = f" (config {config_file})" if config_file else ""
+        raise PadLinkError(open_error(exc, listen=listen, connect=connect) + via) from exc

@@ -31,7 +31,7 @@ def test_help_explains_itself(argv, words):
     (["--http", "nohost"], "HOST:PORT"),
     (["--zenoh-connect", "127.0.0.1:7447"], "is not a Zenoh endpoint"),
     (["--dsn", "postgresql://u:pw@h/db"], "PostgreSQL backend is not implemented"),
-    (["--max-status-age-s", "-1"], "max_status_age_s"),
+    (["--max-status-age-s", "-1"], "--max-status-age-s"),
     (["--dashboard-url", "http://x/"], "{pad_id}"),
 ])
 def test_bad_options_exit_2_with_the_reason(tmp_path, args, message):

@@ -31,7 +31,7 @@ def test_replay_on_the_committed_recording_writes_estimates_and_error_statistics
     assert stats["measurements"] >= len(rows) - 1
     assert {r["mode"] for r in rows} >= {"aruco", "mixed", "blobs"}
     assert stats["horiz_norm_max_m"] < 0.1 and stats["yaw_max_deg"] < 1.0
-    assert "mean abs error" in r.stdout
+    assert "mean abs error" in r.stderr  # --json: stdout is the JSON document alone
 
 
 def test_replay_with_pnp_and_a_missing_frame_keeps_going(tland_exe, tmp_path):
