@@ -31,6 +31,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sim.report import contrast_text, marker_names, num
+
 REPO = Path(__file__).resolve().parents[1]
 PAD_READY_RE = re.compile(r"^tland-pad ready http=(\S+) zenoh=(\S+) pad_id=(\S+)")
 
@@ -79,6 +81,10 @@ class Demo:
         self.marks: dict[str, float] = {}
         self.pad_http = ""
         self.pad_zenoh = ""
+        self.pad_info: dict | None = None
+        self.marker_names: dict[int, str] = {}
+        self.pad_polls: list[dict] = []
+        self._stop_polling = threading.Event()
 
     # ------------------------------------------------------------------ processes
     def say(self, text: str) -> None:
@@ -120,6 +126,7 @@ class Demo:
                 raise DemoFailure(f"{p.name} exited with code {rc}:\n{p.tail()}")
 
     def stop_all(self) -> None:
+        self._stop_polling.set()
         for p in reversed(self.parts):
             if p.proc.poll() is None:
                 try:
@@ -159,6 +166,7 @@ class Demo:
                     self.pad_http, self.pad_zenoh = m.group(1), m.group(2)
                     self.marks["pad_up"] = time.monotonic()
                     self.say(f"pad service up   dashboard: {self.pad_http}/   zenoh: {self.pad_zenoh}")
+                    self._start_pad_polling()
                     return
             self.check_alive()
             time.sleep(0.1)
@@ -181,11 +189,10 @@ class Demo:
                     return
                 if state == "FAULT":
                     raise DemoFailure(f"the pad reports FAULT: {', '.join(st.get('faults') or st.get('reasons') or [])}")
-                contrasts = [m.get("contrast_k") for m in st.get("markers", []) if m.get("contrast_k") is not None]
                 ttr = st.get("time_to_ready_s")
-                line = (f"  warm-up: pad {state}, contrast " + ", ".join(f"{c:+.1f}" for c in contrasts) + " K"
-                        + (f", about {ttr:.0f} s to READY" if ttr else "")
-                        + f", {st.get('total_power_w', 0.0):.1f} W")
+                line = (f"  warm-up: pad {state}, contrast {contrast_text(st, self.marker_names)}"
+                        + (f", READY in about {num(ttr, 0)} s" if ttr and ttr >= 1.0 else ", READY in under 1 s" if ttr else "")
+                        + f", {num(st.get('total_power_w', 0.0), 1)} W")
                 if line != last:
                     self.say(line)
                     last = line
@@ -206,7 +213,7 @@ class Demo:
         fc = self.start("sim-fc", [*_tland(), "sim-fc", "--autopilot", a.autopilot, "--speed", f"{a.speed:g}",
                                    "--mavlink", f"udpin:127.0.0.1:{port}", "--pad-id", a.pad_id, "--vehicle-id", a.vehicle_id,
                                    "--zenoh-connect", self.pad_zenoh, "--truth-log", str(self.out / "truth.jsonl"),
-                                   "--seed", str(a.seed), "--wind", a.wind, "--gust-std", f"{a.gust_std:g}",
+                                   "--seed", str(a.seed), "--wind", f"{a.wind[0]:g},{a.wind[1]:g}", "--gust-std", f"{a.gust_std:g}",
                                    "--ffc-every-s", "30"])
         deadline = time.monotonic() + 60.0
         while not any(line.startswith("tland-sim-fc ready") for line in fc.lines):
@@ -222,13 +229,43 @@ class Demo:
                                     "--no-status-line"])
         return fc, ob
 
-    def _pad_status(self) -> dict | None:
+    def _pad_get(self, what: str) -> dict | None:
         import httpx
 
         try:
-            return httpx.get(f"{self.pad_http}/api/status", timeout=1.0).json()
+            return httpx.get(f"{self.pad_http}/api/{what}", timeout=1.0).json()
         except (httpx.HTTPError, ValueError):
             return None
+
+    def _pad_status(self) -> dict | None:
+        """The newest status the poller read (about once a second), else one read now."""
+        with self._lock:
+            if self.pad_polls and time.monotonic() - self.t0 - self.pad_polls[-1]["wall_s"] < 2.0:
+                return self.pad_polls[-1]
+        return self._pad_get("status")
+
+    def _start_pad_polling(self) -> None:
+        """Read the pad's info once and its status every second until the end, for the warm-up
+        lines and the report's contrast and power plot (``pad-status.jsonl``)."""
+        self.pad_info = self._pad_get("info")
+        self.marker_names = marker_names((self.pad_info or {}).get("markers", []))
+        if self.pad_info:
+            (self.out / "pad-info.json").write_text(json.dumps(self.pad_info, indent=1))
+
+        def poll() -> None:
+            with open(self.out / "pad-status.jsonl", "w") as f:
+                while True:
+                    st = self._pad_get("status")
+                    if st is not None:
+                        st = {"wall_s": round(time.monotonic() - self.t0, 3), **st}
+                        with self._lock:
+                            self.pad_polls.append(st)
+                        f.write(json.dumps(st) + "\n")
+                        f.flush()
+                    if self._stop_polling.wait(1.0):
+                        return
+
+        threading.Thread(target=poll, name="pad-status", daemon=True).start()
 
     def follow(self, fc: Part, ob: Part) -> None:
         """Print progress from the onboard's and the simulator's events until the onboard finishes."""
@@ -254,11 +291,9 @@ class Demo:
                 last_warm = now
                 st = self._pad_status()
                 if st:
-                    faces = [m.get("contrast_k") for m in st.get("markers", []) if m.get("contrast_k") is not None]
                     ttr = st.get("time_to_ready_s")
-                    self.say(f"  warm-up: pad {st.get('state')}, contrast "
-                             + ", ".join(f"{c:+.1f}" for c in faces) + " K"
-                             + (f", ready in ~{ttr:.0f} s" if ttr else ""))
+                    self.say(f"  warm-up: pad {st.get('state')}, contrast {contrast_text(st, self.marker_names)}"
+                             + (f", READY in about {num(ttr, 0)} s" if ttr and ttr >= 1.0 else ""))
             if now - last_h_print > 3.0 and "takeoff" in self.marks and "touchdown" not in self.marks:
                 last_h_print = now
                 row = _last_truth(self.out / "truth.jsonl")
@@ -325,8 +360,15 @@ class Demo:
 
     # ------------------------------------------------------------------ report
     def report(self, fc: Part, ob: Part) -> dict:
-        return write_report(self.out, fc_events=fc.events, ob_events=ob.events, marks=self.marks, t0=self.t0,
-                            speed=self.a.speed)
+        from sim.report import FlightLog, read_jsonl, write_report
+
+        self._stop_polling.set()
+        with self._lock:
+            polls = list(self.pad_polls)
+        log = FlightLog(truth=read_jsonl(self.out / "truth.jsonl"), ob_events=list(ob.events), fc_events=list(fc.events),
+                        pad_status=polls, pad_info=self.pad_info, marks={k: v - self.t0 for k, v in self.marks.items()},
+                        speed=self.a.speed, mode=self.a.mode, wall_s=time.monotonic() - self.t0)
+        return write_report(self.out, log)
 
     def run(self) -> int:
         fc = ob = None
@@ -365,104 +407,6 @@ class Demo:
             self.stop_all()
 
 
-def _phase_durations(ob_events: list[dict]) -> dict[str, float]:
-    """Simulated seconds spent in each phase (summed over visits), in order of first visit: the
-    guidance's phases, and the autopilot's precision landing when it flies the landing."""
-    marks = []
-    for e in ob_events:
-        if e["event"] == "phase":
-            marks.append((e["t_s"], "hover (handover)" if e["to"] == "handover" else e["to"]))
-        elif e["event"] == "landing_start" and e.get("mode") == "autopilot":
-            marks.append((e["t_s"], "precision landing (autopilot)"))
-    end = next((e["t_s"] for e in ob_events if e["event"] in ("ground_contact", "result")), None)
-    out: dict[str, float] = {}
-    for i, (t, name) in enumerate(marks):
-        t_next = marks[i + 1][0] if i + 1 < len(marks) else end
-        if t_next is None:
-            continue
-        out[name] = out.get(name, 0.0) + max(0.0, t_next - t)
-    return out
-
-
-def write_report(out: Path, *, fc_events: list[dict], ob_events: list[dict], marks: dict[str, float], t0: float,
-                 speed: float) -> dict:
-    """summary.json and plots (height, track, offset) from the truth log and the events."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    rows = []
-    truth = out / "truth.jsonl"
-    if truth.exists():
-        for line in truth.read_text().splitlines():
-            try:
-                rows.append(json.loads(line))
-            except ValueError:
-                pass
-    td = next((e for e in fc_events if e["event"] == "touchdown"), None)
-    res = next((e for e in reversed(ob_events) if e["event"] == "result"), {})
-    summary: dict = {"outcome": res.get("outcome"), "reason": res.get("reason"),
-                     "touchdown_error_cm": 100 * td["error_m"] if td else None,
-                     "touchdown_speed_mps": td["speed_mps"] if td else None,
-                     "max_height_m": 0.0, "max_horizontal_deviation_cm": float("nan"),
-                     "takeoff_max_deviation_cm": float("nan"), "landing_max_deviation_cm": float("nan"),
-                     "phase_durations_s": {}, "latency": res.get("latency", {}), "speed": speed}
-    if rows:
-        t = np.array([r["t_s"] for r in rows])
-        h = -np.array([r["z_m"] for r in rows])
-        x = np.array([r["x_m"] for r in rows])
-        y = np.array([r["y_m"] for r in rows])
-        e = np.hypot(x, y)
-        air = h > 0.25
-        top = float(h.max())
-        i_top = int(np.argmax(h > top - 0.3))
-        i_top_end = int(len(h) - 1 - np.argmax((h > top - 0.3)[::-1]))
-        summary["max_height_m"] = top
-        if air.any():
-            summary["max_horizontal_deviation_cm"] = 100 * float(e[air].max())
-            summary["takeoff_max_deviation_cm"] = 100 * float(e[: i_top + 1][air[: i_top + 1]].max()) if air[: i_top + 1].any() else float("nan")
-            land = air.copy()
-            land[:i_top_end] = False
-            summary["landing_max_deviation_cm"] = 100 * float(e[land].max()) if land.any() else float("nan")
-        fig, ax = plt.subplots(3, 1, figsize=(9, 10))
-        ax[0].plot(t, h, lw=1.2)
-        ax[0].set_ylabel("height [m]")
-        ax[0].set_title("tland demo: flight (truth from the simulator)")
-        modes = [r["mode"] for r in rows]
-        for i in range(1, len(modes)):
-            if modes[i] != modes[i - 1]:
-                ax[0].axvline(t[i], color="grey", lw=0.6, ls=":")
-                ax[0].text(t[i], top * 1.02, modes[i], fontsize=7, rotation=90, va="bottom")
-        ax[1].plot(t, 100 * e, lw=1.0)
-        ax[1].set_ylabel("horizontal offset [cm]")
-        ax[1].set_xlabel("simulated time [s]")
-        ax[2].plot(100 * y, 100 * x, lw=0.8)
-        if td:
-            ax[2].plot(100 * td["y_m"], 100 * td["x_m"], "rx", ms=10, label=f"touchdown {100 * td['error_m']:.1f} cm")
-            ax[2].legend(loc="upper right")
-        ax[2].add_patch(plt.Rectangle((-50, -50), 100, 100, fill=False, color="k", lw=0.8))
-        ax[2].plot(0, 0, "k+", ms=12)
-        ax[2].set_aspect("equal")
-        ax[2].set_xlabel("pad y (right) [cm]")
-        ax[2].set_ylabel("pad x (north) [cm]")
-        lim = max(60.0, 110 * float(e.max()) if len(e) else 60.0)
-        ax[2].set_xlim(-lim, lim)
-        ax[2].set_ylim(-lim, lim)
-        fig.tight_layout()
-        fig.savefig(out / "flight.png", dpi=110)
-        plt.close(fig)
-    durations = {}
-    if "pad_up" in marks and "pad_ready" in marks:
-        durations["pad warm-up (wall)"] = marks["pad_ready"] - marks["pad_up"]
-    durations.update({f"{k}": v for k, v in _phase_durations(ob_events).items()})
-    summary["phase_durations_s"] = durations
-    summary["wall_s"] = time.monotonic() - t0
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
-    return summary
-
-
 def _last_truth(path: Path) -> dict | None:
     try:
         with open(path, "rb") as f:
@@ -481,45 +425,115 @@ def _last_truth(path: Path) -> dict | None:
 
 
 def print_summary(s: dict, out: Path) -> None:
+    from sim.report import rows_text, summary_rows
+
     print("\n================ tland demo: summary ================")
-    td = s.get("touchdown_error_cm")
-    print(f"  outcome                     {s.get('outcome')}")
-    print(f"  touchdown error             {td:.1f} cm" if td is not None else "  touchdown error             (no touchdown)")
-    print(f"  touchdown speed             {s['touchdown_speed_mps']:.2f} m/s" if s.get("touchdown_speed_mps") else "", end="")
-    print(f"\n  largest horizontal deviation {s['max_horizontal_deviation_cm']:.1f} cm (takeoff {s['takeoff_max_deviation_cm']:.1f} cm, "
-          f"landing {s['landing_max_deviation_cm']:.1f} cm)")
-    print(f"  top height                  {s['max_height_m']:.2f} m")
-    print("  phase durations (simulated seconds):")
-    for name, dur in s["phase_durations_s"].items():
-        print(f"    {name:<24s} {dur:7.1f}")
-    lat = s.get("latency", {})
-    if lat:
-        print(f"  frame-to-setpoint latency   p50 {lat.get('frame_to_setpoint_p50_ms', float('nan')):.1f} ms, "
-              f"p99 {lat.get('frame_to_setpoint_p99_ms', float('nan')):.1f} ms (wall)")
-        print(f"  setpoint rate               {lat.get('setpoint_rate_sim_hz', float('nan')):.1f} Hz")
-    print(f"  report                      {out}")
-    print("=====================================================")
+    print(rows_text(summary_rows(s)))
+    print(f"  report: {out / 'report.html'}")
+    print("=====================================================", flush=True)
+
+
+AUTOPILOTS = ("px4", "ardupilot", "arducopter-sitl")
+SPEED_MAX = 20.0
+"""Above this the loopback processes fall behind the simulated clock (frames, setpoints)."""
+HEIGHT_RANGE_M = (0.5, 100.0)  # the onboard's takeoff_height_m limits (onboard.mission.config)
+PAD_TIME_SCALE_RANGE = (0.1, 1000.0)  # tland pad --time-scale
+AMBIENT_RANGE_C = (-40.0, 60.0)  # tland pad --ambient-c
+
+
+def _number(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False, integer: bool = False):
+    """A ``type=`` for a finite number within ``lo..hi`` (``lo`` excluded with ``lo_open``): argparse
+    names the option in its error (exit code 2) before anything starts."""
+    def parse(text: str) -> float:
+        try:
+            v = int(text) if integer else float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {'an integer' if integer else 'a number'}, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+        if (v <= lo) if lo_open else (v < lo):
+            raise argparse.ArgumentTypeError(f"must be {'>' if lo_open else '>='} {lo:g}, got {text}")
+        if v > hi:
+            raise argparse.ArgumentTypeError(f"must be at most {hi:g}, got {text}")
+        return v
+    parse.__name__ = "number"
+    return parse
+
+
+def _wind(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected two numbers N,E, got {text!r}")
+    north, east = (_number()(v) for v in parts)
+    return north, east
+
+
+def _autopilot(text: str) -> str:
+    if text in AUTOPILOTS or Path(text).is_file():
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r} is none of {', '.join(AUTOPILOTS)}, nor an arducopter binary")
+
+
+def _host_port(text: str) -> str:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT (port 1..65535), got {text!r}")
+    return text
+
+
+def _device_id(text: str) -> str:
+    from protocol.keys import InvalidIdError, validate_id
+
+    try:
+        return validate_id(text)
+    except InvalidIdError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _out_dir(text: str) -> Path:
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} exists and is not a directory")
+    return path
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tland demo", description=__doc__.split("\n\n")[0] + " See the module docstring "
-                                "for what runs. Ctrl-C stops everything cleanly.")
-    p.add_argument("--autopilot", default="px4", metavar="px4|ardupilot|arducopter-sitl|PATH",
+    p = argparse.ArgumentParser(prog="tland demo", description=__doc__.split("\n\n")[0] + " See the module "
+                                "docstring for what runs. Ctrl-C stops everything cleanly. Every option is checked "
+                                "before anything starts.")
+    p.add_argument("--autopilot", type=_autopilot, default="px4", metavar="px4|ardupilot|arducopter-sitl|PATH",
                    help="px4 / ardupilot: tland sim-fc behaving like that autopilot; arducopter-sitl: the real "
-                        "ArduCopter SITL from ../shared/sitl (or $TLAND_SITL_DIR); PATH: an arducopter SITL binary")
-    p.add_argument("--mode", choices=["own", "autopilot"], default="own", help="own guidance or the autopilot's precision landing")
-    p.add_argument("--height", type=float, default=15.0, help="takeoff height in metres (default 15)")
-    p.add_argument("--hover-s", type=float, default=5.0)
-    p.add_argument("--speed", type=float, default=1.0, help="vehicle simulation speed factor (default: real time)")
-    p.add_argument("--pad-time-scale", type=float, default=4.0, help="pad plant speed-up so the warm-up takes seconds")
-    p.add_argument("--ambient-c", type=float, default=12.0)
-    p.add_argument("--wind", default="1.0,0.5", help="mean wind north,east m/s")
-    p.add_argument("--gust-std", type=float, default=0.3)
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--pad-id", default="pad-01")
-    p.add_argument("--vehicle-id", default="uav-01")
-    p.add_argument("--http", help="pad dashboard HOST:PORT (default: a free port on 127.0.0.1)")
-    p.add_argument("--out", help="report directory (default out/demo-TIMESTAMP)")
+                        "ArduCopter SITL from ../shared/sitl (or $TLAND_SITL_DIR); PATH: an arducopter SITL binary "
+                        "(default: %(default)s)")
+    p.add_argument("--mode", choices=["own", "autopilot"], default="own",
+                   help="who flies the landing: tland's own guidance (velocity setpoints) or the autopilot's "
+                        "precision landing (tland sends LANDING_TARGET) (default: %(default)s)")
+    p.add_argument("--height", type=_number(*HEIGHT_RANGE_M), default=15.0, metavar="M",
+                   help="takeoff height [m], %g..%g (default: %%(default)g m)" % HEIGHT_RANGE_M)
+    p.add_argument("--hover-s", type=_number(0.0), default=5.0, metavar="S",
+                   help="hover at the top before landing [simulated s] (default: %(default)g s)")
+    p.add_argument("--speed", type=_number(0.0, SPEED_MAX, lo_open=True), default=1.0, metavar="X",
+                   help=f"simulated seconds per wall second of the vehicle, flight controller and onboard, > 0 and at "
+                        f"most {SPEED_MAX:g} (default: %(default)g, real time)")
+    p.add_argument("--pad-time-scale", type=_number(*PAD_TIME_SCALE_RANGE), default=4.0, metavar="X",
+                   help="the pad plant's simulated seconds per wall second, so the warm-up takes seconds, %g..%g "
+                        "(default: %%(default)g)" % PAD_TIME_SCALE_RANGE)
+    p.add_argument("--ambient-c", type=_number(*AMBIENT_RANGE_C), default=12.0, metavar="C",
+                   help="air temperature of the pad's plant model [deg C], %g..%g (default: %%(default)g deg C)"
+                        % AMBIENT_RANGE_C)
+    p.add_argument("--wind", type=_wind, default=(1.0, 0.5), metavar="N,E",
+                   help="mean wind towards north, east [m/s] (default: 1,0.5 m/s)")
+    p.add_argument("--gust-std", type=_number(0.0), default=0.3, metavar="MPS",
+                   help="gust standard deviation [m/s] (default: %(default)g m/s)")
+    p.add_argument("--seed", type=_number(0, integer=True), default=1, help="seed of the simulator's random generators "
+                   "(default: %(default)s)")
+    p.add_argument("--pad-id", type=_device_id, default="pad-01", help="the pad's id (default: %(default)s)")
+    p.add_argument("--vehicle-id", type=_device_id, default="uav-01", help="the vehicle's id (default: %(default)s)")
+    p.add_argument("--http", type=_host_port, metavar="HOST:PORT",
+                   help="pad dashboard address (default: a free port on 127.0.0.1)")
+    p.add_argument("--out", type=_out_dir, metavar="DIR",
+                   help="report directory: logs, events, summary.json, report.html and its plots "
+                        "(default: out/demo-TIMESTAMP in the repository)")
     return p
 
 
@@ -536,7 +550,7 @@ def run_on_sitl(args: argparse.Namespace) -> int:
     except SitlMissing as exc:
         print(f"tland demo: {exc}", file=sys.stderr)
         return 2
-    north, east = (float(v) for v in args.wind.split(","))
+    north, east = args.wind
     spec = FlightSpec(autopilot="arducopter-sitl", mode=args.mode, takeoff_height_m=args.height, hover_s=args.hover_s,
                       wind_mps=math.hypot(north, east), wind_from_deg=math.degrees(math.atan2(-east, -north)) % 360.0,
                       speed=args.speed, timeout_s=max(300.0, 20.0 * args.height / args.speed + 200.0))
@@ -556,13 +570,9 @@ def run_on_sitl(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str]) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(argv)  # exits 2 naming the option before anything starts
     if args.autopilot not in ("px4", "ardupilot"):
-        if args.autopilot != "arducopter-sitl" and not Path(args.autopilot).is_file():
-            print(f"tland demo: --autopilot {args.autopilot!r} is none of px4, ardupilot, arducopter-sitl, "
-                  "nor an arducopter binary", file=sys.stderr)
-            return 2
         return run_on_sitl(args)
     demo = Demo(args)
-    print(f"tland demo: report directory {demo.out}", flush=True)
+    print(f"tland demo: report directory {demo.out} (the page: {demo.out / 'report.html'})", flush=True)
     return demo.run()

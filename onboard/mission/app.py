@@ -26,7 +26,7 @@ from onboard.link.modes import mode_name
 from onboard.mission.config import FlyMode, Mission, MissionAbort, OnboardConfig, Outcome
 from onboard.mission.loops import TARGET_LEAD_GAIN_PER_S, TARGET_LEAD_MAX_M, RealtimeLoops
 from onboard.mission.sequence import MissionSequence
-from onboard.mission.status import LatencyStats, Reporter
+from onboard.mission.status import LatencyStats, Reporter, log_estimates
 
 EXIT_CODES = {Outcome.LANDED: 0, Outcome.DIVERT: 3}
 SIGNAL_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
@@ -181,7 +181,10 @@ class OnboardApp(MissionSequence, RealtimeLoops):
                 self.outcome, self.outcome_reason = Outcome.ERROR, f"{type(exc).__name__}: {exc}"
                 self.emit("error", message=self.outcome_reason)
                 return 1
-            for name, fn in (("camera", self._camera_loop), ("control", self._control_loop)):
+            def ekf_log() -> None:
+                log_estimates(self.ekf, self.clock, self.emit, self._stop, to_autopilot_s=self.link.timesync.to_autopilot_s)
+
+            for name, fn in (("camera", self._camera_loop), ("control", self._control_loop), ("ekf-log", ekf_log)):
                 th = threading.Thread(target=fn, name=name, daemon=True)
                 th.start()
                 threads.append(th)
@@ -207,7 +210,8 @@ class OnboardApp(MissionSequence, RealtimeLoops):
                 th.join(timeout=2.0)
             self.emit("result", outcome=(self.outcome or Outcome.ERROR).value, reason=self.outcome_reason,
                       divert=self.divert_target,
-                      latency=self.latency.summary(self.cfg.speed), frames=self.frames, fixes=self.fixes,
+                      latency=self.latency.summary(self.cfg.speed),
+                      latency_samples_ms=self.latency.samples_ms(self.cfg.speed), frames=self.frames, fixes=self.fixes,
                       vision_reasons=self.vision_reasons,
                       ekf=dict(self.ekf.counters) if hasattr(self, "ekf") else None,
                       sent=dict(self.link.sent_counts) if self.link else {})

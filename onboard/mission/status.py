@@ -1,4 +1,5 @@
-"""What ``tland onboard`` tells its operator: JSON events, the one-line status, latency figures.
+"""What ``tland onboard`` tells its operator: JSON events, the one-line status, latency figures,
+and the EKF's estimate with its 1-sigma as ``ekf`` events (5 Hz simulated, from the first fix on).
 
 Events are one JSON object per line (NaN and infinities written as null, so every line parses);
 the status line is for a person and goes to the error stream once a second, and so do errors,
@@ -111,6 +112,48 @@ class LatencyStats:
             "setpoint_rate_sim_hz": rate / speed if rate == rate else rate,
             "fused_fixes": float(len(self.frame_to_setpoint_s)),
         }
+
+    def samples_ms(self, speed: float) -> dict[str, list[float]]:
+        """Every frame-to-command latency in wall milliseconds (0.1 ms), for a histogram."""
+        return {"frame_to_setpoint_ms": [round(1e3 * v / speed, 1) for v in self.frame_to_setpoint_s],
+                "frame_to_landing_target_ms": [round(1e3 * v / speed, 1) for v in self.frame_to_landing_target_s]}
+
+
+ESTIMATE_EVENT_PERIOD_S = 0.2
+"""Simulated seconds between two ``ekf`` events."""
+
+
+def estimate_fields(est, t_ap_s: float | None = None) -> dict[str, object]:
+    """An ``ekf`` event's fields from an EkfOutput: the position in the pad frame P and its 1-sigma
+    per axis (the square roots of the covariance's diagonal), the yaw and its 1-sigma, and the
+    time on the autopilot's clock (``t_ap_s``) so a log can be laid over the simulator's truth."""
+    from onboard.estimate.ekf import IP, IYAW
+
+    var = np.diag(est.cov)
+    return {"t_ap_s": None if t_ap_s is None else round(float(t_ap_s), 3),
+            "position_m": [round(float(v), 4) for v in est.position_m],  # x north, y right, z down (P)
+            "sigma_m": [round(float(v), 4) for v in np.sqrt(np.clip(var[IP], 0.0, None))],
+            "yaw_rad": round(float(est.yaw_rad), 4),
+            "sigma_yaw_rad": round(float(math.sqrt(max(float(var[IYAW]), 0.0))), 5),
+            "healthy": bool(est.healthy), "blind_s": round(min(float(est.blind_s), 1e6), 3)}
+
+
+def log_estimates(ekf, clock, emit, stop: threading.Event, *, to_autopilot_s=None,
+                  period_s: float = ESTIMATE_EVENT_PERIOD_S) -> None:
+    """Until ``stop`` is set, one ``ekf`` event every ``period_s`` simulated seconds once the EKF
+    is initialised (nothing before the first fix: there is no estimate to draw). Meant for its own
+    thread: the control loop replaces the EKF's arrays rather than changing them in place, so a
+    read here sees a whole state."""
+    while not stop.wait(clock.wall_s(period_s)):
+        t = clock()
+        try:
+            est = ekf.output(t)
+            if est.initialised:
+                emit("ekf", **estimate_fields(est, to_autopilot_s(t) if to_autopilot_s else None))
+        except Exception as exc:  # noqa: BLE001 - a log must never end the flight
+            emit("warning", message=f"ekf event: {type(exc).__name__}: {exc}")
+            return
+
 
 
 def status_line(*, t_s: float, phase: str, height_m: float | None, est, pad_state: str, session: str,
