@@ -13,8 +13,9 @@ Read endpoints (no authentication):
                                    supply_power_w, budget_w, background_c,
                                    markers: [{marker_id, face_c, sink_c, contrast_k, duty_permille,
                                    power_w}]}; ``since`` = Unix time; at most ``limit`` (1000) rows
-    GET  /api/session              {"current": SessionSummary | null, "recent": [{session_id,
-                                   vehicle_id, intent, granted_s, ended_s, end}]}
+    GET  /api/session              {"current": SessionSummary + {"vehicle": the holder's latest
+                                   VehicleState fields + received_s, age_s, or null} | null,
+                                   "recent": [{session_id, vehicle_id, intent, granted_s, ended_s, end}]}
     GET  /api/health               link and sensor health: {link: {connected, last_good_age_s, problem,
                                    reconnects, errors, polls, poll_rate_hz, missed_polls (polls
                                    lost to line noise), requests, crc_errors, timeouts, retries,
@@ -26,7 +27,12 @@ Read endpoints (no authentication):
     WS   /api/live                 pushes {"type": "status", "status": PadStatus} (the newest one:
                                    a burst of statuses is one message) and {"type": "event",
                                    "event": {...event...}} for every event (a client that cannot
-                                   keep up loses the oldest, beyond 200 pending)
+                                   keep up loses the oldest, beyond 200 pending), and {"type":
+                                   "vehicle", "vehicle": {...}} (the newest) whenever the session
+                                   holder's signed state arrives (``tland/vehicle/{id}/state``)
+
+Every number leaves at its resolution (:mod:`pad_service.resolution`: temperatures 0.01 K, power
+1 mW, positions 1 mm, times 1 ms), not with float noise.
 
 Operator controls, each needs ``Authorization: Bearer NAME:TOKEN`` of an operator account
 (:mod:`pad_service.operators`; ``Bearer TOKEN`` for the single ``operator_token``), 401 without,
@@ -85,6 +91,7 @@ from pad_service.httpsafe import (
     read_model,
 )
 from pad_service.operators import AuthRefused, Operator, OperatorBook, Role
+from pad_service.resolution import rounded
 from pad_service.service import PadService
 from protocol.messages import PadStatus
 
@@ -95,12 +102,13 @@ SQLITE_MAX_ID = 2**63 - 1
 
 
 class LiveClient:
-    """One WebSocket client's pending messages: the newest status only (a burst of statuses is
-    one send) and at most ``LIVE_QUEUE_MAX`` events (a slow client loses the oldest). Messages are
-    JSON text, encoded once for every client."""
+    """One WebSocket client's pending messages: the newest status and vehicle state only (a burst
+    of them is one send each) and at most ``LIVE_QUEUE_MAX`` events (a slow client loses the
+    oldest). Messages are JSON text, encoded once for every client."""
 
     def __init__(self) -> None:
         self.status: str | None = None
+        self.vehicle: str | None = None
         self.events: collections.deque[str] = collections.deque(maxlen=LIVE_QUEUE_MAX)
         self.dropped = 0
         self.ready = asyncio.Event()
@@ -108,6 +116,8 @@ class LiveClient:
     def put(self, kind: str, text: str) -> None:
         if kind == "status":
             self.status = text
+        elif kind == "vehicle":
+            self.vehicle = text
         else:
             if len(self.events) == self.events.maxlen:
                 self.dropped += 1
@@ -120,6 +130,9 @@ class LiveClient:
         self.ready.clear()
         batch = list(self.events)
         self.events.clear()
+        if self.vehicle is not None:
+            batch.append(self.vehicle)
+            self.vehicle = None
         if self.status is not None:
             batch.append(self.status)
             self.status = None
@@ -146,8 +159,8 @@ class LiveHub:
         loop = self._loop
         if loop is None or not self._clients:
             return
-        text = json.dumps(msg, separators=(",", ":"))
-        kind = "status" if msg.get("type") == "status" else "event"
+        text = json.dumps(rounded(msg), separators=(",", ":"))
+        kind = msg.get("type") if msg.get("type") in ("status", "vehicle") else "event"
         try:
             running = asyncio.get_running_loop()
         except RuntimeError:
@@ -163,6 +176,10 @@ class LiveHub:
     def on_status(self, status: PadStatus) -> None:
         if self._clients:
             self.publish({"type": "status", "status": status.model_dump(mode="json")})
+
+    def on_vehicle(self, vehicle: dict[str, Any] | None) -> None:
+        if self._clients:
+            self.publish({"type": "vehicle", "vehicle": vehicle})
 
     def on_event(self, event: dict[str, Any]) -> None:
         if self._clients:
@@ -262,32 +279,33 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
 
     @app.get("/api/info")
     def info() -> dict[str, Any]:
-        return service.current_info().model_dump(mode="json")
+        return rounded(service.current_info().model_dump(mode="json"))
 
     @app.get("/api/status")
     def status() -> dict[str, Any]:
-        return service.latest_status().model_dump(mode="json")
+        return rounded(service.latest_status().model_dump(mode="json"))
 
     @app.get("/api/events")
     def events(since: int | None = Query(None, ge=0, le=SQLITE_MAX_ID),
                since_s: float | None = Query(None, allow_inf_nan=False, ge=0.0, le=1e11),
                kind: str | None = Query(None, max_length=64), limit: int = Query(200, ge=1, le=5000)) -> list[dict[str, Any]]:
-        return service.store.events(after_id=since, since_s=since_s, kind=kind, limit=limit)
+        return rounded(service.store.events(after_id=since, since_s=since_s, kind=kind, limit=limit))
 
     @app.get("/api/telemetry")
     def telemetry(since: float | None = Query(None, allow_inf_nan=False, ge=0.0, le=1e11),
                   limit: int = Query(1000, ge=1, le=5000)) -> list[dict[str, Any]]:
-        return service.store.telemetry(since_s=since, limit=limit)
+        return rounded(service.store.telemetry(since_s=since, limit=limit))
 
     @app.get("/api/session")
     def session() -> dict[str, Any]:
         cur = service.sessions.current()
-        return {"current": cur.summary().model_dump(mode="json") if cur else None, "recent": service.sessions.history()}
+        current = None if cur is None else {**cur.summary().model_dump(mode="json"), "vehicle": service.vehicle_view()}
+        return rounded({"current": current, "recent": service.sessions.history()})
 
     @app.get("/api/health")
     def health() -> dict[str, Any]:
         h = service.link_health()
-        return {"link": {"connected": h.connected, "last_good_age_s": h.last_good_age_s, "problem": h.problem,
+        return rounded({"link": {"connected": h.connected, "last_good_age_s": h.last_good_age_s, "problem": h.problem,
                          "reconnects": h.reconnects, "errors": h.errors, "polls": h.polls, "poll_rate_hz": h.poll_rate_hz,
                          "missed_polls": h.missed_polls, **h.counters, "port": service.link.port},
                 "sensors": {"problems": list(service._sensor_problems.values()), "background_c": service.background_c,
@@ -296,7 +314,7 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
                           "signer": str(service.credentials.identity)},
                 "plan": None if service.plan is None else {"reason": service.plan.reason, "limit_w": service.plan.power_limit_w,
                                                            "band": service.plan.band.value if service.plan.band else None,
-                                                           "polarity": service.plan.polarity.value}}
+                                                           "polarity": service.plan.polarity.value}})
 
     @app.get("/api/controls")
     def controls() -> dict[str, Any]:
@@ -362,7 +380,10 @@ def create_app(service: PadService, *, hub: LiveHub | None = None, web_dir: Path
         await ws.accept()
         client = hub.subscribe()
         try:
-            await ws.send_json({"type": "status", "status": service.latest_status().model_dump(mode="json")})
+            await ws.send_json(rounded({"type": "status", "status": service.latest_status().model_dump(mode="json")}))
+            vehicle = service.vehicle_view()
+            if vehicle is not None:
+                await ws.send_json(rounded({"type": "vehicle", "vehicle": vehicle}))
             while True:
                 for text in await client.next_batch():
                     await ws.send_text(text)

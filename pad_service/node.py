@@ -6,13 +6,15 @@
     tland/pad/{pad_id}/session/*/phase      subscriber PhaseHint (from the session holder)
     tland/pad/{pad_id}/session/*/release    subscriber SessionRelease
     tland/pad/{pad_id}/alive                liveliness token
+    tland/vehicle/{vehicle_id}/state        subscriber VehicleState, of the session holder only (the
+                                            subscription follows the holder in the published status)
     tland/sim/pad/{pad_id}/plant            publisher PlantState (``--sim`` only)
 
 Every payload the node sends (info, status, session replies and the ErrorReply of a
 ``reply_err``) is a signed envelope of the pad's own key (:mod:`protocol.trust`); everything a
 vehicle sends (session requests, phase hints, releases) must be signed by that vehicle's key and
-verify against the fleet trust store, and renewals, releases and hints only count from the key
-that holds the session. Replies always use the concrete key (never the query's wildcard). A query
+verify against the fleet trust store, and renewals, releases, hints and vehicle states only count
+from the key that holds the session. Replies always use the concrete key (never the query's wildcard). A query
 that is malformed or does not verify gets ``reply_err`` and changes nothing; unverifiable puts are
 dropped. Both are counted per cause (``/api/health`` "trust") and logged, and become at most one
 event per cause per minute.
@@ -85,6 +87,8 @@ class PadNode:
         self._plant_pub = None
         self._signer = service.credentials.signer
         self._status_signed: tuple[PadStatus, bytes] | None = None
+        self._vehicle_sub = None
+        self._vehicle_followed: str | None = None
 
     def _err(self, query: zenoh.Query, key_expr: str, error: str, details: list[str] | None = None) -> None:
         try:
@@ -119,6 +123,7 @@ class PadNode:
             self.service.plant_listeners.append(self.publish_plant)
 
     def close(self) -> None:
+        self._follow_vehicle(None)
         if self.publish_status in self.service.status_listeners:
             self.service.status_listeners.remove(self.publish_status)
         if self.publish_plant in self.service.plant_listeners:
@@ -140,6 +145,26 @@ class PadNode:
     def publish_status(self, status: PadStatus) -> None:
         if self._status_pub is not None:
             self._status_pub.put(self._signed_status(status))
+            self._follow_vehicle(status.session.vehicle_id if status.session else None)
+
+    def _follow_vehicle(self, vehicle_id: str | None) -> None:
+        """Subscribe to the state of the vehicle that holds the session (and to nobody else's:
+        other vehicles' states are not this pad's business)."""
+        if vehicle_id == self._vehicle_followed:
+            return
+        if self._vehicle_sub is not None:
+            try:
+                self._vehicle_sub.undeclare()
+            except Exception:
+                log.debug("vehicle state subscriber: undeclare failed", exc_info=True)
+            self._vehicle_sub = None
+        self._vehicle_followed = vehicle_id
+        if vehicle_id is not None and self.session is not None:
+            try:
+                self._vehicle_sub = self.session.declare_subscriber(keys.vehicle_state(vehicle_id), self._on_vehicle_state)
+            except Exception:
+                log.exception("cannot subscribe to the state of vehicle %s", vehicle_id)
+                self._vehicle_followed = None  # try again with the next status
 
     def publish_plant(self, plant: PlantState) -> None:
         if self._plant_pub is not None:
@@ -183,6 +208,14 @@ class PadNode:
         except Exception as exc:
             log.exception("session query failed")
             self._err(query, k, f"internal error: {type(exc).__name__}")
+
+    def _on_vehicle_state(self, sample: zenoh.Sample) -> None:
+        try:
+            v = self.service.sessions.verify_vehicle_state(sample.payload.to_bytes(), str(sample.key_expr))
+            if v is not None:
+                self.service.vehicle_state(v)
+        except Exception:
+            log.exception("vehicle state on %s failed", sample.key_expr)
 
     def _on_session_put(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)

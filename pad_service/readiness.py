@@ -26,6 +26,11 @@ State, first match wins (a later state is never claimed while an earlier one app
 
 ``time_to_ready_s`` (while WARMING) is the largest over required markers of
 (distance to the tolerance band) / (contrast rate toward it) + the hold time still needed.
+That raw figure is a linear extrapolation: it starts high while the drive ramps up and falls fast
+once the markers heat, so the published value is :func:`smooth_eta` of it, a countdown that
+follows the raw figure down (time constant ``ETA_TAU_S``) and never goes up, except for a
+setback (the raw figure more than ``ETA_SETBACK_FRAC`` of the countdown plus ``ETA_SETBACK_S``
+above it, e.g. a budget cut), where it jumps to the new figure once.
 Times here are the thermal clock's seconds: simulated seconds when padfw-sim runs time-scaled
 (the service divides ``time_to_ready_s`` by the time scale before publishing it, so
 ``PadStatus.time_to_ready_s`` is always real seconds).
@@ -41,6 +46,9 @@ from protocol.messages import PadState, Polarity
 RATE_SMOOTHING = 0.3  # EWMA weight of the newest contrast-rate sample
 MIN_RATE_K_PER_S = 1e-3  # below this no time to ready is estimated
 PROGRESS_K = 0.2  # closing the gap by less than this in converge_timeout_s: "cannot reach"
+ETA_TAU_S = 3.0  # time constant of the countdown following the raw time to ready down (thermal s)
+ETA_SETBACK_S = 10.0  # the raw time to ready this far above the countdown, plus ETA_SETBACK_FRAC
+ETA_SETBACK_FRAC = 0.5  # of it, is a setback: the countdown restarts from the raw figure
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -116,6 +124,9 @@ class _MarkerMemory:
 class ReadinessMemory:
     markers: dict[int, _MarkerMemory] = dataclasses.field(default_factory=dict)
     was_ready: bool = False
+    eta_s: float | None = None
+    """The time to ready last published, and the thermal time it was published at."""
+    eta_t_s: float | None = None
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -146,6 +157,29 @@ def effective_contrast_k(face_temp_c: float, background_temp_c: float, polarity:
 
 def _finite(x: float | None) -> bool:
     return x is not None and math.isfinite(x)
+
+
+def smooth_eta(prev_eta_s: float | None, prev_t_s: float | None, raw_eta_s: float | None, t_s: float) -> float | None:
+    """The time to ready to publish at ``t_s``, from the one published at ``prev_t_s`` and the raw
+    estimate now (all thermal seconds; None = no estimate). With the countdown
+    c = max(0, prev - (t - t_prev)) and the gain k = 1 - exp(-(t - t_prev) / ETA_TAU_S):
+
+        raw > (1 + ETA_SETBACK_FRAC) c + ETA_SETBACK_S      ->  raw          (setback)
+        raw < c                                             ->  c + k (raw - c)
+        otherwise                                           ->  c            (never up)
+    """
+    if raw_eta_s is None or not math.isfinite(raw_eta_s):
+        return None
+    raw = max(0.0, raw_eta_s)
+    if prev_eta_s is None or prev_t_s is None:
+        return raw
+    dt = max(0.0, t_s - prev_t_s)
+    countdown = max(0.0, prev_eta_s - dt)
+    if raw > (1.0 + ETA_SETBACK_FRAC) * countdown + ETA_SETBACK_S:
+        return raw
+    if raw < countdown:
+        return countdown + (1.0 - math.exp(-dt / ETA_TAU_S)) * (raw - countdown)
+    return countdown
 
 
 def assess(inputs: ReadinessInputs, memory: ReadinessMemory, config: ReadinessConfig) -> tuple[Readiness, ReadinessMemory]:
@@ -251,15 +285,16 @@ def assess(inputs: ReadinessInputs, memory: ReadinessMemory, config: ReadinessCo
             else:
                 state = PadState.READY
     ready = state is PadState.READY
-    eta = None
+    raw_eta = None
     if state is PadState.WARMING and etas and all(e is not None for e in etas):
-        eta = max(e for e in etas if e is not None)
+        raw_eta = max(e for e in etas if e is not None)
+    eta = smooth_eta(memory.eta_s, memory.eta_t_s, raw_eta, t)
     # The pad was READY: a marker that drops out afterwards is a loss (DEGRADED), until the pad
     # leaves the heating states (off, stale, fault) and warms up again from scratch.
     was_ready = ready or (memory.was_ready and state is PadState.DEGRADED)
     result = Readiness(state=state, reasons=tuple(reasons), time_to_ready_s=eta, markers=per_marker,
                        contrast_target_k=target)
-    return result, ReadinessMemory(markers=new_mem, was_ready=was_ready)
+    return result, ReadinessMemory(markers=new_mem, was_ready=was_ready, eta_s=eta, eta_t_s=None if eta is None else t)
 
 
 class ReadinessTracker:

@@ -113,6 +113,7 @@ async def _main(cfg: ServiceConfig, hardware: Hardware) -> int:
     hub.bind(asyncio.get_running_loop())
     service.status_listeners.append(hub.on_status)
     service.event_listeners.append(hub.on_event)
+    service.vehicle_listeners.append(hub.on_vehicle)
     server = None
     http_url = "-"
     if cfg.http.enabled:

@@ -45,6 +45,7 @@ from protocol.messages import (
     PhaseHint,
     PlantState,
     Polarity,
+    VehicleState,
 )
 
 log = logging.getLogger("tland.pad")
@@ -149,6 +150,8 @@ class PadService:
         self.status_listeners: list[Callable[[PadStatus], None]] = []
         self.event_listeners: list[Callable[[dict[str, Any]], None]] = []
         self.plant_listeners: list[Callable[[PlantState], None]] = []
+        self.vehicle_listeners: list[Callable[[dict[str, Any] | None], None]] = []
+        """Called with :meth:`vehicle_view` whenever the session holder's state arrives."""
         self._wake: asyncio.Event | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stopping = False
@@ -281,6 +284,29 @@ class PadService:
         if ok:
             self.poke()
         return ok
+
+    def vehicle_state(self, state: Verified[VehicleState]) -> bool:
+        """The session holder's own state (position, height): kept for the dashboard, handed to
+        :attr:`vehicle_listeners`. Dropped (counted) unless its signer holds the session it names."""
+        if not self.sessions.apply_vehicle_state(state):
+            return False
+        view = self.vehicle_view()
+        for cb in list(self.vehicle_listeners):
+            try:
+                cb(view)
+            except Exception:
+                log.exception("vehicle listener failed")
+        return True
+
+    def vehicle_view(self) -> dict[str, Any] | None:
+        """The session holder's latest state as the HTTP API shows it, or None (no session, or no
+        state from the holder in this session). ``age_s``: seconds since it arrived (pad clock)."""
+        s = self.sessions.current()
+        st = s.vehicle_state if s is not None else None
+        if s is None or st is None or s.vehicle_state_wall_s is None:
+            return None
+        return {**st.model_dump(mode="json", exclude={"schema_version"}), "received_s": s.vehicle_state_wall_s,
+                "age_s": max(0.0, self.clock.wall_s() - s.vehicle_state_wall_s)}
 
     # ---- policy ----------------------------------------------------------------------------------
     def contrast_target_k(self) -> float:

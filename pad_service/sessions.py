@@ -17,8 +17,10 @@ Before a request may change anything it must pass, in this order (a failure rais
        not seen before): unsigned, forged, replayed and expired requests fail here
     2. name the signer as its vehicle_id and be addressed to this pad
 
-Renew and release (requests or puts) and phase hints are accepted only when signed by the key
-that holds the session (the key that reserved it), not merely by a vehicle naming the right ids.
+Renew and release (requests or puts), phase hints and the vehicle's own state
+(``tland/vehicle/{id}/state``, :meth:`SessionManager.apply_vehicle_state`) are accepted only when
+signed by the key that holds the session (the key that reserved it), not merely by a vehicle
+naming the right ids.
 
 A well-formed, authentic request that cannot be granted (pad busy, wrong session id) gets a
 normal :class:`~protocol.messages.SessionReply` with ``granted=False`` and a reason. All of it
@@ -46,6 +48,7 @@ from protocol.messages import (
     SessionRequest,
     SessionSummary,
     VehiclePhase,
+    VehicleState,
 )
 from protocol.trust import Identity, Role, TrustError, TrustStore, Verified, Verifier
 
@@ -78,6 +81,10 @@ class Session:
     phase: VehiclePhase | None = None
     height_m: float | None = None
     last_hint_mono_s: float | None = None
+    vehicle_state: VehicleState | None = None
+    """The holder's latest verified state (position and height in the pad frame), for dashboards."""
+    vehicle_state_wall_s: float | None = None
+    """When it arrived, on the pad's clock (the vehicle's own stamp may be skewed)."""
 
     def summary(self) -> SessionSummary:
         return SessionSummary(session_id=self.session_id, vehicle_id=self.vehicle_id, intent=self.intent,
@@ -183,6 +190,34 @@ class SessionManager:
                 return False
             assert s is not None
             s.phase, s.height_m, s.last_hint_mono_s = hint.phase, hint.height_m, self._clock.monotonic_s()
+        return True
+
+    def verify_vehicle_state(self, payload: bytes, key_expr: str) -> Verified[VehicleState] | None:
+        """A signed VehicleState for this pad from the vehicle its key names, or None (counted)."""
+        try:
+            v = self.verifier.verify(payload, VehicleState, key_expr=key_expr, role=Role.VEHICLE)
+        except TrustError:
+            return None
+        st = v.message
+        if st.vehicle_id != v.signer.id:
+            self.verifier.refusals.add("wrong-signer", f"VehicleState names {st.vehicle_id}, signed by {v.signer}")
+            return None
+        if st.pad_id != self.pad_id:
+            self.verifier.refusals.add("other-pad", f"VehicleState of {st.vehicle_id} is for pad {st.pad_id}")
+            return None
+        return v
+
+    def apply_vehicle_state(self, v: Verified[VehicleState]) -> bool:
+        """A verified vehicle state: kept only if its signer holds the live session it names."""
+        st = v.message
+        with self._lock:
+            self._expire_locked()
+            s = self._current
+            if not self._holds(s, st.session_id, v.signer):
+                self.verifier.refusals.add("not-holder", f"vehicle state for session {st.session_id} from {v.signer}")
+                return False
+            assert s is not None
+            s.vehicle_state, s.vehicle_state_wall_s = st, self._clock.wall_s()
         return True
 
     def release_put(self, v: Verified[SessionRelease]) -> bool:

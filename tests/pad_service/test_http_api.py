@@ -117,6 +117,33 @@ def test_events_since_id_and_telemetry_since_time(pad):
     assert get(pad, "/api/telemetry", since=time.time() + 60) == []
 
 
+def _physical_numbers(value, key=""):
+    """(key, number) for every float under a key with a unit suffix, anywhere in ``value``."""
+    from pad_service.resolution import decimals_for
+
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from _physical_numbers(v, k)
+    elif isinstance(value, list):
+        for v in value:
+            yield from _physical_numbers(v, key)
+    elif isinstance(value, float) and decimals_for(key) is not None:
+        yield key, value
+
+
+def test_api_numbers_are_at_their_resolution(pad):
+    """Temperatures 0.01 K, power 1 mW, positions 1 mm (issue 17 saw 27.990000000000002)."""
+    from pad_service.resolution import decimals_for
+
+    wait_for(lambda: get(pad, "/api/telemetry"), 10, "telemetry rows")
+    seen: set[str] = set()
+    for path in ("/api/status", "/api/info", "/api/telemetry", "/api/health", "/api/session"):
+        for key, v in _physical_numbers(get(pad, path)):
+            assert round(v, decimals_for(key)) == v, f"{path}: {key} = {v!r}"
+            seen.add(key[key.rfind("_"):])
+    assert {"_c", "_k", "_w", "_m", "_s"} <= seen, seen
+
+
 def test_session_endpoint_shape(pad):
     body = get(pad, "/api/session")
     assert set(body) == {"current", "recent"}

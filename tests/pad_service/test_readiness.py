@@ -2,10 +2,22 @@
 
 from __future__ import annotations
 
+import math
+import random
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pad_service.readiness import MarkerSample, ReadinessConfig, ReadinessInputs, ReadinessMemory, ReadinessTracker, assess
+from pad_service.readiness import (
+    ETA_TAU_S,
+    MarkerSample,
+    ReadinessConfig,
+    ReadinessInputs,
+    ReadinessMemory,
+    ReadinessTracker,
+    assess,
+    smooth_eta,
+)
 from protocol.messages import PadState, Polarity
 
 CFG = ReadinessConfig(contrast_target_k=8.0, tolerance_k=1.0, hold_s=3.0, stale_after_s=1.0)
@@ -164,3 +176,55 @@ def test_a_marker_stuck_short_of_contrast_is_degraded_without_flapping():
     first = states.index(PadState.DEGRADED)
     assert first * DT_S >= cfg.converge_timeout_s
     assert all(s is PadState.DEGRADED for s in states[first:]), "flapped out of DEGRADED on noise"
+
+
+# ---- time to ready: a countdown, not a jumping extrapolation (issue 17) -------------------------
+
+def test_time_to_ready_follows_a_sudden_drop_of_the_raw_estimate_smoothly():
+    """The issue saw 106 s, then 8 s in the next status: the published figure comes down at most
+    by the gain of one step per sample and reaches the raw figure within a few time constants."""
+    dt_s = 0.1
+    shown = [smooth_eta(None, None, 106.0, 0.0)]
+    t = 0.0
+    while t < 6 * ETA_TAU_S:
+        t += dt_s
+        shown.append(smooth_eta(shown[-1], t - dt_s, 8.0 - t, t))
+    steps = [a - b for a, b in zip(shown, shown[1:])]
+    assert shown[0] == 106.0
+    assert max(steps) < 106.0 * (1 - math.exp(-dt_s / ETA_TAU_S)) + dt_s + 1e-9, "a jump, not a countdown"
+    assert all(s >= 0 for s in steps), "the figure went up"
+    assert abs(shown[-1] - max(0.0, 8.0 - t)) < 0.5
+
+
+def test_time_to_ready_never_goes_up_while_the_raw_estimate_wobbles():
+    rng = random.Random(17)
+    dt_s = 0.5
+    prev, t = None, 0.0
+    shown = []
+    for i in range(100):
+        raw = max(0.0, 60.0 - t) * (1 + rng.uniform(-0.2, 0.2))  # +-20 %: below the setback margin
+        prev = smooth_eta(prev, t - dt_s if i else None, raw, t)
+        shown.append(prev)
+        t += dt_s
+    assert all(b <= a + 1e-9 for a, b in zip(shown, shown[1:])), "the time to ready went up"
+
+
+def test_a_setback_restarts_the_countdown_once():
+    assert smooth_eta(20.0, 0.0, 60.0, 1.0) == 60.0  # e.g. the budget was cut: say so
+    assert smooth_eta(20.0, 0.0, 25.0, 1.0) == 19.0  # a little slower than thought: keep counting down
+    assert smooth_eta(5.0, 0.0, None, 1.0) is None
+
+
+def test_a_noisy_warm_up_publishes_a_falling_time_to_ready():
+    """The drive ramps up first (contrast A (1 - exp(-t / tau))^2), and the face sensors read with
+    noise (seeded, 0.03 K): the raw extrapolation wobbles up and down; the published figure only
+    falls, and still reaches the end of the warm-up with it."""
+    rng = random.Random(17)
+    asymptote_k, tau_s, noise_k = 8.6, 4.0, 0.03
+    trace = [snap(i * DT_S, [BG_C + asymptote_k * (1 - math.exp(-i * DT_S / tau_s)) ** 2 + rng.gauss(0.0, noise_k)] * 4)
+             for i in range(80)]
+    out = run(trace)
+    etas = [r.time_to_ready_s for r in out if r.time_to_ready_s is not None]
+    assert len(etas) > 10
+    assert all(b <= a + 1e-9 for a, b in zip(etas, etas[1:])), etas
+    assert out[-1].state is PadState.READY and etas[-1] < 1.0

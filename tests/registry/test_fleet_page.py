@@ -83,3 +83,34 @@ def test_fleet_page_lists_filters_and_links(tmp_path, fleet_factory, page):
         page.click("button[type=submit]")
         wait_until(lambda: page.is_visible("#error") and "near_lat_deg" in page.inner_text("#error"), what="error shown")
         assert page.js_errors == []  # type: ignore[attr-defined]
+
+
+PHONE = {"width": 390, "height": 844}
+
+
+def test_fleet_page_on_a_phone_shows_every_column_and_counts_one_pad(tmp_path, fleet_factory, page):
+    """Issue 17: on a phone the table was cut at "Dista…", and its header read "1 pads"."""
+    page.set_viewport_size(PHONE)
+    with start_registry(tmp_path, extra_args=["--dashboard-url", DASH]) as reg:
+        fleet = fleet_factory(reg.zenoh_endpoint, count=1, seed=3)
+        page.goto(reg.http_url + "/")
+        wait_until(lambda: len(_row_ids(page)) == 1, what="1 row")
+        wait_until(lambda: page.inner_text("#summary").startswith("1 pad ·"), what="the summary in the singular")
+        # near home: the distance column has a value, which must be on the screen with its name
+        page.fill("#lat", str(HOME[0]))
+        page.fill("#lon", str(HOME[1]))
+        page.click("button[type=submit]")
+        row = f"tr[data-pad-id='{fleet.pad_ids[0]}']"
+        wait_until(lambda: "km" in page.inner_text(row) or " m" in page.inner_text(row), what="a distance")
+        assert page.evaluate("document.documentElement.scrollWidth") <= PHONE["width"] + 1, "the page is wider than the phone"
+        # each value under its column's name (drawn by CSS before the value: not in innerText)
+        shown = dict(page.locator(f"{row} td").evaluate_all(
+            "tds => tds.filter(td => td.offsetParent !== null)"
+            ".map(td => [td.dataset.label, getComputedStyle(td, '::before').content + td.textContent])"))
+        for name in ("Pad", "Name", "State", "Online", "Distance", "Site", "Power", "Last seen", "Dashboard"):
+            assert shown.get(name, "").startswith(f'"{name}: "'), f"{name} is not shown on the phone: {shown}"
+        for box in page.locator(f"{row} td").evaluate_all("tds => tds.map(td => td.getBoundingClientRect().right)"):
+            assert box <= PHONE["width"] + 0.5, f"a cell reaches {box:.0f} px on a {PHONE['width']} px phone"
+        SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(SCREENSHOTS / "fleet-phone.png"), full_page=True)
+        assert page.js_errors == []  # type: ignore[attr-defined]

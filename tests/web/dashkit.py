@@ -21,6 +21,9 @@ OPERATOR_TOKEN = "dashboard-test-operator-token"
 TIME_SCALE = 3.0
 DESKTOP = {"width": 1400, "height": 1000}
 PHONE = {"width": 390, "height": 844}
+FIRST_SCREEN_DESKTOP = {"width": 1440, "height": 900}
+"""The screens whose first view must hold the answer, the session and the newest events."""
+FIRST_SCREEN_PHONE = PHONE
 
 
 def wait_until(pred: Callable[[], object], timeout_s: float, what: str, period_s: float = 0.1) -> object:
@@ -88,6 +91,27 @@ class TestVehicle:
                          phase=VehiclePhase(phase_value), height_m=height_m, stamp_s=time.time())
         k = keys.pad_session_phase(self.pad.pad_id, self.session_id)
         self._z.put(k, self.pad.vehicle(self.vehicle_id).signer.sign_message(hint, k))
+
+    def renew(self):
+        from protocol.messages import SessionAction
+
+        rep = self._ask(SessionAction.RENEW, self.intent, self.session_id)
+        assert rep.granted, rep.reason
+        return rep
+
+    def state(self, phase_value: str, *, x_m: float | None, y_m: float | None, height_m: float | None,
+              yaw_rad: float | None = None, signer_id: str | None = None, session_id: str | None = None) -> None:
+        """Publish a VehicleState on ``tland/vehicle/{id}/state``, signed by this vehicle's key (or
+        by ``signer_id``'s, to play an impostor), for the pad that holds the session."""
+        from protocol import keys
+        from protocol.messages import VehiclePhase, VehicleState
+
+        msg = VehicleState(vehicle_id=self.vehicle_id, stamp_s=time.time(), phase=VehiclePhase(phase_value),
+                           pad_id=self.pad.pad_id, session_id=session_id or self.session_id, x_m=x_m, y_m=y_m,
+                           z_m=None if height_m is None else -height_m, yaw_rad=yaw_rad, height_m=height_m,
+                           estimate_healthy=True)
+        k = keys.vehicle_state(self.vehicle_id)
+        self._z.put(k, self.pad.vehicle(signer_id or self.vehicle_id).signer.sign_message(msg, k))
 
     def release(self):
         from protocol.messages import SessionAction

@@ -91,8 +91,9 @@ def test_page_shows_warming_then_ready_and_never_power_above_budget(sim_pad, pag
     figures["warming_shown_to_ready_shown_s"] = time.monotonic() - t_warm
     assert page.inner_text("#reasons").strip() == ""
     assert "Yes" in page.inner_text("#state-answer")
-    assert page.title().startswith("✔ READY") and sim_pad.pad_id in page.title()
-    assert page.text_content("#announce").startswith("Pad state now READY")  # said to screen readers
+    assert page.inner_text("#state-word") == "FREE"  # READY and nobody holds it (the session tests: RESERVED)
+    assert page.title().startswith("✔ FREE") and sim_pad.pad_id in page.title()
+    assert page.text_content("#announce").startswith("Pad state now FREE")  # said to screen readers
     assert page.inner_text("#status-age").startswith("updated")
     # the pad has run for seconds only: zoom the charts to the last minute, so the warm-up shows
     page.check("input[name=chart-window][value='60']")

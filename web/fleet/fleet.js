@@ -34,12 +34,27 @@ function km(m) {
   return m < 1000 ? `${m.toFixed(0)} m` : `${(m / 1000).toFixed(2)} km`;
 }
 
+// Each cell carries its column's name: on a phone a row is a card of "name: value" lines
+// (fleet.css), where a ten-column table would be cut at the screen's edge.
+function columnNames() {
+  return [...document.querySelectorAll("#pads thead th")].map((th) => th.textContent.trim());
+}
+
 function cell(tr, text, cls) {
   const td = document.createElement("td");
   td.textContent = text;
   if (cls) td.className = cls;
   tr.appendChild(td);
   return td;
+}
+
+function label(tr) {
+  const names = columnNames();
+  [...tr.children].forEach((td, i) => { if (names[i]) td.dataset.label = names[i]; });
+}
+
+function plural(n, word) {
+  return `${n} ${word}${n === 1 ? "" : "s"}`;
 }
 
 function draw(data) {
@@ -87,10 +102,11 @@ function draw(data) {
       tdLink.appendChild(a);
     }
     tr.appendChild(tdLink);
+    label(tr);
     tr.addEventListener("click", (ev) => { if (ev.target.tagName !== "A") showDetail(rec.pad_id); });
     rows.appendChild(tr);
   }
-  $("summary").textContent = `${data.pads.length} pads · ${online} online · ${ready} ready`;
+  $("summary").textContent = `${plural(data.pads.length, "pad")} · ${online} online · ${ready} ready`;
 }
 
 function setConn(ok) {

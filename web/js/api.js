@@ -66,15 +66,17 @@ export class PadApi {
   }
 }
 
-// The live feed: {"type":"status","status":{...}} and {"type":"event", ...}. Reconnects by itself
+// The live feed: {"type":"status","status":{...}}, {"type":"event", ...} and {"type":"vehicle",
+// "vehicle":{...}} (the session holder's own state). Reconnects by itself
 // with a short back-off (at most MAX_BACKOFF_MS), so a restarted pad is picked up within seconds.
 export const MAX_BACKOFF_MS = 2000;
 
 export class LiveFeed {
-  constructor({ url, onStatus, onEvent, onConnection }) {
+  constructor({ url, onStatus, onEvent, onVehicle = () => {}, onConnection }) {
     this.url = url;
     this.onStatus = onStatus;
     this.onEvent = onEvent;
+    this.onVehicle = onVehicle;
     this.onConnection = onConnection;
     this.attempt = 0;
     this.ws = null;
@@ -106,6 +108,7 @@ export class LiveFeed {
       if (!msg || typeof msg !== 'object') return;
       if (msg.type === 'status' && msg.status) this.onStatus(msg.status);
       else if (msg.type === 'event') this.onEvent(msg.event ?? msg);
+      else if (msg.type === 'vehicle') this.onVehicle(msg.vehicle ?? null);
     };
     ws.onclose = () => {
       if (this.ws !== ws) return;

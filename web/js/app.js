@@ -19,6 +19,10 @@ export const STALE_AFTER_S = 5;
 // The service pushes a status at >= 2 Hz; this long without any message means the connection
 // is dead even if the socket never closed.
 export const LIVE_SILENCE_S = 8;
+// The vehicle publishes its state at ~5 Hz: older than this it is drawn faded ("last seen"),
+// and older than VEHICLE_GONE_S not at all.
+export const VEHICLE_FRESH_S = 2;
+export const VEHICLE_GONE_S = 30;
 
 const $ = (id) => document.getElementById(id);
 const api = new PadApi('');
@@ -30,6 +34,8 @@ const state = {
   connected: false,
   disconnect: null,
   sessionsFetchedFor: undefined,
+  vehicle: null, // the session holder's own state (/api/session current.vehicle, live "vehicle")
+  vehicleAt: null, // performance.now() when it arrived
 };
 
 const charts = {
@@ -103,19 +109,61 @@ function shownState() {
   return { state: st.state, reasons };
 }
 
+// The holder's state, if it belongs to the session the pad reports now and is not too old:
+// {v, ageS} or null.
+function currentVehicle() {
+  const v = state.vehicle;
+  const sess = state.status?.session;
+  if (!v || !sess || v.session_id !== sess.session_id || v.vehicle_id !== sess.vehicle_id || state.vehicleAt === null) return null;
+  const ageS = (isNum(v.age_s) ? v.age_s : 0) + (performance.now() - state.vehicleAt) / 1000;
+  return ageS > VEHICLE_GONE_S ? null : { v, ageS };
+}
+
+// "uav-01 (landing, 0.9 m, 12 s left)": who holds the pad, its height (its own state if fresh,
+// else its last phase hint) and what is left of its lease.
+function sessionWords(sess) {
+  const cv = currentVehicle();
+  const h = cv && cv.ageS <= VEHICLE_FRESH_S && isNum(cv.v.height_m) ? cv.v.height_m : sess.height_m;
+  const nowS = (state.status?.stamp_s ?? Date.now() / 1000) + (statusAgeS() ?? 0);
+  const left = isNum(sess.expires_s) ? sess.expires_s - nowS : null;
+  const parts = [sess.intent, isNum(h) ? fmt(h, 1, 'm') : null,
+    isNum(left) ? (left > 0 ? `${fmtDuration(left)} left` : 'lease ending') : null].filter(Boolean);
+  return `${sess.vehicle_id} (${parts.join(', ')})`;
+}
+
+// The top card's answer: a READY pad is FREE, or RESERVED for the vehicle holding its session;
+// the other states (warming, degraded, fault, off, stale) keep their own word.
+function availability(s) {
+  const sess = state.status?.session;
+  if (s === 'READY') {
+    return sess
+      ? { word: 'RESERVED', avail: 'reserved', cls: 'warn', icon: '◆',
+          answer: `Reserved for ${sessionWords(sess)} — only that vehicle may land now.` }
+      : { word: 'FREE', avail: 'free', cls: 'ok', icon: '✔', answer: 'Yes — the pad is ready and no vehicle holds it.' };
+  }
+  return { word: s, avail: s === 'STALE' ? '' : sess ? 'reserved' : 'free' };
+}
+
 function renderReadiness() {
   const { state: s, reasons, answer } = shownState();
   const box = $('state');
   if (!s) return;
-  const si = stateInfo(s);
-  if (box.dataset.state && box.dataset.state !== s) $('announce').textContent = `Pad state now ${s}. ${answer ?? si.answer}`;
+  const si = { ...stateInfo(s), ...availability(s) };
+  const said = answer ?? si.answer;
+  if (box.dataset.state && (box.dataset.state !== s || $('state-word').textContent !== si.word)) {
+    $('announce').textContent = `Pad state now ${si.word}. ${said}`;
+  }
   box.className = `state ${si.cls}`;
   box.dataset.state = s;
+  box.dataset.availability = si.avail;
   // the tab title carries the answer too, for an operator with several pads open
-  if (state.info) document.title = `${si.icon} ${s} — ${state.info.name} (${state.info.pad_id})`;
+  if (state.info) document.title = `${si.icon} ${si.word} — ${state.info.name} (${state.info.pad_id})`;
   $('state-icon').textContent = si.icon;
-  $('state-word').textContent = s;
-  $('state-answer').textContent = answer ?? si.answer;
+  $('state-word').textContent = si.word;
+  $('state-answer').textContent = said;
+  const sess = state.status?.session;
+  // a pad that is not ready may still be held: say by whom (not on stale data)
+  $('state-session').textContent = sess && s !== 'READY' && s !== 'STALE' ? `Session: held by ${sessionWords(sess)}.` : '';
   document.body.classList.toggle('data-stale', s === 'STALE' && answer !== undefined);
   const st = state.status;
   $('state-eta').textContent = s === 'WARMING' && isNum(st?.time_to_ready_s)
@@ -330,6 +378,13 @@ function sessionRows(sess) {
     ['height', isNum(sess.height_m) ? fmt(sess.height_m, 1, 'm') : '–'],
     ['session', sess.session_id],
   ];
+  const cv = currentVehicle();
+  if (cv) {
+    const { v, ageS } = cv;
+    const where = isNum(v.x_m) && isNum(v.y_m) ? `x ${fmtSigned(v.x_m, 2, 'm')}, y ${fmtSigned(v.y_m, 2, 'm')}` : 'position unknown';
+    const h = isNum(v.height_m) ? `, ${fmt(v.height_m, 2, 'm')} up` : '';
+    rows.splice(4, 0, ['vehicle says', `${v.phase}, ${where}${h}${ageS > VEHICLE_FRESH_S ? ` (${fmtDuration(ageS)} ago)` : ''}`]);
+  }
   if (isNum(sess.expires_s)) {
     const left = sess.expires_s - (state.status?.stamp_s ?? Date.now() / 1000);
     rows.push(['expires', `${fmtClock(sess.expires_s)} (${left >= 0 ? 'in ' + fmtDuration(left) : 'expired'})`]);
@@ -369,6 +424,8 @@ function renderSession() {
   }
 }
 
+const RECENT_SESSIONS = 3;
+
 function sessionList(body) {
   if (!body) return [];
   if (Array.isArray(body)) return body;
@@ -378,13 +435,16 @@ function sessionList(body) {
 async function refreshSessions() {
   let body;
   try { body = await api.get('/api/session'); } catch { return; }
+  const v = body?.current?.vehicle;
+  if (v && (!state.vehicle || v.received_s > (state.vehicle.received_s ?? 0))) onVehicle(v);
   const list = sessionList(body).slice().sort((a, b) => (b.granted_s ?? b.started_s ?? 0) - (a.granted_s ?? a.started_s ?? 0));
   const tbody = $('session-recent');
   if (!list.length) {
     tbody.innerHTML = '<tr><td colspan="4" class="muted">none</td></tr>';
     return;
   }
-  tbody.replaceChildren(...list.slice(0, 10).map((s) => {
+  // the newest few: the card stays on the first screen (the event log keeps the rest)
+  tbody.replaceChildren(...list.slice(0, RECENT_SESSIONS).map((s) => {
     const tr = document.createElement('tr');
     const ended = s.ended_s ?? s.released_s;
     const why = s.end ?? s.end_reason ?? s.reason ?? '';
@@ -473,8 +533,20 @@ function renderAll() {
   renderTiles();
   renderPower();
   renderSession();
-  const span = renderPad($('pad-svg'), state.info, state.status);
+  renderDrawing();
+}
+
+function renderDrawing() {
+  const cv = currentVehicle();
+  const span = renderPad($('pad-svg'), state.info, state.status,
+    cv ? { ...cv.v, ageS: cv.ageS, fresh: cv.ageS <= VEHICLE_FRESH_S } : null);
   renderLegend($('pad-legend'), span);
+}
+
+function onVehicle(v) {
+  state.vehicle = v;
+  state.vehicleAt = performance.now();
+  renderDrawing();
 }
 
 async function loadAll() {
@@ -500,6 +572,7 @@ const live = new LiveFeed({
   url: `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}/api/live`,
   onStatus,
   onEvent,
+  onVehicle,
   onConnection: (up, detail) => {
     const was = state.connected;
     state.connected = up;
@@ -518,6 +591,7 @@ setInterval(() => {
   }
   renderAge();
   renderReadiness();
+  if (state.vehicle) renderDrawing(); // fades, then drops, a vehicle that went silent
   drawCharts();
 }, 1000);
 setInterval(refreshSessions, 15000);

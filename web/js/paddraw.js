@@ -3,7 +3,9 @@
 // Pad frame P (DESIGN.md): x along the reference edge ("pad north", drawn up), y to its right
 // (drawn right), origin at the landing point. Each marker face is drawn at its true size
 // (margin included), filled with its face temperature on a thermal ramp, outlined by how it
-// stands against its target contrast, and labelled with a symbol and the number.
+// stands against its target contrast, and labelled with a symbol and the number. The vehicle
+// holding the session is drawn where its own state says it is (x_m, y_m in P), with its height;
+// off the drawing it sits at the edge, pointing the way, with its distance.
 
 import { contrastWord, fmt, fmtSigned, isNum, markerClass, markerName, signedTarget, thermalColour, thermalSpan, ironbow } from './format.js';
 
@@ -27,7 +29,66 @@ export function padGeometry(info) {
   return { sx, sy, margin, width, height, toSvg, font: 0.046 * Math.max(sx, sy) };
 }
 
-export function renderPad(svg, info, status) {
+const VEHICLE_COLOUR = '#56e0d0';
+export const VEHICLE_RADIUS_M = 0.17; // drawn footprint of a small quadcopter
+
+// The vehicle's mark: a ring (dashed when its estimate is not healthy), a dot at its position, a
+// tick along its yaw (psi from pad north towards y), and "uav-01 0.90 m". `vehicle` carries the
+// VehicleState fields plus ageS and fresh (from app.js).
+function drawVehicle(svg, g, vehicle) {
+  const grp = el('g', { id: 'pad-vehicle', class: 'pad-vehicle', 'data-vehicle-id': vehicle.vehicle_id,
+    'data-fresh': String(!!vehicle.fresh), opacity: vehicle.fresh ? 1 : 0.5 });
+  const h = isNum(vehicle.height_m) ? vehicle.height_m : (isNum(vehicle.z_m) ? -vehicle.z_m : null);
+  const hText = isNum(h) ? fmt(h, h < 10 ? 2 : 1, 'm') : 'height unknown';
+  const age = vehicle.fresh ? '' : ` · ${Math.round(vehicle.ageS)} s ago`;
+  grp.dataset.heightM = isNum(h) ? String(h) : '';
+  if (!isNum(vehicle.x_m) || !isNum(vehicle.y_m)) {
+    grp.dataset.onDrawing = 'false';
+    grp.append(el('text', { x: g.width / 2, y: g.height - g.font * 0.5, 'font-size': g.font, 'text-anchor': 'middle', fill: VEHICLE_COLOUR },
+      `✈ ${vehicle.vehicle_id} ${hText}, position unknown${age}`));
+    svg.append(grp);
+    return `Vehicle ${vehicle.vehicle_id} ${hText} above the pad, position unknown`;
+  }
+  const [pu, pv] = g.toSvg(vehicle.x_m, vehicle.y_m);
+  const inset = g.font * 0.8;
+  const cu = Math.min(g.width - inset, Math.max(inset, pu));
+  const cv = Math.min(g.height - inset, Math.max(inset, pv));
+  const on = cu === pu && cv === pv;
+  grp.dataset.onDrawing = String(on);
+  grp.dataset.xM = String(vehicle.x_m);
+  grp.dataset.yM = String(vehicle.y_m);
+  const sw = g.font * 0.12;
+  if (on) {
+    grp.append(el('circle', { class: 'vehicle-ring', cx: pu, cy: pv, r: VEHICLE_RADIUS_M, fill: VEHICLE_COLOUR, 'fill-opacity': 0.12,
+      stroke: VEHICLE_COLOUR, 'stroke-width': sw, 'stroke-dasharray': vehicle.estimate_healthy ? '' : `${sw * 2} ${sw * 1.5}` }));
+    grp.append(el('circle', { class: 'vehicle-dot', cx: pu, cy: pv, r: g.font * 0.22, fill: VEHICLE_COLOUR }));
+    if (isNum(vehicle.yaw_rad)) {
+      const [hu, hv] = g.toSvg(vehicle.x_m + VEHICLE_RADIUS_M * Math.cos(vehicle.yaw_rad), vehicle.y_m + VEHICLE_RADIUS_M * Math.sin(vehicle.yaw_rad));
+      grp.append(el('line', { x1: pu, y1: pv, x2: hu, y2: hv, stroke: VEHICLE_COLOUR, 'stroke-width': sw * 1.4 }));
+    }
+  } else {
+    // an arrow at the edge, pointing towards where the vehicle is
+    const a = Math.atan2(pv - cv, pu - cu);
+    const l = g.font * 0.9;
+    const tip = [cu + l * Math.cos(a) * 0.5, cv + l * Math.sin(a) * 0.5];
+    const b1 = [cu + l * Math.cos(a + 2.5) * 0.5, cv + l * Math.sin(a + 2.5) * 0.5];
+    const b2 = [cu + l * Math.cos(a - 2.5) * 0.5, cv + l * Math.sin(a - 2.5) * 0.5];
+    grp.append(el('path', { class: 'vehicle-arrow', d: `M${tip[0]},${tip[1]} L${b1[0]},${b1[1]} L${b2[0]},${b2[1]} Z`, fill: VEHICLE_COLOUR }));
+  }
+  const dist = Math.hypot(vehicle.x_m, vehicle.y_m);
+  const where = on ? '' : ` · ${fmt(dist, 1, 'm')} away`;
+  // above the ring (below it near the top edge), clear of the marker labels beside the markers
+  const reach = on ? VEHICLE_RADIUS_M : g.font * 0.6;
+  const below = cv - reach - g.font * 1.2 < 0;
+  const anchor = cu < g.width * 0.3 ? 'start' : cu > g.width * 0.7 ? 'end' : 'middle';
+  grp.append(el('text', { x: cu, y: below ? cv + reach + g.font * 1.1 : cv - reach - g.font * 0.3, 'font-size': g.font,
+    'font-weight': 700, 'text-anchor': anchor, fill: VEHICLE_COLOUR, class: 'vehicle-label' },
+  `✈ ${vehicle.vehicle_id} ${hText}${where}${age}`));
+  svg.append(grp);
+  return `Vehicle ${vehicle.vehicle_id} at x ${fmtSigned(vehicle.x_m, 2, 'm')}, y ${fmtSigned(vehicle.y_m, 2, 'm')}, ${hText} above the pad${on ? '' : ' (off the drawing)'}`;
+}
+
+export function renderPad(svg, info, status, vehicle = null) {
   if (!info) return;
   const g = padGeometry(info);
   svg.setAttribute('viewBox', `0 0 ${g.width.toFixed(3)} ${g.height.toFixed(3)}`);
@@ -110,6 +171,7 @@ export function renderPad(svg, info, status) {
     svg.append(grp);
     described.push(`${markerName(m)} ${contrastWord(ms)} ${contrast}`);
   }
+  if (vehicle) described.push(drawVehicle(svg, g, vehicle));
   if (title) title.textContent = `Pad ${info.pad_id}, ${g.sx} by ${g.sy} m, seen from above. ` + described.join('; ');
   return span;
 }
