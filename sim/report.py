@@ -737,3 +737,12 @@ def write_report(out: Path, log: FlightLog, title: str = "tland demo") -> dict:
                      f"simulation speed x{log.speed:g}. Flight plots in simulated seconds, the pad's in wall "
                      "seconds; the logs and event files are beside this page.")
     return summary
+
+
+# -- experiments ---------------------------------------------------------------------------------
+
+def write_experiment_report(out: Path, title: str, text: str, *, since_s: float = 0.0, intro: str = "") -> Path:
+    """``report.html`` for an experiment: its printed table and the PNGs it wrote into ``out``
+    since ``since_s`` (epoch seconds; older PNGs there belong to an earlier run)."""
+    return write_html(Path(out) / "report.html", title, intro=intro, text=text,
+                      figures=figures_from_dir(out, since_s=since_s))

@@ -23,6 +23,7 @@ from sim.experiments.common import (
     ERR_HEADER,
     PAPER_CIRCLE,
     PAPER_TABLE2,
+    ekf_valid,
     error_rows,
     estimate_errors,
     finish,
@@ -37,6 +38,7 @@ from sim.experiments.common import (
     table,
     yaw_err_deg,
 )
+from sim.report import save
 from sim.vehicle import AttitudeSample, MulticopterParams, WindConfig
 
 
@@ -164,16 +166,18 @@ def circle_main(argv: list[str]) -> int:
     plt = pyplot()
     make_out_dir(args)
     fig, ax = plt.subplots(figsize=(6, 6))
+    ok = ekf_valid(a)
     ax.plot(a["truth_p"][:, 1], a["truth_p"][:, 0], "k", label="truth")
-    ax.plot(a["est_p"][:, 1], a["est_p"][:, 0], "C0--", lw=0.8, label="EKF")
+    ax.plot(a["est_p"][ok, 1], a["est_p"][ok, 0], "C0--", lw=0.8, label="EKF (from its first fix)")
     if len(a["meas_t_s"]):
         ax.plot(a["meas_p"][:, 1], a["meas_p"][:, 0], "C1.", ms=2, label="perception")
-    ax.set_xlabel("y (right) m")
-    ax.set_ylabel("x (pad north) m")
+    ax.set_xlabel("y (right) [m]")
+    ax.set_ylabel("x (pad north) [m]")
     ax.set_aspect("equal")
     ax.legend()
-    fig.savefig(args.out / "circle_track.png", dpi=90)
-    plt.close(fig)
+    fig.tight_layout()
+    save(fig, args.out / "circle_track.png", "circle: track from above", "Truth, the EKF and the perception's fixes "
+         "in the pad frame.", dpi=90)
     plot_estimates(loop, args.out / "circle_errors.png", "circle (Fig. 10b)")
     rows = error_rows(errs)
     rows.append(["paper (IMU-aided, Fig. 10b)", "-", "-", "-", PAPER_CIRCLE["pos_mean_m"], PAPER_CIRCLE["pos_max_m"],

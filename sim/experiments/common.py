@@ -13,6 +13,7 @@ import dataclasses
 import json
 import math
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -89,13 +90,22 @@ def table(title: str, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> s
     return "\n".join(out)
 
 
+STARTED_S = time.time()
+"""When this process started its experiment: the PNGs written since are its run's."""
+
+
 def finish(args: argparse.Namespace, name: str, metrics: dict[str, Any], text: str) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     metrics = {"experiment": name, "seed": args.seed, "vision": "geometric" if args.geometric else "rendered",
                **metrics}
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=jsonable) + "\n")
+    from sim.report import write_experiment_report
+
+    page = write_experiment_report(args.out, f"tland experiment {name}", text, since_s=STARTED_S,
+                                   intro=f"seed {args.seed}, vision {metrics['vision']}; the figures are in "
+                                         "metrics.json beside this page.")
     print(text)
-    print(f"\nwrote {args.out / 'metrics.json'} and plots in {args.out}")
+    print(f"\nwrote {args.out / 'metrics.json'}, {page.name} and plots in {args.out}")
     if args.json:
         print(json.dumps(metrics, default=jsonable))
     return 0
@@ -183,16 +193,29 @@ def scripted_setpoint(loop: ClosedLoop, est: EkfOutput, att: AttitudeSample, v_p
                           yaw_rate_sp_rps=None, phase=GuidancePhase.HANDOVER, reason=reason, velocity_sp_pad_mps=v_pad)
 
 
+def ekf_valid(a: dict[str, np.ndarray]) -> np.ndarray:
+    """The trace samples where the EKF has an estimate: from its first fix on (before it, the
+    trace holds the filter's zero initial state, not an estimate)."""
+    return np.isfinite(a["blind_s"]) & (a["blind_s"] < 1e5)
+
+
 def plot_estimates(loop: ClosedLoop, path: Path, title: str) -> None:
+    plot_estimate_arrays(loop.trace.arrays(), path, title)
+
+
+def plot_estimate_arrays(a: dict[str, np.ndarray], path: Path, title: str) -> Any:
+    """Height, position error, true offset and yaw error over time (:meth:`ClosedLoop.trace`
+    arrays); the EKF drawn from its first fix on. Returns the :class:`sim.report.Figure`."""
+    from sim.report import save
+
     plt = pyplot()
-    a = loop.trace.arrays()
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    ok = ekf_valid(a)
     ax[0].plot(a["t_s"], -a["truth_p"][:, 2], "k", label="truth height")
-    ax[0].plot(a["t_s"], -a["est_p"][:, 2], "C0--", label="EKF")
-    ax[0].set_ylabel("height m")
+    ax[0].plot(a["t_s"][ok], -a["est_p"][ok, 2], "C0--", label="EKF (from its first fix)")
+    ax[0].set_ylabel("height [m]")
     ax[0].legend()
     ax[0].set_title(title)
-    ok = np.isfinite(a["blind_s"]) & (a["blind_s"] < 1e5)
     ekf_e = np.linalg.norm(a["est_p"] - a["truth_p"], axis=1)
     ax[1].plot(a["t_s"][ok], ekf_e[ok], "C0", lw=0.8, label="EKF")
     if len(a["meas_t_s"]):
@@ -201,23 +224,23 @@ def plot_estimates(loop: ClosedLoop, path: Path, title: str) -> None:
     if len(a["shadow_t_s"]):
         se = np.linalg.norm(a["shadow_p"] - a["shadow_truth_p"], axis=1)
         ax[1].plot(a["shadow_t_s"], se, "C3.", ms=2, label="PnP")
-    ax[1].set_ylabel("|position error| m")
+    ax[1].set_ylabel("|position error| [m]")
     ax[1].set_yscale("log")
     ax[1].legend()
     hor = np.linalg.norm(a["truth_p"][:, :2], axis=1)
     ax[2].plot(a["t_s"], hor, "k", lw=0.8)
-    ax[2].set_ylabel("true horizontal offset m")
+    ax[2].set_ylabel("true horizontal offset [m]")
     ax[3].plot(a["t_s"][ok], yaw_err_deg(a["est_yaw"], a["truth_yaw"])[ok], "C0", lw=0.8, label="EKF")
     if len(a["meas_t_s"]):
         ax[3].plot(a["meas_t_s"], yaw_err_deg(a["meas_yaw"], a["meas_truth_yaw"]), "C1.", ms=2, label="perception")
     if len(a["shadow_t_s"]):
         ax[3].plot(a["shadow_t_s"], yaw_err_deg(a["shadow_yaw"], a["shadow_truth_yaw"]), "C3.", ms=2, label="PnP")
-    ax[3].set_ylabel("|yaw error| deg")
-    ax[3].set_xlabel("t s")
+    ax[3].set_ylabel("|yaw error| [deg]")
+    ax[3].set_xlabel("simulated time [s]")
     ax[3].legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    return save(fig, Path(path), title, "Truth and the EKF (from its first fix), the estimates' errors against the "
+                "truth, the true horizontal offset from the landing point and the yaw errors.", dpi=90)
 
 
 def error_rows(errs: dict[str, Any]) -> list[list[Any]]:
@@ -231,7 +254,8 @@ def error_rows(errs: dict[str, Any]) -> list[list[Any]]:
     return rows
 
 
-ERR_HEADER = ["estimate", "e_x m", "e_y m", "e_z m", "|e| mean m", "|e| max m", "yaw mean deg", "yaw max deg", "rate Hz"]
+ERR_HEADER = ["estimate", "e_x [m]", "e_y [m]", "e_z [m]", "|e| mean [m]", "|e| max [m]", "yaw mean [deg]",
+              "yaw max [deg]", "rate [Hz]"]
 
 
 def new_loop(args: argparse.Namespace, cfg: SimConfig, *, seed: int | None = None, shadow: bool = False,

@@ -199,7 +199,7 @@ def faults_main(argv: list[str]) -> int:
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.bar(range(len(rows)), [100 * (summary[n]["max_touchdown_error_m"] or 0) for n in names])
     ax.set_xticks(range(len(rows)), names, rotation=20)
-    ax.set_ylabel("max touchdown error cm")
+    ax.set_ylabel("max touchdown error [cm]")
     fig.tight_layout()
     fig.savefig(args.out / "faults.png", dpi=90)
     plt.close(fig)

@@ -208,7 +208,7 @@ def _plot_step(rows: list[dict[str, Any]], out: Path) -> Path:
     h = np.array([r["h_m"] for r in rows])
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     ax[0].plot(t, h, "k-")
-    ax[0].set_ylabel("height m (truth)")
+    ax[0].set_ylabel("height (truth) [m]")
     for m, style in (("pnp", "r."), ("imu", "b.")):
         sel = [i for i, r in enumerate(rows) if r[m]["ok"]]
         tt = t[sel]
@@ -219,13 +219,13 @@ def _plot_step(rows: list[dict[str, Any]], out: Path) -> Path:
         ax[1].plot(tt, np.hypot(ex, ey), style, ms=3, label=m.upper())
         ax[2].plot(tt, np.abs(ez), style, ms=3, label=m.upper())
         ax[3].plot(tt, np.abs(eyaw), style, ms=3, label=m.upper())
-    ax[1].set_ylabel("horizontal error m")
+    ax[1].set_ylabel("horizontal error [m]")
     ax[1].set_yscale("log")
-    ax[2].set_ylabel("|z error| m")
+    ax[2].set_ylabel("|z error| [m]")
     ax[2].set_yscale("log")
-    ax[3].set_ylabel("|yaw error| deg")
+    ax[3].set_ylabel("|yaw error| [deg]")
     ax[3].set_yscale("log")
-    ax[3].set_xlabel("t s")
+    ax[3].set_xlabel("simulated time [s]")
     for a in ax[1:]:
         a.legend(loc="upper right")
         a.grid(True, which="both", alpha=0.3)
