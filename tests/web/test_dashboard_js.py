@@ -149,3 +149,59 @@ def test_chart_ticks_are_round_and_cover_the_range(js):
     steps = {round(b - a, 9) for a, b in zip(ticks, ticks[1:])}
     assert len(steps) == 1 and steps.pop() in (1, 2, 2.5, 5)
     assert js("return charts.niceTicks(0, 10, 5)") == [0, 2, 4, 6, 8, 10]
+
+
+# ---- the vehicle in the pad drawing (web/js/paddraw.js) ----------------------------------------
+
+DRAW = """
+const draw = await import('/js/paddraw.js');
+const info = {pad_id: 'pad-js', size_x_m: 1, size_y_m: 1, contrast_target_k: 8, site: {heading_deg: 0},
+              markers: [{marker_id: 0, kind: 'aruco', x_m: 0.08, y_m: 0, size_m: 0.1, margin_m: 0.01}]};
+const svg = document.createElementNS('http://www.w3.org/2000/svg', 'svg');
+svg.append(document.createElementNS('http://www.w3.org/2000/svg', 'title'));
+draw.renderPad(svg, info, null, arg);
+const g = svg.querySelector('#pad-vehicle');
+return g && {on: g.dataset.onDrawing, text: g.textContent, title: svg.querySelector('title').textContent,
+             dot: !!g.querySelector('.vehicle-dot'), arrow: !!g.querySelector('.vehicle-arrow'),
+             dash: g.querySelector('.vehicle-ring')?.getAttribute('stroke-dasharray') ?? null,
+             opacity: g.getAttribute('opacity')};
+"""
+
+
+@pytest.fixture
+def draw(browser, web_url):
+    ctx = browser.new_context()
+    pg = ctx.new_page()
+    pg.goto(web_url + "/common.css")
+    try:
+        yield lambda vehicle: pg.evaluate(f"async (arg) => {{ {DRAW} }}", vehicle)
+    finally:
+        ctx.close()
+
+
+VEHICLE = {"vehicle_id": "uav-01", "phase": "refine", "x_m": 0.1, "y_m": 0.0, "height_m": 0.9, "yaw_rad": 0.0,
+           "estimate_healthy": True, "fresh": True, "ageS": 0.2}
+
+
+def test_a_vehicle_over_the_pad_is_drawn_with_its_height(draw):
+    out = draw(VEHICLE)
+    assert out["on"] == "true" and out["dot"] and not out["arrow"]
+    assert "uav-01 0.90 m" in out["text"] and out["dash"] == "" and out["opacity"] == "1"
+    assert "Vehicle uav-01 at x +0.10 m, y +0.00 m, 0.90 m above the pad" in out["title"]
+
+
+def test_a_vehicle_off_the_drawing_sits_at_its_edge_pointing_the_way_with_its_distance(draw):
+    out = draw({**VEHICLE, "x_m": 5.0, "y_m": 0.0, "height_m": 6.5})
+    assert out["on"] == "false" and out["arrow"] and not out["dot"]
+    assert "6.50 m · 5.0 m away" in out["text"]
+
+
+def test_an_old_or_unhealthy_vehicle_state_says_so(draw):
+    out = draw({**VEHICLE, "estimate_healthy": False, "fresh": False, "ageS": 7.4})
+    assert out["dash"] and out["opacity"] == "0.5" and "7 s ago" in out["text"]
+    assert draw(None) is None  # no vehicle, nothing drawn
+
+
+def test_a_vehicle_without_a_position_is_named_with_its_height(draw):
+    out = draw({**VEHICLE, "x_m": None, "y_m": None})
+    assert out["on"] == "false" and "uav-01 0.90 m, position unknown" in out["text"]
