@@ -10,9 +10,12 @@ Separate processes on loopback, as on a real vehicle and pad:
     tland onboard        the landing system: handshake with the pad, takeoff to 15 m, hover, landing
 
 Progress is printed as it happens (warm-up, handshake, takeoff, hover, landing, touchdown); the
-end is a summary (touchdown error, largest horizontal deviation, phase durations, latency) and a
-report directory with the logs, ``summary.json`` and plots. Ctrl-C stops every process cleanly;
-if any part fails the demo stops everything and says which part and why.
+end is a summary (touchdown error, largest horizontal deviation, phase durations in simulated
+seconds, wall-clock times apart, latency, the pad's markers by name) and a report directory,
+named at the start, with the logs, the events, ``pad-status.jsonl`` (the pad's status, polled
+every second), ``summary.json`` and ``report.html`` with its plots (:mod:`sim.report`). Every
+option is checked before anything starts. Ctrl-C stops every process cleanly; if any part fails
+the demo stops everything and says which part and why.
 """
 
 from __future__ import annotations

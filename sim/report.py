@@ -50,7 +50,7 @@ AUTOPILOT_TAKEOFF = "autopilot's takeoff"
 PHASE_COLOURS = {
     "takeoff": "#cfe3f7", "hover (handover)": "#e6e6e6", "handover": "#e6e6e6", "acquire": "#fde2c4",
     "approach": "#d8f0d0", "refine": "#f6d0e0", "touchdown": "#fff2b3", "landed": "#d9d2ec",
-    "precision landing (autopilot)": "#d8f0d0", "hold": "#eeeeee", "climb": "#cfe3f7",
+    "precision landing (autopilot)": "#d8f0d0", "hold": "#bfe3e3", "climb": "#cfe3f7",
     "failsafe": "#f7c6c6", "divert": "#f7c6c6", AUTOPILOT_TAKEOFF: "#e3eefa",
 }
 
@@ -185,7 +185,7 @@ h1 { font-size: 1.5em; } h2 { font-size: 1.15em; margin-top: 2em; border-bottom:
 table { border-collapse: collapse; margin: 0.5em 0; }
 th, td { padding: 0.2em 0.8em; border-bottom: 1px solid #eee; text-align: left; vertical-align: top; }
 th.section { background: #f3f3f3; font-weight: 600; }
-td.value { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
+td.sub { padding-left: 2em; } td.value { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
 figure { margin: 0.5em 0 1.5em 0; } img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9em; color: #444; } .axes { color: #777; font-size: 0.85em; }
 pre { background: #f7f7f7; padding: 0.8em; overflow-x: auto; font-size: 0.85em; }
@@ -207,7 +207,8 @@ def table_html(rows: Sequence[Row]) -> str:
         if sec != section:
             section = sec
             out.append(f'<tr><th class="section" colspan="3">{html.escape(sec)}</th></tr>')
-        out.append(f"<tr><td>{html.escape(label)}</td><td class=\"value\">{html.escape(value)}</td>"
+        indent = ' class="sub"' if label.startswith(" ") else ""
+        out.append(f"<tr><td{indent}>{html.escape(label.strip())}</td><td class=\"value\">{html.escape(value)}</td>"
                    f"<td>{html.escape(unit)}</td></tr>")
     out.append("</table>")
     return "\n".join(out)
@@ -561,7 +562,7 @@ def plot_track(log: FlightLog, out: Path) -> Figure | None:
     for k, axis in enumerate(ax):
         axis.add_patch(Rectangle((-half, -half), 2 * half, 2 * half, fill=False, color="k", lw=1.0, zorder=1))
         _draw_markers(axis, markers, names)
-        axis.plot(y_cm, x_cm, color="#bbbbbb", lw=0.8, zorder=2, label="on the ground")
+        axis.plot(y_cm, x_cm, color="#bbbbbb", lw=0.8, zorder=2, label="path (dots: airborne, by height)")
         if air.any():
             sc = axis.scatter(y_cm[air], x_cm[air], c=h[air], s=4, cmap="viridis", zorder=2)
         axis.plot(y_cm[0], x_cm[0], "o", mfc="none", mec="C0", ms=8, zorder=4, label="start")

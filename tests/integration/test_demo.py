@@ -31,7 +31,13 @@ def test_short_demo_lands_and_writes_the_report(tmp_path):
     assert s["outcome"] == "landed" and s["touchdown_error_cm"] < 10.0
     assert 2.5 < s["max_height_m"] < 3.6
     assert {"takeoff", "approach", "touchdown"} <= set(s["phase_durations_s"])
-    assert (out / "flight.png").stat().st_size > 10_000
+    for png in ("flight.png", "track.png", "estimate_error.png", "pad.png", "latency.png"):
+        assert (out / png).stat().st_size > 10_000, png
+    page = (out / "report.html").read_text()
+    assert "https://" not in page and "http://" not in page and page.count("data:image/png;base64,") == 5
+    assert "wall-clock time" in page and "simulated time" in page and "plate contrast" in page
+    assert f"report directory {out}" in text.splitlines()[0], "the report's path is not said at the start"
+    assert "-0.0 K" not in text
     assert (out / "truth.jsonl").exists() and (out / "onboard.events.jsonl").exists()
 
 
