@@ -402,6 +402,9 @@ class Demo:
             for p in self.parts:
                 p.expected_exit = True
             self.stop_all()
+            if fc is not None and ob is not None:  # the flight had started: what it got to, for the post-mortem
+                self.report(fc, ob)
+                print(f"report of the flight so far: {self.out / 'report.html'}", flush=True)
             print(f"logs in {self.out}", flush=True)
             return 1
         finally:

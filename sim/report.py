@@ -432,13 +432,15 @@ def summary_rows(s: dict) -> list[Row]:
     seconds, latency, pad, each in its own labelled section."""
     rows: list[Row] = []
     r = "result"
-    rows.append((r, "outcome", str(s.get("outcome")), ""))
+    rows.append((r, "outcome", str(s.get("outcome") or "unknown (no result from the onboard)"), ""))
     if s.get("reason") and s.get("outcome") != "landed":
         rows.append((r, "reason", str(s["reason"]), ""))
     rows.append((r, "landing flown by", "tland's own guidance" if s.get("mode") != "autopilot" else
                  "the autopilot's precision landing", ""))
-    rows.append((r, "touchdown error", num(s.get("touchdown_error_cm"), 1) if s.get("touchdown_error_cm") is not None
-                 else "no touchdown", "cm"))
+    if s.get("touchdown_error_cm") is not None:
+        rows.append((r, "touchdown error", num(s["touchdown_error_cm"], 1), "cm"))
+    else:
+        rows.append((r, "touchdown error", "no touchdown", ""))
     if s.get("touchdown_speed_mps") is not None:
         rows.append((r, "touchdown speed", num(s["touchdown_speed_mps"], 2), "m/s"))
     rows.append((r, "largest horizontal deviation", num(s.get("max_horizontal_deviation_cm"), 1), "cm"))

@@ -168,3 +168,11 @@ def test_write_html_escapes_text_and_embeds_images(tmp_path):
     page = write_html(tmp_path / "r.html", "t", figures=[f], text="x < y").read_text()
     assert "a &lt;plot&gt;" in page and "caption &amp; more" in page and "x &lt; y" in page
     assert "axes: t [s]; h [m]" in page
+
+
+def test_a_run_that_left_no_flight_still_gets_a_page(tmp_path):
+    summary = write_report(tmp_path, FlightLog(truth=[], ob_events=[], fc_events=[]))
+    assert summary["plots"] == []
+    assert ("result", "touchdown error", "no touchdown", "") in summary_rows(summary)
+    page = (tmp_path / "report.html").read_text()
+    assert '<table class="summary">' in page and "data:image" not in page
