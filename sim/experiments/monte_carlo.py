@@ -140,10 +140,11 @@ def landing_mc_main(argv: list[str]) -> int:
     plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 5))
     if errs.size:
-        ax[0].hist(100 * errs, bins=30)
+        ax[0].hist(100 * errs, bins=np.linspace(0.0, max(5.5, 105 * float(errs.max())), 31))
         ax[0].axvline(5.0, color="r", ls="--", label="5 cm")
         ax[0].set_xlabel("touchdown error [cm]")
         ax[0].set_ylabel("runs [count]")
+        ax[0].yaxis.get_major_locator().set_params(integer=True)
         ax[0].legend()
         xy = np.array([r["touchdown_xy_m"] for r in results if r["touchdown_xy_m"] is not None])
         ax[1].plot(100 * xy[:, 1], 100 * xy[:, 0], "C0.", ms=4)
