@@ -276,17 +276,21 @@ class PadfwSim:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``tland firmware-sim``: build if needed, then become padfw-sim (same stdout, signals)."""
-    parser = argparse.ArgumentParser(
-        prog="tland firmware-sim",
+    from protocol import clikit
+
+    parser = clikit.parser(
+        "tland firmware-sim",
         description="Build (if needed) and run padfw-sim: the pad firmware on a Peltier plant model, "
         "serving Modbus RTU (unit 1) on a new pseudo-terminal whose path is the first line of stdout. "
         "Runs until SIGTERM/SIGINT.",
     )
-    parser.add_argument("--time-scale", type=float, default=1.0, metavar="N",
-                        help="simulated seconds per real second, 0.1..1000 (Modbus stays real time; default 1)")
-    parser.add_argument("--ambient-c", type=float, default=20.0, metavar="T", help="air temperature at start, degC (default 20)")
-    parser.add_argument("--port", metavar="DEV", help="attach to this serial device instead of creating a pty")
-    parser.add_argument("--seed", type=int, default=1, help="sensor noise seed (default 1)")
+    parser.add_argument("--time-scale", type=clikit.float_in(0.1, 1000), default=1.0, metavar="N",
+                        help="simulated seconds per real second, 0.1..1000 (Modbus stays real time)")
+    parser.add_argument("--ambient-c", type=clikit.float_in(-40, 60), default=20.0, metavar="T",
+                        help="air temperature at start, degC, -40..60")
+    parser.add_argument("--port", metavar="DEV", help="attach to this serial device instead of creating a pty "
+                        "(default: a new pty)")
+    parser.add_argument("--seed", type=int, default=1, help="sensor noise seed")
     parser.add_argument("--emulate-line", action="store_true", help="delay replies by their time on a 115200 baud line")
     args = parser.parse_args(list(argv) if argv is not None else None)
     try:

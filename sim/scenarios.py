@@ -395,25 +395,41 @@ def write_recording(scn: Scenario, out: Path, camera: CameraModel, seed: int = 0
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="tland render-sequence",
+    from protocol import clikit
+
+    ap = clikit.parser("tland render-sequence",
                                  description="Render a thermal recording of one of the paper's scenarios (open loop). "
                                              "Writes camera.json, pad.json, telemetry.csv (with truth) and frames/*.png. "
                                              "Noise model: " + SensorNoiseModel().describe() + ".")
-    ap.add_argument("--scenario", required=True, choices=SCENARIO_NAMES)
-    ap.add_argument("--out", required=True, type=Path, help="output directory (aruco-range: one sub-directory per size)")
+    ap.add_argument("--scenario", required=True, choices=SCENARIO_NAMES, help="the scenario to render")
+    ap.add_argument("--out", type=Path, metavar="DIR",
+                    help=f"output directory (aruco-range: one sub-directory per size); printed at start "
+                         f"(default: {clikit.default_out('recordings')}/SCENARIO)")
     ap.add_argument("--camera", type=Path, help="camera JSON (default: Boson 640, 8.7 mm lens, nadir)")
     ap.add_argument("--pad", type=Path, help="PadInfo JSON (default: the paper's pad)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
-    ap.add_argument("--every", type=int, default=1, help="keep every N-th frame")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the trajectory and the sensor noise")
+    ap.add_argument("--max-frames", type=clikit.positive_int, default=None, metavar="N",
+                    help="stop after this many frames (default: the whole scenario)")
+    ap.add_argument("--every", type=clikit.positive_int, default=1, metavar="N", help="keep every N-th frame")
     ap.add_argument("--8bit", dest="eight_bit", action="store_true", help="write 8-bit AGC frames instead of 16-bit counts")
+    clikit.add_json(ap, "the scenario, frame count and directory")
     args = ap.parse_args(argv)
+    if args.out is None:
+        args.out = clikit.default_out("recordings", args.scenario)
     try:
         camera = CameraModel.from_json(args.camera) if args.camera else boson640()
         pad = parse(PadInfo, args.pad.read_bytes()) if args.pad else None
     except (OSError, ValueError, MessageValidationError) as exc:
         print(f"tland render-sequence: {exc}", file=sys.stderr)
         return 2
+    with clikit.JsonOutput(args.json) as out:
+        clikit.announce("tland render-sequence", "the recording", args.out)
+        rec = _render(args, camera, pad)
+        out.emit(rec)
+    return 0
+
+
+def _render(args: argparse.Namespace, camera: CameraModel, pad: PadInfo | None) -> dict:
     if args.scenario == "aruco-range":
         total = 0
         for size in ARUCO_RANGE_SIZES_M:
@@ -422,10 +438,9 @@ def main(argv: list[str]) -> int:
                                 every=args.every, eight_bit=args.eight_bit)
             print(f"{scn.name}: {n} frames -> {args.out / scn.name}")
             total += n
-        return 0
+        return {"scenario": args.scenario, "frames": total, "out": str(args.out)}
     scn = make_scenario(args.scenario, args.seed, pad)
     n = write_recording(scn, args.out, camera, args.seed, max_frames=args.max_frames, every=args.every,
                         eight_bit=args.eight_bit)
     print(f"{scn.name}: {n} frames ({scn.description}) -> {args.out}")
-    print(json.dumps({"scenario": scn.name, "frames": n, "out": str(args.out)}))
-    return 0
+    return {"scenario": scn.name, "frames": n, "out": str(args.out)}

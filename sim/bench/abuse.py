@@ -31,7 +31,7 @@ import httpx
 import websockets
 import zenoh
 
-from protocol import keys
+from protocol import clikit, keys
 from sim.testing.pad import start_sim_pad
 
 TIME_SCALE = 50.0
@@ -152,19 +152,23 @@ def run(seconds: float, clients: int, rate: float, work: Path) -> dict[str, Any]
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="tland bench abuse", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    ap.add_argument("--seconds", type=float, default=15.0)
-    ap.add_argument("--clients", type=int, default=200, help="WebSocket dashboards (default 200)")
-    ap.add_argument("--rate", type=float, default=300.0, help="malformed Zenoh puts per second, and as many HTTP ones")
-    ap.add_argument("--json", action="store_true", help="one JSON object as the last line")
+    ap = clikit.parser("tland bench abuse", __doc__.split("\n\n")[0], epilog=__doc__)
+    ap.add_argument("--seconds", type=clikit.positive_float, default=15.0, metavar="S", help="length of the abuse, seconds")
+    ap.add_argument("--clients", type=clikit.nonneg_int, default=200, metavar="N", help="WebSocket dashboards")
+    ap.add_argument("--rate", type=clikit.nonneg_float, default=300.0, metavar="HZ",
+                    help="malformed Zenoh puts per second, and as many HTTP ones")
+    clikit.add_json(ap, "the figures")
     a = ap.parse_args(argv)
+    with clikit.JsonOutput(a.json) as out:
+        return _main_body(a, out)
+
+
+def _main_body(a: argparse.Namespace, out: clikit.JsonOutput) -> int:
     with tempfile.TemporaryDirectory(prefix="tland-bench-abuse-") as tmp:
         r = run(a.seconds, a.clients, a.rate, Path(tmp))
     for k, v in r.items():
         print(f"{k:>16}  {v}")
-    if a.json:
-        print(json.dumps({"bench": "abuse", **r}))
+    out.emit({"bench": "abuse", **r})
     return 0
 
 

@@ -17,7 +17,7 @@
 5. Fuzzing: executions and crashes from build/fw/fuzz.log when it is less than a day old
    (`make firmware-fuzz` writes it), else a 10 s run of fuzz_modbus now.
 
-``--json`` prints one JSON object as the last line.
+With ``--json`` stdout is one JSON object (the table goes to stderr).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ import subprocess
 import sys
 import time
 
+from protocol import clikit
 from sim.padfw import BUILD_DIR, FIRMWARE_DIR, PadfwSim, build_padfw
 
 BAUD = 115200
@@ -146,15 +147,21 @@ def _print_table(f: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="tland bench firmware", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
-    parser.add_argument("--hours", type=float, default=1.0, help="simulated hours of random commands (default 1)")
-    parser.add_argument("--rtt-samples", type=int, default=50, help="status reads per RTT figure (default 50)")
+    parser = clikit.parser("tland bench firmware", __doc__.split("\n\n")[0])
+    clikit.add_json(parser, "the figures")
+    parser.add_argument("--hours", type=clikit.positive_float, default=1.0, metavar="H",
+                        help="simulated hours of random commands")
+    parser.add_argument("--rtt-samples", type=clikit.positive_int, default=50, metavar="N",
+                        help="status reads per RTT figure")
     args = parser.parse_args(argv)
+    with clikit.JsonOutput(args.json) as out:
+        return _main_body(args, out)
+
+
+def _main_body(args: argparse.Namespace, out: clikit.JsonOutput) -> int:
     figures = run(hours=args.hours, rtt_samples=args.rtt_samples)
     _print_table(figures)
-    if args.json:
-        print(json.dumps(figures))
+    out.emit(figures)
     ok = (figures["cap"]["violations"] == 0 and figures["cap"]["max_measured_total_w"] <= 10.0
           and figures["fuzz"].get("crashes") in (0, None))
     return 0 if ok else 1

@@ -9,20 +9,21 @@ runtime (:class:`onboard.mission.OnboardApp`) in this process - and measures, in
                            the EKF fused that fix (what the flight controller acts on)
     setpoint rate          SET_POSITION_TARGET_LOCAL_NED per second of the autopilot's clock
 
-Prints a table; ``--json`` prints one JSON object as the last line.
+Prints a table; with ``--json`` stdout is one JSON object (the table goes to stderr).
 """
 
 from __future__ import annotations
 
 import argparse
 import io
-import json
 import signal
 import socket
 import subprocess
 import tempfile
 import time
 from pathlib import Path
+
+from protocol import clikit
 
 
 def _free_udp_port() -> int:
@@ -68,14 +69,21 @@ def run(*, speed: float, height_m: float, autopilot: str, hover_s: float) -> dic
 
 
 def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="tland bench latency", description=__doc__.split("\n\n")[0] + ": frame-to-setpoint "
+    p = clikit.parser("tland bench latency", description=__doc__.split("\n\n")[0] + ": frame-to-setpoint "
                                 "latency p50/p99 and the setpoint rate on a real flight over loopback.")
-    p.add_argument("--speed", type=float, default=1.0, help="simulation speed (1 = real time, the honest figure)")
-    p.add_argument("--height", type=float, default=5.0, help="takeoff height in metres")
-    p.add_argument("--hover-s", type=float, default=3.0)
-    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
-    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p.add_argument("--speed", type=clikit.positive_float, default=1.0, metavar="X",
+                   help="simulation speed (1 = real time, the honest figure)")
+    p.add_argument("--height", type=clikit.positive_float, default=5.0, metavar="M", help="takeoff height in metres")
+    p.add_argument("--hover-s", type=clikit.nonneg_float, default=3.0, metavar="S",
+                   help="hover time at the top, simulated seconds")
+    p.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4", help="the sim-fc flavour to fly")
+    clikit.add_json(p, "the figures")
     a = p.parse_args(argv)
+    with clikit.JsonOutput(a.json) as out:
+        return _main_body(a, out)
+
+
+def _main_body(a: argparse.Namespace, out: clikit.JsonOutput) -> int:
     r = run(speed=a.speed, height_m=a.height, autopilot=a.autopilot, hover_s=a.hover_s)
     rows = [
         ("outcome", r["outcome"]),
@@ -89,6 +97,5 @@ def main(argv: list[str]) -> int:
     print(f"tland bench latency ({r['autopilot']}-like sim-fc, own guidance)")
     for k, v in rows:
         print(f"  {k:<{w}}  {v}")
-    if a.json:
-        print(json.dumps(r))
+    out.emit(r)
     return 0 if r["outcome"] == "landed" else 1

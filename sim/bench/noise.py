@@ -19,7 +19,6 @@ and ``/api/status`` is sampled every 100 ms:
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import tempfile
 import time
@@ -28,6 +27,7 @@ from typing import Any
 
 import httpx
 
+from protocol import clikit
 from sim.padfw import PadfwSim
 from sim.testing.pad import start_sim_pad
 from sim.testing.ptyproxy import PtyProxy
@@ -100,24 +100,33 @@ def run_one(fraction: float, seconds: float, work: Path, seed: int = 1) -> dict[
             "missed_polls": h1.get("missed_polls", 0) - h0.get("missed_polls", 0)}
 
 
+def _fractions(text: str) -> tuple[float, ...]:
+    return tuple(clikit.fraction(x) for x in text.split(","))
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="tland bench noise", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    ap.add_argument("--fractions", default="0.001,0.005,0.01,0.05", help="byte corruption probabilities, comma-separated")
-    ap.add_argument("--seconds", type=float, default=15.0, help="noisy period per fraction (default 15 s)")
-    ap.add_argument("--json", action="store_true", help="one JSON object as the last line")
+    ap = clikit.parser("tland bench noise", __doc__.split("\n\n")[0], epilog=__doc__)
+    ap.add_argument("--fractions", type=_fractions, default="0.001,0.005,0.01,0.05", metavar="F,F,...",
+                    help="byte corruption probabilities (0..1), comma-separated")
+    ap.add_argument("--seconds", type=clikit.positive_float, default=15.0, metavar="S",
+                    help="noisy period per fraction, seconds")
+    clikit.add_json(ap, "the rows")
     a = ap.parse_args(argv)
+    with clikit.JsonOutput(a.json) as out:
+        return _main_body(a, out)
+
+
+def _main_body(a: argparse.Namespace, out: clikit.JsonOutput) -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="tland-bench-noise-") as tmp:
-        for i, frac in enumerate(float(x) for x in a.fractions.split(",")):
+        for i, frac in enumerate(a.fractions):
             rows.append(run_one(frac, a.seconds, Path(tmp) / str(i), seed=i + 1))
     cols = ("corrupt_fraction", "fresh", "stale_s", "wrong", "reconnects", "crc_errors", "timeouts", "retries",
             "missed_polls", "samples")
     print("  ".join(f"{c:>16}" for c in cols))
     for r in rows:
         print("  ".join(f"{r[c]:>16}" for c in cols))
-    if a.json:
-        print(json.dumps({"bench": "noise", "seconds": a.seconds, "rows": rows}))
+    out.emit({"bench": "noise", "seconds": a.seconds, "rows": rows})
     return 0
 
 

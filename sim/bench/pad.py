@@ -22,7 +22,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from protocol import keys
+from protocol import clikit, keys
 from protocol.messages import Intent, PadState, PadStatus, PlantState, SessionAction, parse
 from protocol.trust import Role, TrustError, TrustStore, Verifier
 from sim.testing.pad import start_sim_pad
@@ -228,13 +228,19 @@ def latencies(tmp: Path, *, n: int, time_scale: float) -> dict[str, Any]:
 
 
 def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="tland bench pad", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--time-scale", type=float, default=10.0,
-                   help="padfw-sim time scale for the warm-ups (default 10: at 10 polls/s the READY time resolves to ~1 simulated s)")
-    p.add_argument("-n", type=int, default=200, help="queries per latency figure (default 200)")
-    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p = clikit.parser("tland bench pad", __doc__)
+    p.add_argument("--time-scale", type=clikit.float_in(0.1, 1000), default=10.0, metavar="N",
+                   help="padfw-sim time scale for the warm-ups, 0.1..1000 (default 10: at 10 polls/s the READY time "
+                        "resolves to ~1 simulated s)")
+    p.add_argument("-n", type=clikit.positive_int, default=200, metavar="N", help="queries per latency figure")
+    clikit.add_json(p, "the figures")
     p.add_argument("--no-cold-start", action="store_true", help="skip the three warm-ups (latencies and trust cost only)")
     args = p.parse_args(argv)
+    with clikit.JsonOutput(args.json) as out:
+        return _main_body(args, out)
+
+
+def _main_body(args: argparse.Namespace, json_out: clikit.JsonOutput) -> int:
     out: dict[str, Any] = {"cold_start": [], "trust": trust_cost()}
     with tempfile.TemporaryDirectory(prefix="tland-bench-pad-") as d:
         tmp = Path(d)
@@ -264,6 +270,5 @@ def main(argv: list[str]) -> int:
     print(f"  {'Modbus status poll rate':<28} {out['modbus_poll_rate_hz']} Hz (target >= 5 Hz)")
     print(f"  {'padfw-sim killed -> STALE':<28} {out['kill_to_stale_s']} s (target <= 1 s)")
     print(f"  {'padfw-sim restart -> READY':<28} {out['restart_to_ready_s']} s real (time scale {args.time_scale:g})")
-    if args.json:
-        print(json.dumps(out))
+    json_out.emit(out)
     return 0

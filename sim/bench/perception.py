@@ -51,6 +51,7 @@ from onboard.camera.model import boson640
 from onboard.estimate.measurement import EstimateMethod
 from onboard.guidance.machine import GuidanceConfig
 from onboard.perception import Perception
+from protocol import clikit
 from protocol.messages import default_pad_info
 from sim.render.renderer import RenderConfig, ThermalRenderer, VehiclePose, agc_8bit
 from sim.scenarios import BACKGROUND_C, make_scenario, marker_temps, write_recording
@@ -254,14 +255,21 @@ def bench_replay_rss(n_frames: int, seed: int) -> dict[str, Any]:
 
 
 def main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="tland bench perception", description=__doc__.split("\n\n")[0] + " "
+    ap = clikit.parser("tland bench perception", description=__doc__.split("\n\n")[0] + " "
                                  "Targets: blobs p50 <= 2 ms, mixed p50 <= 4 ms, >= 5x the naive baseline, replay RSS <= 250 MB.")
-    ap.add_argument("--frames", type=int, default=100, help="frames per mode (default 100)")
-    ap.add_argument("--replay-frames", type=int, default=300, help="frames in the replay RSS recording (0 = skip)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=1, help="OpenCV threads (default 1: single thread)")
-    ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    ap.add_argument("--frames", type=clikit.positive_int, default=100, metavar="N", help="frames per mode")
+    ap.add_argument("--replay-frames", type=clikit.nonneg_int, default=300, metavar="N",
+                    help="frames in the replay RSS recording (0 = skip)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the rendered frames")
+    ap.add_argument("--threads", type=clikit.positive_int, default=1, metavar="N",
+                    help="OpenCV threads (1: single thread)")
+    clikit.add_json(ap, "the figures")
     args = ap.parse_args(argv)
+    with clikit.JsonOutput(args.json) as out:
+        return _main_body(args, out)
+
+
+def _main_body(args: argparse.Namespace, out: clikit.JsonOutput) -> int:
     cv2.setNumThreads(args.threads)
     modes = bench_modes(args.frames, args.seed)
     print(f"perception per frame (detector + IMU estimator), 640x512, {args.frames} frames per mode, "
@@ -316,6 +324,5 @@ def main(argv: list[str]) -> int:
     print("speed-up per mode against naive-lin at p50 (not a target; see the landing line): "
           + ", ".join(f"{m} {v:.1f}x" for m, v in per_mode.items())
           + f" ({sum(v >= 5.0 for v in per_mode.values())} of {len(per_mode)} modes >= 5x)")
-    if args.json:
-        print(json.dumps(result))
+    out.emit(result)
     return 0

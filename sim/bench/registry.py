@@ -13,13 +13,12 @@ a temporary directory), and this one as the client. Figures:
   pad's record + history) and over HTTP (nearest), measured one query at a time,
 - the registry process's CPU share and resident memory over the window.
 
-``--json`` prints one JSON object as the last line.
+With ``--json`` stdout is one JSON object (the table goes to stderr).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -31,7 +30,7 @@ from typing import Any
 
 import httpx
 
-from protocol import keys
+from protocol import clikit, keys
 from protocol.messages import RegistryAnswer, parse
 from registry.zenoh_config import ZenohSettings, open_session
 from sim.testing.registry import TLAND, free_endpoint, start_registry
@@ -208,23 +207,29 @@ def _table(r: dict[str, Any]) -> str:
 
 
 def main(argv: list[str]) -> int:
-    p = argparse.ArgumentParser(prog="tland bench registry", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--pads", type=int, default=200, help="simulated pads (default 200)")
-    p.add_argument("--period-s", type=float, default=1.0, help="status period of each pad (default 1 s)")
-    p.add_argument("--window-s", type=float, default=10.0, help="measurement window (default 10 s)")
-    p.add_argument("--queries", type=int, default=800, help="queries in total, four kinds in turn (default 800)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    p = clikit.parser("tland bench registry", __doc__)
+    p.add_argument("--pads", type=clikit.positive_int, default=200, metavar="N", help="simulated pads")
+    p.add_argument("--period-s", type=clikit.positive_float, default=1.0, metavar="S",
+                   help="status period of each pad, seconds")
+    p.add_argument("--window-s", type=clikit.positive_float, default=10.0, metavar="S",
+                   help="measurement window, seconds")
+    p.add_argument("--queries", type=clikit.positive_int, default=800, metavar="N",
+                   help="queries in total, four kinds in turn (at least 4)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated pads")
+    clikit.add_json(p, "the figures")
     args = p.parse_args(argv)
-    if args.pads < 1 or args.queries < 4 or args.window_s <= 0 or args.period_s <= 0:
-        p.error("--pads >= 1, --queries >= 4, --window-s > 0 and --period-s > 0")
+    if args.queries < 4:
+        p.error(f"argument --queries: must be >= 4 (one of each kind), got {args.queries}")
+    with clikit.JsonOutput(args.json) as out:
+        return _main_body(args, out)
+
+
+def _main_body(args: argparse.Namespace, out: clikit.JsonOutput) -> int:
     try:
         result = run(args.pads, args.period_s, args.window_s, args.queries, args.seed)
     except RuntimeError as exc:
         print(f"tland bench registry: {exc}", file=sys.stderr)
         return 1
     print(_table(result))
-    if args.json:
-        print(json.dumps(result))
+    out.emit(result)
     return 0

@@ -5,7 +5,7 @@ Each closed-loop ``*_main(argv)`` is a ``tland experiment NAME`` entry: it flies
 (:mod:`sim.closedloop`) through the real path (thermal renderer -> detector -> estimator -> EKF ->
 guidance -> vehicle), prints a table (beside the paper's figures where the paper has them),
 writes PNG plots and ``metrics.json`` into ``--out DIR``, and with ``--json`` prints one JSON
-object as its last line. All accept ``--camera FILE`` (CameraModel JSON) and ``--pad FILE``
+object as the only thing on stdout (the table then goes to stderr). All accept ``--camera FILE`` (CameraModel JSON) and ``--pad FILE``
 (PadInfo JSON), ``--seed`` and ``--geometric`` (truth + noise instead of rendering: fast, for
 tests and cross-checks).
 

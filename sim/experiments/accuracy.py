@@ -26,9 +26,12 @@ from sim.experiments.common import (
     ekf_valid,
     error_rows,
     estimate_errors,
+    command,
     finish,
     make_out_dir,
+    metres,
     new_loop,
+    parse,
     parser,
     plot_estimates,
     progress,
@@ -38,19 +41,23 @@ from sim.experiments.common import (
     table,
     yaw_err_deg,
 )
+from protocol import clikit
 from sim.report import save
 from sim.vehicle import AttitudeSample, MulticopterParams, WindConfig
 
 
 # -- step-takeoff (Fig. 10a) ------------------------------------------------------------------------
 
+@command
 def step_takeoff_main(argv: list[str]) -> int:
     p = parser("step-takeoff", "Closed-loop stepwise takeoff (paper Fig. 10a): from the pad in 1 m steps every "
                                 "3 s to 9 m, then a landing; PnP (logged on the same frames) vs IMU-aided vs EKF.")
-    p.add_argument("--step-m", type=float, default=1.0)
-    p.add_argument("--step-s", type=float, default=3.0)
-    p.add_argument("--max-m", type=float, default=9.0)
-    args = p.parse_args(argv)
+    p.add_argument("--step-m", type=clikit.positive_float, default=1.0, metavar="M", help="height of each step, metres")
+    p.add_argument("--step-s", type=clikit.positive_float, default=3.0, metavar="S",
+                   help="time at each step, simulated seconds")
+    p.add_argument("--max-m", type=clikit.positive_float, default=9.0, metavar="M",
+                   help="top height, metres, before the landing")
+    args = parse(p, argv)
     cfg = sim_config(args, vehicle=MulticopterParams(wind=WindConfig(mean_north_mps=1.0, gust_std_mps=0.3)))
     loop = new_loop(args, cfg, shadow=True)
     w0 = time.perf_counter()
@@ -110,21 +117,25 @@ def step_takeoff_main(argv: list[str]) -> int:
                   "above 4 m, errors growing with height)",
                   ["height", "PnP |e| m", "PnP yaw deg", "IMU |e| m", "IMU yaw deg", "EKF |e| m", "EKF yaw deg"], rows)
     text += f"\n\nPnP / IMU-aided mean position error above 4 m: {ratio:.1f}x (paper: ~10x)" if ratio else ""
-    text += f"\nlanded: {res.landed}, touchdown error {res.touchdown_error_m}, wall {wall:.1f} s for {res.sim_duration_s:.0f} s"
+    text += (f"\nlanded: {res.landed}, touchdown error {metres(res.touchdown_error_m)}, wall {wall:.1f} s for "
+             f"{res.sim_duration_s:.0f} s simulated")
     return finish(args, "step-takeoff", {"bands": band_metrics, "pnp_over_imu_above_4m": ratio,
                                           "result": res.to_dict(), "wall_s": wall}, text)
 
 
 # -- circle (Fig. 10b) --------------------------------------------------------------------------------
 
+@command
 def circle_main(argv: list[str]) -> int:
     p = parser("circle", "Closed-loop circle at 8 m with the nose along the track, so yaw runs through 360 deg "
                           "(paper Fig. 10b). The trajectory is tracked on the EKF estimate.")
-    p.add_argument("--height-m", type=float, default=8.0)
-    p.add_argument("--radius-m", type=float, default=2.0)
-    p.add_argument("--speed-mps", type=float, default=0.6)
-    p.add_argument("--laps", type=float, default=1.1, help="laps (default: %(default)s, so the yaw covers 360 deg)")
-    args = p.parse_args(argv)
+    p.add_argument("--height-m", type=clikit.positive_float, default=8.0, metavar="M", help="circle height, metres")
+    p.add_argument("--radius-m", type=clikit.positive_float, default=2.0, metavar="M", help="circle radius, metres")
+    p.add_argument("--speed-mps", type=clikit.positive_float, default=0.6, metavar="MPS",
+                   help="speed along the circle, m/s")
+    p.add_argument("--laps", type=clikit.positive_float, default=1.1, metavar="N",
+                   help="laps (default: %(default)s, so the yaw covers 360 deg)")
+    args = parse(p, argv)
     cfg = sim_config(args, vehicle=MulticopterParams(wind=WindConfig(mean_north_mps=1.0, gust_std_mps=0.3)))
     loop = new_loop(args, cfg, start_position_m=(0.0, 0.0, -args.height_m))
     w0 = time.perf_counter()
@@ -193,11 +204,13 @@ def circle_main(argv: list[str]) -> int:
 
 # -- hover-mocap (Table 2) ------------------------------------------------------------------------------
 
+@command
 def hover_mocap_main(argv: list[str]) -> int:
     p = parser("hover-mocap", "30 s hover close to the pad with the height varied between 0.5 and 2 m "
                                "(paper section 5.3, Table 2): mean absolute errors of PnP, IMU-aided and the EKF.")
-    p.add_argument("--duration-s", type=float, default=30.0)
-    args = p.parse_args(argv)
+    p.add_argument("--duration-s", type=clikit.positive_float, default=30.0, metavar="S",
+                   help="hover time, simulated seconds, split over six heights")
+    args = parse(p, argv)
     cfg = sim_config(args, vehicle=MulticopterParams(wind=WindConfig(mean_north_mps=0.5, gust_std_mps=0.2)))
     loop = new_loop(args, cfg, shadow=True, start_position_m=(0.0, 0.0, -1.0))
     w0 = time.perf_counter()

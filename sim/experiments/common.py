@@ -1,6 +1,6 @@
 """What the closed-loop experiments share: the command line every one of them takes, the models
 it names, the closed loop it builds, error statistics over a run, the plots and the output
-(a table, ``metrics.json`` in ``--out``, and with ``--json`` one JSON object as the last line).
+(a table, ``metrics.json`` in ``--out``, and with ``--json`` stdout is one JSON object, the table on stderr).
 
 Also the paper's figures (section 5) that the tables print beside ours, in one place for the
 closed-loop and the open-loop (:mod:`sim.experiments.perception`) experiments.
@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
+import functools
 import math
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ from onboard.estimate.ekf import EkfOutput
 from onboard.estimate.ekf_math import rot_2d, wrap_pi
 from onboard.estimate.measurement import EstimateMethod
 from onboard.guidance import GuidanceOutput, GuidancePhase
+from protocol import clikit
 from protocol.messages import PadInfo, default_pad_info, parse
 from sim.closedloop import ClosedLoop, SimConfig, VisionKind
 from sim.vehicle import AttitudeSample
@@ -36,18 +37,51 @@ PAPER_CIRCLE = {"pos_mean_m": 0.13, "pos_max_m": 0.4, "yaw_mean_deg": 0.35, "yaw
 
 
 def parser(name: str, description: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=f"tland experiment {name}", description=description,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", type=Path, default=Path("out") / "experiments" / name,
-                   help="directory for metrics.json and the PNG plots (default: %(default)s)")
-    p.add_argument("--json", action="store_true", help="print one JSON object with the metrics as the last line")
-    p.add_argument("--camera", type=Path, help="camera model JSON (onboard.camera.CameraModel); default Boson 640 8.7 mm")
-    p.add_argument("--pad", type=Path, help="pad geometry JSON (protocol PadInfo); default: the paper's pad")
-    p.add_argument("--seed", type=int, default=1, help="seed of every random generator (default: %(default)s)")
+    p = clikit.parser(f"tland experiment {name}", description)
+    p.add_argument("--out", type=Path, default=clikit.default_out("experiments", name), metavar="DIR",
+                   help="directory for metrics.json and the PNG plots, printed at start")
+    clikit.add_json(p, "the metrics")
+    p.add_argument("--camera", type=Path, metavar="FILE",
+                   help="camera model JSON (onboard.camera.CameraModel) (default: Boson 640, 8.7 mm lens)")
+    p.add_argument("--pad", type=Path, metavar="FILE", help="pad geometry JSON (protocol PadInfo) (default: the paper's pad)")
+    p.add_argument("--seed", type=int, default=1, help="seed of every random generator")
     p.add_argument("--geometric", action="store_true",
                    help="truth + noise instead of rendering and detection (fast; not the target path)")
-    p.add_argument("--latency-s", type=float, default=0.08, help="camera exposure-to-EKF latency (default: %(default)s)")
+    p.add_argument("--latency-s", type=clikit.nonneg_float, default=0.08, metavar="S",
+                   help="camera exposure-to-EKF latency, seconds")
     return p
+
+
+_JSON_OUT: list[clikit.JsonOutput] = []
+
+
+def parse(p: argparse.ArgumentParser, argv: Sequence[str]) -> argparse.Namespace:
+    """Parse, say where the results go, and with ``--json`` send the printed text to stderr
+    until :func:`finish` writes the one JSON document (a :func:`command` closes it on error)."""
+    args = p.parse_args(list(argv))
+    out = clikit.JsonOutput(args.json)
+    _JSON_OUT.append(out.__enter__())
+    args.json_out = out
+    clikit.announce(p.prog, "metrics and plots", args.out)
+    return args
+
+
+def command(fn: Callable[[list[str]], int]) -> Callable[[list[str]], int]:
+    """A ``tland experiment NAME`` entry: stdout is restored however it ends."""
+    @functools.wraps(fn)
+    def run(argv: list[str]) -> int:
+        depth = len(_JSON_OUT)
+        try:
+            return fn(argv)
+        finally:
+            while len(_JSON_OUT) > depth:
+                _JSON_OUT.pop().__exit__(None, None, None)
+    return run
+
+
+def metres(v: float | None, digits: int = 3) -> str:
+    """A distance for the table: ``0.010 m`` (mm resolution), ``-`` for none."""
+    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}f} m"
 
 
 def load_models(args: argparse.Namespace) -> tuple[Any, PadInfo]:
@@ -95,10 +129,12 @@ STARTED_S = time.time()
 
 
 def finish(args: argparse.Namespace, name: str, metrics: dict[str, Any], text: str) -> int:
+    """Write ``metrics.json`` (strict JSON: NaN is null), print the table, and with ``--json``
+    the metrics as the one JSON document on stdout."""
     args.out.mkdir(parents=True, exist_ok=True)
     metrics = {"experiment": name, "seed": args.seed, "vision": "geometric" if args.geometric else "rendered",
                **metrics}
-    (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=jsonable) + "\n")
+    (args.out / "metrics.json").write_text(clikit.dumps(metrics, default=jsonable, indent=2) + "\n")
     from sim.report import write_experiment_report
 
     page = write_experiment_report(args.out, f"tland experiment {name}", text, since_s=STARTED_S,
@@ -106,8 +142,14 @@ def finish(args: argparse.Namespace, name: str, metrics: dict[str, Any], text: s
                                          "metrics.json beside this page.")
     print(text)
     print(f"\nwrote {args.out / 'metrics.json'}, {page.name} and plots in {args.out}")
-    if args.json:
-        print(json.dumps(metrics, default=jsonable))
+    out: clikit.JsonOutput | None = getattr(args, "json_out", None)
+    if out is not None:
+        out.emit(metrics, default=jsonable)
+        if out in _JSON_OUT:
+            _JSON_OUT.remove(out)
+        out.__exit__(None, None, None)
+    elif args.json:
+        print(clikit.dumps(metrics, default=jsonable))
     return 0
 
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import time
 from collections.abc import Callable
@@ -16,7 +15,21 @@ import numpy as np
 
 from onboard.guidance import GuidancePhase
 from sim.closedloop import ClosedLoop, FirstOrderPadModel, RenderedVision, SimConfig
-from sim.experiments.common import finish, jsonable, load_models, make_out_dir, new_loop, parser, progress, pyplot, sim_config, table
+from protocol import clikit
+from sim.experiments.common import (
+    command,
+    finish,
+    jsonable,
+    load_models,
+    make_out_dir,
+    new_loop,
+    parser,
+    progress,
+    pyplot,
+    sim_config,
+    table,
+)
+from sim.experiments.common import parse as parse_cli
 from sim.vehicle import MulticopterParams, WindConfig
 
 
@@ -150,13 +163,15 @@ FAULTS: dict[str, Callable[[argparse.Namespace, int], dict[str, Any]]] = {
 }
 
 
+@command
 def faults_main(argv: list[str]) -> int:
     p = parser("faults", "Fault scenarios on landings from 10 m: the pad goes not-ready mid-approach (above and "
                           "below the hold height), a 3 s detection dropout at 5 m, 20 % outlier fixes, radar "
                           "dropouts, a camera frozen on one frame.")
-    p.add_argument("--runs", type=int, default=3, help="seeds per scenario (default: %(default)s)")
-    p.add_argument("--only", choices=sorted(FAULTS), action="append", help="run only these scenarios")
-    args = p.parse_args(argv)
+    p.add_argument("--runs", type=clikit.positive_int, default=3, metavar="N", help="seeds per scenario (default: %(default)s)")
+    p.add_argument("--only", choices=sorted(FAULTS), action="append",
+                   help="run only this scenario (repeatable) (default: all)")
+    args = parse_cli(p, argv)
     names = args.only or list(FAULTS)
     total = len(names) * args.runs
     out: list[dict[str, Any]] = []
@@ -194,7 +209,7 @@ def faults_main(argv: list[str]) -> int:
         summary[name] = {"ok": ok, "runs": len(rs), "landed": sum(r["landed"] for r in rs),
                          "max_touchdown_error_m": max(errs) if errs else None}
     make_out_dir(args)
-    (args.out / "runs.json").write_text(json.dumps(out, indent=1, default=jsonable) + "\n")
+    (args.out / "runs.json").write_text(clikit.dumps(out, default=jsonable, indent=1) + "\n")
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.bar(range(len(rows)), [100 * (summary[n]["max_touchdown_error_m"] or 0) for n in names])

@@ -4,7 +4,6 @@ yaw, heading offset and sensor biases per run (:func:`mc_draw`), on up to two wo
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import multiprocessing
 import sys
@@ -15,7 +14,9 @@ import numpy as np
 
 from protocol.messages import PadInfo, default_pad_info, parse
 from sim.closedloop import ClosedLoop, SimConfig, VisionKind
-from sim.experiments.common import finish, jsonable, make_out_dir, parser, progress, pyplot, table
+from protocol import clikit
+from sim.experiments.common import command, finish, jsonable, make_out_dir, parser, progress, pyplot, table
+from sim.experiments.common import parse as parse_cli
 from sim.vehicle import ControllerParams, MulticopterParams, WindConfig
 
 
@@ -78,21 +79,27 @@ def _mc_run(job: _McJob) -> dict[str, Any]:
             "n_transitions": len(res.transitions)}
 
 
+@command
 def landing_mc_main(argv: list[str]) -> int:
     p = parser("landing-mc", "Monte Carlo landings from 15 m: random wind (mean up to 3 m/s at 10 m, gust std up "
                               "to 1 m/s: gusts up to about 5 m/s), start offsets up to 3 m, random yaw and heading "
                               "offset, random sensor biases per run.")
-    p.add_argument("--runs", type=int, default=200)
-    p.add_argument("--jobs", type=int, default=2, help="worker processes (default: %(default)s; at most 2 on this machine)")
-    p.add_argument("--height-m", type=float, default=15.0)
-    p.add_argument("--max-wind-mps", type=float, default=3.0)
-    p.add_argument("--max-gust-mps", type=float, default=1.0)
-    p.add_argument("--max-offset-m", type=float, default=3.0)
-    p.add_argument("--vel-kp", type=float, default=5.0,
+    p.add_argument("--runs", type=clikit.positive_int, default=200, metavar="N", help="number of landings")
+    p.add_argument("--jobs", type=clikit.positive_int, default=2, metavar="N",
+                   help="worker processes (default: %(default)s; at most 2 on this machine)")
+    p.add_argument("--height-m", type=clikit.positive_float, default=15.0, metavar="M",
+                   help="height each landing starts from, metres")
+    p.add_argument("--max-wind-mps", type=clikit.nonneg_float, default=3.0, metavar="MPS",
+                   help="largest mean wind at 10 m drawn, m/s")
+    p.add_argument("--max-gust-mps", type=clikit.nonneg_float, default=1.0, metavar="MPS",
+                   help="largest gust standard deviation at 10 m drawn, m/s")
+    p.add_argument("--max-offset-m", type=clikit.nonneg_float, default=3.0, metavar="M",
+                   help="largest horizontal start offset from the pad drawn, metres")
+    p.add_argument("--vel-kp", type=clikit.positive_float, default=5.0,
                    help="autopilot stand-in horizontal velocity P gain, 1/s (default: %(default)s; PX4's default is 1.8)")
-    p.add_argument("--vel-ki", type=float, default=3.0,
+    p.add_argument("--vel-ki", type=clikit.nonneg_float, default=3.0,
                    help="autopilot stand-in horizontal velocity I gain, 1/s^2 (default: %(default)s; PX4's is 0.4)")
-    args = p.parse_args(argv)
+    args = parse_cli(p, argv)
     jobs = [_McJob(i, args.seed, args.geometric, str(args.camera) if args.camera else None,
                    args.pad.read_text() if args.pad else None, args.latency_s, args.max_wind_mps, args.max_gust_mps,
                    args.max_offset_m, args.height_m, args.vel_kp, args.vel_ki) for i in range(args.runs)]
@@ -136,7 +143,7 @@ def landing_mc_main(argv: list[str]) -> int:
         "wall_s_total": wall, "jobs": n_jobs, "vel_kp_per_s": args.vel_kp, "vel_ki_per_s2": args.vel_ki,
     }
     make_out_dir(args)
-    (args.out / "runs.json").write_text(json.dumps(results, indent=1, default=jsonable) + "\n")
+    (args.out / "runs.json").write_text(clikit.dumps(results, default=jsonable, indent=1) + "\n")
     plt = pyplot()
     fig, ax = plt.subplots(1, 2, figsize=(11, 5))
     if errs.size:

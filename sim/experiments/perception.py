@@ -25,8 +25,6 @@ pattern scale), so the 3-D norm is printed beside them.
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -40,6 +38,7 @@ from onboard.detect.detector import DetectorConfig
 from onboard.estimate.measurement import EstimateMethod
 from onboard.estimate.projection import project_pad_points
 from onboard.perception import AttitudeBiasConfig, Perception, PerceptionResult
+from protocol import clikit
 from protocol.messages import PadInfo
 from sim.experiments import common as PAPER
 from sim.experiments.pnp_bands import exp_pnp_bands
@@ -347,7 +346,7 @@ def _bias(camera: CameraModel, seed: int, runs: int) -> dict[str, Any]:
 
 
 def perception_main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="tland experiment perception",
+    ap = clikit.parser("tland experiment perception",
                                  description="Open-loop perception experiments vs the paper (hover = Table 2, step = "
                                              "Fig. 10a, circle = Fig. 10b, range/clutter = detection range, aruco-range "
                                              "= Table 1, ffc = frozen frames) and beyond it (pnp-bands = PnP's error vs "
@@ -360,25 +359,34 @@ def perception_main(argv: list[str]) -> int:
                                              "touchdown, and why 8 m is hard). Noise: " + SensorNoiseModel().describe())
     ap.add_argument("--scenario", required=True, choices=EXPERIMENTS + ("all",),
                     help="which experiment; 'all' runs every one (matrix and bias take about a minute each)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--camera", type=Path, help="camera JSON (default Boson 640 8.7 mm)")
-    ap.add_argument("--out", type=Path, default=None, help="directory for plots and metrics JSON")
-    ap.add_argument("--runs", type=int, default=None,
+    ap.add_argument("--seed", type=int, default=0, help="seed of every random generator")
+    ap.add_argument("--camera", type=Path, metavar="FILE", help="camera JSON (default: Boson 640, 8.7 mm lens)")
+    ap.add_argument("--out", type=Path, default=clikit.default_out("experiments", "perception"), metavar="DIR",
+                    help="directory for the plots and perception_SCENARIO.json, printed at start")
+    ap.add_argument("--runs", type=clikit.positive_int, default=None, metavar="N",
                     help="range/clutter (default 1), bias (default 3): independent runs (seeds seed, seed+1, ...)")
-    ap.add_argument("--frames", type=int, default=300, help="matrix: frames per cell (one descent each)")
+    ap.add_argument("--frames", type=clikit.positive_int, default=300, metavar="N",
+                    help="matrix: frames per cell (one descent each)")
     ap.add_argument("--calib-error", action="store_true",
                     help="render with a camera that differs from the calibration (f 0.3 %%, c 0.5 px, k1 0.005, "
                          "mounting 0.2 deg, one sigma, seeded): what a real calibration leaves")
     ap.add_argument("--no-attitude-bias", action="store_true",
                     help="do not learn the autopilot's roll/pitch error from PnP (onboard.estimate.attitude_bias); "
                          "the bias scenario runs both ways regardless")
-    ap.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+    clikit.add_json(ap, "the results")
     args = ap.parse_args(argv)
     try:
         camera = CameraModel.from_json(args.camera) if args.camera else boson640()
     except ValueError as exc:
         print(f"tland experiment perception: {exc}", file=sys.stderr)
         return 2
+    with clikit.JsonOutput(args.json) as out:
+        clikit.announce(ap.prog, "plots and results", args.out)
+        out.emit(_run(args, camera), default=float)
+    return 0
+
+
+def _run(args, camera: CameraModel) -> Any:
     table = {"hover": exp_hover, "step": exp_step, "circle": exp_circle,
              "range": lambda c, s, o: exp_range(c, s, o, "range", args.runs or 1),
              "clutter": lambda c, s, o: exp_range(c, s, o, "clutter", args.runs or 1), "aruco-range": exp_aruco_range,
@@ -392,20 +400,15 @@ def perception_main(argv: list[str]) -> int:
         print(f"calibration error: rendering with {RENDER_CAMERA['true']!r}, perception uses {camera!r}")
     names = EXPERIMENTS if args.scenario == "all" else (args.scenario,)
     results: dict[str, Any] = {}
+    args.out.mkdir(parents=True, exist_ok=True)
     for n in names:
-        if args.scenario == "step" or n == "step":
-            out = args.out or Path("out/perception")
-        else:
-            out = args.out
-        results[n] = table[n](camera, args.seed, out)
+        results[n] = table[n](camera, args.seed, args.out)
         print()
     payload = results[names[0]] if len(names) == 1 else results
-    if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / f"perception_{args.scenario}.json").write_text(json.dumps(payload, indent=2, default=float))
-    if args.json:
-        print(json.dumps(payload, default=float))
-    return 0
+    path = args.out / f"perception_{args.scenario}.json"
+    path.write_text(clikit.dumps(payload, default=float, indent=2))
+    print(f"wrote {path}")
+    return payload
 
 
 __all__ = ["perception_main", "run"]

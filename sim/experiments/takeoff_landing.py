@@ -9,18 +9,34 @@ import time
 import numpy as np
 
 from onboard.guidance import GuidancePhase
-from sim.experiments.common import finish, make_out_dir, new_loop, parser, plot_estimates, progress, sim_config, table
+from protocol import clikit
+from sim.experiments.common import (
+    command,
+    finish,
+    make_out_dir,
+    new_loop,
+    parse,
+    parser,
+    plot_estimates,
+    progress,
+    sim_config,
+    table,
+)
 from sim.vehicle import MulticopterParams, WindConfig
 
 
+@command
 def takeoff_landing_main(argv: list[str]) -> int:
     p = parser("takeoff-landing", "From the pad to 15 m (centred, <= 1 m/s), hover, and back down onto the centre.")
-    p.add_argument("--height-m", type=float, default=15.0)
-    p.add_argument("--wind-mps", type=float, default=2.0, help="mean wind at 10 m (default: %(default)s)")
-    p.add_argument("--gust-mps", type=float, default=0.5, help="gust std at 10 m (default: %(default)s)")
-    p.add_argument("--blind-liftoff-m", type=float, default=0.0,
-                   help="lift off without a fix up to this height (for lenses that cannot see the pad from the ground)")
-    args = p.parse_args(argv)
+    p.add_argument("--height-m", type=clikit.positive_float, default=15.0, metavar="M", help="takeoff height, metres")
+    p.add_argument("--wind-mps", type=clikit.nonneg_float, default=2.0, metavar="MPS",
+                   help="mean wind at 10 m, m/s (default: %(default)s)")
+    p.add_argument("--gust-mps", type=clikit.nonneg_float, default=0.5, metavar="MPS",
+                   help="gust standard deviation at 10 m, m/s (default: %(default)s)")
+    p.add_argument("--blind-liftoff-m", type=clikit.nonneg_float, default=0.0, metavar="M",
+                   help="lift off without a fix up to this height, metres (for lenses that cannot see the pad from "
+                        "the ground)")
+    args = parse(p, argv)
     cfg = sim_config(args, vehicle=MulticopterParams(
         wind=WindConfig(mean_north_mps=args.wind_mps * 0.8, mean_east_mps=args.wind_mps * 0.6, gust_std_mps=args.gust_mps),
         local_heading_offset_rad=0.6))

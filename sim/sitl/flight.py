@@ -13,11 +13,13 @@ events, each on the truth or on tland's own events:
 - ``pad_off_in_approach``: when the approach starts (own: guidance phase ``approach``; autopilot:
   the switch to its landing mode) the pad's heating is switched off through its HTTP API;
 - ``interrupt_above_m``: SIGINT to tland once the true height passes it during the climb;
-- ``gnss`` ``denied`` / ``offset`` (ArduCopter SITL): once the true height passes
-  ``gnss_fault_at_m`` on the climb (or, with ``gnss_fault_in_descent``, falls below it once the
-  landing has begun), the simulated GNSS is switched off (``SIM_GPS_DISABLE 1``) or made wrong
-  by a constant ``gnss_offset_north_east_m`` (``SIM_GPS_GLITCH_X``/``_Y``, degrees of latitude and
-  longitude); the report then has the largest horizontal distance from the pad centre (truth) after it.
+- ``gnss`` ``denied`` / ``offset``: once the true height passes ``gnss_fault_at_m`` on the climb
+  (or, with ``gnss_fault_in_descent``, falls below it once the landing has begun), the simulated
+  GNSS is switched off (ArduCopter ``SIM_GPS_DISABLE 1``; PX4 SIH ``SIM_GPS_USED 0``, its GNSS
+  simulator then reports no fix) or, on ArduCopter, made wrong by a constant
+  ``gnss_offset_north_east_m`` (``SIM_GPS_GLITCH_X``/``_Y``, degrees of latitude and longitude;
+  PX4 1.15's GNSS simulator has no offset); the report then has the largest horizontal distance
+  from the pad centre (truth) after it.
 
 The report: tland's exit code, outcome and reason; touchdown error from the simulator's truth
 (horizontal distance of the vehicle from the pad centre once disarmed on the ground); landing
@@ -104,8 +106,11 @@ class FlightSpec:
             raise ValueError(f"mission land (the autopilot's own takeoff first) is scripted for px4-sitl only")
         if self.gnss not in GNSS_STATES:
             raise ValueError(f"gnss must be one of {', '.join(GNSS_STATES)}, got {self.gnss!r}")
-        if self.gnss != "on" and self.autopilot != "arducopter-sitl":
-            raise ValueError(f"gnss {self.gnss} is scripted for arducopter-sitl only, not {self.autopilot}")
+        if self.gnss == "denied" and self.autopilot not in ("arducopter-sitl", "px4-sitl"):
+            raise ValueError(f"gnss denied is scripted for arducopter-sitl and px4-sitl only, not {self.autopilot}")
+        if self.gnss == "offset" and self.autopilot != "arducopter-sitl":
+            raise ValueError(f"gnss offset is scripted for arducopter-sitl only (PX4 1.15 SIH's GNSS simulator has "
+                             f"no offset), not {self.autopilot}")
 
 
 def _tland() -> list[str]:
@@ -345,7 +350,10 @@ class Flight:
 
         s = self.spec
         self.marks["gnss_fault"] = self._sim_now()
-        if s.gnss == "denied":
+        if s.gnss == "denied" and s.autopilot == "px4-sitl":
+            self.bridge.set_param("SIM_GPS_USED", 0)
+            self.notes.append(f"GNSS switched off (SIM_GPS_USED 0: no fix) at {h:.2f} m")
+        elif s.gnss == "denied":
             self.bridge.set_param("SIM_GPS_DISABLE", 1)
             self.notes.append(f"GNSS switched off (SIM_GPS_DISABLE 1) at {h:.2f} m")
         else:
@@ -535,30 +543,36 @@ def explain(r: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m sim.sitl.flight", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--spec", help="FlightSpec JSON file (overrides the options below)")
-    p.add_argument("--autopilot", choices=BACKENDS, default="arducopter-sitl")
-    p.add_argument("--mode", choices=("own", "autopilot"), default="own")
+    from protocol import clikit
+
+    p = clikit.parser("python -m sim.sitl.flight", __doc__.split("\n\n")[0])
+    p.add_argument("--spec", metavar="FILE", help="FlightSpec JSON file (overrides the options below)")
+    p.add_argument("--autopilot", choices=BACKENDS, default="arducopter-sitl", help="the autopilot to fly against")
+    p.add_argument("--mode", choices=("own", "autopilot"), default="own",
+                   help="own: tland's guidance; autopilot: the autopilot's precision landing on LANDING_TARGET")
     p.add_argument("--mission", choices=("takeoff-land", "land"), default="takeoff-land",
                    help="land: the autopilot takes off by itself to --height first (px4-sitl), tland lands from the hover")
-    p.add_argument("--height", type=float, default=5.0, help="takeoff height [m]")
-    p.add_argument("--wind", type=float, default=0.0, help="wind speed [m/s], from --wind-from")
-    p.add_argument("--wind-from", type=float, default=90.0, help="wind direction it blows from [deg]")
-    p.add_argument("--start", default="0,0", help="start position north,east of the pad centre [m]")
-    p.add_argument("--speed", type=float, default=1.0, help="simulation speed-up (tland and the autopilot)")
+    p.add_argument("--height", type=clikit.positive_float, default=5.0, metavar="M", help="takeoff height [m]")
+    p.add_argument("--wind", type=clikit.nonneg_float, default=0.0, metavar="MPS", help="wind speed [m/s], from --wind-from")
+    p.add_argument("--wind-from", type=clikit.finite_float, default=90.0, metavar="DEG",
+                   help="wind direction it blows from [deg]")
+    p.add_argument("--start", type=clikit.float_pair, default="0,0", metavar="N,E",
+                   help="start position north,east of the pad centre [m]")
+    p.add_argument("--speed", type=clikit.positive_float, default=1.0, metavar="X",
+                   help="simulation speed-up (tland and the autopilot)")
     p.add_argument("--gnss", choices=GNSS_STATES, default="on",
                    help="GNSS from --gnss-fault-above on: on, denied (SIM_GPS_DISABLE) or offset (20 m north)")
-    p.add_argument("--gnss-fault-at", type=float, default=13.0, help="true height of the GNSS fault [m] (on the climb)")
+    p.add_argument("--gnss-fault-at", type=clikit.nonneg_float, default=13.0, metavar="M",
+                   help="true height of the GNSS fault [m] (on the climb)")
     p.add_argument("--gnss-fault-in-descent", action="store_true",
                    help="the GNSS fault comes once the landing has begun, below --gnss-fault-at")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="one more autopilot parameter at boot (repeatable), e.g. --param VISO_TYPE=1")
     p.add_argument("--onboard-arg", action="append", default=[], metavar="ARG",
                    help="one more argument for tland onboard (repeatable), e.g. --onboard-arg=--search-height=10")
-    p.add_argument("--workdir", help="folder for logs (default: a new temporary folder)")
-    p.add_argument("--report", help="write the JSON report here")
-    p.add_argument("--json", action="store_true", help="print the JSON report on stdout (the summary goes to stderr)")
+    p.add_argument("--workdir", metavar="DIR", help="folder for logs, printed at start (default: a new temporary folder)")
+    p.add_argument("--report", metavar="FILE", help="write the JSON report here (default: none)")
+    clikit.add_json(p, "the report")
     return p
 
 
@@ -567,7 +581,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.spec:
         spec = spec_from_json(Path(a.spec).read_text())
     else:
-        n, e = (float(v) for v in a.start.split(","))
+        n, e = a.start
         spec = FlightSpec(autopilot=a.autopilot, mode=a.mode, mission=a.mission, takeoff_height_m=a.height, wind_mps=a.wind,
                           wind_from_deg=a.wind_from, start_north_east_m=(n, e), speed=a.speed,
                           onboard_args=tuple(a.onboard_arg), gnss=a.gnss, gnss_fault_at_m=a.gnss_fault_at,
@@ -579,11 +593,13 @@ def main(argv: list[str] | None = None) -> int:
         report = fly(spec, workdir)
     else:
         report = fly_isolated(spec, workdir)
+    from protocol import clikit
+
     if a.report:
-        Path(a.report).write_text(json.dumps(report, indent=1))
+        Path(a.report).write_text(clikit.dumps(report, indent=1))
     print(summary_line(report), file=sys.stderr)
     if a.json:
-        print(json.dumps(report))
+        print(clikit.dumps(report))
     return 0 if report.get("landed") else 1
 
 
@@ -600,14 +616,17 @@ def matrix_specs(autopilots: list[str]) -> list[FlightSpec]:
 
 def matrix_main(argv: list[str] | None = None) -> int:
     """``tland experiment sitl-flights``: the landing flights on each autopilot, one table."""
-    p = argparse.ArgumentParser(prog="tland experiment sitl-flights", description=matrix_main.__doc__,
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    from protocol import clikit
+
+    p = clikit.parser("tland experiment sitl-flights", matrix_main.__doc__)
     p.add_argument("--autopilot", action="append", choices=BACKENDS,
-                   help="repeatable (default: arducopter-sitl and sim-fc-ardupilot)")
-    p.add_argument("--out", default=str(Path("out") / "sitl-flights"), help="folder for the logs and reports")
-    p.add_argument("--json", action="store_true", help="stdout is one JSON document (the table goes to stderr)")
+                   help="an autopilot to fly against, repeatable (default: arducopter-sitl and sim-fc-ardupilot)")
+    p.add_argument("--out", type=Path, default=clikit.default_out("experiments", "sitl-flights"), metavar="DIR",
+                   help="folder for the logs and reports, printed at start")
+    clikit.add_json(p, "the reports of every flight")
     a = p.parse_args(argv)
     out = Path(a.out)
+    clikit.announce(p.prog, "flight logs and reports", out)
     reports = []
     specs = matrix_specs(a.autopilot or ["arducopter-sitl", "sim-fc-ardupilot"])
     for i, spec in enumerate(specs):
@@ -639,7 +658,7 @@ def matrix_main(argv: list[str] | None = None) -> int:
                     f"{ms('frame_to_setpoint_p50_ms')}/{ms('frame_to_setpoint_p99_ms')} |")
     print("\n".join(rows), file=sys.stderr if a.json else sys.stdout)
     if a.json:
-        print(json.dumps({"flights": reports}))
+        print(clikit.dumps({"flights": reports}))
     return 0 if all(r["landed"] for r in reports) else 1
 
 

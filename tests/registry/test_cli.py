@@ -66,7 +66,7 @@ def test_benchmark_prints_figures_and_json(tmp_path):
     for kind in ("zenoh_nearest", "zenoh_list_all", "zenoh_pad", "http_nearest"):
         lat = result["latency"][kind]
         assert lat["n"] == 10 and 0 < lat["p50_ms"] <= lat["p99_ms"] <= lat["max_ms"]
-    assert "p50 ms" in out.stdout
+    assert "p50 ms" in out.stderr  # --json: the table goes to stderr
 
 
 def test_zenoh_config_file_supplies_the_endpoints(tmp_path, fleet_factory):
