@@ -441,7 +441,9 @@ def print_summary(s: dict, out: Path) -> None:
 
 AUTOPILOTS = ("px4", "ardupilot", "arducopter-sitl")
 SPEED_MAX = 20.0
-"""Above this the loopback processes fall behind the simulated clock (frames, setpoints)."""
+"""A bound for nonsense values, not a promise: on a shared 2-core machine (Dec 2026) 8x landed,
+while at 10x and 20x the onboard fell behind the simulated clock and ended in failsafe ("no fix
+within 10 s of lifting off")."""
 HEIGHT_RANGE_M = (0.5, 100.0)  # the onboard's takeoff_height_m limits (onboard.mission.config)
 PAD_TIME_SCALE_RANGE = (0.1, 1000.0)  # tland pad --time-scale
 AMBIENT_RANGE_C = (-40.0, 60.0)  # tland pad --ambient-c
@@ -520,7 +522,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hover at the top before landing [simulated s] (default: %(default)g s)")
     p.add_argument("--speed", type=_number(0.0, SPEED_MAX, lo_open=True), default=1.0, metavar="X",
                    help=f"simulated seconds per wall second of the vehicle, flight controller and onboard, > 0 and at "
-                        f"most {SPEED_MAX:g} (default: %(default)g, real time)")
+                        f"most {SPEED_MAX:g}; above a few times real time the processes may fall behind and the "
+                        f"flight fail for lack of fixes (default: %(default)g, real time)")
     p.add_argument("--pad-time-scale", type=_number(*PAD_TIME_SCALE_RANGE), default=4.0, metavar="X",
                    help="the pad plant's simulated seconds per wall second, so the warm-up takes seconds, %g..%g "
                         "(default: %%(default)g)" % PAD_TIME_SCALE_RANGE)

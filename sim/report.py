@@ -474,17 +474,24 @@ def summary_rows(s: dict) -> list[Row]:
     return rows
 
 
+TEXT_VALUE_MAX = 24
+"""Longer values (sentences) are not right-aligned in the printed table."""
+
+
 def rows_text(rows: Sequence[Row], title: str = "") -> str:
     """The summary table as text: one block per section, values right-aligned."""
     w_label = max((len(r[1]) for r in rows), default=10)
-    w_value = max((len(r[2]) for r in rows), default=5)
+    w_value = max((len(r[2]) for r in rows if len(r[2]) <= TEXT_VALUE_MAX), default=5)
     out = [title] if title else []
     section = None
     for sec, label, value, unit in rows:
         if sec != section:
             section = sec
             out.append(f"  {sec}:")
-        out.append(f"    {label:<{w_label}s}  {value:>{w_value}s} {unit}".rstrip())
+        if len(value) > TEXT_VALUE_MAX:  # a sentence (a reason): after the label, not aligned
+            out.append(f"    {label:<{w_label}s}  {value} {unit}".rstrip())
+        else:
+            out.append(f"    {label:<{w_label}s}  {value:>{w_value}s} {unit}".rstrip())
     return "\n".join(out)
 
 

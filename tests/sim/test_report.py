@@ -176,3 +176,13 @@ def test_a_run_that_left_no_flight_still_gets_a_page(tmp_path):
     assert ("result", "touchdown error", "no touchdown", "") in summary_rows(summary)
     page = (tmp_path / "report.html").read_text()
     assert '<table class="summary">' in page and "data:image" not in page
+
+
+def test_a_long_reason_does_not_widen_the_printed_table():
+    from sim.report import rows_text
+
+    rows = [("result", "outcome", "failsafe", ""), ("result", "reason", "x" * 80, ""),
+            ("result", "touchdown error", "1.5", "cm")]
+    lines = rows_text(rows).splitlines()
+    assert lines[1].endswith(" failsafe") and len(lines[1]) < 50
+    assert lines[3].endswith("1.5 cm") and len(lines[3]) < 50
