@@ -10,6 +10,10 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 TLAND := $(VENV)/bin/tland
+# pip's own output (progress, deprecation notices of the build back-ends) goes to a log, shown
+# only when the install fails: make demo prints its own progress lines and then the demo's.
+PIP_LOG := $(VENV)/pip-install.log
+PIP_QUIET := PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_NO_WARN_SCRIPT_LOCATION=1 PYTHONWARNINGS=ignore
 FW_BUILD := build/fw
 FW_CROSS := build/fw-cross
 # Debian packages the tests need: clang (libFuzzer), the Cortex-M cross compiler, mbpoll (an
@@ -44,9 +48,9 @@ system-deps:
 # setup.py builds the detector's native kernels (onboard/detect/_native/*.c) into the tree.
 $(VENV)/.installed: pyproject.toml setup.py $(wildcard onboard/detect/_native/*.c)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	@echo "== installing tland and its Python packages into $(VENV)"
-	@$(PIP) install -q --upgrade pip >/dev/null
-	@$(PIP) install -q -e '.[dev]'
+	@echo "== installing tland and its Python packages into $(VENV) (log: $(PIP_LOG))"
+	@$(PIP_QUIET) $(PIP) install -q --upgrade pip >$(PIP_LOG) 2>&1 || { tail -n 40 $(PIP_LOG); exit 1; }
+	@$(PIP_QUIET) $(PIP) install -q -e '.[dev]' >>$(PIP_LOG) 2>&1 || { tail -n 40 $(PIP_LOG); exit 1; }
 	@touch $@
 
 venv: $(VENV)/.installed
