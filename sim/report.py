@@ -216,16 +216,18 @@ def table_html(rows: Sequence[Row]) -> str:
 
 def write_html(path: Path, title: str, *, intro: str = "", rows: Sequence[Row] = (), figures: Sequence[Figure] = (),
                text: str = "") -> Path:
-    """One self-contained page: the title, an introduction, the summary table (``rows``), every
-    figure embedded as a data URI with its caption and axes, and ``text`` (a printed table) as
-    preformatted text."""
+    """One self-contained page: the title, an introduction, the summary table (``rows``), ``text``
+    (a printed table) as preformatted text, and every figure embedded as a data URI with its
+    caption and axes."""
     body = [f"<h1>{html.escape(title)}</h1>"]
-    nav = (["summary"] if rows else []) + [f.title for f in figures] + (["printed output"] if text else [])
+    nav = (["summary"] if rows else []) + (["printed output"] if text else []) + [f.title for f in figures]
     body.append("<nav>" + "".join(f'<a href="#{_anchor(n)}">{html.escape(n)}</a>' for n in nav) + "</nav>")
     if intro:
         body.append(f"<p>{html.escape(intro)}</p>")
     if rows:
         body.append(f'<h2 id="summary">summary</h2>\n{table_html(rows)}')
+    if text:
+        body.append(f'<h2 id="printed-output">printed output</h2>\n<pre>{html.escape(text)}</pre>')
     for f in figures:
         data = base64.b64encode(Path(f.path).read_bytes()).decode("ascii")
         axes = "; ".join(f.axes)
@@ -234,8 +236,6 @@ def write_html(path: Path, title: str, *, intro: str = "", rows: Sequence[Row] =
                     f"<figcaption>{html.escape(f.caption)} <span class=\"file\">({html.escape(Path(f.path).name)})</span>"
                     + (f'<br><span class="axes">axes: {html.escape(axes)}</span>' if axes else "")
                     + "</figcaption></figure>")
-    if text:
-        body.append(f'<h2 id="printed-output">printed output</h2>\n<pre>{html.escape(text)}</pre>')
     page = (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
             f"<style>{CSS}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
     path = Path(path)
