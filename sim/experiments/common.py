@@ -111,12 +111,30 @@ def progress(i: int, n: int, label: str = "") -> None:
     sys.stderr.flush()
 
 
+# Decimals a column's numbers are printed with, by the unit in its header: the resolution the
+# figures mean something at (a millimetre, a hundredth of a degree, a tenth of a hertz or second).
+UNIT_DECIMALS = {"m": 3, "cm": 1, "deg": 2, "Hz": 1, "s": 1, "m/s": 2, "W": 2, "K": 2, "ms": 2}
+
+
+def _unit(header: str) -> str | None:
+    if "[" in header and header.endswith("]"):
+        return header[header.rindex("[") + 1:-1]
+    last = header.split()[-1] if header.split() else ""
+    return last if last in UNIT_DECIMALS else None
+
+
 def table(title: str, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    def fmt(v: Any) -> str:
+    def fmt(v: Any, unit: str | None) -> str:
         if isinstance(v, float):
+            if not math.isfinite(v):
+                return "-"
+            if unit in UNIT_DECIMALS:
+                text = f"{v:.{UNIT_DECIMALS[unit]}f}"
+                return text[1:] if text.startswith("-") and not text.strip("-0.") else text  # never -0.000
             return f"{v:.4g}" if abs(v) < 1e4 else f"{v:.3e}"
         return str(v)
-    cells = [[fmt(v) for v in r] for r in rows]
+    units = [_unit(h) for h in header]
+    cells = [[fmt(v, units[i] if i < len(units) else None) for i, v in enumerate(r)] for r in rows]
     widths = [max(len(h), *(len(r[i]) for r in cells)) if cells else len(h) for i, h in enumerate(header)]
     line = "  ".join(h.ljust(w) for h, w in zip(header, widths))
     out = [title, line, "-" * len(line)]
