@@ -23,6 +23,13 @@ class BoundedIntegral:
         self._t = t_s
         return self.value
 
+    def fade(self, dt_s: float, tau_s: float) -> np.ndarray:
+        """Let ``value`` decay towards zero for ``dt_s`` with time constant ``tau_s`` (what it
+        learnt grows stale while nothing corrects it)."""
+        if tau_s > 0 and dt_s > 0:
+            self.value = self.value * float(np.exp(-min(dt_s, self.max_dt_s) / tau_s))
+        return self.value
+
     def pause(self) -> None:
         """The next :meth:`advance` starts afresh in time (the time until then is not integrated)."""
         self._t = None

@@ -104,6 +104,10 @@ class GuidanceConfig:
     of tland's pad-relative error takes the bias out."""
     ki_xy_max_mps: float = 0.5
     """The most the integral term may add to the horizontal velocity command (anti-windup)."""
+    ki_xy_blind_fade_s: float = 5.0
+    """Blind for longer than ``touchdown_blind_max_s``, the integral term fades with this time
+    constant: PX4 SIH's velocity error changed within seconds, and a learnt value kept through a
+    long blind climb flew the vehicle away from the pad at it (0.2 m/s, measured)."""
     autopilot_velocity_ff: float = 1.0
     """Fraction of the autopilot's measured velocity-estimate error (its LOCAL_POSITION_NED velocity
     minus tland's EKF velocity, :mod:`onboard.guidance.autopilot_error`) added to the horizontal
@@ -242,6 +246,7 @@ class Guidance:
         c = self.config
         self._i_xy = BoundedIntegral(c.ki_xy_max_mps / c.ki_xy_per_s2 if c.ki_xy_per_s2 > 0 else 0.0, 0.2)
         """Integral of the pad-relative horizontal error while centring on a healthy estimate, m s."""
+        self._t_fade: float | None = None
         self._ap_err = AutopilotVelocityError(c.autopilot_velocity_tau_s, c.autopilot_velocity_max_mps,
                                               c.touchdown_blind_max_s)
         self._h = 0.0
@@ -311,7 +316,11 @@ class Guidance:
         c = self.config
         if not est.initialised or est.blind_s > c.touchdown_blind_max_s:
             self._i_xy.pause()
+            if self._t_fade is not None:
+                self._i_xy.fade(self._t - self._t_fade, c.ki_xy_blind_fade_s)
+            self._t_fade = self._t
             return self._bias_xy()
+        self._t_fade = None
         e = est.position_m[:2]
         vmax = c.max_speed_xy_low_mps if low else c.max_speed_xy_mps
         v = -c.kp_xy_per_s * e
@@ -338,6 +347,10 @@ class Guidance:
         if self._h > c.ground_height_m + c.land_detect_margin_m:  # standing, the vehicle cannot follow it
             bias = bias + c.autopilot_velocity_ff * self._ap_err.value(self._t)
         return bias
+
+    def compensation_xy(self) -> np.ndarray:
+        """What the horizontal command carries for the autopilot's velocity error now (pad frame, m/s)."""
+        return self._bias_xy()
 
     # -- the step ------------------------------------------------------------------------------
     def step(self, t_s: float, est: EkfOutput, height_m: float | None, pad_ready: bool, session_ok: bool,

@@ -146,7 +146,8 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self.emit("pad_info", pad_id=info.pad_id, name=info.name, markers=len(info.markers),
                   heading_deg=info.site.heading_deg)
         self.pad.start()
-        self._state_pub = self._zenoh.declare_publisher(vehicle_state(cfg.vehicle_id))
+        self._state_key = vehicle_state(cfg.vehicle_id)
+        self._state_pub = self._zenoh.declare_publisher(self._state_key)
         self.perception = Perception(camera, info)
         self.ekf = Ekf(EkfConfig(), self.clock())
         self._lead = BoundedIntegral(TARGET_LEAD_MAX_M / TARGET_LEAD_GAIN_PER_S, 0.3)  # MissionLoops._target_lead

@@ -405,7 +405,8 @@ class RealtimeLoops:
                                yaw_rad=float(est.yaw_rad) if est.initialised else None, height_m=self._height(),
                                estimate_healthy=bool(est.healthy), blind_s=min(float(est.blind_s), 1e6),
                                reason=(out.reason if out is not None else None) or None)
-            self._state_pub.put(msg.to_bytes())
+            # signed by this vehicle: the pad shows only the session holder's own state
+            self._state_pub.put(self.pad.credentials.signer.sign_message(msg, self._state_key))
         except Exception as exc:  # noqa: BLE001 - a dashboard problem must not stop the flight
             self.emit("state_publish_error", message=str(exc))
 
@@ -424,6 +425,7 @@ class RealtimeLoops:
                            pad_state=f"{st.state.value}/{age:.1f}s" if st is not None else "none",
                            session="ok" if self.pad is not None and self.pad.session_ok().ok else "none",
                            link_state=self.link.state.value, fc_mode=mode_name(ap, tel.mode) if ap else "?",
-                           armed=tel.armed, fixes=self.fixes, frames=self.frames)
+                           armed=tel.armed, fixes=self.fixes, frames=self.frames,
+                           compensation_mps=tuple(self.guidance.compensation_xy()) if self._flying_own else None)
         self.err.write(line + "\n")
         self.err.flush()

@@ -155,12 +155,14 @@ def log_estimates(ekf, clock, emit, stop: threading.Event, *, to_autopilot_s=Non
             return
 
 
-
 def status_line(*, t_s: float, phase: str, height_m: float | None, est, pad_state: str, session: str,
-                link_state: str, fc_mode: str, armed: bool, fixes: int, frames: int) -> str:
-    """One line a person can read at a glance (``est`` is an EkfOutput)."""
+                link_state: str, fc_mode: str, armed: bool, fixes: int, frames: int,
+                compensation_mps: tuple[float, float] | None = None) -> str:
+    """One line a person can read at a glance (``est`` is an EkfOutput; ``compensation_mps``: what
+    the guidance adds for the autopilot's velocity error, pad frame)."""
     xy = f"({est.position_m[0]:+.2f},{est.position_m[1]:+.2f})" if est.initialised else "(----)"
     h = f"{height_m:6.2f}" if height_m is not None else "  ----"
     return (f"[{t_s:7.1f}s] {phase.upper():9s} h={h}m xy={xy} est={'ok' if est.healthy else 'no'} "
             f"blind={min(est.blind_s, 99):4.1f}s pad={pad_state} session={session} link={link_state} "
-            f"fc={fc_mode}{' armed' if armed else ''} fixes={fixes}/{frames}")
+            f"fc={fc_mode}{' armed' if armed else ''} fixes={fixes}/{frames}"
+            + (f" comp=({compensation_mps[0]:+.2f},{compensation_mps[1]:+.2f})" if compensation_mps is not None else ""))

@@ -71,6 +71,29 @@ COMPANION_PARAMS: dict[str, float] = {
     "EKF2_RNG_CTRL": 2,
 }
 
+# What SIH's simulated IMU is, told to PX4's estimator. SIH 1.15 adds white noise of 0.5 / 1.8 / 1.4 m/s^2
+# (x / y / z) to every accelerometer sample and 0.15 / 0.08 / 0.03 rad/s to every gyro sample (measured:
+# the standard deviations of sensor_accel / sensor_gyro standing on the ground, in its own log;
+# 1.3 m/s^2 and 0.10 rad/s after its 250 Hz integration), while EKF2 assumes 0.35 m/s^2 and 0.015 rad/s
+# (EKF2_ACC_NOISE, EKF2_GYR_NOISE defaults). Overconfident in its prediction it underweighted GNSS
+# and the compass: in a 5 m hover its heading ran 16-20 deg off the truth (the difference absorbed as a
+# magnetometer bias), its roll 2-3 deg and its velocity 0.5-0.7 m/s off. At the parameters' maxima
+# (1.0 m/s^2, 0.1 rad/s) the same hover: heading 4-5 deg, roll 2 deg, pitch < 1 deg, velocity
+# <= 0.3 m/s (sim.sitl.px4 probe flights, vehicle_attitude / vehicle_local_position against
+# their *_groundtruth). The same gyro noise reaches the rate controller: the vehicle's true roll
+# jittered 1.6 deg (std) in a hover, which moves it. Filtering the control path harder (gyro 15 Hz,
+# its derivative and the accelerometer 10 Hz; PX4's defaults 40 / 30 / 30 Hz) halved that: true
+# roll 1.0 deg std, the hover's span 0.47 m instead of 0.99 m across, its velocity estimate's error
+# 0.09 m/s std instead of 0.19 (8 / 5 / 5 Hz was worse again: the lag). A real vehicle's values
+# come from its own IMU, not from here.
+SIH_IMU_PARAMS: dict[str, float] = {
+    "EKF2_ACC_NOISE": 1.0,
+    "EKF2_GYR_NOISE": 0.1,
+    "IMU_GYRO_CUTOFF": 15.0,
+    "IMU_DGYRO_CUTOFF": 10.0,
+    "IMU_ACCEL_CUTOFF": 10.0,
+}
+
 _unpacked: Path | None = None
 
 
@@ -135,7 +158,7 @@ class Px4Sitl:
         self.workdir = Path(workdir)
         self.home = home
         self.speed = speed
-        self.params = {**COMPANION_PARAMS, **home_params(*home), **(params or {}), "MAV_SYS_ID": 1}
+        self.params = {**COMPANION_PARAMS, **SIH_IMU_PARAMS, **home_params(*home), **(params or {}), "MAV_SYS_ID": 1}
         self.proc: subprocess.Popen | None = None
         self.instance: int | None = None
         self.log_path = self.workdir / "px4.log"

@@ -8,7 +8,8 @@ import threading
 import pytest
 
 from protocol import keys
-from protocol.messages import VehicleState, parse
+from protocol.messages import VehicleState
+from protocol.trust import Role
 
 TAKEOFF_M = 3.0
 
@@ -28,9 +29,12 @@ def test_own_guidance_full_takeoff_and_landing(world, zenoh_peer, autopilot, rad
     """PX4-like with the autopilot's DISTANCE_SENSOR; ArduPilot-like with the TI radar's data port (pty)."""
     phases: set[str] = set()
     lock = threading.Lock()
+    # what the pad does with it: only the vehicle's own signature on its own key counts
+    verifier = world.pad.fleet.credentials(Role.PAD, world.pad.pad_id).verifier("test <- uav-01 state")
 
     def on_state(sample):
-        st = parse(VehicleState, sample.payload.to_bytes())
+        st = verifier.verify(sample.payload.to_bytes(), VehicleState, key_expr=keys.vehicle_state("uav-01"),
+                             role=Role.VEHICLE, id="uav-01").message
         with lock:
             phases.add(st.phase.value)
 
