@@ -33,7 +33,6 @@ Public API::
 
 from __future__ import annotations
 
-import argparse
 import enum
 import functools
 import math

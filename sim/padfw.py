@@ -38,7 +38,6 @@ not start or printed no device path in time).
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import fcntl
 import os

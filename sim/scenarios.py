@@ -35,7 +35,6 @@ exercises the tilt compensation of the projection.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Callable, Iterator
