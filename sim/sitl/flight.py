@@ -45,6 +45,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from protocol import clikit
+
 NETNS_ENV = "TLAND_IN_NETNS"
 BACKENDS = ("arducopter-sitl", "px4-sitl", "sim-fc-ardupilot", "sim-fc-px4")
 GNSS_STATES = ("on", "denied", "offset")
@@ -543,8 +545,6 @@ def explain(r: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from protocol import clikit
-
     p = clikit.parser("python -m sim.sitl.flight", __doc__.split("\n\n")[0])
     p.add_argument("--spec", metavar="FILE", help="FlightSpec JSON file (overrides the options below)")
     p.add_argument("--autopilot", choices=BACKENDS, default="arducopter-sitl", help="the autopilot to fly against")
@@ -578,6 +578,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
+    with clikit.JsonOutput(a.json) as out:
+        return _main_body(a, out)
+
+
+def _main_body(a: argparse.Namespace, out: clikit.JsonOutput) -> int:
     if a.spec:
         spec = spec_from_json(Path(a.spec).read_text())
     else:
@@ -593,13 +598,10 @@ def main(argv: list[str] | None = None) -> int:
         report = fly(spec, workdir)
     else:
         report = fly_isolated(spec, workdir)
-    from protocol import clikit
-
     if a.report:
         Path(a.report).write_text(clikit.dumps(report, indent=1))
     print(summary_line(report), file=sys.stderr)
-    if a.json:
-        print(clikit.dumps(report))
+    out.emit(report)
     return 0 if report.get("landed") else 1
 
 
@@ -616,8 +618,6 @@ def matrix_specs(autopilots: list[str]) -> list[FlightSpec]:
 
 def matrix_main(argv: list[str] | None = None) -> int:
     """``tland experiment sitl-flights``: the landing flights on each autopilot, one table."""
-    from protocol import clikit
-
     p = clikit.parser("tland experiment sitl-flights", matrix_main.__doc__)
     p.add_argument("--autopilot", action="append", choices=BACKENDS,
                    help="an autopilot to fly against, repeatable (default: arducopter-sitl and sim-fc-ardupilot)")
@@ -625,8 +625,13 @@ def matrix_main(argv: list[str] | None = None) -> int:
                    help="folder for the logs and reports, printed at start")
     clikit.add_json(p, "the reports of every flight")
     a = p.parse_args(argv)
+    clikit.announce(p.prog, "flight logs and reports", a.out)
+    with clikit.JsonOutput(a.json) as json_out:
+        return _matrix_body(a, json_out)
+
+
+def _matrix_body(a: argparse.Namespace, json_out: clikit.JsonOutput) -> int:
     out = Path(a.out)
-    clikit.announce(p.prog, "flight logs and reports", out)
     reports = []
     specs = matrix_specs(a.autopilot or ["arducopter-sitl", "sim-fc-ardupilot"])
     for i, spec in enumerate(specs):
@@ -657,8 +662,7 @@ def matrix_main(argv: list[str] | None = None) -> int:
                     f"{ms('frame_to_landing_target_p50_ms')}/{ms('frame_to_landing_target_p99_ms')} | "
                     f"{ms('frame_to_setpoint_p50_ms')}/{ms('frame_to_setpoint_p99_ms')} |")
     print("\n".join(rows), file=sys.stderr if a.json else sys.stdout)
-    if a.json:
-        print(clikit.dumps({"flights": reports}))
+    json_out.emit({"flights": reports})
     return 0 if all(r["landed"] for r in reports) else 1
 
 
