@@ -439,6 +439,15 @@ def print_summary(s: dict, out: Path) -> None:
     print("=====================================================", flush=True)
 
 
+DESCRIPTION = """\
+The whole system on simulated hardware, one command (make demo runs it with the defaults):
+the pad (its firmware on the Peltier plant model, and the pad service with its dashboard), a
+flight-controller simulator flying the vehicle model and rendering the thermal camera, and the
+onboard landing system, as separate processes on loopback. It takes off from the pad, hovers and
+lands on it, printing its progress, then a summary; the report directory (said first) holds the
+logs, summary.json and report.html, one self-contained page with the plots. Every option is
+checked before anything starts; Ctrl-C stops everything cleanly."""
+
 AUTOPILOTS = ("px4", "ardupilot", "arducopter-sitl")
 SPEED_MAX = 20.0
 """A bound for nonsense values, not a promise: on a shared 2-core machine (Dec 2026) 8x landed,
@@ -449,31 +458,13 @@ PAD_TIME_SCALE_RANGE = (0.1, 1000.0)  # tland pad --time-scale
 AMBIENT_RANGE_C = (-40.0, 60.0)  # tland pad --ambient-c
 
 
-def _number(lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False, integer: bool = False):
-    """A ``type=`` for a finite number within ``lo..hi`` (``lo`` excluded with ``lo_open``): argparse
-    names the option in its error (exit code 2) before anything starts."""
-    def parse(text: str) -> float:
-        try:
-            v = int(text) if integer else float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {'an integer' if integer else 'a number'}, got {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-        if (v <= lo) if lo_open else (v < lo):
-            raise argparse.ArgumentTypeError(f"must be {'>' if lo_open else '>='} {lo:g}, got {text}")
-        if v > hi:
-            raise argparse.ArgumentTypeError(f"must be at most {hi:g}, got {text}")
-        return v
-    parse.__name__ = "number"
-    return parse
+def _speed(text: str) -> float:
+    from protocol.clikit import positive_float
 
-
-def _wind(text: str) -> tuple[float, float]:
-    parts = text.split(",")
-    if len(parts) != 2:
-        raise argparse.ArgumentTypeError(f"expected two numbers N,E, got {text!r}")
-    north, east = (_number()(v) for v in parts)
-    return north, east
+    v = positive_float(text)
+    if v > SPEED_MAX:
+        raise argparse.ArgumentTypeError(f"must be at most {SPEED_MAX:g}, got {text}")
+    return v
 
 
 def _autopilot(text: str) -> str:
@@ -506,9 +497,9 @@ def _out_dir(text: str) -> Path:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tland demo", description=__doc__.split("\n\n")[0] + " See the module "
-                                "docstring for what runs. Ctrl-C stops everything cleanly. Every option is checked "
-                                "before anything starts.")
+    from protocol import clikit
+
+    p = clikit.parser("tland demo", DESCRIPTION)
     p.add_argument("--autopilot", type=_autopilot, default="px4", metavar="px4|ardupilot|arducopter-sitl|PATH",
                    help="px4 / ardupilot: tland sim-fc behaving like that autopilot; arducopter-sitl: the real "
                         "ArduCopter SITL from ../shared/sitl (or $TLAND_SITL_DIR); PATH: an arducopter SITL binary "
@@ -516,25 +507,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=["own", "autopilot"], default="own",
                    help="who flies the landing: tland's own guidance (velocity setpoints) or the autopilot's "
                         "precision landing (tland sends LANDING_TARGET) (default: %(default)s)")
-    p.add_argument("--height", type=_number(*HEIGHT_RANGE_M), default=15.0, metavar="M",
+    p.add_argument("--height", type=clikit.float_in(*HEIGHT_RANGE_M), default=15.0, metavar="M",
                    help="takeoff height [m], %g..%g (default: %%(default)g m)" % HEIGHT_RANGE_M)
-    p.add_argument("--hover-s", type=_number(0.0), default=5.0, metavar="S",
+    p.add_argument("--hover-s", type=clikit.nonneg_float, default=5.0, metavar="S",
                    help="hover at the top before landing [simulated s] (default: %(default)g s)")
-    p.add_argument("--speed", type=_number(0.0, SPEED_MAX, lo_open=True), default=1.0, metavar="X",
+    p.add_argument("--speed", type=_speed, default=1.0, metavar="X",
                    help=f"simulated seconds per wall second of the vehicle, flight controller and onboard, > 0 and at "
                         f"most {SPEED_MAX:g}; above a few times real time the processes may fall behind and the "
                         f"flight fail for lack of fixes (default: %(default)g, real time)")
-    p.add_argument("--pad-time-scale", type=_number(*PAD_TIME_SCALE_RANGE), default=4.0, metavar="X",
+    p.add_argument("--pad-time-scale", type=clikit.float_in(*PAD_TIME_SCALE_RANGE), default=4.0, metavar="X",
                    help="the pad plant's simulated seconds per wall second, so the warm-up takes seconds, %g..%g "
                         "(default: %%(default)g)" % PAD_TIME_SCALE_RANGE)
-    p.add_argument("--ambient-c", type=_number(*AMBIENT_RANGE_C), default=12.0, metavar="C",
+    p.add_argument("--ambient-c", type=clikit.float_in(*AMBIENT_RANGE_C), default=12.0, metavar="C",
                    help="air temperature of the pad's plant model [deg C], %g..%g (default: %%(default)g deg C)"
                         % AMBIENT_RANGE_C)
-    p.add_argument("--wind", type=_wind, default=(1.0, 0.5), metavar="N,E",
+    p.add_argument("--wind", type=clikit.float_pair, default=(1.0, 0.5), metavar="N,E",
                    help="mean wind towards north, east [m/s] (default: 1,0.5 m/s)")
-    p.add_argument("--gust-std", type=_number(0.0), default=0.3, metavar="MPS",
+    p.add_argument("--gust-std", type=clikit.nonneg_float, default=0.3, metavar="MPS",
                    help="gust standard deviation [m/s] (default: %(default)g m/s)")
-    p.add_argument("--seed", type=_number(0, integer=True), default=1, help="seed of the simulator's random generators "
+    p.add_argument("--seed", type=clikit.nonneg_int, default=1, help="seed of the simulator's random generators "
                    "(default: %(default)s)")
     p.add_argument("--pad-id", type=_device_id, default="pad-01", help="the pad's id (default: %(default)s)")
     p.add_argument("--vehicle-id", type=_device_id, default="uav-01", help="the vehicle's id (default: %(default)s)")
