@@ -717,13 +717,16 @@ def plot_latency(log: FlightLog, out: Path) -> Figure | None:
     hi = float(np.percentile(v, 99.5))
     bins = np.linspace(0.0, max(hi * 1.05, 1.0), 40)
     ax.hist(np.clip(v, 0, bins[-1]), bins=bins, color="C0")
+    lat = log.result.get("latency") or {}
     for q, ls in ((50, "-"), (99, "--")):
-        p = float(np.percentile(v, q))
+        p = lat.get(f"{key[:-3]}_p{q}_ms")  # the summary's own figure, so the two never differ
+        p = float(np.percentile(v, q)) if p is None else float(p)
         ax.axvline(p, color="k", ls=ls, lw=0.9, label=f"p{q} {num(p, 1)} ms")
     ax.set_xlabel(f"{what} latency (wall) [ms]")
     ax.set_ylabel("fixes [count]")
     ax.legend(fontsize=8)
-    ax.set_title(f"{v.size} fused fixes; the last bin holds everything beyond it", fontsize=9)
+    counted = "LANDING_TARGETs sent" if log.mode == "autopilot" else "fused fixes"
+    ax.set_title(f"{v.size} {counted}; the last bin holds everything beyond it", fontsize=9)
     fig.tight_layout()
     return save(fig, out / "latency.png", "latency: frame to command",
                 f"Wall milliseconds from a camera frame's capture to the first {'LANDING_TARGET' if log.mode == 'autopilot' else 'velocity setpoint'} "
