@@ -24,11 +24,14 @@ seconds since the demo started (the pad's plant runs at its own speed-up).
 from __future__ import annotations
 
 import base64
+import contextlib
 import html
+import io
 import json
+import sys
 import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -759,3 +762,27 @@ def write_experiment_report(out: Path, title: str, text: str, *, since_s: float 
     since ``since_s`` (epoch seconds; older PNGs there belong to an earlier run)."""
     return write_html(Path(out) / "report.html", title, intro=intro, text=text,
                       figures=figures_from_dir(out, since_s=since_s))
+
+
+class _Tee(io.TextIOBase):
+    """Writes go to ``stream`` and are kept."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        self.kept = io.StringIO()
+
+    def write(self, text: str) -> int:
+        self.kept.write(text)
+        return self.stream.write(text)
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+
+@contextlib.contextmanager
+def captured_stdout() -> Iterator[io.StringIO]:
+    """What is printed inside still reaches ``sys.stdout`` and is also kept (``.getvalue()``),
+    for a report of code that prints its tables as it goes."""
+    tee = _Tee(sys.stdout)
+    with contextlib.redirect_stdout(tee):
+        yield tee.kept

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,7 @@ from protocol import clikit
 from protocol.messages import PadInfo
 from sim.experiments import common as PAPER
 from sim.experiments.pnp_bands import exp_pnp_bands
+from sim.report import captured_stdout, write_experiment_report
 from sim.scenarios import (
     ARUCO_RANGE_SIZES_M,
     PAPER_ARUCO_RANGE_M,
@@ -382,7 +384,13 @@ def perception_main(argv: list[str]) -> int:
         return 2
     with clikit.JsonOutput(args.json) as out:
         clikit.announce(ap.prog, "plots and results", args.out)
-        out.emit(_run(args, camera), default=float)
+        started_s = time.time()
+        with captured_stdout() as printed:
+            payload = _run(args, camera)
+        page = write_experiment_report(args.out, f"tland experiment perception --scenario {args.scenario}",
+                                       printed.getvalue(), since_s=started_s - 1.0)
+        print(f"wrote {page}")
+        out.emit(payload, default=float)
     return 0
 
 

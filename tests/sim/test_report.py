@@ -186,3 +186,12 @@ def test_a_long_reason_does_not_widen_the_printed_table():
     lines = rows_text(rows).splitlines()
     assert lines[1].endswith(" failsafe") and len(lines[1]) < 50
     assert lines[3].endswith("1.5 cm") and len(lines[3]) < 50
+
+
+def test_captured_stdout_keeps_what_it_lets_through(capsys):
+    from sim.report import captured_stdout
+
+    with captured_stdout() as kept:
+        print("table row 1")
+    assert kept.getvalue() == "table row 1\n"
+    assert capsys.readouterr().out == "table row 1\n"
