@@ -63,12 +63,7 @@ def _help_of(argv: list[str], monkeypatch, capsys) -> tuple[list[argparse.Argume
     return [q for p in seen for q in _parsers_of(p)], capsys.readouterr().out
 
 
-# sim/demo.py is another piece of work's (the demo and its report); its help still uses docstring markup.
-DEMO_PENDING = pytest.mark.xfail(reason="tland demo's help (sim/demo.py) is being reworked separately", strict=False)
-
-
-@pytest.mark.parametrize("argv", [pytest.param(a, marks=DEMO_PENDING) if a[0] == "demo" else a for a in HELP_ARGVS],
-                         ids=[" ".join(a[:-1]) for a in HELP_ARGVS])
+@pytest.mark.parametrize("argv", HELP_ARGVS, ids=[" ".join(a[:-1]) for a in HELP_ARGVS])
 def test_every_option_has_help_and_the_help_is_plain_text(argv, monkeypatch, capsys):
     parsers, text = _help_of(argv, monkeypatch, capsys)
     missing = []
