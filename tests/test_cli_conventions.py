@@ -229,3 +229,36 @@ def test_a_zenoh_port_in_use_is_one_line_naming_the_endpoint():
     text = open_error(exc, listen=["tcp/127.0.0.1:7599"])
     assert "tcp/127.0.0.1:7599" in text and "in use" in text
     assert ".rs" not in text and "\n" not in text and "cargo" not in text
+
+
+UNIT_WORDS = {  # an option named for its unit says that unit in its help
+    "-s": ("second", " s", "s)", "[s]"), "-m": ("metre", " m", "m)", "[m]"), "-c": ("degc", "deg c", "°c", "[c]"),
+    "-mps": ("m/s",), "-deg": ("deg",), "-hz": ("hz", "frames per"), "-days": ("day",),
+}
+
+
+@pytest.mark.parametrize("argv", HELP_ARGVS, ids=[" ".join(a[:-1]) for a in HELP_ARGVS])
+def test_an_option_named_for_its_unit_says_the_unit(argv, monkeypatch, capsys):
+    parsers, _ = _help_of(argv, monkeypatch, capsys)
+    bad = []
+    for p in parsers:
+        for a in p._actions:
+            for opt in a.option_strings:
+                suffix = next((s for s in UNIT_WORDS if opt.endswith(s) and opt.count("-") > 2), None)
+                if suffix and not any(w in f" {(a.help or '').lower()} " for w in UNIT_WORDS[suffix]):
+                    bad.append(f"{p.prog} {opt}: {a.help!r}")
+    assert not bad, "help without the unit its name promises:\n  " + "\n  ".join(bad)
+
+
+@pytest.mark.parametrize("argv", HELP_ARGVS, ids=[" ".join(a[:-1]) for a in HELP_ARGVS])
+def test_an_option_with_a_default_shows_it(argv, monkeypatch, capsys):
+    parsers, _ = _help_of(argv, monkeypatch, capsys)
+    bad = []
+    for p in parsers:
+        fmt = p._get_formatter()
+        for a in p._actions:
+            if a.nargs == 0 or a.default in (None, argparse.SUPPRESS, []) or not a.option_strings:
+                continue
+            if "default" not in fmt._get_help_string(a):
+                bad.append(f"{p.prog} {'/'.join(a.option_strings)}")
+    assert not bad, "options whose help does not show their default:\n  " + "\n  ".join(bad)
