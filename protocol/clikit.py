@@ -126,10 +126,12 @@ def setup_logging(args: argparse.Namespace, *, noisy: tuple[str, ...] = ()) -> i
     WARNING and above unless DEBUG is asked for. Returns the level."""
     level = log_level(args)
     root = logging.getLogger()
-    for h in list(root.handlers):  # a second main() in one process (tests) configures afresh
-        root.removeHandler(h)
+    for h in list(root.handlers):  # a second main() in one process (tests) replaces its own handler only
+        if getattr(h, "tland_clikit", False):
+            root.removeHandler(h)
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter(LOG_FORMAT))
+    handler.tland_clikit = True  # type: ignore[attr-defined]
     root.addHandler(handler)
     root.setLevel(level)
     for name in noisy:

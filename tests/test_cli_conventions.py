@@ -99,6 +99,27 @@ def test_logging_rule_info_by_default_v_debug_q_warning_log_level_wins():
         p.parse_args(["-v", "-q"])
 
 
+def test_setup_logging_writes_records_at_that_level_to_stderr(capsys):
+    import logging
+
+    p = argparse.ArgumentParser()
+    clikit.add_logging(p)
+    root = logging.getLogger()
+    level = root.level
+    try:
+        clikit.setup_logging(p.parse_args(["-q"]))
+        logging.getLogger("tland.test").info("not shown")
+        logging.getLogger("tland.test").warning("shown")
+        clikit.setup_logging(p.parse_args(["-q"]))  # again: still one handler of ours
+        assert sum(getattr(h, "tland_clikit", False) for h in root.handlers) == 1
+    finally:
+        for h in [h for h in root.handlers if getattr(h, "tland_clikit", False)]:
+            root.removeHandler(h)
+        root.setLevel(level)
+    out, err = capsys.readouterr()
+    assert "shown" in err and "not shown" not in err and out == ""
+
+
 def test_version_is_the_installed_distributions():
     from importlib import metadata
 
