@@ -6,7 +6,7 @@ Phases (:class:`GuidancePhase`, each maps to :class:`protocol.messages.VehiclePh
     (TAKEOFF lifts off only with a healthy estimate, or vertically to blind_liftoff_height_m if set)
     any  --start_landing--> ACQUIRE --estimate healthy, pad ready, session--> APPROACH
     APPROACH --height < refine_height_m--> REFINE
-    REFINE --|e_xy| < 5 cm and |v_xy| < 0.1 m/s for 1 s--> TOUCHDOWN --land detected--> LANDED
+    REFINE --|e_xy| < 5 cm and |v_xy| < 0.1 m/s on average over 1 s--> TOUCHDOWN --land detected--> LANDED
     TOUCHDOWN pauses its descent while |e_xy| > touchdown_pause_m (until the last few cm)
     TOUCHDOWN --|e_xy| > touchdown_abort_m--> REFINE (climb back; more than max_touchdown_aborts: FAILSAFE)
     any landing phase, HOLD, CLIMB --landing_timeout_s after start_landing--> FAILSAFE
@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -124,6 +125,11 @@ class GuidanceConfig:
     refine_pos_tol_m: float = 0.05
     refine_speed_tol_mps: float = 0.1
     refine_settle_s: float = 1.0
+    """Centred means: over the last ``refine_settle_s`` the mean horizontal error below
+    ``refine_pos_tol_m``, the mean velocity (a drift) below ``refine_speed_tol_mps`` and the mean height within
+    0.1 m of the hover height, with no sample further than twice the position tolerance. Means, not
+    every sample: PX4 SIH's vehicle jitters +-5-8 cm about where it is held, and a settle that any one
+    sample resets timed out after 30 s of a hover tland had centred (measured)."""
     refine_timeout_s: float = 30.0
     touchdown_speed_mps: float = 0.4
     touchdown_pause_m: float = 0.02
@@ -235,6 +241,7 @@ class Guidance:
         self._climb_target_m = 0.0
         self._retries = 0
         self._settle_since: float | None = None
+        self._settle_window: deque[tuple[float, float, np.ndarray, float]] = deque()
         self._land_since: float | None = None
         self._target_height_m = self.config.takeoff_height_m
         self._yaw_pad_target: float | None = None
@@ -281,7 +288,31 @@ class Guidance:
         self.transitions.append(Transition(t_s=t_s, from_phase=self.phase, to_phase=phase, reason=reason))
         self.phase, self.reason, self._t_phase = phase, reason, t_s
         self._settle_since = None
+        self._settle_window.clear()
         self._land_since = None
+
+    def _settled(self, t_s: float, e_xy: float, v_xy: np.ndarray | None, h: float) -> tuple[float, float] | None:
+        """The REFINE settle (GuidanceConfig.refine_settle_s): (mean error, mean drift speed) once
+        centred, else None."""
+        c = self.config
+        w = self._settle_window
+        if e_xy > 2 * c.refine_pos_tol_m or v_xy is None:
+            w.clear()
+            self._settle_since = None
+            return None
+        w.append((t_s, e_xy, np.asarray(v_xy, dtype=float), h))
+        while w and t_s - w[0][0] > c.refine_settle_s:
+            w.popleft()
+        if self._settle_since is None:
+            self._settle_since = t_s
+        if t_s - self._settle_since < c.refine_settle_s:
+            return None
+        n = len(w)
+        e, v, hm = (sum(x[i] for x in w) / n for i in (1, 2, 3))
+        drift = float(np.hypot(*v))
+        if e < c.refine_pos_tol_m and drift < c.refine_speed_tol_mps and abs(hm - c.refine_hover_height_m) < 0.1:
+            return e, drift
+        return None
 
     def _hold(self, cause: HoldCause, height_m: float, t_s: float, reason: str) -> None:
         self._hold_cause = cause
@@ -468,14 +499,10 @@ class Guidance:
         elif ph is GuidancePhase.REFINE:
             vxy = self._centre_xy(est, low=True)
             vz = self._vz_to(h, c.refine_hover_height_m)
-            if e_xy < c.refine_pos_tol_m and v_xy < c.refine_speed_tol_mps and abs(h - c.refine_hover_height_m) < 0.1:
-                if self._settle_since is None:
-                    self._settle_since = t_s
-                elif t_s - self._settle_since >= c.refine_settle_s:
-                    self._go(GuidancePhase.TOUCHDOWN,
-                             f"centred: {100 * e_xy:.1f} cm, {v_xy:.2f} m/s for {c.refine_settle_s:.1f} s", t_s)
-            else:
-                self._settle_since = None
+            centred = self._settled(t_s, e_xy, est.velocity_mps[:2] if est.initialised else None, h)
+            if centred is not None:
+                self._go(GuidancePhase.TOUCHDOWN, f"centred: {100 * centred[0]:.1f} cm, {centred[1]:.2f} m/s "
+                                                  f"on average over {c.refine_settle_s:.1f} s", t_s)
             if self.phase is GuidancePhase.REFINE and t_s - self._t_phase > c.refine_timeout_s:
                 self._failsafe(f"refine did not converge within {c.refine_timeout_s:.0f} s", h, t_s)
         elif ph is GuidancePhase.TOUCHDOWN:

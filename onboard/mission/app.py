@@ -106,6 +106,7 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         from onboard.camera import CameraModel, boson640
         from onboard.camera.sources import open_source
         from onboard.estimate.ekf import Ekf, EkfConfig
+        from onboard.estimate.imu_noise import ImuNoiseMeter
         from onboard.guidance import Guidance, GuidanceConfig
         from onboard.guidance.integral import BoundedIntegral
         from onboard.pad import PadClient
@@ -128,6 +129,7 @@ class OnboardApp(MissionSequence, RealtimeLoops):
                 self.emit("radar", configured=cfg.radar_cfg, cli=cfg.radar_cli)
             self.radar = SerialRadar(cfg.radar, clock=self.clock)
         # the autopilot
+        self.imu_noise = ImuNoiseMeter()
         self.link.add_imu_listener(self._on_imu)
         self.link.add_attitude_listener(self._on_attitude)
         self.link.start()

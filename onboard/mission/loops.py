@@ -63,6 +63,7 @@ class RealtimeLoops:
     # ------------------------------------------------------------------ inputs
     def _on_imu(self, imu) -> None:
         self._imu_q.append(imu)
+        self.imu_noise.add(imu)
 
     def _on_attitude(self, a) -> None:
         self._att_hist.append((a.t_s, a.roll_rad, a.pitch_rad, a.yaw_rad))

@@ -204,7 +204,25 @@ class MissionSequence:
         except LinkError as exc:
             raise MissionAbort(Outcome.REFUSED, f"the autopilot is not ready to arm: {exc}") from exc
         self.emit("armable")
-        self._wait_estimate_still()
+        self.imu_noise.start()
+        try:
+            self._wait_estimate_still()
+        finally:
+            self._apply_imu_noise(self.imu_noise.stop())
+
+    def _apply_imu_noise(self, measured: dict | None) -> None:
+        """The EKF's accelerometer noise: the larger of its configured value and what the IMU showed
+        standing on the pad (:mod:`onboard.estimate.imu_noise`), said as an ``imu_noise`` event."""
+        if measured is None:
+            return
+        c = self.ekf.config
+        density = measured["density_mps2_per_sqrt_hz"]
+        raised = density > c.accel_noise_mps2_per_sqrt_hz
+        if raised:
+            self.ekf.config = c.replace(accel_noise_mps2_per_sqrt_hz=density)
+        self.emit("imu_noise", samples=measured["samples"], rate_hz=round(measured["rate_hz"], 1),
+                  std_mps2=[round(v, 4) for v in measured["std_mps2"]], density_mps2_per_sqrt_hz=round(density, 4),
+                  configured_mps2_per_sqrt_hz=c.accel_noise_mps2_per_sqrt_hz, raised=raised)
 
     def _wait_estimate_still(self) -> None:
         """Before a takeoff from the pad: the autopilot's own velocity estimate (LOCAL_POSITION_NED)

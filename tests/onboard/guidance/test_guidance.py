@@ -449,3 +449,33 @@ def test_the_velocity_error_is_not_fed_forward_standing_or_from_a_stale_estimate
         out = g2.step(k * DT_S, est([0.0, 0.0, -3.0], blind_s=2.0, healthy=False), 3.0, True, True,
                       yaw_local_rad=0.0, autopilot_velocity_local_mps=np.array([0.5, 0.0, 0.0]))
     assert np.allclose(g2._ap_err.value(40 * DT_S), 0.0)
+
+
+def test_refine_settles_on_a_hover_that_jitters_about_the_centre() -> None:
+    # PX4 SIH's vehicle jittered a few centimetres about wherever it was held: a settle that any one
+    # sample outside 5 cm resets never came (refine timed out after 30 s, measured); on the mean
+    # over the settle window it does, and the landing completes
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -0.9])
+    g.start_landing()
+    t = 0.0
+    while t < 40.0 and g.phase is not GuidancePhase.LANDED:
+        t += DT_S
+        veh.bias = np.array([0.14 * math.sin(2 * math.pi * t / 1.3), 0.12 * math.cos(2 * math.pi * t / 1.7), 0.0])
+        veh.apply(g.step(t, est(veh.p, veh.v, t_s=t), -veh.p[2], True, True))
+    assert GuidancePhase.TOUCHDOWN in phases(g), g.transitions
+    assert "on average" in next(tr.reason for tr in g.transitions if tr.to_phase is GuidancePhase.TOUCHDOWN)
+    assert g.phase is GuidancePhase.LANDED, g.transitions[-1]
+
+
+def test_refine_does_not_settle_while_the_vehicle_swings_wide() -> None:
+    # mean near the centre, but swinging 15 cm each way: not centred
+    g = Guidance(GuidanceConfig(refine_timeout_s=10.0))
+    g.start_landing()
+    t = 0.0
+    while t < 12.0:
+        t += DT_S
+        p = [0.15 * math.sin(2 * math.pi * t / 2.0), 0.0, -0.8]
+        g.step(t, est(p, (0.0, 0.0, 0.0), t_s=t), 0.8, True, True)
+    assert GuidancePhase.TOUCHDOWN not in phases(g)
+    assert g.phase is GuidancePhase.FAILSAFE and "refine" in g.failsafe_reason
