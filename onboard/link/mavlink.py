@@ -490,7 +490,12 @@ class MavLink:
         elif mtype == "TIMESYNC":
             now_ns = int(now * 1e9)
             if msg.tc1 == 0:
-                self._send(self._conn.mav.timesync_encode(now_ns, msg.ts1))
+                # answered on the autopilot's clock as we know it: every stamp tland sends is on that
+                # clock already, and PX4 shifts incoming stamps by the offset it learns from these
+                # answers (on tland's own clock it moved the vision stamps 56 s into the future once
+                # its estimate settled, and EKF2 stopped fusing them)
+                tc1 = int(self.timesync.to_autopilot_s(now) * 1e9) if self.timesync.offset_ns is not None else now_ns
+                self._send(self._conn.mav.timesync_encode(tc1, msg.ts1))
             else:
                 self.timesync.on_reply(msg.tc1, msg.ts1, now_ns)
         elif mtype == "STATUSTEXT":

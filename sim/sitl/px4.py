@@ -27,10 +27,12 @@ What this build does, measured (probes in a private network namespace, px4-liste
   PX4 time at any factor (37 s wall at 1x, 8 s at 5x).
 - SIH 1.15 has no wind and no initial-yaw parameters (SIH_WIND_*, SIH_YAW0 came later): the vehicle
   starts facing north in calm air.
-- PX4's own estimate in SIH is rough: its heading differed from the truth by 5-11 degrees and its
-  horizontal velocity by 0.1-0.45 m/s in hover and slow flight (px4-listener vehicle_attitude and
-  vehicle_local_position against their *_groundtruth), so OFFBOARD's "velocity 0" drifts at up to
-  0.4 m/s. The GNSS itself is truth plus white noise (0.2 m, velocity 0.06-0.16 m/s).
+- PX4's own estimate in SIH is rough with its default EKF2 tuning: its heading differed from the
+  truth by 5-20 degrees and its horizontal velocity by 0.1-0.7 m/s in hover and slow flight
+  (vehicle_attitude and vehicle_local_position against their *_groundtruth), so OFFBOARD's
+  "velocity 0" drifted at up to 0.4 m/s. The cause is SIH's IMU, far noisier than EKF2 assumes:
+  :data:`SIH_IMU_PARAMS` tells the estimator, and filters the control path. The GNSS itself is
+  truth plus white noise (0.2 m, velocity 0.06-0.16 m/s).
 
 Run it only inside a private network namespace (:func:`sim.sitl.flight.netns_command`): it binds UDP
 ports and talks to fixed ones on localhost.
@@ -95,6 +97,16 @@ SIH_IMU_PARAMS: dict[str, float] = {
 }
 
 _unpacked: Path | None = None
+
+
+def gnss_denied_params() -> dict[str, float]:
+    """PX4 set up for tland's external navigation (``--vision-position``): the "set to" column of
+    onboard/README.md's PX4 GNSS-denied table (:mod:`onboard.autopilot_setup`), one source."""
+    from onboard.autopilot_setup import Profile, select
+    from onboard.link.modes import Autopilot
+
+    return {r.name: r.set_to for r in select(Autopilot.PX4, {Profile.GNSS_DENIED}, radar_mavlink=False)
+            if r.set_to is not None}
 
 
 class Px4Error(RuntimeError):

@@ -96,6 +96,21 @@ def test_timesync_maps_autopilot_time_to_local(link, scripted_autopilot):
     assert link.timesync.rtt_ns < 50e6
 
 
+def test_the_autopilots_timesync_requests_are_answered_on_its_own_clock(link, scripted_autopilot):
+    # every stamp tland sends (LANDING_TARGET, VISION_POSITION_ESTIMATE) is on the autopilot's clock;
+    # PX4 shifts such stamps by the offset it learns from our answers to its TIMESYNC requests. Once
+    # its estimate had settled it moved tland's vision stamps 56 s into the future and EKF2 stopped
+    # fusing them (PX4 v1.15.4 SIH, GNSS denied: failsafe). Answered on its own clock, the offset is 0.
+    assert wait_until(lambda: link.timesync.synced, 3.0)
+    n0 = len(scripted_autopilot.received)
+    ts1 = int(scripted_autopilot.now_s() * 1e9)
+    scripted_autopilot.send("timesync", 0, ts1)
+    assert wait_until(lambda: any(m.get_type() == "TIMESYNC" and m.ts1 == ts1
+                                  for m in list(scripted_autopilot.received)[n0:]), 3.0)
+    reply = next(m for m in list(scripted_autopilot.received)[n0:] if m.get_type() == "TIMESYNC" and m.ts1 == ts1)
+    assert reply.tc1 * 1e-9 == pytest.approx(ts1 * 1e-9, abs=0.05)  # not our own clock, ~1000 s behind
+
+
 def test_telemetry_units_are_converted(link, scripted_autopilot):
     ap_ms = int(scripted_autopilot.now_s() * 1000)
     scripted_autopilot.send("distance_sensor", ap_ms, 5, 4000, 1234, mavlink.MAV_DISTANCE_SENSOR_RADAR, 0,
