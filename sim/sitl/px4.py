@@ -57,6 +57,7 @@ TREE = "px4-sitl-sih"
 AIRFRAME = "10040"  # sihsim_quadx
 MAX_INSTANCE = 9    # from 10 on, PX4's offboard ports stop shifting (rcS)
 LOCK_PATH = "/tmp/px4_lock-{n}"
+START_LOCK_PATH = "/tmp/tland-px4-start.lock"
 GCS_REMOTE_PORT = 14550
 START_TIMEOUT_S = 20.0
 
@@ -223,13 +224,18 @@ class Px4Sitl:
         if self.speed != 1.0:
             env["PX4_SIM_SPEED_FACTOR"] = f"{self.speed:g}"
         tried = []
-        for n in range(MAX_INSTANCE + 1):
-            if not instance_free(n):
-                continue
-            tried.append(n)
-            if self._launch(n, env):
-                self._check_params()
-                return self
+        # one start at a time on the machine: two daemons starting on the same free N both pass the
+        # check, and the loser's start-up script talks to the winner's /tmp/px4-sock-N (measured:
+        # "no autostart file found", exit 255)
+        with open(START_LOCK_PATH, "a") as start_lock:
+            fcntl.flock(start_lock, fcntl.LOCK_EX)
+            for n in range(MAX_INSTANCE + 1):
+                if not instance_free(n):
+                    continue
+                tried.append(n)
+                if self._launch(n, env):
+                    self._check_params()
+                    return self
         raise Px4Error(f"no free PX4 instance on this machine (0..{MAX_INSTANCE}; tried {tried}): other PX4 "
                        f"daemons hold /tmp/px4_lock-N; last log:\n{self.log_tail()}")
 
