@@ -295,8 +295,11 @@ RULES: tuple[ParamRule, ...] = (
                   "horizontal position (bit 0); yaw (bit 3) is not needed, the compass stays the heading reference"),
     ParamRule(_PX4, "EKF2_HGT_REF", Need(one_of=(2, 0)), 2, GNSS_DENIED, _HGT_REF,
               why="height reference from the range sensor (flat ground) or the barometer, not GPS"),
-    ParamRule(_PX4, "EKF2_GPS_CTRL", Need(one_of=(0,)), 0, GNSS_DENIED,
-              why="no GNSS fusion: a jammed or spoofed receiver must not pull the estimate"),
+    ParamRule(_PX4, "EKF2_GPS_CTRL", Need(one_of=(7, 0)), 7, GNSS_DENIED,
+              why="7: GNSS while it lasts (the origin, the arrival and AUTO.TAKEOFF need a position before tland "
+                  "sees the pad), tland's vision carries the position once it is lost (PX4 v1.15.4 SIH: GNSS off "
+                  "at 13 m, no failsafe); 0: never GNSS, for a receiver known to be spoofed, with a takeoff tland "
+                  "or the pilot flies. EKF2 cannot be told to drop a GNSS that is present but wrong"),
     ParamRule(_PX4, "EKF2_RNG_CTRL", Need(one_of=(2, 1)), 2, GNSS_DENIED, _RNG_CTRL,
               why="use the range sensor for height (enabled; conditional uses it only low and slow)"),
 )

@@ -151,7 +151,8 @@ def test_px4_default_offboard_loss_action_must_be_set(fake, capsys):
 
 
 def test_px4_gnss_denied_json_lists_what_to_set(fake, capsys):
-    ap = fake(mavlink.MAV_AUTOPILOT_PX4, PX4_READY, PX4_INT)
+    # GNSS fusion of position and height but not velocity (3): neither GNSS while it lasts (7) nor none (0)
+    ap = fake(mavlink.MAV_AUTOPILOT_PX4, {**PX4_READY, "EKF2_GPS_CTRL": 3}, PX4_INT)
     rc, out, _ = run(capsys, "--mavlink", ap.url, "--mode", "autopilot", "--gnss-denied", "--json", "--timeout", "5")
     assert rc == 1
     rep = json.loads(out)  # one JSON object
@@ -160,7 +161,7 @@ def test_px4_gnss_denied_json_lists_what_to_set(fake, capsys):
     assert status["EKF2_EV_CTRL"] == "OK"           # 15 has bit 0 (horizontal position)
     assert status["EKF2_GPS_CTRL"] == "SET" and status["EKF2_HGT_REF"] == "SET"
     assert status["PLD_HACC_RAD"] == "OK" and "COM_OBL_RC_ACT" not in status  # own-mode only
-    assert rep["to_set"] == {"EKF2_HGT_REF": 2, "EKF2_GPS_CTRL": 0}
+    assert rep["to_set"] == {"EKF2_HGT_REF": 2, "EKF2_GPS_CTRL": 7}
 
 
 def test_ardupilot_autopilot_mode_with_precland_off_and_4_6_names_absent(fake, capsys):

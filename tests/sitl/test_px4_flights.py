@@ -76,20 +76,20 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 
 
 # Measured (this harness, PX4 v1.15.4 SIH, calm; tland onboard --log-fixes against the bridge's
-# frames.jsonl, the true pose of every rendered frame): PX4's own estimate is what limits these
-# flights. Standing on the pad after its pre-arm checks passed it still read 0.1-0.5 m/s and wandered
-# +-0.3 m (minutes after boot, and 20-125 m before the checks passed); in the air its roll and pitch
-# were 1-4 deg off the truth and its velocity 0.2-0.4 m/s off for seconds at a time. So the vehicle
-# slid 0.4-0.9 m on the ground while spooling up or in the first metre of AUTO.TAKEOFF (the plate
-# then out of view: no fix, the failsafe), and hovered +-0.25 m around where tland commanded: at
-# the 0.8 m refine height the plate leaves the 0.64 x 0.56 m footprint, so --mode own ends in
-# "target not re-acquired after 3 climbs"; --mode autopilot landed 24-88 cm off (PX4's precision
-# landing sits bias/gain off its target and lands blind below ~1.3 m). tland's fixes themselves
-# were within 1-5 cm below 1 m. What tland does about it is tested with sim-fc, which models these
-# errors (tests/sitl/test_flights.py: the centring integral, the LANDING_TARGET lead, the still-
-# estimate wait before takeoff); here what must already hold is asserted (frames, a stated outcome,
-# the ceiling, the session released, the commanded hold); the 5 cm target and any failsafe are
-# expected failures (issue: PX4 and GNSS denied).
+# frames.jsonl, the true pose of every rendered frame, and PX4's own log read with pyulog):
+# - SIH's IMU is far noisier than EKF2's default tuning assumes (0.5/1.8/1.4 m/s^2 and
+#   0.15/0.08/0.03 rad/s per sample): with the defaults its heading ran 16-20 deg off, its roll
+#   2-3 deg and its velocity 0.5-0.7 m/s, so the vehicle slid off the pad in the first metre and
+#   wandered +-0.3 m in a hover. sim.sitl.px4.SIH_IMU_PARAMS tells the estimator and filters the
+#   control path: heading 4-5 deg, velocity <= 0.3 m/s.
+# - The same noise reached tland's EKF through HIGHRES_IMU: a third of its fixes were gated out
+#   until it took the noise it measures on the pad (onboard.estimate.imu_noise): 439 of 442 fused.
+# - What is left is the vehicle's own jitter about where it is held, about 6 cm (x) and 15 cm (y)
+#   std at 0.3-0.95 m (truth), from the y accelerometer's and the x gyro's noise. --mode own then
+#   reaches TOUCHDOWN but aborts it when the jitter takes it beyond 12 cm ("touchdown aborted 4
+#   times", a commanded hold); --mode autopilot (PX4's own precision landing) landed 6.0 and 8.1 cm
+#   off. So here what must hold is asserted (frames, a stated outcome, the ceiling, the session
+#   released, the commanded hold); the 5 cm target and a failsafe are expected failures.
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
 
 
@@ -126,3 +126,25 @@ def test_px4_takeoff_and_landing_from_off_the_pad(flight, mode):
     assert r["exit_code"] == 0 and r["landed"], explain(r)
     assert r["touchdown_error_m"] <= TOUCHDOWN_TOL_M, explain(r)
     assert r["pad_session_released"], explain(r)
+
+
+@pytest.mark.slow
+def test_px4_gnss_lost_at_13_m_the_position_stays_on_tlands_vision(flight):
+    # the paper's case on PX4: take-off on GNSS to 14 m, GNSS off at 13 m (SIM_GPS_USED 0: no fix),
+    # EKF2 set up as onboard/README.md's GNSS-denied table and fed tland's --vision-position. EKF2 must
+    # keep its horizontal position on tland's alone: no PX4 failsafe (it would land blind in AUTO.LAND)
+    from sim.sitl.px4 import gnss_denied_params
+
+    r = flight(autopilot=PX4, mode="own", takeoff_height_m=14.0, gnss="denied", gnss_fault_at_m=13.0,
+               params=gnss_denied_params(), onboard_args=("--vision-position",))
+    assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > 12.8, explain(r)
+    assert r["sent"].get("VISION_POSITION_ESTIMATE", 0) > 100, explain(r)
+    assert not any("Failsafe" in s["text"] for s in r["statustexts"]), explain(r)
+    assert all(m["mode"] in ("AUTO.LOITER", "AUTO.TAKEOFF", "OFFBOARD") for m in r["modes"]), explain(r)
+    # EKF2's change from GNSS and vision to vision alone moved the hovering vehicle 1.0 m in 2 s
+    # (measured; ArduCopter's source switch, made before the loss: 8 cm); at 14 m the pad stays in view
+    assert r["max_excursion_after_gnss_fault_m"] <= 2.0, explain(r)
+    assert r["outcome"] in ("landed", "failsafe") and r["pad_session_released"], explain(r)
+    if not r["landed"] or r["touchdown_error_m"] is None or r["touchdown_error_m"] > 0.10:
+        err = r["touchdown_error_m"]
+        pytest.xfail(f"{PRECISION_NOT_YET}: {r['reason'] if not r['landed'] else '%.1f cm' % (100 * err)}")
