@@ -155,6 +155,11 @@ def effective_contrast_k(face_temp_c: float, background_temp_c: float, polarity:
     return sign * (face_temp_c - background_temp_c)
 
 
+def _k(kelvin: float) -> str:
+    """A contrast in words, to 0.1 K, never "-0.0" (a face a hair below the ground at warm-up)."""
+    return f"{round(kelvin, 1) + 0.0:.1f}"
+
+
 def _finite(x: float | None) -> bool:
     return x is not None and math.isfinite(x)
 
@@ -240,10 +245,10 @@ def assess(inputs: ReadinessInputs, memory: ReadinessMemory, config: ReadinessCo
         else:
             etas.append(None)
         where = "below" if below else "above"
-        short.append(f"marker {m.marker_id} contrast {eff:.1f} K {where} target {target:g} K (band {low:g}..{high:g} K)")
+        short.append(f"marker {m.marker_id} contrast {_k(eff)} K {where} target {target:g} K (band {low:g}..{high:g} K)")
         if progress_t is not None and t - progress_t >= config.converge_timeout_s:
             diverging.append(f"marker {m.marker_id} cannot reach its contrast "
-                             f"(stuck at {eff:.1f} K, no progress for {t - progress_t:.0f} s)")
+                             f"(stuck at {_k(eff)} K, no progress for {t - progress_t:.0f} s)")
 
     reasons: list[str] = []
     state: PadState

@@ -228,3 +228,11 @@ def test_a_noisy_warm_up_publishes_a_falling_time_to_ready():
     assert len(etas) > 10
     assert all(b <= a + 1e-9 for a, b in zip(etas, etas[1:])), etas
     assert out[-1].state is PadState.READY and etas[-1] < 1.0
+
+
+def test_a_face_a_hair_below_the_ground_is_not_minus_zero_in_the_reasons():
+    # at the start of a warm-up the faces read a few hundredths below the ground: "-0.0 K" read as a fault
+    out = run([snap(0.0, [BG_C - 0.04] * 4)])
+    assert out[0].state is PadState.WARMING
+    assert out[0].reasons and not any("-0.0" in r for r in out[0].reasons), out[0].reasons
+    assert any("contrast 0.0 K below target" in r for r in out[0].reasons), out[0].reasons
