@@ -371,8 +371,9 @@ class Guidance:
     def _bias_xy(self) -> np.ndarray:
         """What the autopilot must be asked for on top of tland's command so that it flies the
         command: the integral term (its velocity estimate's bias, learnt while centring; kept through
-        blind phases, so a hold or a climb without the target does not drift at that bias) and the
-        autopilot's velocity error measured against tland's EKF (held ``touchdown_blind_max_s``)."""
+        short blind phases, so a hold without the target does not drift at that bias, and fading once
+        blind beyond ``touchdown_blind_max_s``) and the autopilot's velocity error measured against
+        tland's EKF (held ``touchdown_blind_max_s``)."""
         c = self.config
         bias = -c.ki_xy_per_s2 * self._i_xy.value
         if self._h > c.ground_height_m + c.land_detect_margin_m:  # standing, the vehicle cannot follow it
