@@ -119,6 +119,8 @@ class DetectedPoints:
     doppler_idx: np.ndarray | None = None
     peak: np.ndarray | None = None
     snr_db: np.ndarray | None = None
+    range_idx: np.ndarray | None = None
+    """SDK 1.x/2.x: the range bin of each object; range_m / range_idx is the bin spacing."""
 
     def __len__(self) -> int:
         return int(self.x_m.shape[0])
@@ -200,7 +202,7 @@ def parse_frame(buf: bytes | memoryview, t_rx_s: float = 0.0) -> RadarFrame:
     if points is not None and snr is not None and len(snr) == len(points):
         points = DetectedPoints(x_m=points.x_m, y_m=points.y_m, z_m=points.z_m,
                                 velocity_mps=points.velocity_mps, doppler_idx=points.doppler_idx,
-                                peak=points.peak, snr_db=snr)
+                                peak=points.peak, snr_db=snr, range_idx=points.range_idx)
     return RadarFrame(header=hdr, points=points, range_profile=profile, unknown_tlvs=tuple(unknown), t_rx_s=t_rx_s)
 
 
@@ -222,7 +224,8 @@ def _decode_points(payload: bytes, hdr: FrameHeader) -> DetectedPoints:
     a = np.frombuffer(payload[_DESCR.size:need], dtype=_OBJ_Q)
     scale = 1.0 / (1 << q)
     return DetectedPoints(x_m=a["x"] * scale, y_m=a["y"] * scale, z_m=a["z"] * scale,
-                          doppler_idx=a["doppler_idx"].astype(np.int64), peak=a["peak"].astype(np.float64))
+                          doppler_idx=a["doppler_idx"].astype(np.int64), peak=a["peak"].astype(np.float64),
+                          range_idx=a["range_idx"].astype(np.int64))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -250,6 +253,8 @@ class FrameSpec:
     points: list[EncodePoint] = field(default_factory=list)
     range_profile: np.ndarray | None = None
     q_format: int = 9
+    range_bin_m: float = 0.044
+    """Bin spacing the encoder writes rangeIdx with (SDK 1.x/2.x points)."""
     version: int | None = None
     platform: int | None = None
     time_cpu_cycles: int = 0
@@ -280,7 +285,7 @@ def encode_frame(spec: FrameSpec) -> bytes:
             a = np.zeros(len(spec.points), dtype=_OBJ_Q)
             for i, p in enumerate(spec.points):
                 rng = np.sqrt(p.x_m**2 + p.y_m**2 + p.z_m**2)
-                a[i] = (int(round(rng * 20)), p.doppler_idx, p.peak,
+                a[i] = (int(round(rng / spec.range_bin_m)), p.doppler_idx, p.peak,
                         int(round(p.x_m * scale)), int(round(p.y_m * scale)), int(round(p.z_m * scale)))
             tlvs.append((TLV_DETECTED_POINTS, _DESCR.pack(len(spec.points), spec.q_format) + a.tobytes()))
     if spec.range_profile is not None:

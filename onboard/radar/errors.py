@@ -2,7 +2,8 @@
 
     RadarError                 everything this package raises
     ├── RadarFormatError       bytes that are not a valid mmWave demo frame (bad header, TLV overrun)
-    └── RadarLinkError         the serial port could not be opened or read (wraps serial.SerialException)
+    ├── RadarLinkError         the serial port could not be opened or read (wraps serial.SerialException)
+    └── RadarConfigError       a demo .cfg whose range scale cannot be interpreted (names line and field)
 
 The stream parser never raises on bad bytes: it counts them and resynchronises on the next magic
 word. RadarFormatError comes only from the one-shot ``parse_frame`` on a complete buffer.
@@ -21,3 +22,7 @@ class RadarFormatError(RadarError, ValueError):
 
 class RadarLinkError(RadarError):
     """The radar's data port failed."""
+
+
+class RadarConfigError(RadarError, ValueError):
+    """A radar configuration (TI .cfg) that cannot be interpreted."""

@@ -46,14 +46,13 @@ def hand_built_v1_frame(frame_number: int, objs: list[tuple[float, float, float]
     return out + bytes(total - len(out))
 
 
-def ground_points(height_m: float, n: int, rng: np.random.Generator) -> list[EncodePoint]:
+def ground_points(height_m: float, n: int, rng: np.random.Generator, footprint_m: float = 0.2) -> list[EncodePoint]:
+    """Ground detections within footprint_m of the vertical (one return in 3-D, as the altimeter clusters)."""
     pts = []
     for _ in range(n):
-        ang = rng.uniform(0, math.radians(8))
+        rho = footprint_m * math.sqrt(rng.uniform())
         az = rng.uniform(0, 2 * math.pi)
-        r = height_m / math.cos(ang)
-        pts.append(EncodePoint(x_m=r * math.sin(ang) * math.cos(az), y_m=r * math.cos(ang),
-                               z_m=r * math.sin(ang) * math.sin(az)))
+        pts.append(EncodePoint(x_m=rho * math.cos(az), y_m=height_m, z_m=rho * math.sin(az)))
     return pts
 
 
