@@ -86,8 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the radar's CLI port (115200 baud) that --radar-cfg is typed into at start (default: none, "
                         "the radar is already configured)")
     p.add_argument("--radar-cfg", metavar="FILE",
-                   help="TI mmWave demo .cfg profile for --radar-cli (clutterRemoval off for an altimeter) "
-                        "(default: none)")
+                   help="the TI mmWave demo .cfg the radar runs: its profileCfg gives the altimeter's range scale "
+                        "(bin spacing); typed into --radar-cli when given (clutterRemoval off for an altimeter) "
+                        "(default: none, the 0.044 m/bin fallback)")
     p.add_argument("--pad", default="pad-01", metavar="ID", help="the pad id to take off from or land on")
     p.add_argument("--vehicle-id", default="uav-01", metavar="ID", help="this vehicle's id (Zenoh keys, sessions)")
     p.add_argument("--mode", choices=[m.value for m in FlyMode], default="own",
@@ -210,12 +211,22 @@ def validate_args(a: argparse.Namespace) -> list[str]:
         problems.append(p)
     if a.radar != "mavlink" and (p := _exists(a.radar, "--radar: serial device")) is not None:
         problems.append(p + " (or 'mavlink' for the autopilot's rangefinder)")
-    if bool(a.radar_cli) != bool(a.radar_cfg):
-        problems.append("--radar-cli and --radar-cfg go together (the profile is typed into the CLI port)")
+    if a.radar_cli and not a.radar_cfg:
+        problems.append("--radar-cli needs --radar-cfg (the profile typed into the CLI port)")
     if a.radar_cli and (p := _exists(a.radar_cli, "--radar-cli: serial device")) is not None:
         problems.append(p)
     if a.radar_cfg and not Path(a.radar_cfg).is_file():
         problems.append(f"--radar-cfg: file {a.radar_cfg} does not exist")
+    elif a.radar_cfg:
+        from onboard.radar import RadarConfigError, parse_profile
+
+        try:
+            parse_profile(a.radar_cfg)
+        except RadarConfigError as exc:
+            problems.append(f"--radar-cfg: {exc}")
+    if a.radar_cfg and a.radar == "mavlink":
+        problems.append("--radar-cfg and --radar DEVICE go together (the .cfg is the range scale of tland's own radar; "
+                        "'mavlink' is the autopilot's rangefinder)")
     if a.radar_cli and a.radar == "mavlink":
         problems.append("--radar-cli configures tland's own radar: give its data port as --radar DEVICE")
     if a.camera_model:

@@ -122,12 +122,15 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self.source = open_source(cfg.camera, clock=self.clock, zenoh_session=self._zenoh,
                                   time_map=self.link.timesync.to_local_s)
         if cfg.radar != "mavlink":
-            from onboard.radar import SerialRadar, config_lines, send_config
+            from onboard.radar import SerialRadar, altimeter_config_from_cfg, config_lines, send_config
 
+            alt_cfg = altimeter_config_from_cfg(cfg.radar_cfg) if cfg.radar_cfg else None
+            if alt_cfg is not None:
+                self.emit("radar_scale", cfg=cfg.radar_cfg, range_bin_m=round(alt_cfg.range_bin_m, 5))
             if cfg.radar_cli and cfg.radar_cfg:
                 send_config(cfg.radar_cli, config_lines(cfg.radar_cfg))
                 self.emit("radar", configured=cfg.radar_cfg, cli=cfg.radar_cli)
-            self.radar = SerialRadar(cfg.radar, clock=self.clock)
+            self.radar = SerialRadar(cfg.radar, clock=self.clock, config=alt_cfg)
         # the autopilot
         self.imu_noise = ImuNoiseMeter()
         self.link.add_imu_listener(self._on_imu)

@@ -67,7 +67,8 @@ class OnboardConfig:
     """A serial device / pty of the TI radar's data port, or ``mavlink`` (the autopilot's DISTANCE_SENSOR)."""
     radar_cli: str | None = None
     radar_cfg: str | None = None
-    """The radar's CLI port and a TI .cfg profile typed into it at start (None: already configured)."""
+    """The radar's CLI port and a TI .cfg profile typed into it at start (None: already configured);
+    the .cfg alone gives the altimeter its range scale (onboard.radar.altimeter_config_from_cfg)."""
     pad_id: str = "pad-01"
     vehicle_id: str = "uav-01"
     fly_mode: FlyMode = FlyMode.OWN
