@@ -24,6 +24,7 @@ from onboard.radar._altimeter import (
     estimate_from_points,
     estimate_from_profile,
     height_from_points,
+    point_candidates,
     height_from_profile,
     range_scale_m,
 )
@@ -54,5 +55,5 @@ __all__ = [
     "FrameHeader", "FrameSpec", "RadarFrame", "SdkFormat", "encode_frame", "parse_frame",
     "parse_header", "RadarError", "RadarFormatError", "RadarLinkError",
     "DEFAULT_RANGE_BIN_M", "AltimeterCounters", "Estimate", "altimeter_config_from_cfg", "estimate_from_points",
-    "estimate_from_profile", "range_scale_m", "ChirpProfile", "parse_profile", "RadarConfigError",
+    "estimate_from_profile", "point_candidates", "range_scale_m", "ChirpProfile", "parse_profile", "RadarConfigError",
 ]

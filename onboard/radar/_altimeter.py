@@ -4,8 +4,8 @@ Model (radar axes: y boresight, looking down; x right; z up the sensor face)::
 
     h_pts  = median range of the nearest consistent cluster of detected points       (1)
              sigma_pts^2 = d_bin^2 / 12 + var(cluster ranges) / n
-    h_prof = (k* + delta) * d_bin, k* the range-profile peak beyond the blanking,      (2)
-             delta the parabolic refinement;  sigma_prof = d_bin / 2
+    h_prof = (k* + delta) * d_bin - b, k* the range-profile peak beyond the blanking,  (2)
+             delta the parabolic refinement, b the demo's rangeBias;  sigma_prof = d_bin / 2
     d      = h_pts - h_prof,  sigma_d = sqrt(sigma_pts^2 + sigma_prof^2)              (3)
     |d| <= gate_sigma * sigma_d:  h = (h_pts/sigma_pts^2 + h_prof/sigma_prof^2)        (4)
                                       / (1/sigma_pts^2 + 1/sigma_prof^2)
@@ -28,7 +28,9 @@ Stages of :meth:`RadarAltimeter.update`:
 3. Profile: normalised before any threshold, so one threshold means the same on every SDK and
    platform (whose log-magnitude scales differ): z = (p - median) / (1.4826 * MAD) over the bins
    beyond the blanking; the peak must reach ``profile_min_z``.
-4. Fusion and disagreement gate, eq. (3)-(4).
+4. Fusion and disagreement gate, eq. (3)-(4). With a profile, the points' height is the nearest
+   group the profile confirms (a clump of rain drops nearer than the ground is not the ground);
+   when none does, the nearest group is reported as disagreeing.
 5. Plausibility: a height must lie in [min_height_m, max_height_m] and move no faster than
    ``max_rate_mps`` (plus ``jump_margin_m``) from the last accepted one; ``reacquire_count``
    consecutive mutually consistent rejected readings are accepted as the new truth.
@@ -88,6 +90,8 @@ class AltimeterConfig:
     """Returns nearer than this are the vehicle itself (landing gear, radome): ignored."""
     range_bin_m: float = DEFAULT_RANGE_BIN_M
     """Range-profile bin spacing (m/bin) of the chirp configuration: from the .cfg."""
+    profile_bias_m: float = 0.0
+    """Subtracted from the profile's range: the demo's rangeBias, already taken off the points."""
     profile_min_bin: int = 2
     """Bins next to the sensor carry the TX-RX leakage: ignore them."""
     profile_min_z: float = 6.0
@@ -131,7 +135,7 @@ class AltimeterConfig:
     @classmethod
     def from_profile(cls, profile: ChirpProfile, **overrides: object) -> AltimeterConfig:
         """The range scale (and the maximum height) of a chirp profile, other fields default."""
-        kw: dict[str, object] = {"range_bin_m": profile.range_bin_m,
+        kw: dict[str, object] = {"range_bin_m": profile.range_bin_m, "profile_bias_m": profile.range_bias_m,
                                  "max_height_m": min(60.0, 0.95 * profile.max_range_m)}
         kw.update(overrides)
         return cls(**kw)  # type: ignore[arg-type]
@@ -216,29 +220,34 @@ def _clusters(xyz: np.ndarray, r: np.ndarray, cfg: AltimeterConfig) -> list[np.n
     return groups
 
 
-def estimate_from_points(frame: RadarFrame, cfg: AltimeterConfig) -> Estimate | None:
+def point_candidates(frame: RadarFrame, cfg: AltimeterConfig) -> list[Estimate]:
+    """Every consistent return of the points (eq. 1), nearest first."""
     pts = frame.points
     if pts is None or len(pts) == 0:
-        return None
+        return []
     r = pts.range_m
     with np.errstate(invalid="ignore", divide="ignore"):
         cos_off = np.where(r > 0, pts.y_m / r, -1.0)
     ok = (cos_off >= math.cos(cfg.cone_half_angle_rad)) & (r >= max(cfg.min_height_m, cfg.blank_m))
     if not np.any(ok):
-        return None
+        return []
     xyz = np.stack([pts.x_m[ok], pts.y_m[ok], pts.z_m[ok]], axis=1)
     rr = r[ok]
     snr = pts.snr_db[ok] if pts.snr_db is not None else None
-    best: Estimate | None = None
+    out = []
     for g in _clusters(xyz, rr, cfg):
         strong = snr is not None and float(np.max(snr[g])) >= cfg.single_point_snr_db
         if len(g) < cfg.min_points and not strong:
             continue
-        h = float(np.median(rr[g]))
         var = cfg.range_bin_m**2 / 12.0 + (float(np.var(rr[g])) / len(g) if len(g) > 1 else 0.0)
-        if best is None or h < best.height_m:
-            best = Estimate(height_m=h, sigma_m=math.sqrt(var), n_points=len(g))
-    return best
+        out.append(Estimate(height_m=float(np.median(rr[g])), sigma_m=math.sqrt(var), n_points=len(g)))
+    return sorted(out, key=lambda e: e.height_m)
+
+
+def estimate_from_points(frame: RadarFrame, cfg: AltimeterConfig) -> Estimate | None:
+    """The nearest consistent return of the points (eq. 1)."""
+    c = point_candidates(frame, cfg)
+    return c[0] if c else None
 
 
 def estimate_from_profile(frame: RadarFrame, cfg: AltimeterConfig) -> Estimate | None:
@@ -262,7 +271,7 @@ def estimate_from_profile(frame: RadarFrame, cfg: AltimeterConfig) -> Estimate |
         den = a - 2 * b + c
         if den < 0:
             delta = float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
-    return Estimate(height_m=(k + delta) * cfg.range_bin_m, sigma_m=0.5 * cfg.range_bin_m)
+    return Estimate(height_m=(k + delta) * cfg.range_bin_m - cfg.profile_bias_m, sigma_m=0.5 * cfg.range_bin_m)
 
 
 def height_from_points(frame: RadarFrame, cfg: AltimeterConfig) -> float | None:
@@ -315,8 +324,13 @@ class RadarAltimeter:
                                     reason=f"points give {scale:.4f} m per range bin, configured {cfg.range_bin_m:.4f} m "
                                            f"(wrong .cfg for this sensor?)")
         # 2.-3. the two estimates
-        ep = estimate_from_points(frame, cfg)
+        cands = point_candidates(frame, cfg)
         eq = estimate_from_profile(frame, cfg)
+        ep = cands[0] if cands else None
+        if eq is not None and len(cands) > 1:
+            # the nearest return that the profile confirms (a clump of rain nearer than the ground is not it)
+            ep = next((e for e in cands
+                       if abs(e.height_m - eq.height_m) <= cfg.gate_sigma * math.hypot(e.sigma_m, eq.sigma_m)), ep)
         hp = None if ep is None else ep.height_m
         hq = None if eq is None else eq.height_m
         # 4. fusion

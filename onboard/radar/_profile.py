@@ -12,6 +12,7 @@ power of two of ``N`` (zero padded, as the SDK's demo does). With ``fs`` the ADC
 adcStartTime_us rampEndTime_us txOutPower txPhaseShifter freqSlope_MHz_per_us txStartTime_us
 numAdcSamples digOutSampleRate_ksps hpfCornerFreq1 hpfCornerFreq2 rxGain. ``frameCfg``:
 chirpStartIdx chirpEndIdx numLoops numFrames framePeriodicity_ms triggerSelect frameTriggerDelay.
+``compRangeBiasAndRxChanPhase``: rangeBias_m first (subtracted from the points' range only).
 
 A configuration this module cannot interpret (no profileCfg, two profiles with different range
 scales, a field that is not a number or out of range) is refused with :class:`RadarConfigError`
@@ -46,6 +47,9 @@ class ChirpProfile:
     adc_samples: int
     sample_rate_ksps: float
     frame_period_ms: float | None = None
+    range_bias_m: float = 0.0
+    """``compRangeBiasAndRxChanPhase``'s rangeBias: the demo subtracts it from the points' range,
+    not from the range profile."""
     source: str = ""
 
     @property
@@ -94,6 +98,7 @@ def parse_profile(lines: list[str] | str | Path, *, name: str = "") -> ChirpProf
     name = name or "radar configuration"
     profiles: list[ChirpProfile] = []
     frame_ms: float | None = None
+    bias_m = 0.0
     for no, raw in enumerate(lines, start=1):
         line = raw.strip()
         if not line or line.startswith("%"):
@@ -117,6 +122,13 @@ def parse_profile(lines: list[str] | str | Path, *, name: str = "") -> ChirpProf
                 source=f"{name} line {no}")
             _check_profile(where, prof)
             profiles.append(prof)
+        elif cmd == "compRangeBiasAndRxChanPhase":
+            if not args:
+                raise RadarConfigError(f"{name} line {no} (compRangeBiasAndRxChanPhase): needs rangeBias first")
+            bias_m = _number(f"{name} line {no} (compRangeBiasAndRxChanPhase)", "rangeBias", args[0])
+            if not abs(bias_m) < 1.0:
+                raise RadarConfigError(f"{name} line {no} (compRangeBiasAndRxChanPhase): rangeBias must be within "
+                                       f"+-1 m, got {args[0]}")
         elif cmd == "frameCfg":
             where = f"{name} line {no} (frameCfg)"
             if len(args) < 5:
@@ -131,7 +143,7 @@ def parse_profile(lines: list[str] | str | Path, *, name: str = "") -> ChirpProf
         if abs(other.range_bin_m - first.range_bin_m) > 1e-9 * first.range_bin_m:
             raise RadarConfigError(f"{other.source} (profileCfg): a second profile with range bin {other.range_bin_m:.5f} m "
                                    f"differs from {first.source}'s {first.range_bin_m:.5f} m (one range scale expected)")
-    return ChirpProfile(**{**first.__dict__, "frame_period_ms": frame_ms})
+    return ChirpProfile(**{**first.__dict__, "frame_period_ms": frame_ms, "range_bias_m": bias_m})
 
 
 def _check_profile(where: str, p: ChirpProfile) -> None:
