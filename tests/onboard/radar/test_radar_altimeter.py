@@ -233,6 +233,7 @@ def test_descent_with_landing_gear_and_rain_gives_one_height_per_frame():
     assert all(r.valid for r in readings), [r.reason for r in readings if not r.valid][:3]
     err = np.array([r.height_m for r in readings]) - truth
     assert np.max(np.abs(err)) < 0.03
+    assert abs(np.mean(err)) < 0.005  # the .cfg's rangeBias taken off the profile (+0.029 m without)
     assert alt.counters.disagreements == 0 and alt.counters.fused == len(truth)
     assert all(r.disagreement_sigma is not None and r.disagreement_sigma <= cfg.gate_sigma for r in readings)
 
