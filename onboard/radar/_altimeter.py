@@ -30,7 +30,8 @@ Stages of :meth:`RadarAltimeter.update`:
    beyond the blanking; the peak must reach ``profile_min_z``.
 4. Fusion and disagreement gate, eq. (3)-(4). With a profile, the points' height is the nearest
    group the profile confirms (a clump of rain drops nearer than the ground is not the ground);
-   when none does, the nearest group is reported as disagreeing.
+   when none does, the nearest group is reported as disagreeing. Without a profile, the group that
+   continues the accepted track wins over a nearer one that comes and goes.
 5. Plausibility: a height must lie in [min_height_m, max_height_m] and move no faster than
    ``max_rate_mps`` (plus ``jump_margin_m``) from the last accepted one; ``reacquire_count``
    consecutive mutually consistent rejected readings are accepted as the new truth.
@@ -331,6 +332,11 @@ class RadarAltimeter:
             # the nearest return that the profile confirms (a clump of rain nearer than the ground is not it)
             ep = next((e for e in cands
                        if abs(e.height_m - eq.height_m) <= cfg.gate_sigma * math.hypot(e.sigma_m, eq.sigma_m)), ep)
+        elif len(cands) > 1 and self._last_h is not None and self._last_t is not None:
+            # no profile to arbitrate: the return that continues the accepted track (a group that comes
+            # and goes nearer than the ground is clutter; a real change is reacquired by stage 5)
+            allowed = cfg.max_rate_mps * max(0.0, t_s - self._last_t) + cfg.jump_margin_m
+            ep = next((e for e in cands if abs(e.height_m + cfg.offset_m - self._last_h) <= allowed), ep)
         hp = None if ep is None else ep.height_m
         hq = None if eq is None else eq.height_m
         # 4. fusion

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +23,11 @@ from onboard.radar import (
     SdkFormat,
     altimeter_config_from_cfg,
     encode_frame,
+    estimate_from_profile,
     parse_frame,
     parse_profile,
+    point_candidates,
+    range_scale_m,
 )
 
 SEED = 21
@@ -249,3 +253,53 @@ def test_landing_gear_in_the_profile_without_blanking_is_reported_not_passed():
     assert alt.counters.disagreements == 20
     assert all(r.profile_m == pytest.approx(GEAR_RANGE_M, abs=cfg.range_bin_m) for r in readings)
     assert all(r.points_m == pytest.approx(h, abs=0.03) for r, h in zip(readings, truth))
+
+
+# ---------------------------------------------------------------- real device output
+REC_1443 = DATA / "iwr1443_sdk2.1_room.dat"  # see tests/data/radar/README.md for its source
+REC_1443_CFG = DATA / "iwr1443_sdk2.1_room.cfg"
+
+
+def test_iwr1443_sdk21_recording_decodes_every_frame():
+    data = REC_1443.read_bytes()
+    stream = FrameStream()
+    frames = stream.feed(data)
+    assert data.count(bytes((2, 1, 4, 3, 6, 5, 8, 7))) == 44 and len(frames) == 44
+    assert [f.frame_number for f in frames] == list(range(1412, 1456))
+    assert stream.counters.corrupt == 0 and stream.counters.truncated == 0
+    assert stream.counters.discarded_bytes == 280  # the capture starts inside a frame
+    f = frames[0]
+    assert f.header.version == 0x02010004 and f.header.platform == 0xA1443 and f.header.fmt is SdkFormat.V1
+    assert f.unknown_tlvs == (6,) and len(f.range_profile) == 256
+    counts = [len(f.points) for f in frames]
+    assert counts[:6] == [10, 11, 10, 12, 13, 14] and sum(counts) == 508 and min(counts) == 9 and max(counts) == 15
+    assert all(f.header.num_detected == len(f.points) for f in frames)
+
+
+def test_iwr1443_sdk21_recording_range_scale_matches_its_cfg_and_not_the_default():
+    frames = FrameStream().feed(REC_1443.read_bytes())
+    cfg = altimeter_config_from_cfg(REC_1443_CFG)
+    assert cfg.range_bin_m == pytest.approx(0.040853, abs=1e-6)
+    scales = np.array([range_scale_m(f, cfg) for f in frames])
+    assert np.all(np.abs(scales / cfg.range_bin_m - 1) < 0.003)
+    alt = RadarAltimeter(AltimeterConfig())  # the old fixed 0.044 m: every frame refused
+    assert all(alt.update(f, i * FRAME_DT_S).status is ReadingStatus.SCALE_FAULT for i, f in enumerate(frames))
+    assert alt.counters.scale_faults == 44
+
+
+def test_iwr1443_sdk21_recording_gives_one_steady_height():
+    """A room seen sideways: the nearest consistent group in the cone is the pair at 8.35/8.55 m
+    (x = -1.3/-1.6 m); groups nearer than it come and go (11 of 44 frames) and the profile has no
+    dominant return (its peak, bin 131, is 2.7 noise sigmas above the median)."""
+    frames = FrameStream().feed(REC_1443.read_bytes())
+    cfg = altimeter_config_from_cfg(REC_1443_CFG)
+    assert sum(len(point_candidates(f, cfg)) > 1 for f in frames) == 11
+    assert all(estimate_from_profile(f, cfg) is None for f in frames)
+    low_z = replace(cfg, profile_min_z=2.5)
+    assert estimate_from_profile(frames[0], low_z).height_m == pytest.approx(131 * cfg.range_bin_m, abs=cfg.range_bin_m)
+    alt = RadarAltimeter(cfg)
+    readings = [alt.update(f, i * FRAME_DT_S) for i, f in enumerate(frames)]
+    assert all(r.valid and r.source is HeightSource.POINTS for r in readings)
+    hs = np.array([r.height_m for r in readings])
+    assert np.all(np.abs(hs - 8.447) < 0.005)
+    assert alt.counters.valid == 44 and alt.counters.implausible == 0
