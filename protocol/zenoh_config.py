@@ -44,6 +44,8 @@ class ConfigType(Protocol):
     def from_file(path: str) -> Any: ...
 
 
+ZENOH_PORT_IN_USE = "is already in use (another tland process or zenoh router listens there)"
+"""The end of :func:`open_error`'s line for a listen endpoint another process holds."""
 _IN_USE = re.compile(r"(?:bound to|listener on)\s+(\S+?):?\s+\[.*Address already in use", re.S)
 
 
@@ -54,7 +56,7 @@ def open_error(exc: Exception, *, listen: Sequence[str] = (), connect: Sequence[
     m = _IN_USE.search(text)
     if m or "Address already in use" in text:
         ep = m.group(1) if m else ", ".join(listen) or "?"
-        return f"zenoh listen endpoint {ep} is already in use (another tland process or zenoh router listens there)"
+        return f"zenoh listen endpoint {ep} {ZENOH_PORT_IN_USE}"
     reason = " ".join(_zenoh_reason(exc).split())
     where = "; ".join(f"{k} {', '.join(v)}" for k, v in (("listen", listen), ("connect", connect)) if v)
     return f"cannot open the zenoh session ({where or 'no endpoints'}): {reason}"

@@ -32,6 +32,7 @@ from pathlib import Path
 
 from pad_service.config import DEV_OPERATOR_TOKEN
 from protocol.trust import Credentials
+from protocol.zenoh_config import ZENOH_PORT_IN_USE
 from sim.testing.fleet import Fleet, fleet_at
 
 READY_RE = re.compile(r"^tland-pad ready http=(\S+) zenoh=(\S+) pad_id=(\S+)")
@@ -140,8 +141,9 @@ def start_sim_pad(tmp_path: Path | str, pad_id: str = "pad-01", site: tuple[floa
     """Start ``tland pad --sim`` with its data under ``tmp_path/<pad_id>`` and wait until ready.
 
     Ports left to this function are picked free just before the start; another process can take
-    one in between (common when test suites run side by side), so a start that fails with
-    "Address already in use" is retried on fresh ports, up to ``PORT_RETRIES`` times."""
+    one in between (common when test suites run side by side), so a start that fails on a port in
+    use (the HTTP server's "Address already in use", or the one-line Zenoh error of
+    :func:`protocol.zenoh_config.open_error`) is retried on fresh ports, up to ``PORT_RETRIES`` times."""
     for attempt in range(PORT_RETRIES + 1):
         try:
             return _start_sim_pad_once(tmp_path, pad_id, site, time_scale, extra_args, name=name,
@@ -150,7 +152,8 @@ def start_sim_pad(tmp_path: Path | str, pad_id: str = "pad-01", site: tuple[floa
                                        ambient_c=ambient_c, start_timeout_s=start_timeout_s, env=env)
         except SimPadError as exc:
             ours = zenoh_port is None or http_port is None
-            if not (ours and "Address already in use" in str(exc) and attempt < PORT_RETRIES):
+            in_use = "Address already in use" in str(exc) or ZENOH_PORT_IN_USE in str(exc)
+            if not (ours and in_use and attempt < PORT_RETRIES):
                 raise
     raise AssertionError("unreachable")
 

@@ -534,7 +534,7 @@ def test_a_vehicle_certificate_the_fleet_ca_did_not_sign_opens_no_session(acl_ro
     f.write_text(absolute_paths((EXAMPLES / "vehicle-01.json5").read_text(), acl_router.d, {
         "vehicle-01-key.pem": str(rogue / "vehicle-01-key.pem"), "vehicle-01-cert.pem": str(rogue / "vehicle-01-cert.pem")}))
     t0 = time.monotonic()
-    with pytest.raises(PadLinkError, match=r"cannot open zenoh session .*vehicle-01\.json5") as refused:
+    with pytest.raises(PadLinkError, match=r"cannot open the zenoh session .*vehicle-01\.json5") as refused:
         _onboard_zenoh("--zenoh-config", str(f), "--zenoh-connect", acl_router.endpoint)
     record("zenoh mTLS: vehicle with a certificate from another CA opens a session", 1, 0)
     print(f"\nrogue vehicle refused in {time.monotonic() - t0:.1f} s: {refused.value}")
