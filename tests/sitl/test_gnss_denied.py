@@ -21,7 +21,7 @@ TOUCHDOWN_TOL_M = 0.10  # the issue's bound for a GNSS-denied landing
 EXCURSION_TOL_M = 0.5   # largest distance from the pad centre (truth) after the GNSS fault
 TAKEOFF_M = 14.0
 FAULT_AT_M = 13.0
-SPEED = 2.0
+SPEED = 1.0  # 2x: under load the first fixes after lift-off were refused (the frame paired with a stale height), and a takeoff with no fix in 10 s is a failsafe (5 of 5 in one fresh-clone run)
 
 
 def gnss_flight(flight, *, mode: str, gnss: str, external_nav: bool = True) -> dict:
