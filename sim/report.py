@@ -509,6 +509,17 @@ def _arrays(truth: Sequence[dict]) -> dict[str, np.ndarray]:
     return {k: np.array([r[k] for r in truth], dtype=float) for k in ("t_s", "x_m", "y_m", "z_m")}
 
 
+def _phase_time_axes(fig, ax, spans, log) -> None:
+    """Stacked axes over the flight's simulated time (shared x): the time axis, every panel shaded
+    with the guidance phases (labelled once), the phase legend above, the layout left room for it."""
+    ax[-1].set_xlabel("simulated time [s]")
+    ax[-1].set_xlim(*flight_window(log.truth))
+    for k, axis in enumerate(ax):
+        shade_phases(axis, spans, label=k == 0)
+    phase_legend(fig, spans)
+    fig.tight_layout(rect=LEGEND_RECT)
+
+
 def plot_flight(log: FlightLog, out: Path, spans: Sequence[tuple[float, float, str]]) -> Figure | None:
     if not log.truth:
         return None
@@ -531,12 +542,7 @@ def plot_flight(log: FlightLog, out: Path, spans: Sequence[tuple[float, float, s
         ax[1].plot(td["t_s"], 100 * td["error_m"], "rx", ms=9, label=f"touchdown {num(100 * td['error_m'], 1)} cm")
         ax[1].legend(loc="upper right", fontsize=8)
     ax[1].set_ylabel("horizontal error [cm]")
-    ax[1].set_xlabel("simulated time [s]")
-    ax[1].set_xlim(*flight_window(log.truth))
-    for k, axis in enumerate(ax):
-        shade_phases(axis, spans, label=k == 0)
-    phase_legend(fig, spans)
-    fig.tight_layout(rect=LEGEND_RECT)
+    _phase_time_axes(fig, ax, spans, log)
     return save(fig, out / "flight.png", "flight: height and horizontal error",
                 "Truth from the simulator (10 Hz): the height above the pad and the horizontal distance from "
                 "the landing point; the EKF's height from its first fix on. Shaded: the phases the onboard "
@@ -639,12 +645,7 @@ def plot_estimate_error(log: FlightLog, out: Path, spans: Sequence[tuple[float, 
         lim = max(float(np.percentile(np.abs(err_cm[sel]), 99)), float(np.percentile(100 * sig[sel, k], 95)), 1.0) * 1.5
         ax[k].set_ylim(-lim, lim)
     ax[0].legend(loc="lower left", fontsize=8)
-    ax[-1].set_xlabel("simulated time [s]")
-    ax[-1].set_xlim(*flight_window(log.truth))
-    for k, axis in enumerate(ax):
-        shade_phases(axis, spans, label=k == 0)
-    phase_legend(fig, spans)
-    fig.tight_layout(rect=LEGEND_RECT)
+    _phase_time_axes(fig, ax, spans, log)
     return save(fig, out / "estimate_error.png", "EKF estimate minus truth",
                 "The onboard EKF's position (5 Hz ekf events, from its first fix) minus the simulator's truth, "
                 "per axis of the pad frame, with the EKF's own 1-sigma band: an honest filter keeps the error "
