@@ -311,6 +311,11 @@ def select(autopilot: Autopilot, profiles: Iterable[Profile], *, radar_mavlink: 
     return [r for r in RULES if r.autopilot is autopilot and r.profiles & ps and (radar_mavlink or not r.radar_mavlink)]
 
 
+def set_to_values(autopilot: Autopilot, profile: Profile) -> dict[str, float]:
+    """The "set to" column of one table (a profile's parameters as the README sets them)."""
+    return {r.name: r.set_to for r in select(autopilot, {profile}, radar_mavlink=False) if r.set_to is not None}
+
+
 def markdown(autopilot: Autopilot, profile: Profile) -> str:
     """The README's table for one autopilot and one profile (generated, checked by a test)."""
     lines = ["| parameter | set to | needed | why |", "|---|---|---|---|"]

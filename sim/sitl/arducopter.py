@@ -37,11 +37,10 @@ COMPANION_PARAMS: dict[str, float] = {
 def gnss_denied_params() -> dict[str, float]:
     """ArduCopter set up for tland's external navigation (``--vision-position``): the "set to"
     column of onboard/README.md's GNSS-denied table (:mod:`onboard.autopilot_setup`), one source."""
-    from onboard.autopilot_setup import Profile, select
+    from onboard.autopilot_setup import Profile, set_to_values
     from onboard.link.modes import Autopilot
 
-    return {r.name: r.set_to for r in select(Autopilot.ARDUPILOT, {Profile.GNSS_DENIED}, radar_mavlink=False)
-            if r.set_to is not None}
+    return set_to_values(Autopilot.ARDUPILOT, Profile.GNSS_DENIED)
 
 
 def write_params(path: Path, params: dict[str, float]) -> Path:

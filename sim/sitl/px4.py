@@ -103,11 +103,10 @@ _unpacked: Path | None = None
 def gnss_denied_params() -> dict[str, float]:
     """PX4 set up for tland's external navigation (``--vision-position``): the "set to" column of
     onboard/README.md's PX4 GNSS-denied table (:mod:`onboard.autopilot_setup`), one source."""
-    from onboard.autopilot_setup import Profile, select
+    from onboard.autopilot_setup import Profile, set_to_values
     from onboard.link.modes import Autopilot
 
-    return {r.name: r.set_to for r in select(Autopilot.PX4, {Profile.GNSS_DENIED}, radar_mavlink=False)
-            if r.set_to is not None}
+    return set_to_values(Autopilot.PX4, Profile.GNSS_DENIED)
 
 
 class Px4Error(RuntimeError):
