@@ -109,7 +109,7 @@ check-layout:
 	@$(PYTHON) -m tland.layout
 
 pytest: venv firmware
-	@$(PY) -m pytest -q
+	@$(PY) -m pytest -q --durations=40
 
 test: check-layout setup protocol-check firmware-test firmware-fuzz firmware-cross pytest
 

@@ -582,11 +582,14 @@ class PadService:
             return self.plant.sim_time_s
         return self.clock.monotonic_s()
 
-    def _thermal_rate(self) -> float:
-        """Thermal-clock seconds per real second (padfw-sim's time scale; 1 on hardware)."""
-        if self.sim and self.plant is not None and self.plant.time_scale > 0:
+    def _thermal_rate(self) -> float | None:
+        """Thermal-clock seconds per real second (padfw-sim's time scale; 1 on hardware); None
+        under padfw-sim until its plant state (and so its time scale) has been read."""
+        if not self.sim:
+            return 1.0
+        if self.plant is not None and self.plant.time_scale > 0:
             return self.plant.time_scale
-        return 1.0
+        return None
 
     def _evaluate(self, *, fresh: bool) -> None:
         """Build a status; on a fresh poll also advance the readiness memory."""
@@ -685,6 +688,7 @@ class PadService:
             self._seq += 1
             seq = self._seq
         ready = r.state is PadState.READY
+        rate = self._thermal_rate()  # an ETA in unknown units is not published
         return PadStatus(
             pad_id=self.pad_id, seq=seq, stamp_s=self.clock.wall_s(), state=r.state, ready=ready, markers=markers,
             total_power_w=max(0.0, fw_power) if fw_power is not None and age is not None else 0.0,
@@ -693,7 +697,8 @@ class PadService:
             (min(plan.power_limit_w, 10.0) if plan is not None else self.config.budget.total_w),
             supply_power_w=supply, background_temp_c=bg, reasons=[] if ready else reasons,
             # Readiness runs on the plant's clock; consumers wait in real seconds.
-            time_to_ready_s=None if r.time_to_ready_s is None else max(0.0, r.time_to_ready_s) / self._thermal_rate(), faults=[] if ready else sorted(set(fw.faults)) if fw else [],
+            time_to_ready_s=None if r.time_to_ready_s is None or rate is None else max(0.0, r.time_to_ready_s) / rate,
+            faults=[] if ready else sorted(set(fw.faults)) if fw else [],
             session=session.summary() if session else None,
             firmware_version=self.fw_info.version if self.fw_info else None,
         )

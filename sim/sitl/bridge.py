@@ -167,11 +167,27 @@ class SitlBridge:
             time.sleep(0.02)
 
     # ------------------------------------------------------------------ commands
-    def set_param(self, name: str, value: float, timeout_s: float = 5.0, *, tol: float = 1e-3) -> None:
-        self._conn.mav.param_set_send(1, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32)
-        self.wait(lambda: name in self.params and abs(self.params[name] - value) <= max(tol, 1e-6 * abs(value)),
-                  timeout_s,
-                  f"PARAM_VALUE {name} = {value:g}")
+    def send_until(self, send, cond, timeout_s: float, what: str, *, resend_s: float = 1.0) -> None:
+        """``send()`` then wait for ``cond()``, sending again every ``resend_s`` until
+        ``timeout_s``: on a loaded machine a PARAM_SET or its PARAM_VALUE can be lost, and
+        PARAM_SET is idempotent."""
+        t_end = time.monotonic() + timeout_s
+        while True:
+            send()
+            try:
+                self.wait(cond, min(resend_s, max(0.0, t_end - time.monotonic())), what)
+                return
+            except BridgeError:
+                if time.monotonic() >= t_end:
+                    raise BridgeError(f"waited {timeout_s:g} s (sent every {resend_s:g} s) for {what}; last: "
+                                      f"mode {self.mode}, {'armed' if self.armed else 'disarmed'}, statustexts "
+                                      f"{[s for _, _, s in self.statustexts[-5:]]}") from None
+
+    def set_param(self, name: str, value: float, timeout_s: float = 20.0, *, tol: float = 1e-3) -> None:
+        self.send_until(
+            lambda: self._conn.mav.param_set_send(1, 1, name.encode(), float(value), mavlink.MAV_PARAM_TYPE_REAL32),
+            lambda: name in self.params and abs(self.params[name] - value) <= max(tol, 1e-6 * abs(value)),
+            timeout_s, f"PARAM_VALUE {name} = {value:g}")
 
     def wait_armable(self, timeout_s: float) -> None:
         """The pre-arm checks passed (SYS_STATUS) and the EKF has a horizontal position (what

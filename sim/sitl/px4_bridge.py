@@ -151,16 +151,21 @@ class Px4Bridge(SitlBridge):
                 continue
 
     # ------------------------------------------------------------------ commands
-    def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> None:
-        if name not in self._param_types:
+    def set_param(self, name: str, value: float, timeout_s: float = 20.0) -> None:
+        def request():
             with self._tx_lock:
                 self._conn.mav.param_request_read_send(1, 1, name.encode(), -1)
-            self.wait(lambda: name in self._param_types, timeout_s, f"PARAM_VALUE {name} (does PX4 have it?)")
-        ptype = self._param_types[name]
-        with self._tx_lock:
-            self._conn.mav.param_set_send(1, 1, name.encode(), encode_param(value, ptype), ptype)
-        self.wait(lambda: abs(self.params.get(name, math.nan) - value) < 1e-3, timeout_s,
-                  f"PARAM_VALUE {name} = {value:g}")
+
+        def send():
+            ptype = self._param_types[name]
+            with self._tx_lock:
+                self._conn.mav.param_set_send(1, 1, name.encode(), encode_param(value, ptype), ptype)
+
+        if name not in self._param_types:
+            self.send_until(request, lambda: name in self._param_types, timeout_s,
+                            f"PARAM_VALUE {name} (does PX4 have it?)")
+        self.send_until(send, lambda: abs(self.params.get(name, math.nan) - value) < 1e-3, timeout_s,
+                        f"PARAM_VALUE {name} = {value:g}")
 
     def command(self, command: int, *params: float) -> None:
         """A COMMAND_LONG to PX4 on this link (its ACK is not awaited: watch the state it changes)."""

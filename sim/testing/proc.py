@@ -55,10 +55,17 @@ class Proc:
                     return ev
         return None
 
-    def wait_event(self, pred, timeout_s: float) -> dict:
+    def mark(self) -> int:
+        """How many events have been seen: pass it as ``since`` to wait for a later one."""
+        with self._cv:
+            return len(self.events)
+
+    def wait_event(self, pred, timeout_s: float, *, since: int = 0) -> dict:
+        """The first event from the ``since``-th on that satisfies ``pred``, waiting up to
+        ``timeout_s``; raises AssertionError with the last events when none came."""
         t_end = time.monotonic() + timeout_s
         with self._cv:
-            seen = 0
+            seen = since
             while True:
                 for ev in self.events[seen:]:
                     if pred(ev):

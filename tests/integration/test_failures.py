@@ -83,12 +83,13 @@ def test_pad_not_ready_mid_approach_stops_the_descent(fresh_world):
     fc = w.sim_fc("px4")
     ob = w.onboard(fc, "--takeoff-height", "8", "--hover-s", "1")
     ob.wait_event(lambda e: e["event"] == "phase" and e["to"] == "approach", 120)
+    off = ob.mark()  # a hold before this (a target lost for a second on a loaded machine) is not the one
     r = httpx.post(f"{pad.http_url}/api/control/heating", json={"on": False},
                    headers={"Authorization": f"Bearer {pad.operator_token}"}, timeout=5)
     assert r.status_code == 200, r.text
-    closed = ob.wait_event(lambda e: e["event"] == "gate" and not e["ok"], 10)
+    closed = ob.wait_event(lambda e: e["event"] == "gate" and not e["ok"], 10, since=off)
     assert "pad" in closed["reason"] or "session" in closed["reason"]
-    hold = ob.wait_event(lambda e: e["event"] == "phase" and e["to"] == "hold", 5)
+    hold = ob.wait_event(lambda e: e["event"] == "phase" and e["to"] == "hold", 5, since=off)
     assert "not ready" in hold["reason"] or "session" in hold["reason"]
     n0 = len(fc.truth())
     time.sleep(3.0)  # 6 simulated seconds
@@ -103,11 +104,12 @@ def test_pad_not_ready_during_the_autopilots_precision_landing_puts_it_in_hold(f
     ob = w.onboard(fc, "--mode", "autopilot", "--takeoff-height", "8", "--hover-s", "1")
     ob.wait_event(lambda e: e["event"] == "command" and e["command"] == "mode LAND" and e["result"] == "accepted", 120)
     time.sleep(1.0)  # descending under the autopilot's precision landing
+    off, fc_off = ob.mark(), fc.mark()
     r = httpx.post(f"{pad.http_url}/api/control/heating", json={"on": False},
                    headers={"Authorization": f"Bearer {pad.operator_token}"}, timeout=5)
     assert r.status_code == 200, r.text
-    ob.wait_event(lambda e: e["event"] == "hold", 10)
-    brake = fc.wait_event(lambda e: e["event"] == "mode" and e["mode"] == "BRAKE", 10)
+    ob.wait_event(lambda e: e["event"] == "hold", 10, since=off)
+    brake = fc.wait_event(lambda e: e["event"] == "mode" and e["mode"] == "BRAKE", 10, since=fc_off)
     n0 = len(fc.truth())
     time.sleep(2.0)  # 4 simulated seconds in BRAKE
     heights = [-row["z_m"] for row in fc.truth()[n0:]]
