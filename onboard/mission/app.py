@@ -61,6 +61,7 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self._pending_fix_t: list[float] = []
         self._radar_h: float | None = None
         self._radar_t = -math.inf
+        self._height_hist: deque = deque(maxlen=100)  # (t, height) for frames paired late (_height_at)
         self._phase_name = "idle"
         self._last_status_wall = 0.0
         self._last_out = None

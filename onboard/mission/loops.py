@@ -68,8 +68,9 @@ class RealtimeLoops:
     def _on_attitude(self, a) -> None:
         self._att_hist.append((a.t_s, a.roll_rad, a.pitch_rad, a.yaw_rad))
 
-    def _height(self) -> float | None:
-        """The radar's tilt-corrected height, None when it is not fresh (older than 0.5 s)."""
+    def _height_sample(self) -> tuple[float, float] | None:
+        """(time, the radar's tilt-corrected height) of the newest sample, None when it is not
+        fresh (older than 0.5 s)."""
         now = self.clock()
         if self.radar is None:
             tel = self.link.telemetry()
@@ -77,10 +78,36 @@ class RealtimeLoops:
             if d is None or not d.valid or now - d.t_s > RADAR_MAX_AGE_S:
                 return None
             tilt = math.cos(att.roll_rad) * math.cos(att.pitch_rad) if att is not None else 1.0
-            return d.distance_m * tilt
-        if now - self._radar_t > RADAR_MAX_AGE_S:
+            return d.t_s, d.distance_m * tilt
+        if now - self._radar_t > RADAR_MAX_AGE_S or self._radar_h is None:
             return None
-        return self._radar_h
+        return self._radar_t, self._radar_h
+
+    def _height(self) -> float | None:
+        """The radar's tilt-corrected height, None when it is not fresh (older than 0.5 s)."""
+        s = self._height_sample()
+        return None if s is None else s[1]
+
+    def _height_at(self, t: float) -> float | None:
+        """The height at time ``t`` (a frame's exposure), interpolated between the samples around
+        it; the newest sample for a ``t`` after it. None when the radar is not fresh. A frame
+        processed late is paired with the height it was taken at, not the one when it is read: on
+        a loaded machine at a 2x speed-up, frames taken just after lift-off had been paired with a
+        height 4x theirs and refused ("ArUco marker is 43 cm, not 10 cm")."""
+        newest = self._height_sample()
+        if newest is None:
+            return None
+        hist = self._height_hist
+        if not hist or newest[0] > hist[-1][0]:
+            hist.append(newest)
+        snap = tuple(hist)  # one C-level copy: the control thread appends concurrently
+        if t >= snap[-1][0]:
+            return snap[-1][1]
+        if t <= snap[0][0]:
+            return snap[0][1]
+        i = next(k for k in range(len(snap) - 1, 0, -1) if snap[k - 1][0] <= t)
+        (t0, h0), (t1, h1) = snap[i - 1], snap[i]
+        return h0 + (h1 - h0) * (t - t0) / (t1 - t0) if t1 > t0 else h1
 
     # ------------------------------------------------------------------ camera thread
     def _camera_loop(self) -> None:
@@ -96,7 +123,7 @@ class RealtimeLoops:
             self.frames += 1
             self._last_frame_t = self.clock()
             att = attitude_at(self._att_hist, frame.t_capture_s)
-            h = self._height()
+            h = self._height_at(frame.t_capture_s)
             if att is None or h is None:
                 self._count_reason("no attitude or height yet")
                 continue
@@ -227,6 +254,7 @@ class RealtimeLoops:
                 for r in self.radar.poll():
                     if r.valid:
                         self._radar_h, self._radar_t = r.height_m, r.t_s
+                        self._height_hist.append((r.t_s, r.height_m))
                         self.ekf.update_radar(r.t_s, r.height_m)
             except LinkError as exc:
                 self.emit("radar_error", message=str(exc))
@@ -236,6 +264,8 @@ class RealtimeLoops:
                 h = self._height()
                 if h is not None:
                     self._radar_h, self._radar_t = h, d.t_s
+                    if not self._height_hist or d.t_s > self._height_hist[-1][0]:
+                        self._height_hist.append((d.t_s, h))
                     self.ekf.update_radar(d.t_s, h)
         new_fix = None
         while self._meas_q:
