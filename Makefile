@@ -20,7 +20,7 @@ FW_CROSS := build/fw-cross
 # independent Modbus master), Chromium for the browser tests, openssl for the TLS test certificates;
 # for the real-autopilot flights (../shared/sitl): unshare and ip for their private network
 # namespaces, xz to unpack PX4 SIH, bc for its start-up script's speed factor.
-DEB_PACKAGES := clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm mbpoll chromium openssl \
+DEB_PACKAGES := clang libclang-rt-14-dev gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm mbpoll chromium openssl postgresql \
                 util-linux iproute2 xz-utils bc
 FUZZ_SECONDS ?= 60
 

@@ -34,7 +34,7 @@ DEFAULT_DB = clikit.default_out("registry", "registry.db")
 _DESCRIPTION = """\
 The fleet landing-site registry. It discovers pads over Zenoh by their liveliness tokens
 (tland/pad/*/alive), fetches each pad's info, follows its status, keeps records and a status
-history in SQLite (WAL), and answers "which pads are ready near me":
+history in SQLite (WAL; the default) or PostgreSQL (--dsn; replicas may share one), and answers "which pads are ready near me":
 
   over Zenoh:  tland/registry/pads?near=LAT,LON;radius_m=R;ready=true;limit=N
                tland/registry/pad/{pad_id}?since=UNIX_S;limit=N
@@ -110,7 +110,8 @@ def serve_main(argv: list[str]) -> int:
     store = p.add_mutually_exclusive_group()
     store.add_argument("--db", type=Path, metavar="PATH",
                        help=f"SQLite database file, printed at start (default: {DEFAULT_DB} under the current directory)")
-    store.add_argument("--dsn", help="store URL: sqlite:///ABS/PATH (postgresql:// is reserved for a later backend)")
+    store.add_argument("--dsn", help="store URL instead of --db: sqlite:///ABS/PATH, or postgresql://USER[:PASSWORD]@HOST[:PORT]/DB "
+                            "(libpq syntax; several registries may share one PostgreSQL database, see registry/README.md)")
     p.add_argument("--http", default=DEFAULT_HTTP, metavar="HOST:PORT",
                    help=f"HTTP API and fleet page (default {DEFAULT_HTTP}; port 0 = pick a free one and print it)")
     p.add_argument("--no-http", action="store_true", help="Zenoh only, no HTTP server")
@@ -120,7 +121,7 @@ def serve_main(argv: list[str]) -> int:
     p.add_argument("--history-interval-s", type=clikit.positive_float, default=None, metavar="S",
                    help="write a history sample at least this often per online pad, seconds (default 10 s)")
     p.add_argument("--history-keep-days", type=clikit.positive_float, default=None, metavar="DAYS",
-                   help="delete status history older than this many days (default 30 days)")
+                   help="delete status history older than this many days, in batches every ten minutes (default 30 days)")
     p.add_argument("--dashboard-url", metavar="TEMPLATE",
                    help="link for pads whose info has no dashboard_url, e.g. http://{pad_id}.pads.lan:8080/")
     p.add_argument("--web-dir", type=Path, default=None, help="fleet page directory (default: web/fleet in the repo)")

@@ -36,9 +36,12 @@ and queue store writes. One writer thread applies those writes in batches (one t
 burst), two sweep threads fetch pad info (a blocking ``get`` must not run on a Zenoh callback
 thread), and a maintenance tick starts retry sweeps and writes periodic history.
 
-History: a sample is written when a pad's state, ready flag or online flag changes, and at
-least every ``history_interval_s`` while nothing changes; samples older than
-``history_keep_s`` (default 30 days) are deleted every ten minutes.
+History: a sample is written when a pad's state, ready flag or online flag changes, and for
+the first status in each ``history_interval_s`` slot of the pad's own clock while nothing
+changes (an online pad that publishes nothing: every ``SILENT_SAMPLE_INTERVALS`` intervals).
+Each sample carries the (epoch, seq) of its status, so replicas sharing one database write it
+once. Samples older than ``history_keep_s`` (default 30 days) are deleted every ten minutes
+in batches (``RecordStore.prune_history``).
 
 Clocks: ``wall`` (Unix seconds) stamps first/last seen and history, since those cross process
 boundaries; ``monotonic`` measures status age for readiness.
@@ -76,7 +79,7 @@ from protocol.messages import (
 )
 from registry.errors import RegistryConfigError, RegistryLinkError
 from registry.select import DEFAULT_MAX_STATUS_AGE_S, Candidate, is_ready, select_pads
-from registry.store import DEFAULT_HISTORY_LIMIT, RecordStore
+from registry.store import DEFAULT_HISTORY_LIMIT, RecordStore, StatusVersion
 from registry.zenoh_config import ZenohSettings, open_session
 
 log = logging.getLogger("tland.registry")
@@ -87,6 +90,7 @@ DEFAULT_INFO_RETRY_S = 1.0
 DEFAULT_TICK_S = 0.25
 DEFAULT_HISTORY_KEEP_S = 30 * 86400.0
 PRUNE_EVERY_S = 600.0
+SILENT_SAMPLE_INTERVALS = 2
 MAX_BACKOFF_S = 60.0
 NEW_SWEEP_TIMEOUT_S = 0.5
 """An id that never answers with verified info is asked at most this rarely."""
@@ -135,6 +139,9 @@ class _Entry:
     status_ver: Verified[PadStatus] | None = None
     last_sample: tuple[PadState, bool, bool] | None = None
     last_sample_mono: float = float("-inf")
+    last_sample_bucket: int | None = None
+    """history_interval_s slot of the pad's own clock its last sampled status fell in."""
+    last_sample_version: StatusVersion | None = None
     record: RegistryPadRecord | None = None  # cached view, rebuilt on change
 
     def rebuild(self) -> None:
@@ -161,11 +168,16 @@ class RegistryStats:
     queries: int = 0
     bad_queries: int = 0
     write_queue: int = 0
+    history_pruned: int = 0
     sweeps: int = 0
     unknown_ids: int = 0
     """Ids with a token but no verified info yet (bogus tokens land here and back off)."""
     refused: dict[str, int] = field(default_factory=dict)
     """Unverifiable info/status per cause (protocol.trust)."""
+
+
+def _version(v: Verified[PadStatus] | None) -> StatusVersion | None:
+    return None if v is None else (v.epoch, v.seq)
 
 
 def error_reply(exc: MessageValidationError | InvalidIdError | str, error: str = "bad registry query") -> ErrorReply:
@@ -372,7 +384,7 @@ class Registry:
             if known:
                 self._write(lambda st: st.set_online(pad_id, False, now))
                 if sample_ is not None:
-                    self._write(lambda st: st.append_history(pad_id, sample_))
+                    self._write(lambda st: st.append_history(pad_id, *sample_))
 
     def _sweep(self, slot: str) -> None:
         """Start a sweep in ``slot`` ("new" or "retry") unless one is running there; a "new"
@@ -483,7 +495,7 @@ class Registry:
                 e.first_seen_s = now
             e.last_seen_s = max(e.last_seen_s, now)
             e.rebuild()
-            online, status, rx = e.online, e.status, e.last_seen_s
+            online, status, rx, version = e.online, e.status, e.last_seen_s, _version(e.status_ver)
             # statuses that came before the info were kept but not sampled: the history starts now
             sample_ = self._history_sample(e, now, force=True) if status is not None else None
         log.info("pad %s: info %r at %.6f,%.6f", pad_id, info.name, info.site.lat_deg, info.site.lon_deg)
@@ -492,9 +504,9 @@ class Registry:
             st.upsert_info(info, now)
             st.set_online(pad_id, online, now)
             if status is not None:
-                st.update_status(pad_id, status, rx)
+                st.update_status(pad_id, status, rx, version)
             if sample_ is not None:
-                st.append_history(pad_id, sample_)
+                st.append_history(pad_id, *sample_)
 
         self._write(op)
 
@@ -530,23 +542,32 @@ class Registry:
                 # Status from a pad whose info we lack: the ticker sweeps for its geometry.
                 e.info_wanted = True
         if known:
-            self._write(lambda st: st.update_status(pad_id, status, now))
+            self._write(lambda st: st.update_status(pad_id, status, now, (v.epoch, v.seq)))
             if sample_ is not None:
-                self._write(lambda st: st.append_history(pad_id, sample_))
+                self._write(lambda st: st.append_history(pad_id, *sample_))
 
-    def _history_sample(self, e: _Entry, now: float, force: bool = False) -> StatusSample | None:
-        """Called under the lock: the sample to append now, if any."""
+    def _history_sample(self, e: _Entry, now: float, force: bool = False) -> tuple[StatusSample, StatusVersion | None] | None:
+        """Called under the lock: the sample to append now, if any, with the (epoch, seq) of
+        the status it was made from.
+
+        Unforced, a status is sampled when (state, ready, online) changed or when it is the
+        first in a new ``history_interval_s`` slot of the *pad's* clock. Replicas that receive
+        the same statuses so pick the same ones, and the store keeps one row per (pad, epoch,
+        seq, online) however many replicas wrote it."""
         if e.status is None:
             return None
         state = e.status.state
         ready = e.status.ready and e.online
         key = (state, ready, e.online)
-        mono = self._mono()
-        if not force and key == e.last_sample and mono - e.last_sample_mono < self.config.history_interval_s:
+        bucket = int(e.status.stamp_s // self.config.history_interval_s)
+        if not force and key == e.last_sample and bucket == e.last_sample_bucket:
             return None
+        version = _version(e.status_ver)
         e.last_sample = key
-        e.last_sample_mono = mono
-        return StatusSample(stamp_s=now, state=state, ready=ready, online=e.online)
+        e.last_sample_mono = self._mono()
+        e.last_sample_bucket = bucket
+        e.last_sample_version = version
+        return StatusSample(stamp_s=now, state=state, ready=ready, online=e.online), version
 
     def _ticker(self) -> None:
         next_prune = self._mono()
@@ -555,22 +576,39 @@ class Registry:
             now = self._wall()
             if mono >= next_prune:
                 next_prune = mono + PRUNE_EVERY_S
-                cutoff = now - self.config.history_keep_s
-                self._write(lambda st, c=cutoff: log.info("pruned %d history samples", st.prune_history(c)))
+                self._prune(now - self.config.history_keep_s)
             retry = False
-            periodic: list[tuple[str, StatusSample]] = []
+            periodic: list[tuple[str, StatusSample, StatusVersion | None]] = []
             with self._lock:
                 for e in self._entries.values():
                     if e.info_wanted and mono >= e.info_next_try_mono:
                         retry = True
-                    if e.online and e.info is not None and mono - e.last_sample_mono >= self.config.history_interval_s:
+                    # a pad that is online but publishes nothing still gets a sample every
+                    # SILENT_SAMPLE_INTERVALS intervals (the statuses' own slots come first)
+                    if e.online and e.info is not None and \
+                            mono - e.last_sample_mono >= SILENT_SAMPLE_INTERVALS * self.config.history_interval_s:
+                        previous = e.last_sample_version
                         s = self._history_sample(e, now, force=True)
                         if s is not None:
-                            periodic.append((e.pad_id, s))
+                            # the same status sampled again: a row of this replica's own
+                            periodic.append((e.pad_id, s[0], None if s[1] == previous else s[1]))
             if retry:
                 self._sweep("retry")
-            for pad_id, s in periodic:
-                self._write(lambda st, p=pad_id, s=s: st.append_history(p, s))
+            for pad_id, s, ver in periodic:
+                self._write(lambda st, p=pad_id, s=s, ver=ver: st.append_history(p, s, ver))
+
+    def _prune(self, cutoff_s: float) -> None:
+        """Retention, from the ticker: the store deletes in batches of short transactions, in
+        between the writer's (so the writer never waits for one long delete)."""
+        try:
+            n = self.store.prune_history(cutoff_s)
+        except Exception:
+            log.exception("pruning history before %.0f failed", cutoff_s)
+            return
+        with self._lock:
+            self.stats.history_pruned += n
+        if n:
+            log.info("pruned %d history samples", n)
 
     # -- answers -----------------------------------------------------------------------------
 

@@ -1,8 +1,11 @@
 """Fixtures of the registry tests: Zenoh on loopback only (multicast scouting off, explicit
-tcp/127.0.0.1 endpoints on free ports), real processes through sim.testing.registry."""
+tcp/127.0.0.1 endpoints on free ports), real processes through sim.testing.registry, and one
+throw-away PostgreSQL server for the session (sim.testing.postgres) with a fresh database per
+test that asks for one."""
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Callable, Iterator
 
@@ -10,9 +13,10 @@ import pytest
 
 from registry.service import Registry, RegistryConfig
 from registry.simpad import SimPadFleet, fleet_infos
-from registry.store import SqliteStore
+from registry.store import RecordStore, SqliteStore, open_store
 from registry.zenoh_config import ZenohSettings, open_session
 from sim.testing.fleet import fleet_at
+from sim.testing.postgres import PostgresServer, start_postgres
 from sim.testing.registry import free_endpoint
 
 HOME = (48.0803, 11.6380)
@@ -86,3 +90,42 @@ def client_factory():
     yield make
     for s in reversed(made):
         s.close()
+
+
+_db_numbers = itertools.count()
+
+
+@pytest.fixture(scope="session")
+def postgres() -> Iterator[PostgresServer]:
+    """The session's PostgreSQL server (Debian's binaries; make test installs them when root)."""
+    with start_postgres() as pg:
+        yield pg
+
+
+@pytest.fixture
+def pg_dsn(postgres) -> str:
+    """A fresh, empty database on the session's server."""
+    return postgres.create_database(f"t{next(_db_numbers)}")
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def backend(request, tmp_path) -> str:
+    """The DSN of an empty store, once per backend: SQLite in tmp_path, PostgreSQL a fresh database."""
+    if request.param == "sqlite":
+        return f"sqlite://{tmp_path}/r.db"
+    return request.getfixturevalue("pg_dsn")
+
+
+@pytest.fixture
+def store_factory(backend) -> Iterator[Callable[[], RecordStore]]:
+    """Opens the test's store (again: the same database); closes what it opened."""
+    made: list[RecordStore] = []
+
+    def make() -> RecordStore:
+        st = open_store(dsn=backend)
+        made.append(st)
+        return st
+
+    yield make
+    for st in made:
+        st.close()

@@ -30,7 +30,7 @@ def test_help_explains_itself(argv, words):
 @pytest.mark.parametrize("args, message", [
     (["--http", "nohost"], "HOST:PORT"),
     (["--zenoh-connect", "127.0.0.1:7447"], "is not a Zenoh endpoint"),
-    (["--dsn", "postgresql://u:pw@h/db"], "PostgreSQL backend is not implemented"),
+    (["--dsn", "postgresql://u:pw@127.0.0.1:1/db"], "postgresql://u@127.0.0.1:1/db: cannot connect: "),
     (["--max-status-age-s", "-1"], "--max-status-age-s"),
     (["--dashboard-url", "http://x/"], "{pad_id}"),
 ])
