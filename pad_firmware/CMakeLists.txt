@@ -1,6 +1,7 @@
 # Pad firmware. Targets:
 #   padfw_core   the portable core (src/ + include/), the only thing the cross build compiles
 #   padfw_plant  the host port's plant model and HAL (ports/host/)
+#   padfw-qemu.elf  (cross build) the core on QEMU's mps2-an385 with the plant model
 #   padfw-sim    the firmware on the plant model, Modbus RTU on a pseudo-terminal
 #   padfw-bench  lockstep benchmark (cold start vs bound, power cap, fault reaction)
 #   test_*       C unit tests (ctest)
@@ -46,6 +47,18 @@ if(CMAKE_CROSSCOMPILING)
     COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cross/report_size.sh ${CMAKE_SIZE} $<TARGET_FILE:padfw_size.elf>
     DEPENDS padfw_size.elf
     COMMENT "pad firmware core on Cortex-M0+ (-Os):")
+
+  # The same core library on QEMU's mps2-an385 with the plant model (ports/qemu_mps2/).
+  add_executable(padfw-qemu.elf ports/qemu_mps2/startup.c ports/qemu_mps2/qemu_port.c
+                 ports/host/plant.c ports/host/sim_regs.c)
+  target_include_directories(padfw-qemu.elf PRIVATE ports/host ports/qemu_mps2)
+  target_compile_options(padfw-qemu.elf PRIVATE ${PADFW_WARNINGS} -ffreestanding -ffunction-sections
+                         -fdata-sections)
+  target_link_libraries(padfw-qemu.elf padfw_core m)
+  set(_qemu_ld ${CMAKE_CURRENT_SOURCE_DIR}/ports/qemu_mps2/mps2_an385.ld)
+  target_link_options(padfw-qemu.elf PRIVATE -nostartfiles -T${_qemu_ld} -Wl,--gc-sections
+                      -specs=nano.specs -specs=nosys.specs -Wl,-Map=padfw-qemu.map)
+  set_target_properties(padfw-qemu.elf PROPERTIES LINK_DEPENDS ${_qemu_ld})
   return()
 endif()
 

@@ -30,7 +30,8 @@ Public API::
         heartbeat watchdog (default 3 s) stay in real time. emulate_line: delay each reply by
         its and its request's time on a real 115200 baud line (a pty has no baud rate).
 
-    main(argv) -> int              `tland firmware-sim [--time-scale N] [--ambient-c T] [--port DEV]`
+    main(argv) -> int              `tland firmware-sim [--time-scale N] [--ambient-c T] [--port DEV] [--qemu]`
+                                   (--qemu: the same firmware on an emulated Cortex-M, sim.padqemu)
 
 Errors: PadfwBuildError (CMake or compiler failed, or no cmake), PadfwSimError (the process did
 not start or printed no device path in time).
@@ -69,7 +70,7 @@ BENCH_NAME = "padfw-bench"
 # Same configuration as `make firmware`, so Python and make share one build tree.
 CMAKE_CONFIGURE_ARGS = ("-DCMAKE_BUILD_TYPE=Debug", "-DPADFW_SANITIZE=ON")
 CLANG = shutil.which("clang")  # like the Makefile: clang when present (it adds the fuzz target)
-SOURCE_GLOBS = ("CMakeLists.txt", "src/*.c", "include/*.h", "ports/host/*.c", "ports/host/*.h")
+SOURCE_GLOBS = ("CMakeLists.txt", "src/*.c", "include/*.h", "ports/host/*.c", "ports/host/*.h", "ports/qemu_mps2/*")
 DEFAULT_START_TIMEOUT_S = 15.0
 
 
@@ -104,24 +105,32 @@ def _run_build_step(cmd: list[str]) -> None:
 
 def build_padfw(*, force: bool = False, targets: Sequence[str] = (SIM_NAME, BENCH_NAME)) -> Path:
     """Build padfw-sim (and padfw-bench) if missing or stale; return the padfw-sim path."""
-    binary = BUILD_DIR / SIM_NAME
-    if not force and not _is_stale(binary) and not _is_stale(BUILD_DIR / BENCH_NAME):
-        return binary
+    compiler = [f"-DCMAKE_C_COMPILER={CLANG}"] if CLANG else []
+    build_cmake_targets(BUILD_DIR, [*CMAKE_CONFIGURE_ARGS, *compiler], targets,
+                        [BUILD_DIR / SIM_NAME, BUILD_DIR / BENCH_NAME], force=force)
+    return BUILD_DIR / SIM_NAME
+
+
+def build_cmake_targets(build_dir: Path, configure_args: Sequence[str], targets: Sequence[str],
+                        outputs: Sequence[Path], *, force: bool = False) -> None:
+    """Configure build_dir (first time) and build targets when any output is missing or older
+    than a firmware source. Serialised on a lock file in build_dir. Raises PadfwBuildError."""
+    if not force and not any(_is_stale(out) for out in outputs):
+        return
     cmake = shutil.which("cmake")
     if cmake is None:
         raise PadfwBuildError("cmake is not installed (Debian: apt-get install cmake)")
-    BUILD_DIR.mkdir(parents=True, exist_ok=True)
-    with open(BUILD_DIR / ".tland-build.lock", "w") as lock:
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with open(build_dir / ".tland-build.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # another process may be building right now
-        if not force and not _is_stale(binary) and not _is_stale(BUILD_DIR / BENCH_NAME):
-            return binary
-        if not (BUILD_DIR / "CMakeCache.txt").exists():
-            compiler = [f"-DCMAKE_C_COMPILER={CLANG}"] if CLANG else []
-            _run_build_step([cmake, "-S", str(FIRMWARE_DIR), "-B", str(BUILD_DIR), *CMAKE_CONFIGURE_ARGS, *compiler])
-        _run_build_step([cmake, "--build", str(BUILD_DIR), "-j2", "--target", *targets])
-    if not binary.exists():
-        raise PadfwBuildError(f"build finished but {binary} is missing")
-    return binary
+        if not force and not any(_is_stale(out) for out in outputs):
+            return
+        if not (build_dir / "CMakeCache.txt").exists():
+            _run_build_step([cmake, "-S", str(FIRMWARE_DIR), "-B", str(build_dir), *configure_args])
+        _run_build_step([cmake, "--build", str(build_dir), "-j2", "--target", *targets])
+    for out in outputs:
+        if not out.exists():
+            raise PadfwBuildError(f"build finished but {out} is missing")
 
 
 class PadfwSim:
@@ -197,8 +206,16 @@ class PadfwSim:
                     code = self._proc.wait()
                     raise PadfwSimError(f"padfw-sim exited with {code} before printing its device path: {self._tail()}")
                 line += chunk
-        self._port = line.split(b"\n", 1)[0].decode().strip()
+        self._port = self._port_from_line(line.split(b"\n", 1)[0].decode())
+        self._after_start()
         return self
+
+    def _port_from_line(self, line: str) -> str:
+        """The device path in the first line of stdout (padfw-sim prints just the path)."""
+        return line.strip()
+
+    def _after_start(self) -> None:
+        """Hook for subclasses: runs once the port is known."""
 
     @property
     def port(self) -> str:
@@ -291,7 +308,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "(default: a new pty)")
     parser.add_argument("--seed", type=int, default=1, help="sensor noise seed")
     parser.add_argument("--emulate-line", action="store_true", help="delay replies by their time on a 115200 baud line")
+    parser.add_argument("--qemu", action="store_true", help="run the core cross-compiled for Cortex-M0+ on QEMU's "
+                        "mps2-an385 (pad_firmware/ports/qemu_mps2/) instead of the host build")
     args = parser.parse_args(list(argv) if argv is not None else None)
+    if args.qemu:
+        if args.port or args.emulate_line:
+            parser.error("--port and --emulate-line are padfw-sim options, not --qemu ones")
+        from sim.padqemu import qemu_main
+
+        return qemu_main(args.time_scale, args.ambient_c, args.seed)
     try:
         sim = PadfwSim(time_scale=args.time_scale, ambient_c=args.ambient_c, seed=args.seed, port=args.port,
                        emulate_line=args.emulate_line)

@@ -236,6 +236,28 @@
 #define REGMAP_IN_SIM_TIME_SCALE_ACTIVE 0x1004u
 #define REGMAP_IN_SIM_TIME_SCALE_ACTIVE_RAW_MIN 1u
 #define REGMAP_IN_SIM_TIME_SCALE_ACTIVE_RAW_MAX 10000u
+/* sim_stack_size_b: u16, scale 1 B, range [0, 65535], SIM ONLY. SIMULATION ONLY (QEMU port):
+ * size of the firmware's stack, what the 4 KiB RAM leaves after .data and .bss; 0 on padfw-sim
+ * (the host stack is not measured) */
+#define REGMAP_IN_SIM_STACK_SIZE_B 0x1005u
+#define REGMAP_IN_SIM_STACK_SIZE_B_RAW_MIN 0u
+#define REGMAP_IN_SIM_STACK_SIZE_B_RAW_MAX 65535u
+/* sim_stack_peak_b: u16, scale 1 B, range [0, 65535], SIM ONLY. SIMULATION ONLY (QEMU port):
+ * stack high-water mark since boot (the stack is painted at reset and scanned); 0 on padfw-sim */
+#define REGMAP_IN_SIM_STACK_PEAK_B 0x1006u
+#define REGMAP_IN_SIM_STACK_PEAK_B_RAW_MIN 0u
+#define REGMAP_IN_SIM_STACK_PEAK_B_RAW_MAX 65535u
+/* sim_tick_ns: u32, scale 1 ns, range [0, 4294967295], SIM ONLY. SIMULATION ONLY (QEMU port):
+ * emulated duration of the last control tick, from the 25 MHz CMSDK timer (40 ns steps; under
+ * QEMU -icount shift=0 one instruction per ns); 0 on padfw-sim */
+#define REGMAP_IN_SIM_TICK_NS 0x1007u
+#define REGMAP_IN_SIM_TICK_NS_RAW_MIN 0u
+#define REGMAP_IN_SIM_TICK_NS_RAW_MAX 4294967295u
+/* sim_tick_max_ns: u32, scale 1 ns, range [0, 4294967295], SIM ONLY. SIMULATION ONLY (QEMU
+ * port): longest control tick since boot, as sim_tick_ns; 0 on padfw-sim */
+#define REGMAP_IN_SIM_TICK_MAX_NS 0x1009u
+#define REGMAP_IN_SIM_TICK_MAX_NS_RAW_MIN 0u
+#define REGMAP_IN_SIM_TICK_MAX_NS_RAW_MAX 4294967295u
 /* sim_true_face_temp_c: i16, scale 0.01 degC, range [-55, 150], SIM ONLY. SIMULATION ONLY: true
  * face temperature (what the camera sees) */
 #define REGMAP_IN_CH_SIM_TRUE_FACE_TEMP_C_OFF 0u

@@ -97,6 +97,16 @@ static uint16_t hal_reset_reason(void *arg) {
     return REGMAP_RESET_REASON_POWER_ON;
 }
 
+static pad_err_t hal_ext_read(void *arg, mb_table_t table, uint16_t addr, uint16_t count, uint16_t *out) {
+    const host_t *h = arg;
+    return sim_regs_read(&h->world, table, addr, count, out);
+}
+
+static pad_err_t hal_ext_write(void *arg, uint16_t addr, uint16_t count, const uint16_t *values) {
+    const host_t *h = arg;
+    return sim_regs_write(&h->world, addr, count, values);
+}
+
 pad_err_t host_init(host_t *h, float ambient_c, uint32_t seed, int uart_fd, bool realtime_bus) {
     plant_init(&h->plant, ambient_c, seed);
     h->uart_fd = uart_fd;
@@ -116,8 +126,11 @@ pad_err_t host_init(host_t *h, float ambient_c, uint32_t seed, int uart_fd, bool
     h->hal.clock_ms = hal_clock_ms;
     h->hal.bus_clock_us = hal_bus_clock_us;
     h->hal.reset_reason = hal_reset_reason;
-    h->hal.ext_read = sim_regs_read;
-    h->hal.ext_write = sim_regs_write;
+    h->world.plant = &h->plant;
+    h->world.time_scale = &h->time_scale;
+    h->world.stats = NULL;
+    h->hal.ext_read = hal_ext_read;
+    h->hal.ext_write = hal_ext_write;
     h->hal.arg = h;
     pad_cfg_t cfg;
     pad_cfg_default(&cfg);

@@ -11,6 +11,7 @@
 
 #include "pad.h"
 #include "plant.h"
+#include "sim_regs.h"
 
 #define HOST_PLANT_STEP_S 0.01
 
@@ -26,6 +27,7 @@ typedef struct host {
     uint32_t rx_since_tx;   /* bytes received since the last reply, for emulate_line */
     uint64_t bus_t0_ns;
     int32_t hal_fail_ch;    /* tests: pwm_set on this channel fails (-1: never) */
+    sim_world_t world;      /* the sim-only registers' view of plant and time_scale */
 } host_t;
 
 /* Build plant, HAL and firmware. uart_fd may be -1. Returns pad_init's result. */
@@ -34,9 +36,5 @@ pad_err_t host_init(host_t *h, float ambient_c, uint32_t seed, int uart_fd, bool
 /* Advance simulated time by dt_s in plant steps of HOST_PLANT_STEP_S, running every control
  * tick that falls due (the bus is not serviced; call pad_poll_bus for that). */
 void host_advance(host_t *h, double dt_s);
-
-/* Simulation-only registers (sim_state / sim_control blocks); installed as the HAL's ext hooks. */
-pad_err_t sim_regs_read(void *arg, mb_table_t table, uint16_t addr, uint16_t count, uint16_t *out);
-pad_err_t sim_regs_write(void *arg, uint16_t addr, uint16_t count, const uint16_t *values);
 
 #endif

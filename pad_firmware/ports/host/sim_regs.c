@@ -1,8 +1,7 @@
-/* The simulation-only register blocks of padfw-sim (registers.toml: sim_state, sim_control).
- * They exist only in the host port; the core forwards addresses it does not own here. */
-#include <math.h>
+/* The simulation-only register blocks (sim_regs.h). */
+#include "sim_regs.h"
 
-#include "host_hal.h"
+#include <math.h>
 
 #define IN_SIM_END (REGMAP_IN_BLOCK_SIM_STATE_START + REGMAP_IN_BLOCK_SIM_STATE_LEN)
 #define HR_SIM_END (REGMAP_HR_BLOCK_SIM_CONTROL_START + REGMAP_HR_BLOCK_SIM_CONTROL_LEN)
@@ -19,8 +18,10 @@ static uint16_t u16_word(float value, float scale) {
     return (uint16_t)lrintf(raw);
 }
 
-static uint16_t sim_input_word(const host_t *h, uint16_t addr) {
-    const plant_t *pl = &h->plant;
+static uint16_t sim_input_word(const sim_world_t *w, uint16_t addr) {
+    const plant_t *pl = w->plant;
+    static const sim_port_stats_t unmeasured = {0, 0, 0, 0};
+    const sim_port_stats_t *st = w->stats != NULL ? w->stats : &unmeasured;
     if (addr >= REGMAP_IN_BLOCK_SIM_STATE_CH_BASE) {
         const uint16_t rel = (uint16_t)(addr - REGMAP_IN_BLOCK_SIM_STATE_CH_BASE);
         const uint8_t i = (uint8_t)(rel / REGMAP_IN_BLOCK_SIM_STATE_CH_STRIDE);
@@ -42,13 +43,19 @@ static uint16_t sim_input_word(const host_t *h, uint16_t addr) {
     case REGMAP_IN_SIM_TIME_S + 1u: return (uint16_t)(ms & 0xFFFFu);
     case REGMAP_IN_SIM_TRUE_AMBIENT_C: return i16_word(pl->ambient_c, 0.01f);
     case REGMAP_IN_SIM_TRUE_BACKGROUND_C: return i16_word(pl->background_c, 0.01f);
-    case REGMAP_IN_SIM_TIME_SCALE_ACTIVE: return u16_word((float)h->time_scale, 0.1f);
+    case REGMAP_IN_SIM_TIME_SCALE_ACTIVE: return u16_word((float)*w->time_scale, 0.1f);
+    case REGMAP_IN_SIM_STACK_SIZE_B: return st->stack_size_b;
+    case REGMAP_IN_SIM_STACK_PEAK_B: return st->stack_peak_b;
+    case REGMAP_IN_SIM_TICK_NS: return (uint16_t)(st->tick_ns >> 16);
+    case REGMAP_IN_SIM_TICK_NS + 1u: return (uint16_t)(st->tick_ns & 0xFFFFu);
+    case REGMAP_IN_SIM_TICK_MAX_NS: return (uint16_t)(st->tick_max_ns >> 16);
+    case REGMAP_IN_SIM_TICK_MAX_NS + 1u: return (uint16_t)(st->tick_max_ns & 0xFFFFu);
     default: return 0;
     }
 }
 
-static uint16_t sim_holding_word(const host_t *h, uint16_t addr) {
-    const plant_t *pl = &h->plant;
+static uint16_t sim_holding_word(const sim_world_t *w, uint16_t addr) {
+    const plant_t *pl = w->plant;
     if (addr >= REGMAP_HR_BLOCK_SIM_CONTROL_CH_BASE) {
         const uint16_t rel = (uint16_t)(addr - REGMAP_HR_BLOCK_SIM_CONTROL_CH_BASE);
         const uint8_t i = (uint8_t)(rel / REGMAP_HR_BLOCK_SIM_CONTROL_CH_STRIDE);
@@ -58,7 +65,7 @@ static uint16_t sim_holding_word(const host_t *h, uint16_t addr) {
         return 0;
     }
     switch (addr) {
-    case REGMAP_HR_SIM_TIME_SCALE: return u16_word((float)h->time_scale, 0.1f);
+    case REGMAP_HR_SIM_TIME_SCALE: return u16_word((float)*w->time_scale, 0.1f);
     case REGMAP_HR_SIM_AMBIENT_C: return i16_word(pl->ambient_c, 0.01f);
     case REGMAP_HR_SIM_BACKGROUND_C: return i16_word(pl->background_c, 0.01f);
     case REGMAP_HR_SIM_SUPPLY_V: return u16_word(pl->supply_v, 0.001f);
@@ -66,18 +73,17 @@ static uint16_t sim_holding_word(const host_t *h, uint16_t addr) {
     }
 }
 
-pad_err_t sim_regs_read(void *arg, mb_table_t table, uint16_t addr, uint16_t count, uint16_t *out) {
-    const host_t *h = arg;
+pad_err_t sim_regs_read(const sim_world_t *w, mb_table_t table, uint16_t addr, uint16_t count, uint16_t *out) {
     const uint32_t end = (uint32_t)addr + count;
     if (table == MB_TABLE_INPUT && addr >= REGMAP_IN_BLOCK_SIM_STATE_START && end <= IN_SIM_END) {
         for (uint16_t k = 0; k < count; k++) {
-            out[k] = sim_input_word(h, (uint16_t)(addr + k));
+            out[k] = sim_input_word(w, (uint16_t)(addr + k));
         }
         return PAD_OK;
     }
     if (table == MB_TABLE_HOLDING && addr >= REGMAP_HR_BLOCK_SIM_CONTROL_START && end <= HR_SIM_END) {
         for (uint16_t k = 0; k < count; k++) {
-            out[k] = sim_holding_word(h, (uint16_t)(addr + k));
+            out[k] = sim_holding_word(w, (uint16_t)(addr + k));
         }
         return PAD_OK;
     }
@@ -111,8 +117,7 @@ static pad_err_t sim_check(uint16_t addr, uint16_t v) {
     }
 }
 
-pad_err_t sim_regs_write(void *arg, uint16_t addr, uint16_t count, const uint16_t *values) {
-    host_t *h = arg;
+pad_err_t sim_regs_write(const sim_world_t *w, uint16_t addr, uint16_t count, const uint16_t *values) {
     if (addr < REGMAP_HR_BLOCK_SIM_CONTROL_START || (uint32_t)addr + count > HR_SIM_END) {
         return PAD_ERR_MB_ILLEGAL_ADDRESS;
     }
@@ -120,7 +125,7 @@ pad_err_t sim_regs_write(void *arg, uint16_t addr, uint16_t count, const uint16_
     if (err != PAD_OK) {
         return err;
     }
-    plant_t *pl = &h->plant;
+    plant_t *pl = w->plant;
     for (uint16_t k = 0; k < count; k++) {
         const uint16_t a = (uint16_t)(addr + k);
         const uint16_t v = values[k];
@@ -130,7 +135,7 @@ pad_err_t sim_regs_write(void *arg, uint16_t addr, uint16_t count, const uint16_
             continue;
         }
         switch (a) {
-        case REGMAP_HR_SIM_TIME_SCALE: h->time_scale = (double)v * 0.1; break;
+        case REGMAP_HR_SIM_TIME_SCALE: *w->time_scale = (double)v * 0.1; break;
         case REGMAP_HR_SIM_AMBIENT_C: pl->ambient_c = (float)(int16_t)v * 0.01f; break;
         case REGMAP_HR_SIM_BACKGROUND_C: pl->background_c = (float)(int16_t)v * 0.01f; break;
         case REGMAP_HR_SIM_SUPPLY_V: pl->supply_v = (float)v * 0.001f; break;

@@ -1,0 +1,194 @@
+"""padfw-qemu from Python: the pad firmware's core cross-compiled for ARMv6-M, on QEMU's
+mps2-an385 machine with the plant model (pad_firmware/ports/qemu_mps2/).
+
+It serves the same Modbus RTU (unit 1) as padfw-sim, on the pty QEMU creates for the machine's
+UART0 (``-serial pty``), and behaves like padfw-sim: the plant runs ``time_scale`` times faster
+than the emulated clock, which QEMU runs in real time, so Modbus timing and the heartbeat watchdog
+stay in real time. UART1 carries the firmware's diagnostics (boot line, hard-fault reports) into a
+file next to the log, never onto the Modbus line; a fault resets the machine, which
+``-no-reboot`` turns into QEMU exiting.
+
+Public API::
+
+    build_padfw_qemu(*, force=False) -> Path
+        Configure (first time, with the Cortex-M0+ toolchain file, like `make firmware-cross`) and
+        build padfw-qemu.elf into CROSS_BUILD_DIR (build/fw-cross, the Makefile's FW_CROSS;
+        override with $TLAND_PADFW_CROSS_BUILD_DIR) when it is missing or stale.
+
+    PadfwQemu(*, time_scale=1.0, ambient_c=20.0, seed=1, image=None, icount=None, ...)
+        A PadfwSim (same lifecycle: start/stop/kill/restart/port/log_path) running QEMU.
+        The boot arguments go into the machine's memory with QEMU's generic loader before reset.
+        icount: QEMU -icount value (e.g. "shift=0,sleep=off": one instruction per emulated ns,
+        for counting instructions; the emulated clock then no longer follows real time).
+          .diag_path -> Path       what the firmware printed on UART1
+          .fault_report() -> str   the HARD FAULT / STACK OVERFLOW / panic lines, "" if none
+
+    qemu_main(args) -> int         `tland firmware-sim --qemu`: print the pty path first, run
+                                   until SIGTERM/SIGINT, exit 0
+
+Errors: PadfwBuildError, PadfwSimError (as sim.padfw).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import shutil
+import select
+import signal
+import sys
+import tempfile
+import time
+import tty
+from pathlib import Path
+
+from sim.padfw import FIRMWARE_DIR, REPO, PadfwBuildError, PadfwSim, PadfwSimError, build_cmake_targets
+
+__all__ = ["CROSS_BUILD_DIR", "QEMU_IMAGE", "PadfwQemu", "build_padfw_qemu", "qemu_main"]
+
+CROSS_BUILD_DIR = Path(os.environ.get("TLAND_PADFW_CROSS_BUILD_DIR", REPO / "build" / "fw-cross"))
+QEMU_IMAGE = "padfw-qemu.elf"
+QEMU = "qemu-system-arm"
+CROSS_CONFIGURE_ARGS = (f"-DCMAKE_TOOLCHAIN_FILE={FIRMWARE_DIR / 'cross' / 'cortex-m0plus.cmake'}",
+                        "-DCMAKE_BUILD_TYPE=MinSizeRel")
+# .sim_args in ports/qemu_mps2/mps2_an385.ld (the linker script asserts the address).
+SIM_ARGS_ADDR = 0x21000000
+SIM_ARGS_MAGIC = 0x51454D55
+PTY_LINE = re.compile(r"char device redirected to (/dev/pts/\d+) \(label serial0\)")
+FAULT_LINE = re.compile(r"^padfw-qemu: (?!firmware up).*$", re.MULTILINE)
+PROBE_TIMEOUT_S = 10.0
+PROBE_RESEND_S = 1.5
+PROBE_QUIET_S = 0.3
+# FC 08 (diagnostics) sub-function 0 (echo query data) to unit 1: answered with itself.
+PROBE = bytes.fromhex("010800005150")
+
+
+def _crc16(data: bytes) -> bytes:
+    crc = 0xFFFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
+    return crc.to_bytes(2, "little")
+
+
+def build_padfw_qemu(*, force: bool = False) -> Path:
+    """Build padfw-qemu.elf (cross) if missing or stale; return its path."""
+    if shutil.which("arm-none-eabi-gcc") is None:
+        raise PadfwBuildError("arm-none-eabi-gcc is not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi)")
+    image = CROSS_BUILD_DIR / QEMU_IMAGE
+    build_cmake_targets(CROSS_BUILD_DIR, CROSS_CONFIGURE_ARGS, [QEMU_IMAGE], [image], force=force)
+    return image
+
+
+class PadfwQemu(PadfwSim):
+    """padfw-qemu under qemu-system-arm (see the module docstring)."""
+
+    def __init__(self, *, image: Path | str | None = None, icount: str | None = None, **kwargs) -> None:
+        if kwargs.get("port") or kwargs.get("emulate_line"):
+            raise ValueError("padfw-qemu serves its own pty; port= and emulate_line= are padfw-sim options")
+        super().__init__(**kwargs)
+        self._image = Path(image) if image is not None else None
+        self.icount = icount
+        self._holder: int | None = None
+        self.diag_path: Path | None = None
+
+    def command(self) -> list[str]:
+        qemu = shutil.which(QEMU)
+        if qemu is None:
+            raise PadfwSimError(f"{QEMU} is not installed (Debian: qemu-system-arm; make system-deps installs it)")
+        image = self._image or build_padfw_qemu()
+        fd, name = tempfile.mkstemp(prefix="padfw-qemu-", suffix=".uart1")
+        os.close(fd)
+        self.diag_path = Path(name)
+        words = (SIM_ARGS_MAGIC, round(self.time_scale * 10), round(self.ambient_c * 100) & 0xFFFFFFFF,
+                 int(self.seed) & 0xFFFFFFFF)
+        cmd = [qemu, "-M", "mps2-an385", "-display", "none", "-monitor", "none", "-no-reboot",
+               "-serial", "pty", "-serial", f"file:{self.diag_path}", "-kernel", str(image)]
+        for i, word in enumerate(words):
+            cmd += ["-device", f"loader,addr={SIM_ARGS_ADDR + 4 * i:#x},data={word:#x},data-len=4"]
+        if self.icount:
+            cmd += ["-icount", self.icount]
+        return cmd + list(self.extra_args)
+
+    def _port_from_line(self, line: str) -> str:
+        m = PTY_LINE.search(line)
+        if m is None:
+            self.kill()
+            raise PadfwSimError(f"{QEMU} printed {line!r}, not its pty; log {self.log_path}")
+        return m.group(1)
+
+    def _after_start(self) -> None:
+        """Hold the pty's slave open in raw mode (QEMU polls a pty nobody holds only once a second
+        and drops what the guest sends meanwhile; padfw-sim holds its own), then wait until the
+        firmware answers an echo request, so a client's first request is not lost."""
+        fd = os.open(self.port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        tty.setraw(fd)
+        self._holder = fd
+        probe = PROBE + _crc16(PROBE)
+        deadline = time.monotonic() + PROBE_TIMEOUT_S
+        got = b""
+        resend_at = 0.0
+        while probe not in got:
+            now = time.monotonic()
+            if now > deadline or not self.running:
+                self.kill()
+                raise PadfwSimError(f"padfw-qemu did not answer on {self.port} within {PROBE_TIMEOUT_S} s: "
+                                    f"{self.fault_report() or self._tail()}")
+            if now >= resend_at:  # a pty QEMU has not seen opened yet is read a second later
+                os.write(fd, probe)
+                resend_at = now + PROBE_RESEND_S
+            got += self._read_for(fd, 0.02)
+        while self._read_for(fd, PROBE_QUIET_S):  # a second echo, if a resent probe got through too
+            pass
+
+    @staticmethod
+    def _read_for(fd: int, wait_s: float) -> bytes:
+        ready, _, _ = select.select([fd], [], [], wait_s)
+        if not ready:
+            return b""
+        with contextlib.suppress(BlockingIOError):
+            return os.read(fd, 512)
+        return b""
+
+    def _finish(self) -> int:
+        code = super()._finish()
+        if self._holder is not None:
+            os.close(self._holder)
+            self._holder = None
+        return code
+
+    def diagnostics(self) -> str:
+        if self.diag_path is None or not self.diag_path.exists():
+            return ""
+        return self.diag_path.read_text(errors="replace")
+
+    def fault_report(self) -> str:
+        return "\n".join(FAULT_LINE.findall(self.diagnostics()))
+
+    def __repr__(self) -> str:
+        state = "running" if self.running else "stopped"
+        return f"PadfwQemu(port={self._port!r}, time_scale={self.time_scale}, {state})"
+
+
+def qemu_main(time_scale: float, ambient_c: float, seed: int) -> int:
+    """``tland firmware-sim --qemu``: the pty path on the first line, then run until a signal."""
+    stop = []
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.append(1))
+    try:
+        sim = PadfwQemu(time_scale=time_scale, ambient_c=ambient_c, seed=seed).start()
+    except (ValueError, PadfwBuildError, PadfwSimError) as exc:
+        print(f"tland firmware-sim --qemu: {exc}", flush=True, file=sys.stderr)
+        return 2
+    print(sim.port, flush=True)
+    while not stop and sim.running:
+        time.sleep(0.1)
+    crashed = not sim.running
+    code = sim.stop()
+    report = sim.fault_report()
+    if crashed or report:
+        print(f"tland firmware-sim --qemu: QEMU exited with {code}: {report}", file=sys.stderr)
+        return 1
+    return 0
