@@ -28,7 +28,7 @@ from importlib import resources
 import psycopg
 from psycopg import conninfo
 
-from registry.errors import StorageError
+from registry.errors import StorageConflict, StorageError
 from registry.store import SqlStore, StoreSize
 
 MIGRATION_LOCK = 0x746C616E64  # "tland": the advisory lock key the migrating replica holds
@@ -117,6 +117,8 @@ class PostgresStore(SqlStore):
             try:
                 cur = self._conn.execute(sql.replace("?", "%s"), args)
                 return int(cur.rowcount), (list(cur.fetchall()) if fetch else [])
+            except (psycopg.errors.DeadlockDetected, psycopg.errors.SerializationFailure) as exc:
+                raise StorageConflict(f"{self.where}: {_one_line(exc)}") from exc
             except psycopg.Error as exc:
                 raise StorageError(f"{self.where}: {'read' if fetch else 'write'} failed: {_one_line(exc)}") from exc
 

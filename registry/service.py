@@ -77,7 +77,7 @@ from protocol.messages import (
     StatusSample,
     parse,
 )
-from registry.errors import RegistryConfigError, RegistryLinkError
+from registry.errors import RegistryConfigError, RegistryLinkError, StorageConflict
 from registry.select import DEFAULT_MAX_STATUS_AGE_S, Candidate, is_ready, select_pads
 from registry.store import DEFAULT_HISTORY_LIMIT, RecordStore, StatusVersion
 from registry.zenoh_config import ZenohSettings, open_session
@@ -95,6 +95,8 @@ MAX_BACKOFF_S = 60.0
 NEW_SWEEP_TIMEOUT_S = 0.5
 """An id that never answers with verified info is asked at most this rarely."""
 MAX_HISTORY_LIMIT = 10_000
+CONFLICT_RETRIES = 5
+"""A batch that lost a deadlock with another replica's runs again up to this many times."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -169,6 +171,8 @@ class RegistryStats:
     bad_queries: int = 0
     write_queue: int = 0
     history_pruned: int = 0
+    store_conflicts: int = 0
+    """Batches run again after losing a deadlock with another replica's (PostgreSQL)."""
     sweeps: int = 0
     unknown_ids: int = 0
     """Ids with a token but no verified info yet (bogus tokens land here and back off)."""
@@ -279,7 +283,7 @@ class Registry:
 
     def _load(self) -> None:
         """Warm the table from the store; nothing is online until its token says so."""
-        self.store.mark_all_offline()
+        self._retrying(self.store.mark_all_offline)
         with self._lock:
             for rec in self.store.records():
                 e = _Entry(pad_id=rec.pad_id, online=False, info=rec.info, status=rec.last_status,
@@ -308,12 +312,31 @@ class Registry:
     def _apply(self, ops: list[Callable[[RecordStore], None]]) -> None:
         if not ops:
             return
-        try:
+
+        def run() -> None:
             with self.store.batch():
                 for op in ops:
                     op(self.store)
+
+        try:
+            self._retrying(run)
         except Exception:  # the writer must survive a bad batch; the table in memory stays right
             log.exception("store write of %d operations failed", len(ops))
+
+    def _retrying(self, fn: Callable[[], object]) -> None:
+        """``fn()``, again when it lost a deadlock with another replica (every write is
+        idempotent, so running a whole batch twice stores what running it once does)."""
+        for attempt in range(CONFLICT_RETRIES):
+            try:
+                fn()
+                return
+            except StorageConflict as exc:
+                if attempt == CONFLICT_RETRIES - 1:
+                    raise
+                with self._lock:
+                    self.stats.store_conflicts += 1
+                log.debug("store conflict, running the batch again: %s", exc)
+                time.sleep(0.01 * (attempt + 1))
 
     def _writer(self) -> None:
         while True:
@@ -497,7 +520,8 @@ class Registry:
             e.rebuild()
             online, status, rx, version = e.online, e.status, e.last_seen_s, _version(e.status_ver)
             # statuses that came before the info were kept but not sampled: the history starts now
-            sample_ = self._history_sample(e, now, force=True) if status is not None else None
+            # (with a status received in this run; one loaded from the store is not news)
+            sample_ = self._history_sample(e, now, force=True) if e.status_ver is not None else None
         log.info("pad %s: info %r at %.6f,%.6f", pad_id, info.name, info.site.lat_deg, info.site.lon_deg)
 
         def op(st: RecordStore) -> None:

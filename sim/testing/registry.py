@@ -141,15 +141,17 @@ def start_registry(
     extra_args: Sequence[str] = (),
     name: str = "registry",
     fleet: Fleet | None = None,
+    dsn: str | None = None,
 ) -> RegistryProcess:
     """``tland registry`` with its own SQLite file (``db_path``, default tmp_path/NAME.db),
     HTTP on a free port, listening on a free Zenoh endpoint (or ``listen``), signing with the
     key of registry NAME in ``fleet`` (default: the throw-away fleet in tmp_path/fleet, the one
-    :func:`sim.testing.pad.start_sim_pad` uses for the same tmp_path)."""
+    :func:`sim.testing.pad.start_sim_pad` uses for the same tmp_path). ``dsn``: a store URL
+(``--dsn``, e.g. a PostgreSQL database that several replicas share) instead of the SQLite file."""
     db = db_path or (tmp_path / f"{name}.db")
     fleet = fleet or fleet_at(Path(tmp_path) / "fleet")
     ep = listen or free_endpoint()
-    argv = [TLAND, "registry", "--db", str(db), "--http", "127.0.0.1:0", "--zenoh-mode", mode]
+    argv = [TLAND, "registry", *(["--dsn", dsn] if dsn else ["--db", str(db)]), "--http", "127.0.0.1:0", "--zenoh-mode", mode]
     if mode != "client":
         argv += ["--zenoh-listen", ep]
     for c in connect:
