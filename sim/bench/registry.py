@@ -1,17 +1,22 @@
 """``tland bench registry``: the registry under a fleet of simulated pads.
 
-Three real processes on loopback: ``tland registry simpads`` (N pads, each with liveliness token,
-info and status queryables, status published every period), ``tland registry`` (SQLite store in
-a temporary directory), and this one as the client. Figures:
+Real processes on loopback: ``tland registry simpads`` (N pads, each with liveliness token,
+info and status queryables, status published every period), K ``tland registry`` replicas
+sharing one store, and this one as the client. The same run is made once per backend and the
+figures printed side by side: SQLite (a file in a temporary directory; one replica) and
+PostgreSQL (``--dsn``, or a throw-away durable server from Debian's binaries, a fresh database
+per run; ``--replicas`` K). Figures:
 
-- discovery: seconds from the registry's start until it holds every pad's info and token
-  (the pads were up first, so this is liveliness history + N info/status fetches),
+- discovery: seconds from the first registry's start until every replica holds every pad's
+  info and token (the pads were up first, so this is liveliness history + N info/status fetches),
 - keeping up: status messages the registry took per second against N / period, and the age of
   each pad's last status as the registry holds it (pad stamp vs. now; same host, same clock)
   sampled during the window: if the registry fell behind, ages would grow past one period,
 - query latency p50 / p99 / max over Zenoh (nearest ready within a radius, the full list, one
-  pad's record + history) and over HTTP (nearest), measured one query at a time,
-- the registry process's CPU share and resident memory over the window.
+  pad's record + history; with K replicas, the time to the *first* answer, which is what the
+  divert client takes) and over HTTP (nearest, from the first replica), one query at a time,
+- each replica's CPU share and resident memory over the window,
+- the store afterwards: pad rows, history rows, bytes on disk (RecordStore.size()).
 
 With ``--json`` stdout is one JSON object (the table goes to stderr).
 """
@@ -19,6 +24,7 @@ With ``--json`` stdout is one JSON object (the table goes to stderr).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import subprocess
@@ -33,6 +39,8 @@ import httpx
 from protocol import clikit, keys
 from protocol.messages import RegistryAnswer, parse
 from registry.zenoh_config import ZenohSettings, open_session
+from registry.store import open_store
+from sim.testing.postgres import PostgresUnavailable, start_postgres
 from sim.testing.registry import TLAND, free_endpoint, start_registry
 
 CENTER = (48.0803, 11.6380)
@@ -67,20 +75,23 @@ def _rss_mb(pid: int) -> float:
 
 
 def _zget(session: Any, selector: str) -> tuple[float, bytes]:
+    """Seconds to the first reply (several replicas may answer) and its payload."""
+    import zenoh
+
     t0 = time.perf_counter()
-    payload = b""
-    for r in session.get(selector, timeout=5.0):
+    for r in session.get(selector, timeout=5.0, consolidation=zenoh.ConsolidationMode.NONE):
         if r.ok is None:
             raise RuntimeError(f"{selector}: {r.err.payload.to_bytes()[:200]!r}")
-        payload = r.ok.payload.to_bytes()
-    dt = time.perf_counter() - t0
-    if not payload:
-        raise RuntimeError(f"{selector}: no reply")
-    return dt, payload
+        return time.perf_counter() - t0, r.ok.payload.to_bytes()
+    raise RuntimeError(f"{selector}: no reply")
 
 
-def run(pads: int, period_s: float, window_s: float, queries: int, seed: int) -> dict[str, Any]:
-    with tempfile.TemporaryDirectory(prefix="tland-bench-registry-") as tmp:
+def run(pads: int, period_s: float, window_s: float, queries: int, seed: int, dsn: str | None = None,
+        replicas: int = 1) -> dict[str, Any]:
+    """One run; ``dsn`` None: SQLite in the temporary directory (then ``replicas`` must be 1)."""
+    if dsn is None and replicas != 1:
+        raise RuntimeError("SQLite serves one registry process; replicas need --dsn postgresql://...")
+    with tempfile.TemporaryDirectory(prefix="tland-bench-registry-") as tmp, contextlib.ExitStack() as stack:
         tmp_path = Path(tmp)
         sim_ep = free_endpoint()
         sim_log = open(tmp_path / "simpads.log", "wb")
@@ -94,23 +105,28 @@ def run(pads: int, period_s: float, window_s: float, queries: int, seed: int) ->
             if not line.startswith("tland-simpads ready"):
                 raise RuntimeError(f"simpads did not start: {line!r}; see {tmp_path / 'simpads.log'}")
             t_start = time.monotonic()
-            with start_registry(tmp_path, connect=[sim_ep], extra_args=["--log-level", "warning"]) as reg, \
-                    httpx.Client(base_url=reg.http_url, timeout=10.0) as http:
+            regs = [stack.enter_context(start_registry(tmp_path, connect=[sim_ep], dsn=dsn, name=f"registry-{k}",
+                                                       extra_args=["--log-level", "warning"]))
+                    for k in range(replicas)]
+            reg = regs[0]
+            with httpx.Client(base_url=reg.http_url, timeout=10.0) as http:
                 # 1. discovery
-                while True:
-                    h = http.get("/api/health").json()
-                    if h["pads"] >= pads and h["online"] >= pads:
-                        break
-                    if time.monotonic() - t_start > 60.0:
-                        raise RuntimeError(f"registry found only {h['pads']}/{pads} pads in 60 s")
-                    time.sleep(0.02)
+                for r in regs:
+                    while True:
+                        h = httpx.get(f"{r.http_url}/api/health", timeout=10.0).json()
+                        if h["pads"] >= pads and h["online"] >= pads:
+                            break
+                        if time.monotonic() - t_start > 120.0:
+                            raise RuntimeError(f"a registry found only {h['pads']}/{pads} pads in 120 s")
+                        time.sleep(0.02)
                 discovery_s = time.monotonic() - t_start
                 ready_pads = h["ready"]
 
                 client = open_session(ZenohSettings(connect=(reg.zenoh_endpoint,)))
                 try:
                     # 2. keeping up, while 3. queries run
-                    h0, cpu0, t0 = http.get("/api/health").json(), _cpu_s(reg.pid), time.monotonic()
+                    h0, t0 = http.get("/api/health").json(), time.monotonic()
+                    cpu0 = [_cpu_s(r.pid) for r in regs]
                     ages: list[float] = []
                     lat: dict[str, list[float]] = {"zenoh_nearest": [], "zenoh_list_all": [], "zenoh_pad": [], "http_nearest": []}
                     near = f"near={CENTER[0]},{CENTER[1]};radius_m=10000;ready=true;limit=5"
@@ -146,8 +162,8 @@ def run(pads: int, period_s: float, window_s: float, queries: int, seed: int) ->
                         else:
                             time.sleep(0.05)
                     elapsed = time.monotonic() - t0
-                    h1, cpu1 = http.get("/api/health").json(), _cpu_s(reg.pid)
-                    rss = _rss_mb(reg.pid)
+                    h1, cpu1 = http.get("/api/health").json(), [_cpu_s(r.pid) for r in regs]
+                    rss = [_rss_mb(r.pid) for r in regs]
                 finally:
                     client.close()
         finally:
@@ -160,8 +176,13 @@ def run(pads: int, period_s: float, window_s: float, queries: int, seed: int) ->
             if sim.stdout:
                 sim.stdout.close()
             sim_log.close()
+        stack.close()  # the replicas flush their writes and exit
+        with open_store(db=None if dsn else regs[0].db_path, dsn=dsn) as st:
+            size = st.size()
     rate = (h1["status_received"] - h0["status_received"]) / elapsed
     return {
+        "backend": "postgresql" if dsn else "sqlite",
+        "replicas": replicas,
         "pads": pads,
         "period_s": period_s,
         "window_s": round(elapsed, 2),
@@ -174,35 +195,50 @@ def run(pads: int, period_s: float, window_s: float, queries: int, seed: int) ->
         "status_age_max_s": round(max(ages), 3) if ages else None,
         "status_rejected": h1["status_rejected"],
         "write_queue_end": h1["write_queue"],
-        "registry_cpu_pct": round(100.0 * (cpu1 - cpu0) / elapsed, 1),
-        "registry_rss_mb": round(rss, 1),
+        "registry_cpu_pct": [round(100.0 * (c1 - c0) / elapsed, 1) for c0, c1 in zip(cpu0, cpu1)],
+        "registry_rss_mb": [round(x, 1) for x in rss],
+        "store_pads": size.pads,
+        "store_history_rows": size.history_rows,
+        "store_mb": round(size.bytes / 1e6, 2),
         "latency": {k: {kk: round(vv, 3) for kk, vv in _summary_ms(v).items()} for k, v in lat.items()},
     }
 
 
-def _table(r: dict[str, Any]) -> str:
+_QUERY_NAMES = {
+    "zenoh_nearest": "zenoh pads?near 10 km;ready;limit=5",
+    "zenoh_list_all": "zenoh pads?limit=1000 (all records)",
+    "zenoh_pad": "zenoh pad/{id}?limit=20 (+history)",
+    "http_nearest": "http /api/pads/nearest 10 km",
+}
+
+
+def _table(results: list[dict[str, Any]]) -> str:
+    """The runs side by side, one column each."""
+    def cols(f) -> str:  # type: ignore[no-untyped-def]
+        return "".join(f"{f(r):>22}" for r in results)
+
+    r0 = results[0]
     lines = [
-        f"registry under {r['pads']} simulated pads (status every {r['period_s']:g} s), window {r['window_s']} s",
+        f"registry under {r0['pads']} simulated pads (status every {r0['period_s']:g} s), window {r0['window_s']} s",
         "",
-        f"  discovery (all pads with info, tokens from history)  {r['discovery_s']:8.3f} s",
-        f"  ready pads                                            {r['ready_pads']:8d}",
-        f"  status taken by the registry                          {r['status_rate_hz']:8.1f} /s"
-        f"   (published: {r['status_rate_expected_hz']:.1f} /s)",
-        f"  age of last status held  p50 / p99 / max              {r['status_age_p50_s']:.3f} / "
-        f"{r['status_age_p99_s']:.3f} / {r['status_age_max_s']:.3f} s   (bound: one period)",
-        f"  rejected statuses, writes queued at end               {r['status_rejected']}, {r['write_queue_end']}",
-        f"  registry CPU, RSS                                     {r['registry_cpu_pct']:.1f} %, {r['registry_rss_mb']:.1f} MB",
+        f"  {'':<44}" + cols(lambda r: f"{r['backend']} x{r['replicas']}"),
+        f"  {'discovery (all replicas: every pad), s':<44}" + cols(lambda r: f"{r['discovery_s']:.3f}"),
+        f"  {'ready pads':<44}" + cols(lambda r: r["ready_pads"]),
+        f"  {'statuses taken / published per s (one)':<44}"
+        + cols(lambda r: f"{r['status_rate_hz']:.0f} / {r['status_rate_expected_hz']:.0f}"),
+        f"  {'age of last status p50 / p99, s':<44}"
+        + cols(lambda r: f"{r['status_age_p50_s']:.2f} / {r['status_age_p99_s']:.2f}"),
+        f"  {'rejected statuses, writes queued at end':<44}"
+        + cols(lambda r: f"{r['status_rejected']}, {r['write_queue_end']}"),
+        f"  {'CPU per replica, %':<44}" + cols(lambda r: " ".join(f"{c:.0f}" for c in r["registry_cpu_pct"])),
+        f"  {'RSS per replica, MB':<44}" + cols(lambda r: " ".join(f"{m:.0f}" for m in r["registry_rss_mb"])),
+        f"  {'store: pads, history rows':<44}" + cols(lambda r: f"{r['store_pads']}, {r['store_history_rows']}"),
+        f"  {'store on disk, MB':<44}" + cols(lambda r: f"{r['store_mb']:.2f}"),
         "",
-        f"  {'query':<44} {'n':>5} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}",
+        f"  {'query latency p50 / p99, ms':<44}" + cols(lambda r: ""),
     ]
-    names = {
-        "zenoh_nearest": "zenoh  pads?near;radius_m=10km;ready;limit=5",
-        "zenoh_list_all": "zenoh  pads?limit=1000 (every record)",
-        "zenoh_pad": "zenoh  pad/{id}?limit=20 (record + history)",
-        "http_nearest": "http   /api/pads/nearest (10 km, limit 5)",
-    }
-    for k, v in r["latency"].items():
-        lines.append(f"  {names[k]:<44} {v['n']:>5} {v['p50_ms']:>8.2f} {v['p99_ms']:>8.2f} {v['max_ms']:>8.2f}")
+    for k, name in _QUERY_NAMES.items():
+        lines.append(f"  {name:<44}" + cols(lambda r, k=k: f"{r['latency'][k]['p50_ms']:.2f} / {r['latency'][k]['p99_ms']:.2f}"))
     return "\n".join(lines)
 
 
@@ -216,20 +252,42 @@ def main(argv: list[str]) -> int:
     p.add_argument("--queries", type=clikit.positive_int, default=800, metavar="N",
                    help="queries in total, four kinds in turn (at least 4)")
     p.add_argument("--seed", type=int, default=0, help="seed of the simulated pads")
+    p.add_argument("--backends", default="sqlite,postgresql", metavar="LIST",
+                   help="comma-separated, run in this order and printed side by side (default: sqlite,postgresql)")
+    p.add_argument("--dsn", metavar="URL", default=None,
+                   help="PostgreSQL database for the postgresql runs (its tables are used as they are; default: a "
+                        "throw-away durable server from Debian's postgresql package, a fresh database per run)")
+    p.add_argument("--replicas", type=clikit.positive_int, default=1, metavar="K",
+                   help="registry processes sharing the PostgreSQL store (SQLite runs always use one)")
     clikit.add_json(p, "the figures")
     args = p.parse_args(argv)
     if args.queries < 4:
         p.error(f"argument --queries: must be >= 4 (one of each kind), got {args.queries}")
+    backends = [b.strip() for b in args.backends.split(",") if b.strip()]
+    if not backends or any(b not in ("sqlite", "postgresql") for b in backends):
+        p.error(f"argument --backends: sqlite and/or postgresql, got {args.backends!r}")
     with clikit.JsonOutput(args.json) as out:
-        return _main_body(args, out)
+        return _main_body(args, backends, out)
 
 
-def _main_body(args: argparse.Namespace, out: clikit.JsonOutput) -> int:
+def _main_body(args: argparse.Namespace, backends: list[str], out: clikit.JsonOutput) -> int:
+    results = []
     try:
-        result = run(args.pads, args.period_s, args.window_s, args.queries, args.seed)
-    except RuntimeError as exc:
+        with contextlib.ExitStack() as stack:
+            server = None
+            for n, backend in enumerate(backends):
+                dsn = None
+                if backend == "postgresql":
+                    dsn = args.dsn
+                    if dsn is None:
+                        if server is None:
+                            server = stack.enter_context(start_postgres(durable=True))
+                        dsn = server.create_database(f"bench{n}")
+                results.append(run(args.pads, args.period_s, args.window_s, args.queries, args.seed, dsn=dsn,
+                                   replicas=args.replicas if dsn else 1))
+    except (RuntimeError, PostgresUnavailable) as exc:
         print(f"tland bench registry: {exc}", file=sys.stderr)
         return 1
-    print(_table(result))
-    out.emit(result)
+    print(_table(results))
+    out.emit({"runs": results})
     return 0
