@@ -568,20 +568,12 @@ class FcServer:
             self.emit("warning", message=f"camera publish failed: {exc}")
 
     def _radar_frame(self, t: float) -> None:
-        from onboard.radar import EncodePoint, FrameSpec, SdkFormat, encode_frame
+        from sim.fc.radar import ground_frame
 
-        h = self.truth.height_m
-        rng = self._radar_rng
-        pts = []
-        if 0.1 < h < 40.0:
-            for _ in range(4):
-                ang = rng.uniform(0.0, math.radians(10.0))
-                az = rng.uniform(0.0, 2 * math.pi)
-                r_m = (h + (0.02 + 0.01 * h) * rng.standard_normal()) / math.cos(ang)
-                pts.append(EncodePoint(x_m=r_m * math.sin(ang) * math.cos(az), y_m=r_m * math.cos(ang),
-                                       z_m=r_m * math.sin(ang) * math.sin(az), velocity_mps=-self.truth.velocity_mps[2]))
+        tr = self.truth
         self._radar_seq = getattr(self, "_radar_seq", 0) + 1
-        data = encode_frame(FrameSpec(frame_number=self._radar_seq, fmt=SdkFormat.V3, points=pts))
+        data = ground_frame(self._radar_seq, tr.height_m, tr.roll_rad, tr.pitch_rad, float(tr.velocity_mps[2]),
+                            self._radar_rng)
         try:
             os.write(self._radar_master, data)
         except (BlockingIOError, OSError):
