@@ -29,7 +29,7 @@ import psycopg
 from psycopg import conninfo
 
 from registry.errors import StorageConflict, StorageError
-from registry.store import SqlStore, StoreSize
+from registry.store import SqlStore
 
 MIGRATION_LOCK = 0x746C616E64  # "tland": the advisory lock key the migrating replica holds
 CONNECT_TIMEOUT_S = 10
@@ -137,18 +137,12 @@ class PostgresStore(SqlStore):
             except psycopg.Error as exc:
                 raise StorageError(f"{self.where}: transaction failed: {_one_line(exc)}") from exc
 
-    def size(self) -> StoreSize:
-        pads, hist = self._counts()
+    _driver_error = psycopg.Error
+
+    def _bytes(self) -> int:
         (nbytes,), = self._query("SELECT pg_total_relation_size('pads') + pg_total_relation_size('history') "
                                  "+ pg_total_relation_size('schema_version')")
-        return StoreSize(pads, hist, int(nbytes))  # type: ignore[call-overload]
-
-    def close(self) -> None:
-        with self._lock:
-            try:
-                self._conn.close()
-            except psycopg.Error as exc:
-                raise StorageError(f"{self.where}: close failed: {_one_line(exc)}") from exc
+        return int(nbytes)  # type: ignore[call-overload]
 
 
 __all__ = ["MIGRATION_LOCK", "PostgresStore", "describe_dsn", "migrations"]

@@ -39,6 +39,7 @@ import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from protocol.errors import MessageValidationError
 from protocol.messages import PadInfo, PadState, PadStatus, RegistryPadRecord, StatusSample, parse
@@ -265,10 +266,26 @@ class SqlStore(RecordStore):
             args + (radius_m, int(limit)))
         return [self._record(r) for r in rows]
 
-    def _counts(self) -> tuple[int, int]:
+    def size(self) -> StoreSize:
         (pads,), = self._query("SELECT count(*) FROM pads")
         (hist,), = self._query("SELECT count(*) FROM history")
-        return int(pads), int(hist)  # type: ignore[call-overload]
+        return StoreSize(int(pads), int(hist), self._bytes())  # type: ignore[call-overload]
+
+    @abc.abstractmethod
+    def _bytes(self) -> int:
+        """The store's size on disk."""
+
+    # the subclass's connection, its lock, and the exceptions of its driver
+    _conn: Any  # sqlite3.Connection | psycopg.Connection
+    _lock: threading.RLock
+    _driver_error: type[Exception] = sqlite3.Error
+
+    def close(self) -> None:
+        with self._lock:
+            try:
+                self._conn.close()
+            except self._driver_error as exc:
+                raise StorageError(f"{self.where}: close failed: {' '.join(str(exc).split())}") from exc
 
 
 _SQLITE_SCHEMA_V1 = """
@@ -388,17 +405,9 @@ class SqliteStore(SqlStore):
             except sqlite3.Error as exc:
                 raise StorageError(f"{self.path}: transaction failed: {exc}") from exc
 
-    def size(self) -> StoreSize:
-        pads, hist = self._counts()
+    def _bytes(self) -> int:
         files = [self.path, self.path + "-wal"] if self.path != ":memory:" else []
-        return StoreSize(pads, hist, sum(os.path.getsize(f) for f in files if os.path.exists(f)))
-
-    def close(self) -> None:
-        with self._lock:
-            try:
-                self._conn.close()
-            except sqlite3.Error as exc:
-                raise StorageError(f"{self.path}: close failed: {exc}") from exc
+        return sum(os.path.getsize(f) for f in files if os.path.exists(f))
 
 
 def open_store(db: str | Path | None = None, dsn: str | None = None) -> RecordStore:
