@@ -215,6 +215,8 @@ class OnboardApp(MissionSequence, RealtimeLoops):
             self._stop.set()
             for th in threads:
                 th.join(timeout=2.0)
+            if self.radar is not None:  # the serial altimeter's counters, once per run
+                self.emit("radar", **self.radar.summary())
             self.emit("result", outcome=(self.outcome or Outcome.ERROR).value, reason=self.outcome_reason,
                       divert=self.divert_target,
                       latency=self.latency.summary(self.cfg.speed),

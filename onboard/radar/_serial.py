@@ -42,6 +42,18 @@ class SerialRadar:
         t = self._clock()
         return [self.altimeter.update(f, t) for f in self.stream.feed(data, t)]
 
+    def summary(self) -> dict[str, object]:
+        """The counters of the run so far, as ``tland onboard``'s end-of-run ``radar`` event: frames
+        decoded, valid heights (fused from points and profile among them), the frames refused per
+        cause, and the stream's resynchronisations (a corrupt or cut-short frame skipped)."""
+        a, s = self.altimeter.counters, self.stream.counters
+        return {"port": self.port_name, "frames": a.frames, "valid": a.valid, "fused": a.fused,
+                "refused": {"disagree": a.disagreements, "scale_fault": a.scale_faults,
+                            "implausible": a.implausible, "no_return": a.no_return},
+                "resyncs": s.corrupt + s.truncated, "discarded_bytes": s.discarded_bytes,
+                "range_bin_m": round(self.altimeter.config.range_bin_m, 6),
+                "last_fault": a.last_fault, "last_stream_error": s.last_error}
+
     def close(self) -> None:
         try:
             self._ser.close()
