@@ -129,6 +129,7 @@ def run(pads: int, period_s: float, window_s: float, queries: int, seed: int, ds
                     cpu0 = [_cpu_s(r.pid) for r in regs]
                     ages: list[float] = []
                     lat: dict[str, list[float]] = {"zenoh_nearest": [], "zenoh_list_all": [], "zenoh_pad": [], "http_nearest": []}
+                    unanswered = dict.fromkeys(lat, 0)
                     near = f"near={CENTER[0]},{CENTER[1]};radius_m=10000;ready=true;limit=5"
                     all_ = "limit=1000"
                     i = 0
@@ -143,15 +144,14 @@ def run(pads: int, period_s: float, window_s: float, queries: int, seed: int, ds
                             next_age_sample = now + 1.0
                         if i < queries:
                             kind = i % 4
-                            if kind == 0:
-                                dt, _ = _zget(client, f"{keys.REGISTRY_PADS}?{near}")
-                                lat["zenoh_nearest"].append(dt)
-                            elif kind == 1:
-                                dt, _ = _zget(client, f"{keys.REGISTRY_PADS}?{all_}")
-                                lat["zenoh_list_all"].append(dt)
-                            elif kind == 2:
-                                dt, _ = _zget(client, keys.registry_pad(f"sim-{i % pads:03d}") + "?limit=20")
-                                lat["zenoh_pad"].append(dt)
+                            if kind < 3:
+                                name, selector = [("zenoh_nearest", f"{keys.REGISTRY_PADS}?{near}"),
+                                                  ("zenoh_list_all", f"{keys.REGISTRY_PADS}?{all_}"),
+                                                  ("zenoh_pad", keys.registry_pad(f"sim-{i % pads:03d}") + "?limit=20")][kind]
+                                try:
+                                    lat[name].append(_zget(client, selector)[0])
+                                except RuntimeError:  # no good answer within the 5 s timeout
+                                    unanswered[name] += 1
                             else:
                                 t = time.perf_counter()
                                 r = http.get("/api/pads/nearest", params={"near": f"{CENTER[0]},{CENTER[1]}",
@@ -201,6 +201,7 @@ def run(pads: int, period_s: float, window_s: float, queries: int, seed: int, ds
         "store_history_rows": size.history_rows,
         "store_mb": round(size.bytes / 1e6, 2),
         "latency": {k: {kk: round(vv, 3) for kk, vv in _summary_ms(v).items()} for k, v in lat.items()},
+        "unanswered": unanswered,
     }
 
 
@@ -234,6 +235,7 @@ def _table(results: list[dict[str, Any]]) -> str:
         f"  {'RSS per replica, MB':<44}" + cols(lambda r: " ".join(f"{m:.0f}" for m in r["registry_rss_mb"])),
         f"  {'store: pads, history rows':<44}" + cols(lambda r: f"{r['store_pads']}, {r['store_history_rows']}"),
         f"  {'store on disk, MB':<44}" + cols(lambda r: f"{r['store_mb']:.2f}"),
+        f"  {'Zenoh queries unanswered in 5 s':<44}" + cols(lambda r: sum(r["unanswered"].values())),
         "",
         f"  {'query latency p50 / p99, ms':<44}" + cols(lambda r: ""),
     ]
