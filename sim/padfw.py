@@ -189,9 +189,17 @@ class PadfwSim:
         os.close(fd)
         self.log_path = Path(name)
         self._log = open(self.log_path, "wb")
-        self._proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, stdin=subprocess.DEVNULL,
-                                      start_new_session=self.new_session)
-        assert self._proc.stdout is not None
+        self._proc = self._spawn(cmd)
+        self._port = self._await_port()
+        return self
+
+    def _spawn(self, cmd: list[str]) -> subprocess.Popen[bytes]:
+        return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, stdin=subprocess.DEVNULL,
+                                start_new_session=self.new_session)
+
+    def _await_port(self) -> str:
+        """The device path: the first line of padfw-sim's stdout. (Subclasses: other ways.)"""
+        assert self._proc is not None and self._proc.stdout is not None
         line = b""
         deadline = time.monotonic() + self.start_timeout_s
         with selectors.DefaultSelector() as sel:
@@ -206,16 +214,7 @@ class PadfwSim:
                     code = self._proc.wait()
                     raise PadfwSimError(f"padfw-sim exited with {code} before printing its device path: {self._tail()}")
                 line += chunk
-        self._port = self._port_from_line(line.split(b"\n", 1)[0].decode())
-        self._after_start()
-        return self
-
-    def _port_from_line(self, line: str) -> str:
-        """The device path in the first line of stdout (padfw-sim prints just the path)."""
-        return line.strip()
-
-    def _after_start(self) -> None:
-        """Hook for subclasses: runs once the port is known."""
+        return line.split(b"\n", 1)[0].decode().strip()
 
     @property
     def port(self) -> str:

@@ -1,8 +1,10 @@
 """padfw-qemu from Python: the pad firmware's core cross-compiled for ARMv6-M, on QEMU's
 mps2-an385 machine with the plant model (pad_firmware/ports/qemu_mps2/).
 
-It serves the same Modbus RTU (unit 1) as padfw-sim, on the pty QEMU creates for the machine's
-UART0 (``-serial pty``), and behaves like padfw-sim: the plant runs ``time_scale`` times faster
+It serves the same Modbus RTU (unit 1) as padfw-sim on a pseudo-terminal, whose master side is
+the machine's UART0 (a pty of our own handed to QEMU as a serial device: QEMU's own ``-serial pty``
+discards output while it believes no client holds the pty, which it re-checks once a second), and
+behaves like padfw-sim: the plant runs ``time_scale`` times faster
 than the emulated clock, which QEMU runs in real time, so Modbus timing and the heartbeat watchdog
 stay in real time. UART1 carries the firmware's diagnostics (boot line, hard-fault reports) into a
 file next to the log, never onto the Modbus line; a fault resets the machine, which
@@ -37,6 +39,7 @@ import re
 import shutil
 import select
 import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -55,7 +58,8 @@ CROSS_CONFIGURE_ARGS = (f"-DCMAKE_TOOLCHAIN_FILE={FIRMWARE_DIR / 'cross' / 'cort
 # .sim_args in ports/qemu_mps2/mps2_an385.ld (the linker script asserts the address).
 SIM_ARGS_ADDR = 0x21000000
 SIM_ARGS_MAGIC = 0x51454D55
-PTY_LINE = re.compile(r"char device redirected to (/dev/pts/\d+) \(label serial0\)")
+PTY_FDSET = 1
+UP_LINE = "padfw-qemu: firmware up"
 FAULT_LINE = re.compile(r"^padfw-qemu: (?!firmware up).*$", re.MULTILINE)
 PROBE_TIMEOUT_S = 10.0
 PROBE_RESEND_S = 1.5
@@ -92,6 +96,8 @@ class PadfwQemu(PadfwSim):
         self._image = Path(image) if image is not None else None
         self.icount = icount
         self._holder: int | None = None
+        self._master: int | None = None
+        self._pty_path = ""
         self.diag_path: Path | None = None
 
     def command(self) -> list[str]:
@@ -102,39 +108,63 @@ class PadfwQemu(PadfwSim):
         fd, name = tempfile.mkstemp(prefix="padfw-qemu-", suffix=".uart1")
         os.close(fd)
         self.diag_path = Path(name)
+        self._open_pty()
         words = (SIM_ARGS_MAGIC, round(self.time_scale * 10), round(self.ambient_c * 100) & 0xFFFFFFFF,
                  int(self.seed) & 0xFFFFFFFF)
         cmd = [qemu, "-M", "mps2-an385", "-display", "none", "-monitor", "none", "-no-reboot",
-               "-serial", "pty", "-serial", f"file:{self.diag_path}", "-kernel", str(image)]
+               "-add-fd", f"fd={self._master},set={PTY_FDSET}", "-chardev", f"serial,id=modbus,path=/dev/fdset/{PTY_FDSET}",
+               "-serial", "chardev:modbus", "-serial", f"file:{self.diag_path}", "-kernel", str(image)]
         for i, word in enumerate(words):
             cmd += ["-device", f"loader,addr={SIM_ARGS_ADDR + 4 * i:#x},data={word:#x},data-len=4"]
         if self.icount:
             cmd += ["-icount", self.icount]
         return cmd + list(self.extra_args)
 
-    def _port_from_line(self, line: str) -> str:
-        m = PTY_LINE.search(line)
-        if m is None:
-            self.kill()
-            raise PadfwSimError(f"{QEMU} printed {line!r}, not its pty; log {self.log_path}")
-        return m.group(1)
+    def _open_pty(self) -> None:
+        """A pty of our own: QEMU gets the master (as a plain serial device: QEMU's `-serial pty`
+        polls whether a client holds the other side once a second and discards output meanwhile),
+        clients the slave, which we hold open in raw mode as padfw-sim does."""
+        self._close_pty()
+        self._master, self._holder = os.openpty()
+        tty.setraw(self._holder)
+        os.set_blocking(self._holder, False)
+        os.set_inheritable(self._master, True)
+        self._pty_path = os.ttyname(self._holder)
 
-    def _after_start(self) -> None:
-        """Hold the pty's slave open in raw mode (QEMU polls a pty nobody holds only once a second
-        and drops what the guest sends meanwhile; padfw-sim holds its own), then wait until the
-        firmware answers an echo request, so a client's first request is not lost."""
-        fd = os.open(self.port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
-        tty.setraw(fd)
-        self._holder = fd
+    def _close_pty(self) -> None:
+        for fd in (self._master, self._holder):
+            if fd is not None:
+                os.close(fd)
+        self._master = self._holder = None
+
+    def _spawn(self, cmd: list[str]) -> subprocess.Popen[bytes]:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, stdin=subprocess.DEVNULL,
+                                pass_fds=(self._master,), start_new_session=self.new_session)
+        os.close(self._master)  # QEMU has its copy
+        self._master = None
+        return proc
+
+    def _await_port(self) -> str:
+        """Wait for the boot line on UART1, then until the firmware answers an echo request on
+        the pty, so a client's first request is not lost."""
+        fd = self._holder
         probe = PROBE + _crc16(PROBE)
         deadline = time.monotonic() + PROBE_TIMEOUT_S
+        # Nothing goes out before the firmware has enabled its UART: QEMU's CMSDK UART refuses
+        # bytes until then, and bytes refused at boot can stay stuck in QEMU's character layer.
+        while UP_LINE not in self.diagnostics():
+            if time.monotonic() > deadline or not self.running:
+                self.kill()
+                raise PadfwSimError(f"padfw-qemu did not boot within {PROBE_TIMEOUT_S} s: "
+                                    f"{self.diagnostics() or self._tail()}")
+            time.sleep(0.01)
         got = b""
         resend_at = 0.0
         while probe not in got:
             now = time.monotonic()
             if now > deadline or not self.running:
                 self.kill()
-                raise PadfwSimError(f"padfw-qemu did not answer on {self.port} within {PROBE_TIMEOUT_S} s: "
+                raise PadfwSimError(f"padfw-qemu did not answer on {self._pty_path} within {PROBE_TIMEOUT_S} s: "
                                     f"{self.fault_report() or self._tail()}")
             if now >= resend_at:  # a pty QEMU has not seen opened yet is read a second later
                 os.write(fd, probe)
@@ -142,6 +172,7 @@ class PadfwQemu(PadfwSim):
             got += self._read_for(fd, 0.02)
         while self._read_for(fd, PROBE_QUIET_S):  # a second echo, if a resent probe got through too
             pass
+        return self._pty_path
 
     @staticmethod
     def _read_for(fd: int, wait_s: float) -> bytes:
@@ -154,9 +185,7 @@ class PadfwQemu(PadfwSim):
 
     def _finish(self) -> int:
         code = super()._finish()
-        if self._holder is not None:
-            os.close(self._holder)
-            self._holder = None
+        self._close_pty()
         return code
 
     def diagnostics(self) -> str:

@@ -226,8 +226,9 @@ def test_bad_frames_are_counted_not_answered(client, regmap):
     assert after["bus_garbage"] == before["bus_garbage"] + 1
 
 
-def test_firmware_sim_cli_prints_the_pty_first_and_stops_cleanly_on_sigterm(padfw_binary, regmap):
-    proc = subprocess.Popen([TLAND, "firmware-sim", "--time-scale", "10", "--ambient-c", "5"],
+def test_firmware_sim_cli_prints_the_pty_first_and_stops_cleanly_on_sigterm(target, firmware_factory, regmap):
+    qemu = ["--qemu"] if target == "qemu" else []
+    proc = subprocess.Popen([TLAND, "firmware-sim", "--time-scale", "10", "--ambient-c", "5", *qemu],
                             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         port = proc.stdout.readline().strip()

@@ -44,7 +44,8 @@
 #define BAUD 115200u
 #define RX_RING 32u /* power of two */
 #define CHAR_US ((11u * 1000000u + BAUD - 1u) / BAUD) /* one character on the line, 11 bits */
-#define QEMU_STALL_US 20000u /* a request's bytes further apart than this are a real gap */
+#define QEMU_STALL_US 40000u /* a request's bytes further apart than this are a real gap (< the 50 ms
+                               * tests/pad_firmware leaves between a bad frame and the next) */
 #define REQUEST_LEN_KNOWN_AT 7u /* mb_rtu_request_len knows every length from 7 bytes on */
 
 #define SIM_ARGS_MAGIC 0x51454D55u /* "QEMU" */
@@ -105,6 +106,9 @@ static uint32_t bus_us(void) {
 /* Called from the interrupt, and from the main loop with interrupts off. */
 static void uart_rx_take(void) {
     cmsdk_uart_t *u = MPS2_UART0;
+    /* Clear the interrupt before reading, never after: a byte landing in between would keep
+     * RXFULL set with no interrupt to fetch it, and QEMU sends nothing more until it is read. */
+    u->intstatus = CMSDK_UART_INT_RX;
     while (u->state & CMSDK_UART_STATE_RXFULL) {
         const uint8_t head = g_rx_head;
         if ((uint8_t)(head - g_rx_tail) >= RX_RING) {
@@ -115,7 +119,6 @@ static void uart_rx_take(void) {
         g_rx_byte[head & (RX_RING - 1u)] = (uint8_t)u->data;
         g_rx_head = (uint8_t)(head + 1u);
     }
-    u->intstatus = CMSDK_UART_INT_RX;
 }
 
 void qemu_irq_dispatch(void) {
@@ -269,7 +272,7 @@ static void bus_service(void) {
         g_last_arrival_us = arrived_us;
         g_rx_tail = (uint8_t)(tail + 1u);
     }
-    if (!(MPS2_UART0->ctrl & CMSDK_UART_CTRL_RXIE)) { /* the ring had filled up */
+    if (MPS2_UART0->state & CMSDK_UART_STATE_RXFULL) { /* the ring had filled up */
         const uint32_t pm = irq_save();
         uart_rx_take();
         MPS2_UART0->ctrl |= CMSDK_UART_CTRL_RXIE;
