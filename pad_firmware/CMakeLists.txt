@@ -2,6 +2,7 @@
 #   padfw_core   the portable core (src/ + include/), the only thing the cross build compiles
 #   padfw_plant  the host port's plant model and HAL (ports/host/)
 #   padfw-qemu.elf  (cross build) the core on QEMU's mps2-an385 with the plant model
+#   padfw-stm32g0.elf  (cross build) the board port for the NUCLEO-G071RB (ports/stm32g0/)
 #   padfw-sim    the firmware on the plant model, Modbus RTU on a pseudo-terminal
 #   padfw-bench  lockstep benchmark (cold start vs bound, power cap, fault reaction)
 #   test_*       C unit tests (ctest)
@@ -59,6 +60,22 @@ if(CMAKE_CROSSCOMPILING)
   target_link_options(padfw-qemu.elf PRIVATE -nostartfiles -T${_qemu_ld} -Wl,--gc-sections
                       -specs=nano.specs -specs=nosys.specs -Wl,-Map=padfw-qemu.map)
   set_target_properties(padfw-qemu.elf PROPERTIES LINK_DEPENDS ${_qemu_ld})
+
+  # The board port: NUCLEO-G071RB (ports/stm32g0/). Its size line follows the core's.
+  add_executable(padfw-stm32g0.elf ports/stm32g0/startup.c ports/stm32g0/stm32g0_config.c
+                 ports/stm32g0/stm32g0_port.c)
+  target_include_directories(padfw-stm32g0.elf PRIVATE ports/stm32g0)
+  target_compile_options(padfw-stm32g0.elf PRIVATE ${PADFW_WARNINGS} -ffreestanding -ffunction-sections
+                         -fdata-sections)
+  target_link_libraries(padfw-stm32g0.elf padfw_core m)
+  set(_stm32g0_ld ${CMAKE_CURRENT_SOURCE_DIR}/ports/stm32g0/stm32g071rb.ld)
+  target_link_options(padfw-stm32g0.elf PRIVATE -nostartfiles -T${_stm32g0_ld} -Wl,--gc-sections
+                      -specs=nano.specs -specs=nosys.specs -Wl,-Map=padfw-stm32g0.map)
+  set_target_properties(padfw-stm32g0.elf PROPERTIES LINK_DEPENDS ${_stm32g0_ld})
+  add_custom_command(TARGET padfw_size POST_BUILD
+    COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cross/report_size.sh ${CMAKE_SIZE} $<TARGET_FILE:padfw-stm32g0.elf>
+            "padfw-stm32g0.elf (STM32G071RB port)" 128 36 VERBATIM)
+  add_dependencies(padfw_size padfw-stm32g0.elf)
   return()
 endif()
 
