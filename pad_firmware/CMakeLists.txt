@@ -111,6 +111,14 @@ foreach(t thermistor crc ctrl budget_property faults modbus_frames)
   add_test(NAME ${t} COMMAND test_${t})
 endforeach()
 
+# The STM32G0 port's peripheral set-up against a fake register file (RAM structs).
+add_executable(test_stm32g0_config tests/test_stm32g0_config.c ports/stm32g0/stm32g0_config.c)
+target_include_directories(test_stm32g0_config PRIVATE ports/stm32g0 tests)
+target_compile_definitions(test_stm32g0_config PRIVATE STM32G0_FAKE_REGS)
+target_link_libraries(test_stm32g0_config padfw_core m)
+target_compile_options(test_stm32g0_config PRIVATE ${PADFW_WARNINGS})
+add_test(NAME stm32g0_config COMMAND test_stm32g0_config)
+
 if(PADFW_FUZZ AND CMAKE_C_COMPILER_ID MATCHES "Clang")
   add_executable(fuzz_modbus tests/fuzz_modbus.c ${PADFW_CORE_SOURCES})
   target_include_directories(fuzz_modbus PRIVATE include)
