@@ -188,18 +188,19 @@ static void test_adc_converts_13_inputs_in_one_dma_sequence(void) {
     CHECK(stm32g0_adc_slot(3, PAD_ADC_FACE) == 3u && stm32g0_adc_slot(0, PAD_ADC_CURRENT) == 8u);
 }
 
-static void test_usart_is_19200_8e1_with_de_and_t35_receiver_timeout(void) {
+static void test_usart_is_19200_8n1_with_de_and_t35_receiver_timeout(void) {
     fake_reset();
     stm32g0_usart_init(19200u);
     const stm32g0_fake_t *f = &g_stm32g0_fake;
     const usart_regs_t *u = &f->usart1;
     const double baud = (double)STM32G0_SYSCLK_HZ / u->brr;
     CHECK_MSG(u->brr == 3333u && fabs(baud / 19200.0 - 1.0) < 1e-3, "BRR %u -> %.1f baud", (unsigned)u->brr, baud);
-    CHECK((u->cr1 & (USART_CR1_M0 | USART_CR1_PCE | (1u << 9) | (1u << 28))) == (USART_CR1_M0 | USART_CR1_PCE)); /* 8E1 */
-    CHECK(field(u->cr2, 12, 2) == 0u); /* 1 stop bit: 11 bits a character */
+    CHECK((u->cr1 & (USART_CR1_M0 | USART_CR1_PCE | (1u << 28))) == 0u); /* 8N1, as the pad service speaks */
+    CHECK(field(u->cr2, 12, 2) == 0u); /* 1 stop bit */
     const uint32_t want_cr1 = USART_CR1_UE | USART_CR1_TE | USART_CR1_RE | USART_CR1_RXNEIE | USART_CR1_RTOIE;
     CHECK((u->cr1 & want_cr1) == want_cr1);
-    /* receiver timeout: t3.5 = 3.5 characters x 11 bits = 38.5 bit times, rounded up */
+    /* receiver timeout at the framer's t3.5: 3.5 characters x 11 bits = 38.5 bit times, rounded
+     * up (never before the framer ends the frame; 8N1's own 3.5 characters are 35 bit times) */
     CHECK(u->cr2 & USART_CR2_RTOEN);
     CHECK_MSG(field(u->rtor, 0, 24) == 39u, "RTOR %u bit times", (unsigned)field(u->rtor, 0, 24));
     /* DE: asserted 10 us before the start bit, held 10 us after the stop bit, in 1/16 bits */
@@ -272,7 +273,7 @@ int main(void) {
     test_pwm_is_25khz_with_2560_steps_and_no_dead_time();
     test_pwm_duty_goes_to_ccr_and_sign_to_ph();
     test_adc_converts_13_inputs_in_one_dma_sequence();
-    test_usart_is_19200_8e1_with_de_and_t35_receiver_timeout();
+    test_usart_is_19200_8n1_with_de_and_t35_receiver_timeout();
     test_usart_timing_above_19200_is_the_fixed_1750us();
     test_usart_send_starts_dma_and_refuses_while_busy();
     test_iwdg_period_is_256ms();

@@ -35,7 +35,9 @@
 #define STM32G0_PWM_STEPS (STM32G0_SYSCLK_HZ / STM32G0_PWM_HZ)
 #define STM32G0_PWM_DEAD_TIME_NS 0u
 
-/* Modbus RTU on RS-485: 8E1 (11 bits a character, as the Modbus serial line spec asks). */
+/* Modbus RTU on RS-485, 8N1: what the pad service speaks (pad_service/modbus.py); the Modbus
+ * serial line spec would ask for 8E1 or 8N2. The service's baud is pad.toml's
+ * firmware.baudrate, which must say 19200 for this board. */
 #define STM32G0_BAUD 19200u
 #define STM32G0_DE_ASSERT_US 10u   /* DE before the start bit: >> the transceiver's enable time */
 #define STM32G0_DE_DEASSERT_US 10u /* DE held after the stop bit */
@@ -62,7 +64,7 @@ pad_err_t stm32g0_adc_init(volatile uint16_t *buf);
 uint8_t stm32g0_adc_channel(uint8_t ch, pad_adc_input_t input);
 uint8_t stm32g0_adc_slot(uint8_t ch, pad_adc_input_t input);
 
-/* USART1 8E1 at baud with RS-485 DE and the receiver timeout at t3.5; RX interrupt. */
+/* USART1 8N1 at baud with RS-485 DE and the receiver timeout at t3.5; RX interrupt. */
 void stm32g0_usart_init(uint32_t baud);
 uint32_t stm32g0_usart_rto_bits(uint32_t baud);
 uint32_t stm32g0_usart_de_samples(uint32_t us, uint32_t baud);

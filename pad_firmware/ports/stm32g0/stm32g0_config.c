@@ -235,8 +235,10 @@ pad_err_t stm32g0_adc_init(volatile uint16_t *buf) {
 }
 
 /* ---- USART1 (USART chapter: baud rate generation, RS-485 driver enable, receiver timeout) -- */
-/* t3.5 of the core's framer (11-bit characters; fixed 1.75 ms above 19200 baud), in bit times,
- * rounded up: the receiver-timeout interrupt then never comes before the framer's t3.5. */
+/* t3.5 of the core's framer in bit times, rounded up, so the receiver-timeout interrupt never
+ * comes before the framer would end the frame. The framer counts 11-bit characters (fixed
+ * 1.75 ms above 19200 baud), as the Modbus serial line spec does: 39 bit times at 19200, not
+ * the 35 of 3.5 characters of the 10-bit 8N1 the line carries. */
 uint32_t stm32g0_usart_rto_bits(uint32_t baud) {
     return (uint32_t)(((uint64_t)mb_rtu_t35_us(baud) * baud + 999999u) / 1000000u);
 }
@@ -258,7 +260,7 @@ void stm32g0_usart_init(uint32_t baud) {
     d->ccr = 0u;
     DMAMUX1->ccr[1] = DMAMUX_REQ_USART1_TX;
     d->cpar = (uint32_t)(uintptr_t)&u->tdr;
-    u->cr1 = USART_CR1_M0 | USART_CR1_PCE | (stm32g0_usart_de_samples(STM32G0_DE_ASSERT_US, baud) << USART_CR1_DEAT_SHIFT) |
+    u->cr1 = (stm32g0_usart_de_samples(STM32G0_DE_ASSERT_US, baud) << USART_CR1_DEAT_SHIFT) |
              (stm32g0_usart_de_samples(STM32G0_DE_DEASSERT_US, baud) << USART_CR1_DEDT_SHIFT) | USART_CR1_RTOIE |
              USART_CR1_RXNEIE | USART_CR1_TE | USART_CR1_RE;
     u->cr1 |= USART_CR1_UE;

@@ -3,7 +3,7 @@
  * Clocks. SysTick interrupts every 1 ms and counts clock_ms; TIM2 runs free at 1 MHz and is
  * the bus clock (bus_clock_us), 32 bits wide so it wraps as the HAL contract says.
  *
- * UART. USART1 at 19200 8E1 on an RS-485 transceiver whose DE the USART drives itself
+ * UART. USART1 at 19200 8N1 on an RS-485 transceiver whose DE the USART drives itself
  * (DEM). The RX interrupt takes each byte with its TIM2 arrival time into a ring; the main
  * loop hands them to the core's RTU framer, which measures t1.5 and t3.5 between arrivals.
  * The receiver timeout (RTOR = t3.5 in bit times) interrupts when the line has been silent

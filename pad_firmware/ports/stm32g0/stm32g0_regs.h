@@ -226,8 +226,8 @@ typedef struct usart_regs {
 #define USART_CR1_RE (1u << 2)
 #define USART_CR1_TE (1u << 3)
 #define USART_CR1_RXNEIE (1u << 5)
-#define USART_CR1_PCE (1u << 10) /* parity on; PS = 0: even */
-#define USART_CR1_M0 (1u << 12)  /* M[1:0] = 01: 9-bit word = 8 data bits + parity */
+#define USART_CR1_PCE (1u << 10) /* parity control (off: 8N1) */
+#define USART_CR1_M0 (1u << 12)  /* M[1:0] = 00: 8-bit word */
 #define USART_CR1_DEDT_SHIFT 16  /* 5 bits, in sample times (1/16 bit with OVER8 = 0) */
 #define USART_CR1_DEAT_SHIFT 21
 #define USART_CR1_DE_MAX 31u
