@@ -49,29 +49,28 @@ if(CMAKE_CROSSCOMPILING)
     DEPENDS padfw_size.elf
     COMMENT "pad firmware core on Cortex-M0+ (-Os):")
 
+  # A bare-metal image of the core: sources, include dirs, linker script (ports/<port>/).
+  function(padfw_cross_image name ld)
+    cmake_parse_arguments(img "" "" "SOURCES;INCLUDES" ${ARGN})
+    add_executable(${name}.elf ${img_SOURCES})
+    target_include_directories(${name}.elf PRIVATE ${img_INCLUDES})
+    target_compile_options(${name}.elf PRIVATE ${PADFW_WARNINGS} -ffreestanding -ffunction-sections
+                           -fdata-sections)
+    target_link_libraries(${name}.elf padfw_core m)
+    target_link_options(${name}.elf PRIVATE -nostartfiles -T${CMAKE_CURRENT_SOURCE_DIR}/${ld} -Wl,--gc-sections
+                        -specs=nano.specs -specs=nosys.specs -Wl,-Map=${name}.map)
+    set_target_properties(${name}.elf PROPERTIES LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${ld})
+  endfunction()
+
   # The same core library on QEMU's mps2-an385 with the plant model (ports/qemu_mps2/).
-  add_executable(padfw-qemu.elf ports/qemu_mps2/startup.c ports/qemu_mps2/qemu_port.c
-                 ports/host/plant.c ports/host/sim_regs.c)
-  target_include_directories(padfw-qemu.elf PRIVATE ports/host ports/qemu_mps2)
-  target_compile_options(padfw-qemu.elf PRIVATE ${PADFW_WARNINGS} -ffreestanding -ffunction-sections
-                         -fdata-sections)
-  target_link_libraries(padfw-qemu.elf padfw_core m)
-  set(_qemu_ld ${CMAKE_CURRENT_SOURCE_DIR}/ports/qemu_mps2/mps2_an385.ld)
-  target_link_options(padfw-qemu.elf PRIVATE -nostartfiles -T${_qemu_ld} -Wl,--gc-sections
-                      -specs=nano.specs -specs=nosys.specs -Wl,-Map=padfw-qemu.map)
-  set_target_properties(padfw-qemu.elf PROPERTIES LINK_DEPENDS ${_qemu_ld})
+  padfw_cross_image(padfw-qemu ports/qemu_mps2/mps2_an385.ld
+    SOURCES ports/qemu_mps2/startup.c ports/qemu_mps2/qemu_port.c ports/host/plant.c ports/host/sim_regs.c
+    INCLUDES ports/host ports/qemu_mps2)
 
   # The board port: NUCLEO-G071RB (ports/stm32g0/). Its size line follows the core's.
-  add_executable(padfw-stm32g0.elf ports/stm32g0/startup.c ports/stm32g0/stm32g0_config.c
-                 ports/stm32g0/stm32g0_port.c)
-  target_include_directories(padfw-stm32g0.elf PRIVATE ports/stm32g0)
-  target_compile_options(padfw-stm32g0.elf PRIVATE ${PADFW_WARNINGS} -ffreestanding -ffunction-sections
-                         -fdata-sections)
-  target_link_libraries(padfw-stm32g0.elf padfw_core m)
-  set(_stm32g0_ld ${CMAKE_CURRENT_SOURCE_DIR}/ports/stm32g0/stm32g071rb.ld)
-  target_link_options(padfw-stm32g0.elf PRIVATE -nostartfiles -T${_stm32g0_ld} -Wl,--gc-sections
-                      -specs=nano.specs -specs=nosys.specs -Wl,-Map=padfw-stm32g0.map)
-  set_target_properties(padfw-stm32g0.elf PROPERTIES LINK_DEPENDS ${_stm32g0_ld})
+  padfw_cross_image(padfw-stm32g0 ports/stm32g0/stm32g071rb.ld
+    SOURCES ports/stm32g0/startup.c ports/stm32g0/stm32g0_config.c ports/stm32g0/stm32g0_port.c
+    INCLUDES ports/stm32g0)
   add_custom_command(TARGET padfw_size POST_BUILD
     COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/cross/report_size.sh ${CMAKE_SIZE} $<TARGET_FILE:padfw-stm32g0.elf>
             "padfw-stm32g0.elf (STM32G071RB port)" 128 36 VERBATIM)
