@@ -95,6 +95,8 @@ MAX_BACKOFF_S = 60.0
 NEW_SWEEP_TIMEOUT_S = 0.5
 """An id that never answers with verified info is asked at most this rarely."""
 MAX_HISTORY_LIMIT = 10_000
+WILDCARD_STATUS_FROM = 8
+"""A sweep that found more new pads than this fetches their statuses with one wildcard get."""
 CONFLICT_RETRIES = 5
 """A batch that lost a deadlock with another replica's runs again up to this many times."""
 
@@ -452,6 +454,7 @@ class Registry:
                 log.warning("info sweep failed: %s", exc)
             except Exception:
                 log.exception("info sweep failed")
+            self._fetch_statuses(found)
             mono = self._mono()
             with self._lock:
                 for e in self._entries.values():
@@ -481,14 +484,31 @@ class Registry:
             e.info_raw = v.raw
             e.info_backoff_s = 0.0
         self._set_info(info)
-        try:
-            for reply in self.session.get(keys.pad_status(pad_id), timeout=self.config.info_timeout_s,
-                                          consolidation=zenoh.ConsolidationMode.NONE):
-                if reply.ok is not None and self._take_status(pad_id, reply.ok.payload.to_bytes()):
-                    break
-        except zenoh.ZError as exc:
-            log.warning("status of pad %s: %s", pad_id, exc)
         return pad_id
+
+    def _fetch_statuses(self, pad_ids: set[str]) -> None:
+        """The latest status of the pads a sweep just found, after the sweep (so that taking
+        thousands of info replies never waits on a round trip each): one get per pad for a
+        few, one wildcard get for many."""
+        if not pad_ids:
+            return
+        few = len(pad_ids) <= WILDCARD_STATUS_FROM
+        for selector in sorted(keys.pad_status(p) for p in pad_ids) if few else [keys.ALL_PADS_STATUS]:
+            try:
+                for reply in self.session.get(selector, timeout=self.config.info_timeout_s,
+                                              consolidation=zenoh.ConsolidationMode.NONE):
+                    if self._stop.is_set():
+                        return
+                    if reply.ok is None:
+                        continue
+                    try:
+                        pad_id = keys.pad_id_from_key(str(reply.ok.key_expr))
+                    except InvalidIdError:
+                        continue
+                    if pad_id in pad_ids and self._take_status(pad_id, reply.ok.payload.to_bytes()) and few:
+                        break
+            except zenoh.ZError as exc:
+                log.warning("status of %s: %s", selector, exc)
 
     def _take_status(self, pad_id: str, raw: bytes) -> bool:
         try:

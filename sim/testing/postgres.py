@@ -4,11 +4,14 @@
         dsn = pg.create_database("t1")        # postgresql://postgres@127.0.0.1:PORT/t1
         ...
 
-``initdb`` and ``pg_ctl start`` run in a fresh temporary directory (data directory, log, the unix
-socket) on a free loopback port, trust authentication for the superuser ``postgres`` on
-loopback only. PostgreSQL refuses to run as root: when this process is root the server runs as
-the ``postgres`` system user (``runuser -u postgres --``) and the directory is chowned to it.
-``stop()`` is ``pg_ctl stop -m fast`` and removes the directory. By default durability is off
+``initdb`` runs in a fresh temporary directory (data directory, log, the unix socket), then the
+server on a free loopback port, trust authentication for the superuser ``postgres`` on loopback
+only. The server is this process's own child (``postgres -D ...`` under ``subprocess.Popen``),
+not daemonized by ``pg_ctl start``: the test session kills the daemons it finds re-parented to
+it (tests/conftest.py), and a server belongs to its fixture. PostgreSQL refuses to run as root:
+when this process is root the server runs as the ``postgres`` system user (``runuser -u postgres
+--``) and the directory is chowned to it. ``stop()`` is ``pg_ctl stop -m fast`` and removes the
+directory. By default durability is off
 (``fsync=off``): a test cluster need not survive a power cut, and tests run faster.
 """
 
@@ -21,6 +24,7 @@ import shutil
 import socket
 import subprocess
 import tempfile
+import time
 from pathlib import Path
 
 PG_BIN_GLOB = "/usr/lib/postgresql/*/bin"
@@ -68,26 +72,50 @@ class PostgresServer:
         self.log = self.root / "server.log"
         self.port = _free_port()
         self.host = "127.0.0.1"
-        self._running = False
+        self._proc: subprocess.Popen[bytes] | None = None
         try:
             self._run("initdb", "-D", str(self.data), "-U", "postgres", "--auth=trust", "-E", "UTF8",
                       "--locale=C.UTF-8", "--no-instructions")
-            opts = f"-p {self.port} -k {self.root} -c listen_addresses={self.host} -c max_connections=200"
+            opts = ["-p", str(self.port), "-k", str(self.root), "-c", f"listen_addresses={self.host}",
+                    "-c", "max_connections=200"]
             if not durable:
-                opts += " -c fsync=off -c synchronous_commit=off -c full_page_writes=off"
-            self._run("pg_ctl", "-D", str(self.data), "-l", str(self.log), "-o", opts, "-w",
-                      "-t", str(START_TIMEOUT_S), "start")
-            self._running = True
+                opts += ["-c", "fsync=off", "-c", "synchronous_commit=off", "-c", "full_page_writes=off"]
+            with open(self.log, "ab") as log:
+                # its own session: a signal to the test's process group must not reach the server
+                self._proc = subprocess.Popen([*self._as, str(self.bin / "postgres"), "-D", str(self.data), *opts],
+                                              stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                              cwd=self.root, start_new_session=True)
+            self._wait_ready()
         except BaseException:
             self.stop()
             raise
 
+    def _wait_ready(self) -> None:
+        import psycopg
+
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while True:
+            assert self._proc is not None
+            if self._proc.poll() is not None:
+                raise PostgresUnavailable(f"postgres exited with {self._proc.returncode}:\n{self._log_tail()}")
+            try:
+                psycopg.connect(self.dsn(), connect_timeout=2).close()
+                return
+            except psycopg.OperationalError:
+                if time.monotonic() > deadline:
+                    raise PostgresUnavailable(f"postgres not accepting connections after {START_TIMEOUT_S} s:\n"
+                                              f"{self._log_tail()}") from None
+                time.sleep(0.05)
+
+    def _log_tail(self) -> str:
+        return self.log.read_text(errors="replace")[-2000:] if self.log.exists() else ""
+
     def _run(self, tool: str, *args: str) -> None:
         argv = [*self._as, str(self.bin / tool), *args]
+        # its own session: a signal to the test's process group must not reach the server
         p = subprocess.run(argv, capture_output=True, text=True, cwd=self.root, check=False)
         if p.returncode != 0:
-            log = self.log.read_text(errors="replace")[-2000:] if self.log.exists() else ""
-            raise PostgresUnavailable(f"{tool} failed ({p.returncode}): {(p.stderr or p.stdout).strip()}\n{log}")
+            raise PostgresUnavailable(f"{tool} failed ({p.returncode}): {(p.stderr or p.stdout).strip()}\n{self._log_tail()}")
 
     def dsn(self, dbname: str = "postgres") -> str:
         return f"postgresql://postgres@{self.host}:{self.port}/{dbname}"
@@ -101,12 +129,18 @@ class PostgresServer:
         return self.dsn(name)
 
     def stop(self) -> None:
-        if self._running:
-            self._running = False
+        proc, self._proc = self._proc, None
+        if proc is not None:
+            if proc.poll() is None:
+                try:
+                    self._run("pg_ctl", "-D", str(self.data), "-m", "fast", "-w", "stop")
+                except PostgresUnavailable:
+                    pass
             try:
-                self._run("pg_ctl", "-D", str(self.data), "-m", "fast", "-w", "stop")
-            except PostgresUnavailable:
-                pass
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
         shutil.rmtree(self.root, ignore_errors=True)
 
     def __enter__(self) -> PostgresServer:

@@ -57,16 +57,19 @@ def test_sigterm_flushes_and_the_next_start_lists_the_stored_pads(tmp_path):
 
 
 def test_benchmark_prints_figures_and_json(tmp_path):
-    out = subprocess.run([TLAND, "bench", "registry", "--pads", "20", "--window-s", "1.5", "--queries", "40", "--json"],
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run([TLAND, "bench", "registry", "--pads", "20", "--window-s", "1.5", "--queries", "40",
+                          "--replicas", "2", "--json"], capture_output=True, text=True, timeout=240)
     assert out.returncode == 0, out.stderr
-    result = json.loads(out.stdout.strip().splitlines()[-1])
-    assert result["pads"] == 20
-    assert result["status_rate_hz"] > 0 and result["status_rejected"] == 0
-    for kind in ("zenoh_nearest", "zenoh_list_all", "zenoh_pad", "http_nearest"):
-        lat = result["latency"][kind]
-        assert lat["n"] == 10 and 0 < lat["p50_ms"] <= lat["p99_ms"] <= lat["max_ms"]
-    assert "p50 ms" in out.stderr  # --json: the table goes to stderr
+    runs = json.loads(out.stdout.strip().splitlines()[-1])["runs"]
+    assert [(r["backend"], r["replicas"]) for r in runs] == [("sqlite", 1), ("postgresql", 2)]
+    for result in runs:
+        assert result["pads"] == 20 and result["store_pads"] == 20 and result["store_history_rows"] > 0
+        assert result["status_rate_hz"] > 0 and result["status_rejected"] == 0
+        assert len(result["registry_cpu_pct"]) == len(result["registry_rss_mb"]) == result["replicas"]
+        for kind in ("zenoh_nearest", "zenoh_list_all", "zenoh_pad", "http_nearest"):
+            lat = result["latency"][kind]
+            assert lat["n"] + result["unanswered"][kind] == 10 and 0 < lat["p50_ms"] <= lat["p99_ms"] <= lat["max_ms"]
+    assert "sqlite x1" in out.stderr and "postgresql x2" in out.stderr  # --json: the table goes to stderr
 
 
 def test_zenoh_config_file_supplies_the_endpoints(tmp_path, fleet_factory):
