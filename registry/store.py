@@ -73,7 +73,7 @@ class RecordStore(abc.ABC):
     @abc.abstractmethod
     def update_status(self, pad_id: str, status: PadStatus, seen_s: float, version: StatusVersion | None = None) -> None:
         """Store the pad's latest status received at ``seen_s`` and bump last_seen (no-op for an
-        unknown pad, or when the stored status has the same epoch and a higher seq)."""
+        unknown pad, or when the stored status has the same epoch and the same or a higher seq)."""
 
     @abc.abstractmethod
     def set_online(self, pad_id: str, online: bool, seen_s: float) -> None:
@@ -180,8 +180,10 @@ class SqlStore(RecordStore):
         sql = (f"UPDATE pads SET last_status_json = ?, ready = ?, status_rx_s = ?, status_epoch = ?, status_seq = ?, "
                f"last_seen_s = {self._GREATEST}(last_seen_s, ?) WHERE pad_id = ?")
         args: tuple[object, ...] = (status.to_json(), status.ready, seen_s, epoch, seq, seen_s, pad_id)
-        if version is not None:  # a replica that saw a newer status of the same boot first keeps it
-            sql += " AND (status_epoch IS NULL OR status_epoch <> ? OR status_seq <= ?)"
+        # the row keeps a newer status of the same boot, and is not rewritten for the same one
+        # (the other replica stored it first: half the row churn and lock waits with two)
+        if version is not None:
+            sql += " AND (status_epoch IS NULL OR status_epoch <> ? OR status_seq < ?)"
             args += (epoch, seq)
         self._write(sql, args)
 

@@ -68,6 +68,8 @@ def test_an_older_status_of_the_same_boot_never_replaces_a_newer_one(store_facto
         st.update_status("a", _status("a", 9), 10.0, (EPOCH, 9))
         st.update_status("a", _status("a", 8, PadState.FAULT), 11.0, (EPOCH, 8))  # the slower replica
         assert st.get("a").last_status.seq == 9
+        st.update_status("a", _status("a", 9), 10.5, (EPOCH, 9))  # the same status: the row is left alone
+        assert st.get("a").last_seen_s == 10.0
         st.update_status("a", _status("a", 1, PadState.FAULT), 12.0, ("f1f1f1f1", 1))  # the pad rebooted
         assert st.get("a").last_status.state is PadState.FAULT
 
