@@ -8,7 +8,7 @@ Phases (:class:`GuidancePhase`, each maps to :class:`protocol.messages.VehiclePh
     APPROACH --height < refine_height_m--> REFINE
     REFINE --|e_xy| < 5 cm and |v_xy| < 0.1 m/s on average over 1 s--> TOUCHDOWN --land detected--> LANDED
     TOUCHDOWN pauses its descent while |e_xy| > touchdown_pause_m (until the last few cm)
-    TOUCHDOWN --|e_xy| > touchdown_abort_m--> REFINE (climb back; more than max_touchdown_aborts: FAILSAFE)
+    TOUCHDOWN --mean |e_xy| > touchdown_abort_m--> REFINE (climb back; more than max_touchdown_aborts: FAILSAFE)
     any landing phase, HOLD, CLIMB --landing_timeout_s after start_landing--> FAILSAFE
     landing phases --pad not ready / session lost--> HOLD at max(height, hold_height_m)
     landing/takeoff phases --target lost (blind > target_lost_after_s)--> HOLD
@@ -137,6 +137,11 @@ class GuidanceConfig:
     touchdown_commit_m: float = 0.10
     """Below ``ground_height_m`` + this the touchdown no longer pauses: it is committed."""
     touchdown_abort_m: float = 0.12
+    touchdown_abort_window_s: float = 0.3
+    """The touchdown is aborted when the mean horizontal error over this long exceeds
+    ``touchdown_abort_m``, or one sample exceeds twice it: a drift off centre, not one sample of a
+    vehicle that jitters about the centre (PX4 SIH: +-5 cm at 0.3-1 m, with single excursions to
+    12 cm that had aborted touchdowns which then landed 2.4 cm off, measured)."""
     max_touchdown_aborts: int = 3
     """More touchdown aborts than this in one landing end in the failsafe."""
     landing_timeout_s: float = 150.0
@@ -242,6 +247,7 @@ class Guidance:
         self._retries = 0
         self._settle_since: float | None = None
         self._settle_window: deque[tuple[float, float, np.ndarray, float]] = deque()
+        self._abort_window: deque[tuple[float, float]] = deque()
         self._land_since: float | None = None
         self._target_height_m = self.config.takeoff_height_m
         self._yaw_pad_target: float | None = None
@@ -289,6 +295,7 @@ class Guidance:
         self.phase, self.reason, self._t_phase = phase, reason, t_s
         self._settle_since = None
         self._settle_window.clear()
+        self._abort_window.clear()
         self._land_since = None
 
     def _settled(self, t_s: float, e_xy: float, v_xy: np.ndarray | None, h: float) -> tuple[float, float] | None:
@@ -313,6 +320,15 @@ class Guidance:
         if e < c.refine_pos_tol_m and drift < c.refine_speed_tol_mps and abs(hm - c.refine_hover_height_m) < 0.1:
             return e, drift
         return None
+
+    def _drifted_off(self, t_s: float, e_xy: float) -> bool:
+        """TOUCHDOWN's abort rule (GuidanceConfig.touchdown_abort_window_s)."""
+        c = self.config
+        w = self._abort_window
+        w.append((t_s, e_xy))
+        while t_s - w[0][0] > c.touchdown_abort_window_s:
+            w.popleft()
+        return e_xy > 2 * c.touchdown_abort_m or sum(e for _, e in w) / len(w) > c.touchdown_abort_m
 
     def _hold(self, cause: HoldCause, height_m: float, t_s: float, reason: str) -> None:
         self._hold_cause = cause
@@ -514,7 +530,7 @@ class Guidance:
                 vz = 0.0
                 note = f"touchdown paused: {100 * e_xy:.1f} cm off centre"
                 self._land_since = None
-            if e_xy > c.touchdown_abort_m and h > c.ground_height_m + 0.1:
+            if self._drifted_off(t_s, e_xy) and h > c.ground_height_m + 0.1:
                 self._touchdown_aborts += 1
                 if self._touchdown_aborts > c.max_touchdown_aborts:
                     self._failsafe(f"touchdown aborted {self._touchdown_aborts} times", h, t_s)

@@ -62,6 +62,7 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self._radar_h: float | None = None
         self._radar_t = -math.inf
         self._height_hist: deque = deque(maxlen=100)  # (t, height) for frames paired late (_height_at)
+        self._lp_hist: deque = deque(maxlen=100)  # (t, LOCAL_POSITION_NED position) for LANDING_TARGET
         self._phase_name = "idle"
         self._last_status_wall = 0.0
         self._last_out = None
@@ -136,6 +137,7 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self.imu_noise = ImuNoiseMeter()
         self.link.add_imu_listener(self._on_imu)
         self.link.add_attitude_listener(self._on_attitude)
+        self.link.add_listener(self._on_message)
         self.link.start()
         tel = self._wait_heartbeat(cfg.heartbeat_timeout_s)
         self.emit("link", state="up", autopilot=tel.autopilot.value, mode=mode_name(tel.autopilot, tel.mode))

@@ -48,6 +48,22 @@ EXTNAV_AFTER_FIXES = 10
 VISION_TILT_VAR_RAD2 = 0.02 ** 2
 
 
+def value_at(hist: deque, t: float):
+    """The value at time ``t`` of a time-ordered history of (time, value) samples, interpolated
+    between the two around it; the newest (oldest) value for a ``t`` after (before) them all;
+    None when it is empty. Values may be floats or numpy arrays."""
+    snap = tuple(hist)  # one C-level copy: another thread appends concurrently
+    if not snap:
+        return None
+    if t >= snap[-1][0]:
+        return snap[-1][1]
+    if t <= snap[0][0]:
+        return snap[0][1]
+    i = next(k for k in range(len(snap) - 1, 0, -1) if snap[k - 1][0] <= t)
+    (t0, v0), (t1, v1) = snap[i - 1], snap[i]
+    return v0 + (v1 - v0) * ((t - t0) / (t1 - t0)) if t1 > t0 else v1
+
+
 def attitude_at(hist: deque, t: float) -> tuple[float, float, float] | None:
     """Roll, pitch, yaw (local) of the attitude sample nearest to t (50 Hz: within 10 ms)."""
     snap = tuple(hist)  # one C-level copy: the receive thread appends concurrently
@@ -100,14 +116,14 @@ class RealtimeLoops:
         hist = self._height_hist
         if not hist or newest[0] > hist[-1][0]:
             hist.append(newest)
-        snap = tuple(hist)  # one C-level copy: the control thread appends concurrently
-        if t >= snap[-1][0]:
-            return snap[-1][1]
-        if t <= snap[0][0]:
-            return snap[0][1]
-        i = next(k for k in range(len(snap) - 1, 0, -1) if snap[k - 1][0] <= t)
-        (t0, h0), (t1, h1) = snap[i - 1], snap[i]
-        return h0 + (h1 - h0) * (t - t0) / (t1 - t0) if t1 > t0 else h1
+        return value_at(hist, t)
+
+    def _on_message(self, msg) -> None:
+        """On the receive thread: keep the autopilot's local positions for LANDING_TARGET."""
+        if msg.get_type() == "LOCAL_POSITION_NED":
+            lp = self.link.telemetry().local_position
+            if lp is not None and (not self._lp_hist or lp.t_s > self._lp_hist[-1][0]):
+                self._lp_hist.append((lp.t_s, np.array(lp.position_ned_m, dtype=float)))
 
     # ------------------------------------------------------------------ camera thread
     def _camera_loop(self) -> None:
@@ -162,17 +178,22 @@ class RealtimeLoops:
                 C_P_b = c_n_b(att[0], att[1], meas.yaw_rad)
                 link.send_landing_target(t_exposure_s=t_cap, target_rel_body_frd_m=C_P_b.T @ (-p))
             else:
-                lp = link.telemetry().local_position
-                if lp is None:
+                # where PX4 had the vehicle when the frame was exposed: PX4 takes the target's
+                # position in its local frame as it is, so the vehicle's position read when the
+                # fix is sent (50-150 ms later) would move the target with the vehicle's own motion
+                # and feed it back (measured on PX4 SIH: AUTO.PRECLAND swung +-0.3 m at a 5 s period
+                # and landed 32 cm off)
+                vehicle = value_at(self._lp_hist, t_cap)
+                if vehicle is None:
                     self._count_reason("no LOCAL_POSITION_NED for LANDING_TARGET")
                     return
                 off = att[2] - meas.yaw_rad
                 c, s = math.cos(off), math.sin(off)
                 C_L_P = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-                target = lp.position_ned_m + C_L_P @ (-p)
+                target = vehicle + C_L_P @ (-p)
                 target[:2] -= self._target_lead(t_cap, (C_L_P @ p)[:2], float(-p[2]))
                 link.send_landing_target(t_exposure_s=t_cap, target_local_ned_m=target,
-                                         vehicle_local_ned_m=lp.position_ned_m)
+                                         vehicle_local_ned_m=vehicle)
         except LinkError as exc:
             self._count_reason(f"LANDING_TARGET not sent: {exc}"[:60])
             return

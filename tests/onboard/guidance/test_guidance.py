@@ -208,9 +208,27 @@ def test_touchdown_aborts_back_to_refine_when_pushed_off_centre() -> None:
     g.start_landing()
     fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
     assert g.phase is GuidancePhase.TOUCHDOWN
-    out = g.step(20.0, est([0.2, 0.0, -0.6]), 0.6, True, True)
+    t = 20.0
+    for _ in range(8):  # pushed 20 cm off centre for 0.4 s
+        out = g.step(t, est([0.2, 0.0, -0.6]), 0.6, True, True)
+        t += 0.05
     assert out.phase is GuidancePhase.REFINE
     assert "aborted" in g.transitions[-1].reason
+
+
+def test_one_sample_of_jitter_does_not_abort_the_touchdown_but_a_jump_does() -> None:
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -0.8])
+    g.start_landing()
+    t, _ = fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+    assert g.phase is GuidancePhase.TOUCHDOWN
+    for k in range(6):  # centred, with one 15 cm excursion among them
+        t += 0.05
+        g.step(t, est([0.15 if k == 3 else 0.0, 0.0, -0.6]), 0.6, True, True)
+        assert g.phase is GuidancePhase.TOUCHDOWN, g.transitions[-1].reason
+    t += 0.05
+    out = g.step(t, est([0.3, 0.0, -0.6]), 0.6, True, True)  # beyond twice the abort distance at once
+    assert out.phase is GuidancePhase.REFINE and "aborted: 30.0 cm" in g.transitions[-1].reason
 
 
 def test_touchdown_pauses_while_off_centre() -> None:
@@ -308,8 +326,11 @@ def test_repeated_touchdown_aborts_end_in_failsafe() -> None:
         veh = Kinematic([0.0, 0.0, -0.8])
         t, _ = fly(g, veh, t, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
         assert g.phase is GuidancePhase.TOUCHDOWN
-        t += DT_S
-        g.step(t, est([0.2, 0.0, -0.6]), 0.6, True, True)  # a gust throws it off centre
+        for _ in range(8):  # a gust throws it off centre for 0.4 s
+            t += 0.05
+            g.step(t, est([0.2, 0.0, -0.6]), 0.6, True, True)
+            if g.phase is not GuidancePhase.TOUCHDOWN:
+                break
     assert g.phase is GuidancePhase.FAILSAFE
     assert "aborted 3 times" in (g.failsafe_reason or "")
 
