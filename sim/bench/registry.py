@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -268,6 +269,8 @@ def main(argv: list[str]) -> int:
     backends = [b.strip() for b in args.backends.split(",") if b.strip()]
     if not backends or any(b not in ("sqlite", "postgresql") for b in backends):
         p.error(f"argument --backends: sqlite and/or postgresql, got {args.backends!r}")
+    # SIGTERM unwinds like an exception, so the simulated pads, replicas and server are stopped
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     with clikit.JsonOutput(args.json) as out:
         return _main_body(args, backends, out)
 
