@@ -2,6 +2,7 @@
 #   padfw_core   the portable core (src/ + include/), the only thing the cross build compiles
 #   padfw_plant  the host port's plant model and HAL (ports/host/)
 #   padfw-qemu.elf  (cross build) the core on QEMU's mps2-an385 with the plant model
+#   padfw-qemu-unaligned.elf  (cross build) the same start-up doing one misaligned load: must fault
 #   padfw-stm32g0.elf  (cross build) the board port for the NUCLEO-G071RB (ports/stm32g0/)
 #   padfw-sim    the firmware on the plant model, Modbus RTU on a pseudo-terminal
 #   padfw-bench  lockstep benchmark (cold start vs bound, power cap, fault reaction)
@@ -64,8 +65,14 @@ if(CMAKE_CROSSCOMPILING)
 
   # The same core library on QEMU's mps2-an385 with the plant model (ports/qemu_mps2/).
   padfw_cross_image(padfw-qemu ports/qemu_mps2/mps2_an385.ld
-    SOURCES ports/qemu_mps2/startup.c ports/qemu_mps2/qemu_port.c ports/host/plant.c ports/host/sim_regs.c
+    SOURCES ports/qemu_mps2/startup.c ports/qemu_mps2/qemu_port.c ports/qemu_mps2/qemu_diag.c ports/host/plant.c
+            ports/host/sim_regs.c
     INCLUDES ports/host ports/qemu_mps2)
+  # Same start-up and linker script, one misaligned load in main(): it must hard-fault
+  # (tests/pad_firmware/test_qemu_alignment.py).
+  padfw_cross_image(padfw-qemu-unaligned ports/qemu_mps2/mps2_an385.ld
+    SOURCES ports/qemu_mps2/startup.c ports/qemu_mps2/qemu_diag.c ports/qemu_mps2/unaligned_probe.c
+    INCLUDES ports/qemu_mps2)
 
   # The board port: NUCLEO-G071RB (ports/stm32g0/). Its size line follows the core's.
   padfw_cross_image(padfw-stm32g0 ports/stm32g0/stm32g071rb.ld

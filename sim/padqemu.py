@@ -12,10 +12,15 @@ file next to the log, never onto the Modbus line; a fault resets the machine, wh
 
 Public API::
 
-    build_padfw_qemu(*, force=False) -> Path
+    build_padfw_qemu(*, force=False, image=QEMU_IMAGE) -> Path
         Configure (first time, with the Cortex-M0+ toolchain file, like `make firmware-cross`) and
-        build padfw-qemu.elf into CROSS_BUILD_DIR (build/fw-cross, the Makefile's FW_CROSS;
-        override with $TLAND_PADFW_CROSS_BUILD_DIR) when it is missing or stale.
+        build padfw-qemu.elf (or another image of the port, e.g. UNALIGNED_IMAGE) into
+        CROSS_BUILD_DIR (build/fw-cross, the Makefile's FW_CROSS; override with
+        $TLAND_PADFW_CROSS_BUILD_DIR) when it is missing or stale.
+
+    qemu_command(image, diag_path, *, uart0=("-serial", "null")) -> list[str]
+        qemu-system-arm's argv for an image on the mps2-an385 machine: UART0 as `uart0` says,
+        UART1 into diag_path, a reset exits (-no-reboot). PadfwQemu adds its pty and boot args.
 
     PadfwQemu(*, time_scale=1.0, ambient_c=20.0, seed=1, image=None, icount=None, ...)
         A PadfwSim (same lifecycle: start/stop/kill/restart/port/log_path) running QEMU.
@@ -44,14 +49,17 @@ import sys
 import tempfile
 import time
 import tty
+from collections.abc import Sequence
 from pathlib import Path
 
 from sim.padfw import FIRMWARE_DIR, REPO, PadfwBuildError, PadfwSim, PadfwSimError, build_cmake_targets
 
-__all__ = ["CROSS_BUILD_DIR", "QEMU_IMAGE", "PadfwQemu", "build_padfw_qemu", "qemu_main"]
+__all__ = ["CROSS_BUILD_DIR", "QEMU_IMAGE", "UNALIGNED_IMAGE", "PadfwQemu", "build_padfw_qemu", "qemu_command",
+           "qemu_main"]
 
 CROSS_BUILD_DIR = Path(os.environ.get("TLAND_PADFW_CROSS_BUILD_DIR", REPO / "build" / "fw-cross"))
 QEMU_IMAGE = "padfw-qemu.elf"
+UNALIGNED_IMAGE = "padfw-qemu-unaligned.elf"  # one misaligned load in main(): must hard-fault
 QEMU = "qemu-system-arm"
 CROSS_CONFIGURE_ARGS = (f"-DCMAKE_TOOLCHAIN_FILE={FIRMWARE_DIR / 'cross' / 'cortex-m0plus.cmake'}",
                         "-DCMAKE_BUILD_TYPE=MinSizeRel")
@@ -77,13 +85,23 @@ def _crc16(data: bytes) -> bytes:
     return crc.to_bytes(2, "little")
 
 
-def build_padfw_qemu(*, force: bool = False) -> Path:
-    """Build padfw-qemu.elf (cross) if missing or stale; return its path."""
+def build_padfw_qemu(*, force: bool = False, image: str = QEMU_IMAGE) -> Path:
+    """Build a cross image of the QEMU port (padfw-qemu.elf) if missing or stale; return its path."""
     if shutil.which("arm-none-eabi-gcc") is None:
         raise PadfwBuildError("arm-none-eabi-gcc is not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi)")
-    image = CROSS_BUILD_DIR / QEMU_IMAGE
-    build_cmake_targets(CROSS_BUILD_DIR, CROSS_CONFIGURE_ARGS, [QEMU_IMAGE], [image], force=force)
-    return image
+    path = CROSS_BUILD_DIR / image
+    build_cmake_targets(CROSS_BUILD_DIR, CROSS_CONFIGURE_ARGS, [image], [path], force=force)
+    return path
+
+
+def qemu_command(image: Path | str, diag_path: Path | str, *, uart0: Sequence[str] = ("-serial", "null")) -> list[str]:
+    """qemu-system-arm on mps2-an385 running image: UART0 per uart0, UART1 into diag_path, and a
+    reset (the fault handler's, qemu_panic's) ends QEMU instead of rebooting."""
+    qemu = shutil.which(QEMU)
+    if qemu is None:
+        raise PadfwSimError(f"{QEMU} is not installed (Debian: qemu-system-arm; make system-deps installs it)")
+    return [qemu, "-M", "mps2-an385", "-display", "none", "-monitor", "none", "-no-reboot", *uart0,
+            "-serial", f"file:{diag_path}", "-kernel", str(image)]
 
 
 class PadfwQemu(PadfwSim):
@@ -101,9 +119,6 @@ class PadfwQemu(PadfwSim):
         self.diag_path: Path | None = None
 
     def command(self) -> list[str]:
-        qemu = shutil.which(QEMU)
-        if qemu is None:
-            raise PadfwSimError(f"{QEMU} is not installed (Debian: qemu-system-arm; make system-deps installs it)")
         image = self._image or build_padfw_qemu()
         fd, name = tempfile.mkstemp(prefix="padfw-qemu-", suffix=".uart1")
         os.close(fd)
@@ -111,9 +126,9 @@ class PadfwQemu(PadfwSim):
         self._open_pty()
         words = (SIM_ARGS_MAGIC, round(self.time_scale * 10), round(self.ambient_c * 100) & 0xFFFFFFFF,
                  int(self.seed) & 0xFFFFFFFF)
-        cmd = [qemu, "-M", "mps2-an385", "-display", "none", "-monitor", "none", "-no-reboot",
-               "-add-fd", f"fd={self._master},set={PTY_FDSET}", "-chardev", f"serial,id=modbus,path=/dev/fdset/{PTY_FDSET}",
-               "-serial", "chardev:modbus", "-serial", f"file:{self.diag_path}", "-kernel", str(image)]
+        modbus = ["-add-fd", f"fd={self._master},set={PTY_FDSET}", "-chardev",
+                  f"serial,id=modbus,path=/dev/fdset/{PTY_FDSET}", "-serial", "chardev:modbus"]
+        cmd = qemu_command(image, self.diag_path, uart0=modbus)
         for i, word in enumerate(words):
             cmd += ["-device", f"loader,addr={SIM_ARGS_ADDR + 4 * i:#x},data={word:#x},data-len=4"]
         if self.icount:

@@ -137,31 +137,6 @@ static void uart_putc(cmsdk_uart_t *u, uint8_t c) {
     u->data = c;
 }
 
-void qemu_diag_puts(const char *s) {
-    while (*s != '\0') {
-        uart_putc(MPS2_UART1, (uint8_t)*s++);
-    }
-}
-
-void qemu_diag_hex(const char *label, uint32_t v) {
-    char buf[12] = {'=', '0', 'x'};
-    for (int i = 0; i < 8; i++) {
-        buf[3 + i] = "0123456789abcdef"[(v >> (28 - 4 * i)) & 0xFu];
-    }
-    buf[11] = '\0';
-    qemu_diag_puts(label);
-    qemu_diag_puts(buf);
-}
-
-void qemu_panic(const char *what) {
-    qemu_diag_puts("padfw-qemu: ");
-    qemu_diag_puts(what);
-    qemu_diag_puts(", resetting\n");
-    SCB_AIRCR = SCB_AIRCR_SYSRESETREQ;
-    for (;;) {
-    }
-}
-
 /* ---- HAL ------------------------------------------------------------------------------- */
 static int32_t hal_pwm_set(void *arg, uint8_t ch, int16_t duty_permille) {
     (void)arg;

@@ -14,7 +14,8 @@ extern uint32_t _sstack, _estack, _sdata, _edata, _sidata, _sbss, _ebss, _ssim_b
 int main(void);
 void qemu_irq_dispatch(void);
 
-/* Diagnostics on UART1 (QEMU's second -serial), never on the Modbus UART. Blocking. */
+/* Diagnostics on UART1 (QEMU's second -serial), never on the Modbus UART. Blocking.
+ * In qemu_diag.c, with qemu_panic, for every image of the port. */
 void qemu_diag_puts(const char *s);
 void qemu_diag_hex(const char *label, uint32_t v);
 
