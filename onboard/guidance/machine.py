@@ -149,6 +149,12 @@ class GuidanceConfig:
     ends landed or in a declared failsafe, whatever loop the phases get into)."""
     touchdown_blind_max_s: float = 3.0
     """Below the refine height the camera may lose the plate: the EKF bridges this long."""
+    blind_steer_std_m: float = 0.05
+    """Blind, an estimate whose horizontal standard deviation grew beyond this steers nothing: the
+    horizontal command is the bias compensation alone, and a touchdown neither pauses nor aborts on
+    it (it descends, within touchdown_blind_max_s). On an IMU as noisy as PX4 SIH's the dead-reckoned
+    position ran 0.3 m off in 1.5 s blind at 0.3 m; steering on it flew the vehicle 27 cm off the
+    centre the other way, and pausing on it drifted the vehicle 30 cm (measured)."""
     ground_height_m: float = 0.15
     """Height of the body origin above the ground when the vehicle stands (landing gear)."""
     land_detect_margin_m: float = 0.08
@@ -361,7 +367,7 @@ class Guidance:
         speed) plus the learnt compensation of the autopilot's velocity bias (:meth:`_bias_xy`).
         Blind for longer than ``touchdown_blind_max_s``: the compensation alone."""
         c = self.config
-        if not est.initialised or est.blind_s > c.touchdown_blind_max_s:
+        if not est.initialised or est.blind_s > c.touchdown_blind_max_s or self._too_uncertain(est):
             self._i_xy.pause()
             if self._t_fade is not None:
                 self._i_xy.fade(self._t - self._t_fade, c.ki_xy_blind_fade_s)
@@ -383,6 +389,10 @@ class Guidance:
         else:
             self._i_xy.pause()
         return v + self._bias_xy()
+
+    def _too_uncertain(self, est: EkfOutput) -> bool:
+        """Blind (no fix fused for 0.2 s) with a horizontal standard deviation beyond blind_steer_std_m."""
+        return est.blind_s > 0.2 and est.horizontal_std_m > self.config.blind_steer_std_m
 
     def _bias_xy(self) -> np.ndarray:
         """What the autopilot must be asked for on top of tland's command so that it flies the
@@ -525,12 +535,19 @@ class Guidance:
         elif ph is GuidancePhase.TOUCHDOWN:
             vxy = self._centre_xy(est, low=True)
             vz = c.touchdown_speed_mps
-            paused = e_xy > c.touchdown_pause_m and h > c.ground_height_m + c.touchdown_commit_m
+            # blind and uncertain (the plate fills the view below ~0.3 m off centre by a few cm):
+            # no pause, no abort, no steering on a dead-reckoned position; every second of it
+            # drifts the vehicle by the autopilot's velocity error, so the descent goes on
+            uncertain = self._too_uncertain(est)
+            if uncertain:
+                note = (f"touchdown blind: descending without steering (estimate {100 * est.horizontal_std_m:.1f} cm "
+                        f"uncertain, blind {est.blind_s:.1f} s)")
+            paused = not uncertain and e_xy > c.touchdown_pause_m and h > c.ground_height_m + c.touchdown_commit_m
             if paused:
                 vz = 0.0
                 note = f"touchdown paused: {100 * e_xy:.1f} cm off centre"
                 self._land_since = None
-            if self._drifted_off(t_s, e_xy) and h > c.ground_height_m + 0.1:
+            if not uncertain and self._drifted_off(t_s, e_xy) and h > c.ground_height_m + 0.1:
                 self._touchdown_aborts += 1
                 if self._touchdown_aborts > c.max_touchdown_aborts:
                     self._failsafe(f"touchdown aborted {self._touchdown_aborts} times", h, t_s)

@@ -23,8 +23,9 @@ DT_S = 0.05  # 20 Hz guidance
 GROUND_M = 0.15
 
 
-def est(pos, vel=(0.0, 0.0, 0.0), yaw=0.0, healthy=True, blind_s=0.05, initialised=True, t_s=0.0) -> EkfOutput:
-    cov = np.eye(11) * 1e-4
+def est(pos, vel=(0.0, 0.0, 0.0), yaw=0.0, healthy=True, blind_s=0.05, initialised=True, t_s=0.0,
+        std_m=0.01) -> EkfOutput:
+    cov = np.eye(11) * std_m ** 2
     return EkfOutput(t_s=t_s, position_m=np.array(pos, dtype=float), velocity_mps=np.array(vel, dtype=float),
                      yaw_rad=yaw, cov=cov, healthy=healthy, initialised=initialised, blind_s=blind_s,
                      innovations={}, counters={})
@@ -229,6 +230,27 @@ def test_one_sample_of_jitter_does_not_abort_the_touchdown_but_a_jump_does() -> 
     t += 0.05
     out = g.step(t, est([0.3, 0.0, -0.6]), 0.6, True, True)  # beyond twice the abort distance at once
     assert out.phase is GuidancePhase.REFINE and "aborted: 30.0 cm" in g.transitions[-1].reason
+
+
+def test_a_blind_estimate_grown_uncertain_steers_nothing_and_the_touchdown_goes_on() -> None:
+    g = Guidance()
+    veh = Kinematic([0.0, 0.0, -0.8])
+    g.start_landing()
+    t, _ = fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+    assert g.phase is GuidancePhase.TOUCHDOWN
+    # blind 1 s with the dead-reckoned position drifted 10 cm and 8 cm uncertain (both axes)
+    out = g.step(t + 0.05, est([0.1, 0.0, -0.5], blind_s=1.0, std_m=0.08), 0.5, True, True)
+    assert out.phase is GuidancePhase.TOUCHDOWN  # neither aborted nor paused on the drifted estimate
+    assert out.velocity_sp_pad_mps[2] > 0.0 and "without steering" in out.reason
+    assert abs(out.velocity_sp_pad_mps[0]) < 1e-9  # no steering towards a centre it cannot know
+    out = g.step(t + 0.10, est([0.1, 0.0, -0.2], blind_s=1.05, std_m=0.08), 0.2, True, True)
+    assert out.velocity_sp_pad_mps[2] > 0.0 and abs(out.velocity_sp_pad_mps[0]) < 1e-9
+    # blind beyond touchdown_blind_max_s it is a lost target, whatever the height
+    out = g.step(t + 0.12, est([0.1, 0.0, -0.5], blind_s=3.5, std_m=0.3, healthy=False), 0.5, True, True)
+    assert out.phase is GuidancePhase.HOLD and "target lost" in out.reason
+    # the same offset on a fresh, certain estimate is steered out
+    out = g.step(t + 0.15, est([0.05, 0.0, -0.2], blind_s=0.05), 0.2, True, True)
+    assert out.velocity_sp_pad_mps[0] < 0.0
 
 
 def test_touchdown_pauses_while_off_centre() -> None:
