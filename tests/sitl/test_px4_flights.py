@@ -84,12 +84,16 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   control path: heading 4-5 deg, velocity <= 0.3 m/s.
 # - The same noise reached tland's EKF through HIGHRES_IMU: a third of its fixes were gated out
 #   until it took the noise it measures on the pad (onboard.estimate.imu_noise): 439 of 442 fused.
-# - What is left is the vehicle's own jitter about where it is held, about 6 cm (x) and 15 cm (y)
-#   std at 0.3-0.95 m (truth), from the y accelerometer's and the x gyro's noise. --mode own then
-#   reaches TOUCHDOWN but aborts it when the jitter takes it beyond 12 cm ("touchdown aborted 4
-#   times", a commanded hold); --mode autopilot (PX4's own precision landing) landed 6.0 and 8.1 cm
-#   off. So here what must hold is asserted (frames, a stated outcome, the ceiling, the session
-#   released, the commanded hold); the 5 cm target and a failsafe are expected failures.
+# - What is left, in --mode own: PX4's velocity estimate is off by up to 0.2 m/s for seconds, and
+#   below ~0.3 m the 10 cm plate fills the view when the vehicle is a few cm off centre, so the last
+#   decimetres are blind. Dead-reckoned on SIH's IMU, tland's position ran 0.3 m off in 1.5 s; with
+#   no steering on it and no pause (GuidanceConfig.blind_steer_std_m) calm landings were 3.7 and 5.9
+#   cm off (before: 2.4, 6.8, 28.9 and 30.5 cm). In --mode autopilot (PX4's own precision landing on
+#   tland's LANDING_TARGET, placed from where PX4 had the vehicle at the exposure) PX4 tracks its own
+#   setpoint 0.2-0.25 m loosely during its 0.7 m/s descent: 11.3 cm (32 cm before the exposure-time
+#   placement; 34 cm without the target lead). So here what must hold is asserted (frames, a stated
+#   outcome, the ceiling, the session released, the commanded hold); the 5 cm target and a failsafe
+#   are expected failures.
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
 
 
