@@ -5,7 +5,8 @@ from registry.errors import RegistryConfigError, RegistryError, RegistryLinkErro
 from registry.geo import great_circle_m
 from registry.select import Candidate, is_ready, select_pads
 from registry.service import Registry, RegistryConfig, RegistryStats
-from registry.store import RecordStore, SqliteStore, open_store
+from registry.backends import open_store
+from registry.store import RecordStore, SqliteStore
 from registry.zenoh_config import ZenohSettings, open_session
 
 __all__ = [

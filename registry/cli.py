@@ -140,7 +140,7 @@ def serve_main(argv: list[str]) -> int:
 
     from registry.app import WEB_DIR, create_app
     from registry.service import Registry, RegistryConfig
-    from registry.store import open_store
+    from registry.backends import open_store
 
     try:
         settings = _settings(args, DEFAULT_CONNECT)

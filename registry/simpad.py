@@ -129,6 +129,7 @@ class SimPadFleet:
         self._signers = {i.pad_id: signer_for(i.pad_id) for i in infos}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._queryables: list[object] = []
         self.published = 0
 
     @property
@@ -149,6 +150,13 @@ class SimPadFleet:
             self._session = open_session(self._settings)
         for pad_id in self._pads:
             self.revive(pad_id)
+        # two queryables for the whole fleet, not two per pad: each Python callback costs its own
+        # thread, and 2,000 pads' 4,000 threads had held the machine at a load of 600-1,100
+        s = self.session
+        self._queryables = [
+            s.declare_queryable(keys.ALL_PADS_INFO, lambda q: self._answer(q, "info")),
+            s.declare_queryable(keys.ALL_PADS_STATUS, lambda q: self._answer(q, "status")),
+        ]
         self._thread = threading.Thread(target=self._run, name="simpads", daemon=True)
         self._thread.start()
         return self
@@ -157,6 +165,12 @@ class SimPadFleet:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=5.0)
+        for q in self._queryables:
+            try:
+                q.undeclare()  # type: ignore[attr-defined]
+            except zenoh.ZError:
+                pass
+        self._queryables = []
         for pad_id in self._pads:
             self.kill(pad_id)
         if self._own and self._session is not None:
@@ -189,7 +203,8 @@ class SimPadFleet:
             self.publish(pad_id)
 
     def kill(self, pad_id: str) -> None:
-        """Drop the pad's token, queryables and publisher (what the network sees of a crash)."""
+        """Drop the pad's token and publisher, and stop answering for it (what the network sees
+        of a crash)."""
         p = self._pads[pad_id]
         with p.lock:
             ents, p.entities, p.publisher, p.alive = p.entities, [], None, False
@@ -204,25 +219,27 @@ class SimPadFleet:
         if p.alive:
             return
         s = self.session
-        signer = self._signers[pad_id]
         pub = s.declare_publisher(keys.pad_status(pad_id))
-
-        def on_info(q: zenoh.Query) -> None:
-            q.reply(keys.pad_info(pad_id), signer.sign_message(p.info, keys.pad_info(pad_id)))
-
-        def on_status(q: zenoh.Query) -> None:
-            with p.lock:
-                st = _status(p, self._wall())
-            q.reply(keys.pad_status(pad_id), signer.sign_message(st, keys.pad_status(pad_id)))
-
-        ents: list[object] = [
-            pub,
-            s.declare_queryable(keys.pad_info(pad_id), on_info),
-            s.declare_queryable(keys.pad_status(pad_id), on_status),
-            s.liveliness().declare_token(keys.pad_alive(pad_id)),
-        ]
+        ents: list[object] = [pub, s.liveliness().declare_token(keys.pad_alive(pad_id))]
         with p.lock:
             p.entities, p.publisher, p.alive = ents, pub, True
+
+    def _answer(self, q: zenoh.Query, what: str) -> None:
+        """A query on pads' info or status: each live pad whose key it names answers."""
+        key_of = keys.pad_info if what == "info" else keys.pad_status
+        asked = str(q.key_expr)
+        parts = asked.split("/")
+        if "*" not in asked and len(parts) == 4 and parts[2] in self._pads:
+            ids = [parts[2]]  # one pad named: no scan of the fleet
+        else:
+            ids = [i for i in self._pads if zenoh.KeyExpr(key_of(i)).intersects(q.key_expr)]
+        for pad_id in ids:
+            p = self._pads[pad_id]
+            with p.lock:
+                if not p.alive:
+                    continue
+                msg = p.info if what == "info" else _status(p, self._wall())
+            q.reply(key_of(pad_id), self._signers[pad_id].sign_message(msg, key_of(pad_id)))
 
     def publish(self, pad_id: str) -> None:
         p = self._pads[pad_id]

@@ -410,29 +410,3 @@ class SqliteStore(SqlStore):
     def _bytes(self) -> int:
         files = [self.path, self.path + "-wal"] if self.path != ":memory:" else []
         return sum(os.path.getsize(f) for f in files if os.path.exists(f))
-
-
-def open_store(db: str | Path | None = None, dsn: str | None = None) -> RecordStore:
-    """The store named by ``--db PATH`` (SQLite) or ``--dsn URL``.
-
-    ``sqlite:///abs/path.db`` and ``sqlite:relative.db`` are SQLite DSNs; ``postgresql://`` (or
-    ``postgres://``) URLs, in libpq's syntax, open :class:`registry.pg.PostgresStore`.
-    """
-    if db is not None and dsn is not None:
-        raise StorageError("give --db or --dsn, not both")
-    if dsn is None:
-        return SqliteStore(db if db is not None else "registry.db")
-    if dsn.startswith("sqlite:"):
-        path = dsn[len("sqlite:"):]
-        if path.startswith("///"):
-            path = path[2:]
-        elif path.startswith("//"):
-            raise StorageError(f"--dsn {dsn!r}: use sqlite:///ABSOLUTE/PATH or sqlite:RELATIVE/PATH")
-        if not path:
-            raise StorageError(f"--dsn {dsn!r}: no database path")
-        return SqliteStore(path)
-    if dsn.startswith(("postgresql:", "postgres:")):
-        from registry.pg import PostgresStore
-
-        return PostgresStore(dsn)
-    raise StorageError(f"--dsn {dsn.split('@')[-1]!r}: unknown scheme (sqlite:///PATH or postgresql://USER@HOST/DB)")

@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "protocol": ("protocol.cli:main", "the contract: register map header, JSON schemas, validation"),
     "keys": ("protocol.keys_cli:main", "device keys and the fleet trust store: fleet-init, new, sign, show, revoke"),
-    "firmware-sim": ("sim.padfw:main", "build (if needed) and run padfw-sim, the pad firmware on a plant model"),
+    "firmware-sim": ("sim.firmware_sim:main", "build (if needed) and run padfw-sim, the pad firmware on a plant model"),
     "pad": ("tland.cli:pad_main", "run the pad service (--sim for simulated hardware)"),
     "registry": ("registry.cli:main", "run the fleet landing-site registry"),
     "onboard": ("onboard.cli:main", "run the onboard landing system next to a flight controller"),

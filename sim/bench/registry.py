@@ -40,7 +40,7 @@ import httpx
 from protocol import clikit, keys
 from protocol.messages import RegistryAnswer, parse
 from registry.zenoh_config import ZenohSettings, open_session
-from registry.store import open_store
+from registry.backends import open_store
 from sim.testing.postgres import PostgresUnavailable, start_postgres
 from sim.testing.registry import TLAND, free_endpoint, start_registry
 

@@ -13,7 +13,8 @@ import pytest
 
 from registry.service import Registry, RegistryConfig
 from registry.simpad import SimPadFleet, fleet_infos
-from registry.store import RecordStore, SqliteStore, open_store
+from registry.backends import open_store
+from registry.store import RecordStore, SqliteStore
 from registry.zenoh_config import ZenohSettings, open_session
 from sim.testing.fleet import fleet_at
 from sim.testing.postgres import PostgresServer, start_postgres

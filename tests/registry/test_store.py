@@ -14,7 +14,8 @@ from protocol.messages import PadState, PadStatus, StatusSample, default_pad_inf
 from registry.errors import StorageError
 from registry.geo import great_circle_m, offset_deg
 from registry.pg import MIGRATION_LOCK, PostgresStore, migrations
-from registry.store import STORE_SCHEMA_VERSION, SqliteStore, bounding_box, open_store
+from registry.backends import open_store
+from registry.store import STORE_SCHEMA_VERSION, SqliteStore, bounding_box
 
 HOME = (48.0803, 11.6380)
 EPOCH = "e0e0e0e0"
