@@ -130,6 +130,7 @@ class SimPadFleet:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._queryables: list[object] = []
+        self._order_rng = random.Random(len(ids))
         self.published = 0
 
     @property
@@ -233,6 +234,10 @@ class SimPadFleet:
             ids = [parts[2]]  # one pad named: no scan of the fleet
         else:
             ids = [i for i in self._pads if zenoh.KeyExpr(key_of(i)).intersects(q.key_expr)]
+            # in a new order each time, as separate pads' answers arrive: answered one after the
+            # other from one process, a fleet-wide query cut off by its timeout would otherwise
+            # always get the same first few hundred
+            self._order_rng.shuffle(ids)
         for pad_id in ids:
             p = self._pads[pad_id]
             with p.lock:
