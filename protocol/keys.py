@@ -30,8 +30,14 @@ MAX_ID_LEN = 64
 _FORBIDDEN = set("/*$#?@")
 
 
+_VALID_IDS: set[str] = set()  # ids already checked: a registry checks each pad's id in every status
+_VALID_IDS_MAX = 16384
+
+
 def validate_id(value: str, what: str = "id") -> str:
     """Return ``value`` if it can be one key chunk, else raise :class:`InvalidIdError`."""
+    if value.__class__ is str and value in _VALID_IDS:
+        return value
     if not isinstance(value, str):
         raise InvalidIdError(f"{what} must be a string, got {type(value).__name__}")
     if not value:
@@ -45,6 +51,9 @@ def validate_id(value: str, what: str = "id") -> str:
         raise InvalidIdError(f"{what} {value!r} contains whitespace")
     if not value.isprintable():
         raise InvalidIdError(f"{what} {value!r} contains non-printable characters")
+    if len(_VALID_IDS) >= _VALID_IDS_MAX:
+        _VALID_IDS.clear()
+    _VALID_IDS.add(value)
     return value
 
 

@@ -428,6 +428,25 @@ def is_signed(raw: bytes) -> bool:
     return bytes(raw[:len(MAGIC)]) == MAGIC
 
 
+_CERTS_PARSED: dict[str, Certificate] = {}
+
+
+def _certificate(text: object) -> Certificate:
+    """``Certificate.from_text``, remembered: every message of a device carries its certificate,
+    and parsing it again for each (base64, JSON, the id check) cost a registry taking 2,000 pads'
+    statuses a tenth of its time. Only the parse is remembered; the verifier still checks the
+    certificate's signature (once per certificate) and its validity period (every message)."""
+    if not isinstance(text, str):
+        raise TrustError("malformed", "certificate is not a string")
+    cert = _CERTS_PARSED.get(text)
+    if cert is None:
+        cert = Certificate.from_text(text)
+        if len(_CERTS_PARSED) >= MAX_SIGNERS:
+            _CERTS_PARSED.clear()
+        _CERTS_PARSED[text] = cert
+    return cert
+
+
 def open_envelope(raw: bytes) -> Envelope:
     raw = bytes(raw)
     if not is_signed(raw):
@@ -447,7 +466,7 @@ def open_envelope(raw: bytes) -> Envelope:
         if not (isinstance(epoch, str) and 8 <= len(epoch) <= 32):
             raise ValueError("bad epoch")
         role = Role(h["role"])
-        cert = Certificate.from_text(h["cert"]) if h.get("cert") else None
+        cert = _certificate(h["cert"]) if h.get("cert") else None
         return Envelope(str(h["kind"]), str(h["key"]), role, validate_id(h["id"]), epoch, seq, float(ts), cert,
                         signed[nl + 1:], signed, sig)
     except TrustError:
@@ -536,6 +555,7 @@ class Verifier:
         self.refusals = Refusals(name, logger, monotonic=monotonic)
         self._fresh: dict[tuple[Role, str, bytes], _Fresh] = {}
         self._certs: dict[bytes, Identity] = {}
+        self._keys: dict[bytes, Ed25519PublicKey] = {}
         self._lock = threading.Lock()
 
     def verify(self, raw: bytes, model: type[M], *, key_expr: str | None, role: Role,
@@ -563,7 +583,7 @@ class Verifier:
         now = self._wall()
         ident = self._identity(env, now)
         try:
-            Ed25519PublicKey.from_public_bytes(ident.public_key).verify(env.signature, env.signed)
+            self._public_key(ident.public_key).verify(env.signature, env.signed)
         except InvalidSignature:
             raise TrustError("bad-signature", f"{env.role.value} {env.id}: signature does not verify") from None
         if fresh:
@@ -579,6 +599,16 @@ class Verifier:
         if fresh:
             self._check_fresh(env, ident)
         return Verified(msg, ident, env.epoch, env.seq, env.stamp_s, bytes(raw))
+
+    def _public_key(self, raw: bytes) -> Ed25519PublicKey:
+        key = self._keys.get(raw)
+        if key is None:
+            key = Ed25519PublicKey.from_public_bytes(raw)
+            with self._lock:
+                if len(self._keys) >= MAX_SIGNERS:
+                    self._keys.clear()
+                self._keys[raw] = key
+        return key
 
     def _identity(self, env: Envelope, now: float) -> Identity:
         if env.cert is not None:

@@ -146,13 +146,25 @@ class _Entry:
     last_sample_bucket: int | None = None
     """history_interval_s slot of the pad's own clock its last sampled status fell in."""
     last_sample_version: StatusVersion | None = None
-    record: RegistryPadRecord | None = None  # cached view, rebuilt on change
+    _record: RegistryPadRecord | None = None  # cached view, made when asked for after a change
+    _stale: bool = True
 
     def rebuild(self) -> None:
+        """Called under the registry's lock on every change: the view is made again when next
+        asked for (a pad's 1 Hz statuses would otherwise base64 each into a record no query read)."""
+        self._stale = True
+
+    @property
+    def record(self) -> RegistryPadRecord | None:
+        if self._stale:
+            self._record = self._make_record()
+            self._stale = False
+        return self._record
+
+    def _make_record(self) -> RegistryPadRecord | None:
         if self.info is None or self.first_seen_s is None:
-            self.record = None
-            return
-        self.record = RegistryPadRecord.model_construct(
+            return None
+        return RegistryPadRecord.model_construct(
             pad_id=self.pad_id, info=self.info, last_status=self.status, online=self.online,
             first_seen_s=self.first_seen_s, last_seen_s=self.last_seen_s, distance_m=None,
             info_signed=None if self.info_raw is None else base64.b64encode(self.info_raw).decode(),
@@ -387,10 +399,11 @@ class Registry:
                 e.info_next_try_mono = 0.0
                 e.info_backoff_s = 0.0
                 e.rebuild()
-                known = e.info is not None
+                # queued under the lock, as everywhere here: whoever sees the change in the
+                # table and then flushes the store finds it written
+                if e.info is not None:
+                    self._write(lambda st: st.set_online(pad_id, True, now))
             log.debug("token of pad %s", pad_id)
-            if known:
-                self._write(lambda st: st.set_online(pad_id, True, now))
             self._sweep("new")
         else:
             with self._lock:
@@ -403,13 +416,11 @@ class Registry:
                 e.online = False
                 e.last_seen_s = max(e.last_seen_s, now)
                 e.rebuild()
-                known = e.info is not None
                 sample_ = self._history_sample(e, now, force=True)
-            log.info("pad %s offline", pad_id)
-            if known:
                 self._write(lambda st: st.set_online(pad_id, False, now))
                 if sample_ is not None:
                     self._write(lambda st: st.append_history(pad_id, *sample_))
+            log.info("pad %s offline", pad_id)
 
     def _sweep(self, slot: str) -> None:
         """Start a sweep in ``slot`` ("new" or "retry") unless one is running there; a "new"
@@ -542,17 +553,17 @@ class Registry:
             # statuses that came before the info were kept but not sampled: the history starts now
             # (with a status received in this run; one loaded from the store is not news)
             sample_ = self._history_sample(e, now, force=True) if e.status_ver is not None else None
+
+            def op(st: RecordStore) -> None:
+                st.upsert_info(info, now)
+                st.set_online(pad_id, online, now)
+                if status is not None:
+                    st.update_status(pad_id, status, rx, version)
+                if sample_ is not None:
+                    st.append_history(pad_id, *sample_)
+
+            self._write(op)
         log.info("pad %s: info %r at %.6f,%.6f", pad_id, info.name, info.site.lat_deg, info.site.lon_deg)
-
-        def op(st: RecordStore) -> None:
-            st.upsert_info(info, now)
-            st.set_online(pad_id, online, now)
-            if status is not None:
-                st.update_status(pad_id, status, rx, version)
-            if sample_ is not None:
-                st.append_history(pad_id, *sample_)
-
-        self._write(op)
 
     def _on_status(self, sample: zenoh.Sample) -> None:
         try:
@@ -580,15 +591,19 @@ class Registry:
             e.status_rx_mono = mono
             e.last_seen_s = max(e.last_seen_s, now)
             e.rebuild()
-            known = e.info is not None
-            sample_ = self._history_sample(e, now) if known else None
-            if not known:
+            if e.info is None:
                 # Status from a pad whose info we lack: the ticker sweeps for its geometry.
                 e.info_wanted = True
-        if known:
-            self._write(lambda st: st.update_status(pad_id, status, now, (v.epoch, v.seq)))
-            if sample_ is not None:
-                self._write(lambda st: st.append_history(pad_id, *sample_))
+                return
+            sample_ = self._history_sample(e, now)
+            version = (v.epoch, v.seq)
+
+            def op(st: RecordStore) -> None:
+                st.update_status(pad_id, status, now, version)
+                if sample_ is not None:
+                    st.append_history(pad_id, *sample_)
+
+            self._write(op)  # under the lock: the store sees the statuses in the table's order
 
     def _history_sample(self, e: _Entry, now: float, force: bool = False) -> tuple[StatusSample, StatusVersion | None] | None:
         """Called under the lock: the sample to append now, if any, with the (epoch, seq) of
