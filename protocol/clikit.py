@@ -121,6 +121,23 @@ def log_level(args: argparse.Namespace) -> int:
     return int(getattr(logging, DEFAULT_LOG_LEVEL.upper()))
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Writes to ``sys.stderr`` as it is when a record is emitted, not as it was when logging
+    was set up: a command run in-process (tests) whose stderr was a capture since closed would
+    otherwise leave every later record of every thread failing with "I/O operation on closed file"."""
+
+    def __init__(self) -> None:
+        super().__init__(sys.stderr)
+
+    @property  # type: ignore[override]
+    def stream(self):  # noqa: D102
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:
+        pass
+
+
 def setup_logging(args: argparse.Namespace, *, noisy: tuple[str, ...] = ()) -> int:
     """Configure the root logger from :func:`add_logging`'s options; ``noisy`` libraries log
     WARNING and above unless DEBUG is asked for. Returns the level."""
@@ -129,7 +146,7 @@ def setup_logging(args: argparse.Namespace, *, noisy: tuple[str, ...] = ()) -> i
     for h in list(root.handlers):  # a second main() in one process (tests) replaces its own handler only
         if getattr(h, "tland_clikit", False):
             root.removeHandler(h)
-    handler = logging.StreamHandler(sys.stderr)
+    handler = _StderrHandler()
     handler.setFormatter(logging.Formatter(LOG_FORMAT))
     handler.tland_clikit = True  # type: ignore[attr-defined]
     root.addHandler(handler)

@@ -120,6 +120,33 @@ def test_setup_logging_writes_records_at_that_level_to_stderr(capsys):
     assert "shown" in err and "not shown" not in err and out == ""
 
 
+def test_logging_follows_stderr_after_the_stream_it_was_set_up_with_is_closed(monkeypatch):
+    # a command run in-process under a capture that has ended, then a thread logging later
+    import io
+    import logging
+
+    p = argparse.ArgumentParser()
+    clikit.add_logging(p)
+    root = logging.getLogger()
+    level = root.level
+    first, later = io.StringIO(), io.StringIO()
+    errors: list[BaseException] = []
+    monkeypatch.setattr(logging, "raiseExceptions", True)
+    try:
+        monkeypatch.setattr(sys, "stderr", first)
+        clikit.setup_logging(p.parse_args([]))
+        first.close()
+        monkeypatch.setattr(sys, "stderr", later)
+        handler = next(h for h in root.handlers if getattr(h, "tland_clikit", False))
+        monkeypatch.setattr(handler, "handleError", lambda record: errors.append(sys.exc_info()[1]))
+        logging.getLogger("tland.test").warning("after the first stream closed")
+    finally:
+        for h in [h for h in root.handlers if getattr(h, "tland_clikit", False)]:
+            root.removeHandler(h)
+        root.setLevel(level)
+    assert errors == [] and "after the first stream closed" in later.getvalue()
+
+
 def test_version_is_the_installed_distributions():
     from importlib import metadata
 
