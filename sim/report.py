@@ -520,6 +520,14 @@ def _phase_time_axes(fig, ax, spans, log) -> None:
     fig.tight_layout(rect=LEGEND_RECT)
 
 
+def _ekf_end_s(log: FlightLog) -> float:
+    """Where the EKF's curves end (simulated s): at touchdown. Standing on the pad the camera sees
+    too little of it and the filter dead-reckons on the IMU alone; drawn on, its height climbed
+    back up to 0.5 m in the demo's plot, which reads as the vehicle lifting off again."""
+    td = log.touchdown
+    return float(td["t_s"]) if td else math.inf
+
+
 def plot_flight(log: FlightLog, out: Path, spans: Sequence[tuple[float, float, str]]) -> Figure | None:
     if not log.truth:
         return None
@@ -529,11 +537,11 @@ def plot_flight(log: FlightLog, out: Path, spans: Sequence[tuple[float, float, s
     e_cm = 100 * np.hypot(a["x_m"], a["y_m"])
     fig, ax = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
     ax[0].plot(t, h, "k", lw=1.2, label="truth")
-    ekf = [e for e in log.ob_events if e["event"] == "ekf"]
     off = onboard_to_sim_offset(log.ob_events, log.fc_events)
+    ekf = [e for e in log.ob_events if e["event"] == "ekf" and e["t_s"] + off <= _ekf_end_s(log)]
     if ekf:
         ax[0].plot([e["t_s"] + off for e in ekf], [-e["position_m"][2] for e in ekf], "C0--", lw=1.0,
-                   label="EKF (from its first fix)")
+                   label="EKF (first fix to touchdown)")
     ax[0].set_ylabel("height [m]")
     ax[0].legend(loc="center left", fontsize=8)
     ax[1].plot(t, e_cm, "k", lw=1.0)
@@ -545,7 +553,7 @@ def plot_flight(log: FlightLog, out: Path, spans: Sequence[tuple[float, float, s
     _phase_time_axes(fig, ax, spans, log)
     return save(fig, out / "flight.png", "flight: height and horizontal error",
                 "Truth from the simulator (10 Hz): the height above the pad and the horizontal distance from "
-                "the landing point; the EKF's height from its first fix on. Shaded: the phases the onboard "
+                "the landing point; the EKF's height from its first fix to touchdown. Shaded: the phases the onboard "
                 "reported, moved onto the simulator's clock; before them the autopilot's own takeoff.")
 
 
@@ -624,7 +632,7 @@ def plot_estimate_error(log: FlightLog, out: Path, spans: Sequence[tuple[float, 
     a = _arrays(log.truth)
     off = onboard_to_sim_offset(log.ob_events, log.fc_events)
     t = np.array([e["t_s"] for e in ekf]) + off
-    inside = (t >= a["t_s"][0]) & (t <= a["t_s"][-1])
+    inside = (t >= a["t_s"][0]) & (t <= min(a["t_s"][-1], _ekf_end_s(log)))
     if not inside.any():
         return None
     t = t[inside]
@@ -647,7 +655,7 @@ def plot_estimate_error(log: FlightLog, out: Path, spans: Sequence[tuple[float, 
     ax[0].legend(loc="lower left", fontsize=8)
     _phase_time_axes(fig, ax, spans, log)
     return save(fig, out / "estimate_error.png", "EKF estimate minus truth",
-                "The onboard EKF's position (5 Hz ekf events, from its first fix) minus the simulator's truth, "
+                "The onboard EKF's position (5 Hz ekf events, from its first fix to touchdown) minus the simulator's truth, "
                 "per axis of the pad frame, with the EKF's own 1-sigma band: an honest filter keeps the error "
                 "inside the band about two thirds of the time. The vertical scale is set by the airborne part "
                 "(99th percentile of the error): on the ground the camera sees too little of the pad and the "

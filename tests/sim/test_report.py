@@ -195,3 +195,26 @@ def test_captured_stdout_keeps_what_it_lets_through(capsys):
         print("table row 1")
     assert kept.getvalue() == "table row 1\n"
     assert capsys.readouterr().out == "table row 1\n"
+
+
+def test_the_ekf_is_drawn_up_to_touchdown_and_not_on_the_ground_after_it(tmp_path, monkeypatch):
+    # standing on the pad the filter dead-reckons blind; drawn on, the demo's EKF height climbed
+    # back to 0.5 m after touchdown, which reads as a second lift-off
+    import sim.report
+
+    lines: dict[str, list] = {}
+    real_save = sim.report.save
+
+    def keep(fig, path, *a, **kw):
+        lines[path.name] = [(ln.get_label(), ln.get_xydata()) for axis in fig.axes for ln in axis.get_lines()]
+        return real_save(fig, path, *a, **kw)
+
+    monkeypatch.setattr(sim.report, "save", keep)
+    log = synthetic_log("own")
+    touchdown_s = log.fc_events[0]["t_s"]
+    assert max(e["t_s"] for e in log.ob_events if e["event"] == "ekf") + ONBOARD_TO_SIM_S > touchdown_s + 0.1
+    write_report(tmp_path, log)
+    ekf = dict(lines["flight.png"])["EKF (first fix to touchdown)"]
+    assert ekf[0, 0] < 3.0 and touchdown_s - 0.3 <= ekf[-1, 0] <= touchdown_s + 1e-6
+    err = [xy for label, xy in lines["estimate_error.png"] if label == "estimate - truth"]
+    assert len(err) == 3 and all(xy[-1, 0] <= touchdown_s + 1e-6 for xy in err)
