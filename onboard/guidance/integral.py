@@ -1,6 +1,5 @@
-"""A bounded integral of a horizontal error, for the loops that learn an autopilot's velocity
-bias: the centring loop's integral term (:mod:`onboard.guidance.machine`) and the lead of the
-LANDING_TARGET sent to PX4 (:mod:`onboard.mission.loops`)."""
+"""A bounded integral of a horizontal error, for the loop that learns an autopilot's velocity
+bias: the centring loop's integral term (:mod:`onboard.guidance.machine`)."""
 
 from __future__ import annotations
 

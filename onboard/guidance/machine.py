@@ -406,6 +406,11 @@ class Guidance:
             bias = bias + c.autopilot_velocity_ff * self._ap_err.value(self._t)
         return bias
 
+    def autopilot_velocity_error(self, t_s: float) -> np.ndarray:
+        """The autopilot's horizontal velocity estimate minus tland's (pad frame, m/s), low-passed;
+        zero with no fresh comparison (:class:`AutopilotVelocityError`)."""
+        return self._ap_err.value(t_s)
+
     def compensation_xy(self) -> np.ndarray:
         """What the horizontal command carries for the autopilot's velocity error now (pad frame, m/s)."""
         return self._bias_xy()

@@ -24,7 +24,7 @@ from onboard.link.errors import LinkLostError
 from onboard.link.mavlink import MavLink
 from onboard.link.modes import mode_name
 from onboard.mission.config import FlyMode, Mission, MissionAbort, OnboardConfig, Outcome
-from onboard.mission.loops import TARGET_LEAD_GAIN_PER_S, TARGET_LEAD_MAX_M, RealtimeLoops
+from onboard.mission.loops import RealtimeLoops
 from onboard.mission.sequence import MissionSequence
 from onboard.mission.status import LatencyStats, Reporter, log_estimates
 
@@ -110,7 +110,6 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         from onboard.estimate.ekf import Ekf, EkfConfig
         from onboard.estimate.imu_noise import ImuNoiseMeter
         from onboard.guidance import Guidance, GuidanceConfig
-        from onboard.guidance.integral import BoundedIntegral
         from onboard.pad import PadClient
         from onboard.perception import Perception
         from protocol.keys import vehicle_state
@@ -158,7 +157,6 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self._state_pub = self._zenoh.declare_publisher(self._state_key)
         self.perception = Perception(camera, info)
         self.ekf = Ekf(EkfConfig(), self.clock())
-        self._lead = BoundedIntegral(TARGET_LEAD_MAX_M / TARGET_LEAD_GAIN_PER_S, 0.3)  # MissionLoops._target_lead
         self.guidance = Guidance(GuidanceConfig(takeoff_height_m=cfg.takeoff_height_m,
                                                 blind_liftoff_height_m=cfg.search_height_m,
                                                 landing_yaw_pad_rad=cfg.landing_yaw_pad_rad(info, camera)), self.clock())

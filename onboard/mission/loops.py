@@ -39,7 +39,8 @@ AUTOPILOT_VELOCITY_MAX_AGE_S = 0.3  # LOCAL_POSITION_NED older than this is not 
 MAV_CMD_SET_EKF_SOURCE_SET = 42007  # ardupilotmega.xml (not in the common dialect); param1 = set 1..3
 EXTNAV_SOURCE_SET = 2
 """The ArduPilot EKF source set whose horizontal position is ExternalNav (EK3_SRC2_*)."""
-TARGET_LEAD_GAIN_PER_S = 0.5
+PX4_MPC_XY_P = 0.95
+"""PX4's horizontal position gain (MPC_XY_P, its v1.15 default): velocity setpoint per metre of offset."""
 TARGET_LEAD_MAX_M = 0.6
 TARGET_LEAD_RANGE_M = 1.5
 TARGET_LEAD_MIN_HEIGHT_M = 0.4
@@ -191,7 +192,7 @@ class RealtimeLoops:
                 c, s = math.cos(off), math.sin(off)
                 C_L_P = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
                 target = vehicle + C_L_P @ (-p)
-                target[:2] -= self._target_lead(t_cap, (C_L_P @ p)[:2], float(-p[2]))
+                target[:2] -= self._target_lead((C_L_P @ p)[:2], float(-p[2]), C_L_P[:2, :2])
                 link.send_landing_target(t_exposure_s=t_cap, target_local_ned_m=target,
                                          vehicle_local_ned_m=vehicle)
         except LinkError as exc:
@@ -199,17 +200,24 @@ class RealtimeLoops:
             return
         self.latency.frame_to_landing_target_s.append(self.clock() - t_cap)
 
-    def _target_lead(self, t_cap: float, offset_local_m: np.ndarray, height_m: float) -> np.ndarray:
+    def _target_lead(self, offset_local_m: np.ndarray, height_m: float, C_L_P: np.ndarray) -> np.ndarray:
         """PX4: how far to move the LANDING_TARGET sent in its local frame so that PX4 ends up over
-        the pad. PX4 holds a target with its own velocity estimate; where that is biased (SIH: 0.2-0.3
-        m/s) it sits bias / MPC_XY_P (~0.3 m) off the target and loses the plate below ~1.3 m. The
-        integral of the vehicle's offset from the pad (tland's fix, in the local frame) moves the
-        target against it, as the own-mode centring loop does (GuidanceConfig.ki_xy_per_s2); at
-        most TARGET_LEAD_MAX_M, and only in the air within TARGET_LEAD_RANGE_M of the pad."""
+        the pad. PX4 holds a target on its own velocity estimate; where that is off by ``b`` (SIH:
+        0.1-0.3 m/s for seconds) its position loop settles where ``MPC_XY_P * (target - x) = b``,
+        ``b / MPC_XY_P`` (~0.3 m) off the target, and below ~1 m it lands there. tland's EKF
+        measures ``b`` (:meth:`Guidance.autopilot_velocity_error`), so the target moves by
+        ``b / MPC_XY_P`` at once. The integral of the vehicle's offset from the pad that did this
+        before (0.5/s) wound up while PX4's jerk-limited descent was still converging and carried the
+        vehicle past the pad once the plate left the view (PX4 SIH calm, 5 m: 11.3 and 61.5 cm with
+        it, 19-21 cm with both, 5.6 and 9.4 cm with the feed-forward alone). At most
+        TARGET_LEAD_MAX_M, and only in the air within TARGET_LEAD_RANGE_M of the pad."""
         e = np.asarray(offset_local_m, dtype=float)
         if not (height_m > TARGET_LEAD_MIN_HEIGHT_M and float(np.hypot(*e)) < TARGET_LEAD_RANGE_M):
-            e = np.zeros(2)  # the time passes, nothing is added
-        return TARGET_LEAD_GAIN_PER_S * self._lead.advance(t_cap, e)
+            return np.zeros(2)
+        b_local = C_L_P @ self.guidance.autopilot_velocity_error(self.clock())
+        lead = -b_local / PX4_MPC_XY_P
+        n = float(np.hypot(*lead))
+        return lead if n <= TARGET_LEAD_MAX_M else lead * (TARGET_LEAD_MAX_M / n)
 
     # ------------------------------------------------------------------ external navigation
     _vision_sent = 0

@@ -127,7 +127,10 @@ class FcConfig:
     """ArduPilot DISARM_DELAY: auto-disarm when armed and landed this long (not in LAND)."""
     takeoff_delay_s: float = 3.0
     """ArduPilot: a GUIDED takeoff starts climbing this long after arming (arming delay + spool-up)."""
-    precland_gain_per_s: float = 0.8
+    precland_gain_per_s: float = 0.95
+    """Horizontal speed per metre of offset from the landing target: PX4's MPC_XY_P default (v1.15),
+    ArduPilot's PSC_POSXY_P is 1.0. tland's PX4 target lead divides the measured velocity error by
+    PX4's 0.95 (onboard.mission.loops.PX4_MPC_XY_P)."""
     precland_max_speed_mps: float = 1.0
     landing_target_timeout_s: float = 5.0
     """PX4 PLD_BTOUT: steer on to the last target position this long after the last LANDING_TARGET

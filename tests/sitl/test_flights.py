@@ -120,8 +120,9 @@ PX4_SIH_ESTIMATE_ERRORS = ("--attitude-bias-deg=2.5,-1.5", "--velocity-bias=0.25
 def test_landing_with_the_autopilots_estimate_off_by_what_px4_sih_showed(flight, mode):
     # own: the centring loop learns the velocity bias (without it the P loop hovers bias/kp ~15 cm
     # off and REFINE times out); autopilot: PX4's precision landing sits bias/gain ~0.35 m off its
-    # target and loses the plate low down, unless tland leads the LANDING_TARGET by the learnt
-    # offset. The attitude offset costs h * tan(2.9 deg), ~1.5 cm at 0.3 m.
+    # target and loses the plate low down, unless tland moves the LANDING_TARGET by the velocity
+    # error it measures over PX4's position gain. The attitude offset costs h * tan(2.9 deg), ~1.5 cm
+    # at 0.3 m.
     r = flight(autopilot="sim-fc-px4", mode=mode, sim_fc_args=PX4_SIH_ESTIMATE_ERRORS)
     assert r["exit_code"] == 0 and r["landed"], explain(r)
     assert r["touchdown_error_m"] is not None and r["touchdown_error_m"] <= 0.08, explain(r)

@@ -89,11 +89,14 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   decimetres are blind. Dead-reckoned on SIH's IMU, tland's position ran 0.3 m off in 1.5 s; with
 #   no steering on it and no pause (GuidanceConfig.blind_steer_std_m) calm landings were 3.7 and 5.9
 #   cm off (before: 2.4, 6.8, 28.9 and 30.5 cm). In --mode autopilot (PX4's own precision landing on
-#   tland's LANDING_TARGET, placed from where PX4 had the vehicle at the exposure) PX4 tracks its own
-#   setpoint 0.2-0.25 m loosely during its 0.7 m/s descent: 11.3 cm (32 cm before the exposure-time
-#   placement; 34 cm without the target lead). So here what must hold is asserted (frames, a stated
-#   outcome, the ceiling, the session released, the commanded hold); the 5 cm target and a failsafe
-#   are expected failures.
+#   tland's LANDING_TARGET, placed from where PX4 had the vehicle at the exposure) PX4 settles
+#   b / MPC_XY_P off its target where its velocity estimate is off by b. With the target moved by the
+#   b tland measures (loops.RealtimeLoops._target_lead), calm landings were 4.6, 5.6 and 9.4 cm off.
+#   Before: with an integral of the offset instead, 11.3 and 61.5 cm; with both, 19-21 cm; with the
+#   feed-forward and MPC_LAND_SPEED 0.3, 20.1 cm. One flight of the five with the feed-forward did not
+#   get to the landing: SIH lost its baro and compass after lift-off, and PX4 terminated the flight.
+#   So here what must hold is asserted (frames, a stated outcome, the ceiling, the session released,
+#   the commanded hold); the 5 cm target and a failsafe are expected failures.
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
 
 
