@@ -417,9 +417,13 @@ class Registry:
                 e.last_seen_s = max(e.last_seen_s, now)
                 e.rebuild()
                 sample_ = self._history_sample(e, now, force=True)
-                self._write(lambda st: st.set_online(pad_id, False, now))
-                if sample_ is not None:
-                    self._write(lambda st: st.append_history(pad_id, *sample_))
+
+                def op(st: RecordStore) -> None:
+                    st.set_online(pad_id, False, now)
+                    if sample_ is not None:
+                        st.append_history(pad_id, *sample_)
+
+                self._write(op)
             log.info("pad %s offline", pad_id)
 
     def _sweep(self, slot: str) -> None:
@@ -637,7 +641,6 @@ class Registry:
                 next_prune = mono + PRUNE_EVERY_S
                 self._prune(now - self.config.history_keep_s)
             retry = False
-            periodic: list[tuple[str, StatusSample, StatusVersion | None]] = []
             with self._lock:
                 for e in self._entries.values():
                     if e.info_wanted and mono >= e.info_next_try_mono:
@@ -650,11 +653,10 @@ class Registry:
                         s = self._history_sample(e, now, force=True)
                         if s is not None:
                             # the same status sampled again: a row of this replica's own
-                            periodic.append((e.pad_id, s[0], None if s[1] == previous else s[1]))
+                            ver = None if s[1] == previous else s[1]
+                            self._write(lambda st, p=e.pad_id, s=s[0], ver=ver: st.append_history(p, s, ver))
             if retry:
                 self._sweep("retry")
-            for pad_id, s, ver in periodic:
-                self._write(lambda st, p=pad_id, s=s, ver=ver: st.append_history(p, s, ver))
 
     def _prune(self, cutoff_s: float) -> None:
         """Retention, from the ticker: the store deletes in batches of short transactions, in
