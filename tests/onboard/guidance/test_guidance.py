@@ -72,6 +72,15 @@ def phases(g: Guidance) -> list[GuidancePhase]:
     return [tr.to_phase for tr in g.transitions]
 
 
+def at_touchdown() -> tuple[Guidance, float]:
+    """A landing flown from 0.8 m over the centre until the guidance is in TOUCHDOWN: (it, the time)."""
+    g = Guidance()
+    g.start_landing()
+    t, _ = fly(g, Kinematic([0.0, 0.0, -0.8]), 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+    assert g.phase is GuidancePhase.TOUCHDOWN
+    return g, t
+
+
 def test_takeoff_waits_for_an_estimate_climbs_at_most_1_mps_and_hands_over() -> None:
     g = Guidance(GuidanceConfig(takeoff_height_m=5.0))
     g.start_takeoff()
@@ -204,11 +213,7 @@ def test_unhealthy_estimate_stops_the_descent() -> None:
 
 
 def test_touchdown_aborts_back_to_refine_when_pushed_off_centre() -> None:
-    g = Guidance()
-    veh = Kinematic([0.0, 0.0, -0.8])
-    g.start_landing()
-    fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
-    assert g.phase is GuidancePhase.TOUCHDOWN
+    g, _ = at_touchdown()
     t = 20.0
     for _ in range(8):  # pushed 20 cm off centre for 0.4 s
         out = g.step(t, est([0.2, 0.0, -0.6]), 0.6, True, True)
@@ -218,11 +223,7 @@ def test_touchdown_aborts_back_to_refine_when_pushed_off_centre() -> None:
 
 
 def test_one_sample_of_jitter_does_not_abort_the_touchdown_but_a_jump_does() -> None:
-    g = Guidance()
-    veh = Kinematic([0.0, 0.0, -0.8])
-    g.start_landing()
-    t, _ = fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
-    assert g.phase is GuidancePhase.TOUCHDOWN
+    g, t = at_touchdown()
     for k in range(6):  # centred, with one 15 cm excursion among them
         t += 0.05
         g.step(t, est([0.15 if k == 3 else 0.0, 0.0, -0.6]), 0.6, True, True)
@@ -233,11 +234,7 @@ def test_one_sample_of_jitter_does_not_abort_the_touchdown_but_a_jump_does() -> 
 
 
 def test_a_blind_estimate_grown_uncertain_steers_nothing_and_the_touchdown_goes_on() -> None:
-    g = Guidance()
-    veh = Kinematic([0.0, 0.0, -0.8])
-    g.start_landing()
-    t, _ = fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
-    assert g.phase is GuidancePhase.TOUCHDOWN
+    g, t = at_touchdown()
     # blind 1 s with the dead-reckoned position drifted 10 cm and 8 cm uncertain (both axes)
     out = g.step(t + 0.05, est([0.1, 0.0, -0.5], blind_s=1.0, std_m=0.08), 0.5, True, True)
     assert out.phase is GuidancePhase.TOUCHDOWN  # neither aborted nor paused on the drifted estimate
@@ -254,10 +251,7 @@ def test_a_blind_estimate_grown_uncertain_steers_nothing_and_the_touchdown_goes_
 
 
 def test_touchdown_pauses_while_off_centre() -> None:
-    g = Guidance()
-    veh = Kinematic([0.0, 0.0, -0.8])
-    g.start_landing()
-    fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+    g, _ = at_touchdown()
     out = g.step(20.0, est([0.04, 0.0, -0.6]), 0.6, True, True)
     assert out.phase is GuidancePhase.TOUCHDOWN
     assert out.velocity_sp_pad_mps[2] == 0.0 and "paused" in out.reason
@@ -300,10 +294,7 @@ def test_config_rejects_limits_beyond_the_paper_and_names_the_field() -> None:
 
 
 def test_a_paused_hover_just_above_the_ground_is_not_taken_for_a_landing() -> None:
-    g = Guidance()
-    veh = Kinematic([0.0, 0.0, -0.8])
-    g.start_landing()
-    fly(g, veh, 0.0, 10.0, stop=lambda g: g.phase is GuidancePhase.TOUCHDOWN)
+    g, _ = at_touchdown()
     h = GROUND_M + g.config.touchdown_commit_m + 0.01
     for k in range(40):  # 2 s hovering 3 cm off centre, still
         out = g.step(20.0 + k * DT_S, est([0.03, 0.0, -h]), h, True, True)
