@@ -156,6 +156,6 @@ def test_px4_gnss_lost_at_13_m_the_position_stays_on_tlands_vision(flight):
     # (measured; ArduCopter's source switch, made before the loss: 8 cm); at 14 m the pad stays in view
     assert r["max_excursion_after_gnss_fault_m"] <= 2.0, explain(r)
     assert r["outcome"] in ("landed", "failsafe"), explain(r)
-    if not r["landed"] or r["touchdown_error_m"] is None or r["touchdown_error_m"] > 0.10:
-        err = r["touchdown_error_m"]
+    err = r.get("touchdown_error_m")  # absent from the report of a flight that never landed
+    if not r["landed"] or err is None or err > 0.10:
         pytest.xfail(f"{PRECISION_NOT_YET}: {r['reason'] if not r['landed'] else '%.1f cm' % (100 * err)}")
