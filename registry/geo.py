@@ -25,10 +25,22 @@ def great_circle_m(lat1_deg: float, lon1_deg: float, lat2_deg: float, lon2_deg: 
 
 
 def offset_deg(lat_deg: float, lon_deg: float, north_m: float, east_m: float) -> tuple[float, float]:
-    """The point ``north_m`` / ``east_m`` away from (lat, lon) on the sphere (small offsets;
-    used to lay out simulated pads)."""
-    dlat = math.degrees(north_m / EARTH_MEAN_RADIUS_M)
-    dlon = math.degrees(east_m / (EARTH_MEAN_RADIUS_M * max(1e-12, math.cos(math.radians(lat_deg)))))
-    lat = max(-90.0, min(90.0, lat_deg + dlat))
-    lon = (lon_deg + dlon + 180.0) % 360.0 - 180.0
-    return lat, lon
+    """The point ``north_m`` north and ``east_m`` east of (lat, lon): the great-circle destination
+    at bearing atan2(east, north) and distance hypot(north, east) on the sphere,
+
+        φ2 = asin( sin φ1 cos δ + cos φ1 sin δ cos θ ),   λ2 = λ1 + atan2( sin θ sin δ cos φ1, cos δ − sin φ1 sin φ2 )
+
+    with δ = d / R, so that :func:`great_circle_m` gives the distance back at any latitude (a flat
+    offset of degrees put "5 km east" of latitude 89.99° 1.73 km away). Used to lay out
+    simulated pads."""
+    d = math.hypot(north_m, east_m)
+    if d == 0.0:
+        return lat_deg, (lon_deg + 180.0) % 360.0 - 180.0
+    theta = math.atan2(east_m, north_m)
+    delta = d / EARTH_MEAN_RADIUS_M
+    phi1, lam1 = math.radians(lat_deg), math.radians(lon_deg)
+    sin_phi2 = math.sin(phi1) * math.cos(delta) + math.cos(phi1) * math.sin(delta) * math.cos(theta)
+    phi2 = math.asin(max(-1.0, min(1.0, sin_phi2)))
+    lam2 = lam1 + math.atan2(math.sin(theta) * math.sin(delta) * math.cos(phi1),
+                             math.cos(delta) - math.sin(phi1) * sin_phi2)
+    return math.degrees(phi2), (math.degrees(lam2) + 180.0) % 360.0 - 180.0

@@ -44,8 +44,18 @@ def test_symmetric_and_bounded(lat1, lon1, lat2, lon2):
 def test_offset_lands_at_the_requested_distance(lat, lon, north_m, east_m):
     lat2, lon2 = offset_deg(lat, lon, north_m, east_m)
     want = math.hypot(north_m, east_m)
-    # Small offsets on a sphere: flat-earth error well under 1 % (plus metres near the poles).
-    assert abs(great_circle_m(lat, lon, lat2, lon2) - want) <= 0.01 * want + 1.0
+    # the great-circle destination: the distance comes back to round-off, at any latitude
+    assert abs(great_circle_m(lat, lon, lat2, lon2) - want) <= 1e-6 * want + 1e-3
+    assert -90.0 <= lat2 <= 90.0 and -180.0 <= lon2 < 180.0
+
+
+def test_offset_near_the_pole_is_the_distance_asked_for():
+    # the flat offset of degrees this replaced put "5 km east of 89.99 N" 1.73 km away
+    lat2, lon2 = offset_deg(89.99, 10.0, 0.0, 5000.0)
+    assert great_circle_m(89.99, 10.0, lat2, lon2) == pytest_approx(5000.0, abs=1e-3)
+    # and north is north: along the meridian, by d / R
+    lat3, lon3 = offset_deg(48.0, 11.0, 1000.0, 0.0)
+    assert lon3 == pytest_approx(11.0) and lat3 == pytest_approx(48.0 + math.degrees(1000.0 / EARTH_MEAN_RADIUS_M))
 
 
 def pytest_approx(v, **kw):
