@@ -110,10 +110,15 @@ class PostgresStore(SqlStore):
         except psycopg.Error as exc:
             raise StorageError(f"{self.where}: schema migration failed: {_one_line(exc)}") from exc
 
+    def _reconnect_if_lost(self) -> None:
+        """A closed or broken connection is replaced (outside a batch: inside one the transaction is lost
+        with it, and the batch fails). Called with the lock held."""
+        if self._depth == 0 and (self._conn.closed or self._conn.broken):
+            self._conn = self._connect()
+
     def _run(self, sql: str, args: tuple[object, ...] = (), fetch: bool = False) -> tuple[int, list[tuple[object, ...]]]:
         with self._lock:
-            if self._depth == 0 and (self._conn.closed or self._conn.broken):
-                self._conn = self._connect()
+            self._reconnect_if_lost()
             try:
                 cur = self._conn.execute(sql.replace("?", "%s"), args)
                 return int(cur.rowcount), (list(cur.fetchall()) if fetch else [])
@@ -125,8 +130,7 @@ class PostgresStore(SqlStore):
     @contextlib.contextmanager
     def batch(self) -> Iterator[None]:
         with self._lock:
-            if self._depth == 0 and (self._conn.closed or self._conn.broken):
-                self._conn = self._connect()
+            self._reconnect_if_lost()
             try:
                 with self._conn.transaction():
                     self._depth += 1
