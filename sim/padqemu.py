@@ -52,6 +52,8 @@ import tty
 from collections.abc import Sequence
 from pathlib import Path
 
+from pymodbus.framer import FramerRTU
+
 from sim.padfw import FIRMWARE_DIR, REPO, PadfwBuildError, PadfwSim, PadfwSimError, build_cmake_targets
 
 __all__ = ["CROSS_BUILD_DIR", "QEMU_IMAGE", "UNALIGNED_IMAGE", "PadfwQemu", "build_padfw_qemu", "qemu_command",
@@ -77,12 +79,8 @@ PROBE = bytes.fromhex("010800005150")
 
 
 def _crc16(data: bytes) -> bytes:
-    crc = 0xFFFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
-    return crc.to_bytes(2, "little")
+    """The Modbus RTU CRC as it goes on the wire (pymodbus computes it byte-swapped, so big-endian)."""
+    return FramerRTU.compute_CRC(data).to_bytes(2, "big")
 
 
 def build_padfw_qemu(*, force: bool = False, image: str = QEMU_IMAGE) -> Path:
