@@ -95,6 +95,16 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   Before: with an integral of the offset instead, 11.3 and 61.5 cm; with both, 19-21 cm; with the
 #   feed-forward and MPC_LAND_SPEED 0.3, 20.1 cm. One flight of the five with the feed-forward did not
 #   get to the landing: SIH lost its baro and compass after lift-off, and PX4 terminated the flight.
+#   Tried and not kept (calm, --mode own, truth): below the refine height a horizontal position
+#   setpoint on the pad as placed in PX4's frame from every fix (PX4 holding it on its own estimate)
+#   drifted 15-35 cm and both flights ended in the failsafe after four touchdown aborts; a faster,
+#   less hesitant touchdown (0.6 m/s, pausing only beyond 5 cm) landed 2.7, 7.8, 9.3 and 13.4 cm off. In the
+#   0.8 m hover the vehicle swings +-10-15 cm at a ~4 s period (its velocity follows PX4's estimate,
+#   whose error changes faster than a velocity setpoint through PX4's velocity loop can take it out),
+#   and the touchdown begins wherever the swing is. External vision alongside GNSS does not help
+#   EKF2 here: it floors EV position and velocity variances at its GNSS noise while GNSS is fused, and
+#   SIH's simulated GNSS reports eph 0.9 m and 0.4 m/s (PX4's sensor_gps_sim source), above which EKF2
+#   takes no GNSS noise setting (one flight with --vision-position and EKF2_EV_CTRL 1: 10.9 cm).
 #   So here what must hold is asserted (frames, a stated outcome, the ceiling, the session released,
 #   the commanded hold); the 5 cm target and a failsafe are expected failures.
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
