@@ -16,10 +16,12 @@ events, each on the truth or on tland's own events:
 - ``gnss`` ``denied`` / ``offset``: once the true height passes ``gnss_fault_at_m`` on the climb
   (or, with ``gnss_fault_in_descent``, falls below it once the landing has begun), the simulated
   GNSS is switched off (ArduCopter ``SIM_GPS_DISABLE 1``; PX4 SIH ``SIM_GPS_USED 0``, its GNSS
-  simulator then reports no fix) or, on ArduCopter, made wrong by a constant
-  ``gnss_offset_north_east_m`` (``SIM_GPS_GLITCH_X``/``_Y``, degrees of latitude and longitude;
-  PX4 1.15's GNSS simulator has no offset); the report then has the largest horizontal distance
-  from the pad centre (truth) after it.
+  simulator then reports no fix) or made wrong by a constant ``gnss_offset_north_east_m``
+  (ArduCopter ``SIM_GPS_GLITCH_X``/``_Y``, degrees of latitude and longitude; PX4 1.15's GNSS
+  simulator has no offset, so SIH's is switched off and a second receiver, HIL_GPS from the truth
+  bridge with ``MAV_USEHILGPS 1``, reports the moved position with a 3D fix at 0.5 m,
+  :meth:`sim.sitl.px4_bridge.Px4Bridge.spoof_gnss`); the report then has the largest horizontal
+  distance from the pad centre (truth) after it.
 
 The report: tland's exit code, outcome and reason; touchdown error from the simulator's truth
 (horizontal distance of the vehicle from the pad centre once disarmed on the ground); landing
@@ -110,9 +112,8 @@ class FlightSpec:
             raise ValueError(f"gnss must be one of {', '.join(GNSS_STATES)}, got {self.gnss!r}")
         if self.gnss == "denied" and self.autopilot not in ("arducopter-sitl", "px4-sitl"):
             raise ValueError(f"gnss denied is scripted for arducopter-sitl and px4-sitl only, not {self.autopilot}")
-        if self.gnss == "offset" and self.autopilot != "arducopter-sitl":
-            raise ValueError(f"gnss offset is scripted for arducopter-sitl only (PX4 1.15 SIH's GNSS simulator has "
-                             f"no offset), not {self.autopilot}")
+        if self.gnss == "offset" and self.autopilot not in ("arducopter-sitl", "px4-sitl"):
+            raise ValueError(f"gnss offset is scripted for arducopter-sitl and px4-sitl only, not {self.autopilot}")
 
 
 def _tland() -> list[str]:
@@ -238,7 +239,10 @@ class Flight:
         site = self.pad_info.site
         lat, lon = offset_geodetic(site, *s.start_north_east_m)
         # PX4_SIM_SPEED_FACTOR holds from boot to the end: the whole run at the flight's speed
-        self.sitl = Px4Sitl(self.dir / "px4", home=(lat, lon, site.alt_m), params=s.params, speed=s.speed).start()
+        params = dict(s.params)
+        if s.gnss == "offset":
+            params.setdefault("MAV_USEHILGPS", 1)  # the wrong receiver's HIL_GPS is taken (Px4Bridge.spoof_gnss)
+        self.sitl = Px4Sitl(self.dir / "px4", home=(lat, lon, site.alt_m), params=params, speed=s.speed).start()
         self.notes.append(f"PX4 instance {self.sitl.instance}, speed factor {s.speed:g} from boot; SIH starts "
                           f"facing north (start_yaw_deg {s.start_yaw_deg:g} not applied)")
         self.bridge = Px4Bridge(self.sitl.gcs_url, pad_info=self.pad_info, zenoh_session=self.zenoh,
@@ -355,6 +359,12 @@ class Flight:
         if s.gnss == "denied" and s.autopilot == "px4-sitl":
             self.bridge.set_param("SIM_GPS_USED", 0)
             self.notes.append(f"GNSS switched off (SIM_GPS_USED 0: no fix) at {h:.2f} m")
+        elif s.gnss == "offset" and s.autopilot == "px4-sitl":
+            n, e = s.gnss_offset_north_east_m
+            self.bridge.spoof_gnss(n, e)
+            self.bridge.set_param("SIM_GPS_USED", 0)
+            self.notes.append(f"GNSS wrong by {n:g} m north, {e:g} m east from {h:.2f} m (SIH's GNSS off, SIM_GPS_USED 0; "
+                              f"a receiver on HIL_GPS reports the moved position)")
         elif s.gnss == "denied":
             self.bridge.set_param("SIM_GPS_DISABLE", 1)
             self.notes.append(f"GNSS switched off (SIM_GPS_DISABLE 1) at {h:.2f} m")
@@ -432,6 +442,7 @@ class Flight:
             "notes": self.notes,
             "wall_s": round(wall_s, 1),
             "autopilot_speed": round(self.bridge.speed_ratio() or float("nan"), 3) if self.bridge else self.spec.speed,
+            "gnss_spoofed_fixes": getattr(self.bridge, "spoofed_fixes", None),
             "pad_session_released": self._pad_session_free(),
             "onboard_stderr_tail": ob.stderr_tail(8),
             "truth_after_exit": self._after_exit(rows),
@@ -606,13 +617,28 @@ def _main_body(a: argparse.Namespace, out: clikit.JsonOutput) -> int:
 
 
 def matrix_specs(autopilots: list[str]) -> list[FlightSpec]:
-    """The flights of tests/sitl/test_flights.py's landing tests, for one table."""
+    """The landing flights of tests/sitl/ (test_flights.py, test_px4_flights.py, test_gnss_denied.py),
+    for one table: per autopilot and flying mode, calm from the pad, from 3.35 m off it (in 3 m/s
+    wind where the simulator has wind: not PX4 1.15 SIH), and on the real autopilots GNSS switched
+    off and GNSS 20 m wrong from 13 m on the climb, with the autopilot set up for tland's external
+    navigation (``--vision-position``)."""
     out = []
     for ap in autopilots:
+        wind = 0.0 if ap == "px4-sitl" else 3.0
         for mode in ("own", "autopilot"):
             out.append(FlightSpec(autopilot=ap, mode=mode))
-            out.append(FlightSpec(autopilot=ap, mode=mode, wind_mps=3.0, wind_from_deg=60.0, start_north_east_m=(3.0, 1.5),
+            out.append(FlightSpec(autopilot=ap, mode=mode, wind_mps=wind, wind_from_deg=60.0, start_north_east_m=(3.0, 1.5),
                                   takeoff_height_m=12.0, onboard_args=("--search-height", "10")))
+        if ap not in ("arducopter-sitl", "px4-sitl"):
+            continue
+        if ap == "px4-sitl":
+            from sim.sitl.px4 import gnss_denied_params
+        else:
+            from sim.sitl.arducopter import gnss_denied_params
+        for gnss in ("denied", "offset"):
+            for mode in ("own", "autopilot"):
+                out.append(FlightSpec(autopilot=ap, mode=mode, takeoff_height_m=14.0, gnss=gnss, gnss_fault_at_m=13.0,
+                                      params=gnss_denied_params(), onboard_args=("--vision-position",)))
     return out
 
 
@@ -635,7 +661,8 @@ def _matrix_body(a: argparse.Namespace, json_out: clikit.JsonOutput) -> int:
     reports = []
     specs = matrix_specs(a.autopilot or ["arducopter-sitl", "sim-fc-ardupilot"])
     for i, spec in enumerate(specs):
-        print(f"[{i + 1}/{len(specs)}] {spec.autopilot} {spec.mode} wind {spec.wind_mps:g} m/s ...", file=sys.stderr, flush=True)
+        print(f"[{i + 1}/{len(specs)}] {spec.autopilot} {spec.mode} GNSS {spec.gnss} wind {spec.wind_mps:g} m/s ...",
+              file=sys.stderr, flush=True)
         try:
             r = fly(spec, out / f"flight{i}") if in_private_netns() or spec.autopilot.startswith("sim-fc") else \
                 fly_isolated(spec, out / f"flight{i}")
@@ -645,8 +672,9 @@ def _matrix_body(a: argparse.Namespace, json_out: clikit.JsonOutput) -> int:
             print(f"   not flown: {exc}", file=sys.stderr, flush=True)
         reports.append(r)
         print("   " + summary_line(r), file=sys.stderr, flush=True)
-    rows = ["| autopilot | mode | wind [m/s] | start [m] | landed | touchdown error [cm] | landing [s] | max descent [m/s] "
-            "| frame->LANDING_TARGET p50/p99 [ms] | frame->setpoint p50/p99 [ms] |", "|" + "---|" * 10]
+    rows = ["| autopilot | mode | GNSS | wind [m/s] | start [m] | landed | touchdown error [cm] | landing [s] "
+            "| max excursion after GNSS fault [m] | max descent [m/s] | frame->LANDING_TARGET p50/p99 [ms] "
+            "| frame->setpoint p50/p99 [ms] |", "|" + "---|" * 12]
     for r in reports:
         s = r["spec"]
         lat = r.get("latency") or {}
@@ -656,9 +684,11 @@ def _matrix_body(a: argparse.Namespace, json_out: clikit.JsonOutput) -> int:
             return f"{v:.1f}" if isinstance(v, (int, float)) and v == v else "-"
 
         err = r.get("touchdown_error_m")
-        rows.append(f"| {s['autopilot']} | {s['mode']} | {s['wind_mps']:g} | {math.hypot(*s['start_north_east_m']):.1f} | "
+        exc = r.get("max_excursion_after_gnss_fault_m")
+        rows.append(f"| {s['autopilot']} | {s['mode']} | {s.get('gnss', 'on')} | {s['wind_mps']:g} | "
+                    f"{math.hypot(*s['start_north_east_m']):.1f} | "
                     f"{'yes' if r['landed'] else 'no: ' + str(r['outcome'])} | {'%.1f' % (100 * err) if err is not None else '-'} | "
-                    f"{r.get('landing_s') or '-'} | {r.get('max_descent_mps') or '-'} | "
+                    f"{r.get('landing_s') or '-'} | {'%.2f' % exc if exc is not None else '-'} | {r.get('max_descent_mps') or '-'} | "
                     f"{ms('frame_to_landing_target_p50_ms')}/{ms('frame_to_landing_target_p99_ms')} | "
                     f"{ms('frame_to_setpoint_p50_ms')}/{ms('frame_to_setpoint_p99_ms')} |")
     print("\n".join(rows), file=sys.stderr if a.json else sys.stdout)

@@ -105,6 +105,11 @@ class Px4Bridge(SitlBridge):
         self.frames_skipped = 0
         self._frames_f = None
         """Poses for a frame replaced by a newer one before the renderer took them."""
+        self.gnss_spoof_ne_m: tuple[float, float] | None = None
+        """Set (north, east metres): a second GNSS receiver (HIL_GPS, 5 Hz) reports the true position
+        moved by this, with the true velocity, at a confident 0.5 m (:meth:`spoof_gnss`)."""
+        self._next_spoof_t = 0.0
+        self.spoofed_fixes = 0
 
     # ------------------------------------------------------------------ lifecycle
     def start(self, connect_timeout_s: float = 30.0) -> Px4Bridge:
@@ -267,6 +272,9 @@ class Px4Bridge(SitlBridge):
                 "armed": self.armed, "landed_state": self.landed_state, "vn_mps": vn, "ve_mps": ve,
                 "px4_local_ned": self.px4_local}) + "\n")
             self._truth_f.flush()
+        if self.gnss_spoof_ne_m is not None and t >= self._next_spoof_t:
+            self._next_spoof_t = t + 0.2
+            self._send_spoofed_fix(msg)
         if self._feed is not None and t >= self._next_frame_t and not self.camera_paused:
             self._next_frame_t = t + 1.0 / self.camera_hz
             with self._lock:
@@ -274,6 +282,33 @@ class Px4Bridge(SitlBridge):
                     self.frames_skipped += 1
                 self._frame_pose = (t, VehiclePose(x_m=x, y_m=y, z_m=z, roll_rad=roll, pitch_rad=pitch, yaw_rad=yaw_p))
             self._frame_ready.set()
+
+    def spoof_gnss(self, north_m: float, east_m: float) -> None:
+        """From now on a second GNSS receiver reports the vehicle ``north_m``, ``east_m`` from where it
+        is, with a 3D fix at 0.5 m and the true velocity, 5 times a second: GNSS present but wrong.
+        PX4 1.15's SIH GNSS simulator has no offset of its own, so the receiver is HIL_GPS, which PX4
+        takes with MAV_USEHILGPS 1 from its own system id; switch SIH's off (SIM_GPS_USED 0) in the
+        same step, so that the wrong one is the only receiver with a fix."""
+        self.gnss_spoof_ne_m = (float(north_m), float(east_m))
+
+    def _send_spoofed_fix(self, msg) -> None:
+        from sim.sitl.bridge import EARTH_RADIUS_M
+
+        n, e = self.gnss_spoof_ne_m
+        lat = msg.lat * 1e-7 + math.degrees(n / EARTH_RADIUS_M)
+        lon = msg.lon * 1e-7 + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(msg.lat * 1e-7))))
+        vn, ve, vd = msg.vx, msg.vy, msg.vz  # cm/s
+        with self._tx_lock:
+            mav = self._conn.mav
+            own = mav.srcSystem
+            mav.srcSystem = 1  # PX4 takes HIL_GPS from its own system id only (mavlink_receiver)
+            try:
+                mav.hil_gps_send(int(msg.time_usec), 3, round(lat * 1e7), round(lon * 1e7), int(msg.alt), 50, 80,
+                                 int(math.hypot(vn, ve)), vn, ve, vd, int(math.degrees(math.atan2(ve, vn)) % 360 * 100),
+                                 16)
+            finally:
+                mav.srcSystem = own
+        self.spoofed_fixes += 1
 
     def _render_loop(self) -> None:
         """Frames are drawn here, not in the receive loop: a render takes tens of milliseconds, and

@@ -1,7 +1,8 @@
 """``tland onboard`` flying PX4 v1.15.4 SITL (SIH: the physics inside PX4) through the flights
 ArduCopter flies in test_flights.py: takeoff and landing in both flying modes (``--mode own`` in
 OFFBOARD, ``--mode autopilot`` in AUTO.PRECLAND on LANDING_TARGET), calm from the pad and calm from
-3.35 m off it (SIH 1.15 simulates no wind).
+3.35 m off it (SIH 1.15 simulates no wind), and the paper's case: GNSS switched off, or present and
+20 m wrong, from 13 m on the climb, with EKF2 on tland's vision positions.
 
 Touchdown error is SIH's truth (HIL_STATE_QUATERNION, the vehicle's resting position relative to
 the pad centre); parameters set for every flight are :data:`sim.sitl.px4.COMPANION_PARAMS`. The
@@ -169,3 +170,29 @@ def test_px4_gnss_lost_at_13_m_the_position_stays_on_tlands_vision(flight):
     err = r.get("touchdown_error_m")  # absent from the report of a flight that never landed
     if not r["landed"] or err is None or err > 0.10:
         pytest.xfail(f"{PRECISION_NOT_YET}: {r['reason'] if not r['landed'] else '%.1f cm' % (100 * err)}")
+
+
+@pytest.mark.slow
+def test_px4_gnss_20_m_wrong_from_13_m_the_landing_still_ends_on_the_pad(flight):
+    # GNSS present but wrong: at 13 m SIH's receiver goes (SIM_GPS_USED 0) and a second one, HIL_GPS
+    # from the truth bridge (MAV_USEHILGPS 1), reports a 3D fix at 0.5 m 20 m north of the vehicle.
+    # EKF2 set up as for the GNSS-denied flight and fed tland's --vision-position: it must not follow
+    # the wrong receiver (measured, two flights: its local position did not jump towards the wrong
+    # fixes, it stayed within 0.6 m of the truth; landed 4.3 cm off in --mode own, 18.4 cm in
+    # --mode autopilot, which is not flown here for the run's time)
+    from sim.sitl.px4 import gnss_denied_params
+
+    r = flight(autopilot=PX4, mode="own", takeoff_height_m=14.0, gnss="offset", gnss_fault_at_m=13.0,
+               params=gnss_denied_params(), onboard_args=("--vision-position",))
+    assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > 12.8, explain(r)
+    assert r["gnss_spoofed_fixes"] > 50, explain(r)  # the wrong receiver reported through the landing
+    assert r["sent"].get("VISION_POSITION_ESTIMATE", 0) > 100, explain(r)
+    assert not any("Failsafe" in s["text"] for s in r["statustexts"]), explain(r)
+    assert all(m["mode"] in ("AUTO.LOITER", "AUTO.TAKEOFF", "OFFBOARD") for m in r["modes"]), explain(r)
+    assert r["max_excursion_after_gnss_fault_m"] <= 2.0, explain(r)
+    assert r["pad_session_released"], explain(r)
+    assert r["exit_code"] == 0 and r["landed"], explain(r)
+    err = r["touchdown_error_m"]
+    assert err is not None and err <= 0.5, explain(r)  # on the 1 m pad, whatever the receiver says
+    if err > 0.10:
+        pytest.xfail(f"{PRECISION_NOT_YET}: {100 * err:.1f} cm")
