@@ -106,6 +106,12 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   EKF2 here: it floors EV position and velocity variances at its GNSS noise while GNSS is fused, and
 #   SIH's simulated GNSS reports eph 0.9 m and 0.4 m/s (PX4's sensor_gps_sim source), above which EKF2
 #   takes no GNSS noise setting (one flight with --vision-position and EKF2_EV_CTRL 1: 10.9 cm).
+#   Sent as ODOMETRY with tland's velocity (EKF2_EV_CTRL 5, the GNSS noise floors at 0.1) EKF2 fused
+#   it, yet PX4's east velocity error was 0.15 m/s rms against 0.11 without: tland's own is 0.09 on
+#   that axis, SIH's noisiest accelerometer axis (landings 5.3 and 4.5 cm; GNSS lost at 13 m: 2.2 cm,
+#   and a failsafe after four touchdown aborts). A touchdown committed from 0.40 m instead of 0.25 m
+#   landed 12.1 and 10.6 cm off, with 0.9 m/s below it 12.7 and 7.1 cm; 0.9 m/s below 0.25 m, 24.9 cm
+#   (it had paused at 0.29 m, where the plate leaves the view 10 cm off centre) and a failsafe.
 #   So here what must hold is asserted (frames, a stated outcome, the ceiling, the session released,
 #   the commanded hold); the 5 cm target and a failsafe are expected failures.
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
