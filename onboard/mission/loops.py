@@ -210,14 +210,26 @@ class RealtimeLoops:
         before (0.5/s) wound up while PX4's jerk-limited descent was still converging and carried the
         vehicle past the pad once the plate left the view (PX4 SIH calm, 5 m: 11.3 and 61.5 cm with
         it, 19-21 cm with both, 5.6 and 9.4 cm with the feed-forward alone). At most
-        TARGET_LEAD_MAX_M, and only in the air within TARGET_LEAD_RANGE_M of the pad."""
+        TARGET_LEAD_MAX_M, and only within TARGET_LEAD_RANGE_M of the pad. Below
+        TARGET_LEAD_MIN_HEIGHT_M the last lead is held, not measured again (the gear touching, the
+        vehicle cannot follow it) nor dropped: dropped, the target jumped back by b / MPC_XY_P as the
+        vehicle landed and it flew towards it (sim-fc-px4 with SIH's velocity error: centred within
+        1.5 cm at 0.29 m, touched down 8.3 cm off)."""
         e = np.asarray(offset_local_m, dtype=float)
-        if not (height_m > TARGET_LEAD_MIN_HEIGHT_M and float(np.hypot(*e)) < TARGET_LEAD_RANGE_M):
+        if not float(np.hypot(*e)) < TARGET_LEAD_RANGE_M:
+            self._lead_held = None
             return np.zeros(2)
+        if not height_m > TARGET_LEAD_MIN_HEIGHT_M:
+            return np.zeros(2) if self._lead_held is None else self._lead_held.copy()
         b_local = C_L_P @ self.guidance.autopilot_velocity_error(self.clock())
         lead = -b_local / PX4_MPC_XY_P
         n = float(np.hypot(*lead))
-        return lead if n <= TARGET_LEAD_MAX_M else lead * (TARGET_LEAD_MAX_M / n)
+        lead = lead if n <= TARGET_LEAD_MAX_M else lead * (TARGET_LEAD_MAX_M / n)
+        self._lead_held = lead
+        return lead.copy()
+
+    _lead_held: np.ndarray | None = None
+    """The last LANDING_TARGET lead measured above TARGET_LEAD_MIN_HEIGHT_M (:meth:`_target_lead`)."""
 
     # ------------------------------------------------------------------ external navigation
     _vision_sent = 0

@@ -50,8 +50,15 @@ def test_a_large_error_moves_the_target_at_most_the_cap_in_its_direction():
     assert lead[1] / lead[0] == pytest.approx(4.0 / 3.0)
 
 
-def test_no_lead_near_the_ground_or_far_from_the_pad():
+def test_near_the_ground_the_lead_is_held_not_dropped_and_far_from_the_pad_there_is_none():
     host = _Host([0.3, 0.1])
-    assert not host._target_lead(np.zeros(2), TARGET_LEAD_MIN_HEIGHT_M - 0.01, np.eye(2)).any()
+    assert not host._target_lead(np.zeros(2), TARGET_LEAD_MIN_HEIGHT_M - 0.01, np.eye(2)).any()  # none yet
+    lead = host._target_lead(np.zeros(2), TARGET_LEAD_MIN_HEIGHT_M + 0.01, np.eye(2))
+    assert lead == pytest.approx([-0.3 / PX4_MPC_XY_P, -0.1 / PX4_MPC_XY_P])
+    # the last decimetres: the lead that centred the vehicle stays. Dropped there, the target jumped
+    # back by b / MPC_XY_P as the vehicle landed, and it flew towards it (sim-fc-px4 with PX4 SIH's
+    # velocity error: centred within 1.5 cm at 0.29 m, touched down 8.3 cm off)
+    host.guidance.error = np.array([-0.5, 0.4])  # a standing or landing vehicle's error says nothing
+    assert host._target_lead(np.zeros(2), 0.1, np.eye(2)) == pytest.approx(lead)
     assert not host._target_lead(np.array([TARGET_LEAD_RANGE_M, 0.1]), 3.0, np.eye(2)).any()
-    assert host._target_lead(np.zeros(2), TARGET_LEAD_MIN_HEIGHT_M + 0.01, np.eye(2)).any()
+    assert not host._target_lead(np.zeros(2), 0.1, np.eye(2)).any()  # and none held after that
