@@ -171,6 +171,9 @@ def _metrics(rows: list[dict]) -> dict:
         y = sum(r["y_m"] for r in last) / len(last)
         out["touchdown_xy_m"] = [round(x, 4), round(y, 4)]
         out["touchdown_error_m"] = round(math.hypot(x, y), 4)
+        h_rest = sum(-r["z_m"] for r in last) / len(last)
+        # the simulator's time of touchdown: first within 3 cm of the resting height after the top
+        out["touchdown_t_s"] = next((r["t_s"] for r in rows[top_i:] if -r["z_m"] < h_rest + 0.03), None)
         below_top = next((r["t_s"] for r in rows[top_i:] if -r["z_m"] < hs[top_i] - 0.3), None)
         t_down = next((r["t_s"] for r in rows[top_i:] if -r["z_m"] < 0.3), None)
         if below_top is not None and t_down is not None:

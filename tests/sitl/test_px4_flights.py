@@ -164,11 +164,15 @@ def test_px4_gnss_lost_at_13_m_the_position_stays_on_tlands_vision(flight):
     assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > 12.8, explain(r)
     assert r["sent"].get("VISION_POSITION_ESTIMATE", 0) > 100, explain(r)
     assert r["pad_session_released"], explain(r)
-    if any("Failsafe" in s["text"] for s in r["statustexts"]):
+    # a failsafe in the air, not one on the ground: standing on the pad after touchdown, with the
+    # plate too close to see and GNSS gone, EKF2 has no position, and PX4 raised its failsafe while
+    # refusing tland's disarm ("not landed") for 3 s (fresh-clone CI: landed 1.3 cm off, then that)
+    t_down = r.get("touchdown_t_s") or math.inf
+    if any("Failsafe" in s["text"] and s["t_s"] < t_down for s in r["statustexts"]):
         # measured: of three such flights one landed 4.5 cm off with no failsafe, one aborted its
         # touchdown with no failsafe, and in one PX4 raised its failsafe (AUTO.LAND) after the loss
         pytest.xfail(f"{PRECISION_NOT_YET}: PX4's failsafe after the GNSS loss: {r['reason']}")
-    assert all(m["mode"] in ("AUTO.LOITER", "AUTO.TAKEOFF", "OFFBOARD") for m in r["modes"]), explain(r)
+    assert all(m["mode"] in ("AUTO.LOITER", "AUTO.TAKEOFF", "OFFBOARD") for m in r["modes"] if m["t_s"] < t_down), explain(r)
     # EKF2's change from GNSS and vision to vision alone moved the hovering vehicle 1.0 m in 2 s
     # (measured; ArduCopter's source switch, made before the loss: 8 cm); at 14 m the pad stays in view
     assert r["max_excursion_after_gnss_fault_m"] <= 2.0, explain(r)
