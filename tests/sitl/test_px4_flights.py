@@ -197,8 +197,9 @@ def test_px4_gnss_20_m_wrong_from_13_m_the_landing_still_ends_on_the_pad(flight)
     assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > 12.8, explain(r)
     assert r["gnss_spoofed_fixes"] > 50, explain(r)  # the wrong receiver reported through the landing
     assert r["sent"].get("VISION_POSITION_ESTIMATE", 0) > 100, explain(r)
-    assert not any("Failsafe" in s["text"] for s in r["statustexts"]), explain(r)
-    assert all(m["mode"] in ("AUTO.LOITER", "AUTO.TAKEOFF", "OFFBOARD") for m in r["modes"]), explain(r)
+    t_down = r.get("touchdown_t_s") or math.inf  # in the air, as in the GNSS-lost flight
+    assert not any("Failsafe" in s["text"] and s["t_s"] < t_down for s in r["statustexts"]), explain(r)
+    assert all(m["mode"] in ("AUTO.LOITER", "AUTO.TAKEOFF", "OFFBOARD") for m in r["modes"] if m["t_s"] < t_down), explain(r)
     assert r["max_excursion_after_gnss_fault_m"] <= 2.0, explain(r)
     assert r["pad_session_released"], explain(r)
     assert r["exit_code"] == 0 and r["landed"], explain(r)
