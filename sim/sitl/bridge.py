@@ -51,11 +51,17 @@ def pad_frame(lat_deg: float, lon_deg: float, alt_m: float, site) -> tuple[float
     return (dn * math.cos(h) + de * math.sin(h), -dn * math.sin(h) + de * math.cos(h), -(alt_m - site.alt_m))
 
 
+def offset_latlon(lat_deg: float, lon_deg: float, north_m: float, east_m: float) -> tuple[float, float]:
+    """Latitude and longitude ``north_m``/``east_m`` from (lat, lon), flat earth (the inverse of
+    :func:`pad_frame` over a few metres)."""
+    lat = lat_deg + math.degrees(north_m / EARTH_RADIUS_M)
+    lon = lon_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat_deg))))
+    return lat, lon
+
+
 def offset_geodetic(site, north_m: float, east_m: float) -> tuple[float, float]:
     """Latitude and longitude ``north_m``/``east_m`` from the site (the SITL home of an offset start)."""
-    lat = site.lat_deg + math.degrees(north_m / EARTH_RADIUS_M)
-    lon = site.lon_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(site.lat_deg))))
-    return lat, lon
+    return offset_latlon(site.lat_deg, site.lon_deg, north_m, east_m)
 
 
 @dataclass(frozen=True)

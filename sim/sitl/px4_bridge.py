@@ -38,7 +38,7 @@ from types import SimpleNamespace
 from onboard.link._mav import mavlink
 from onboard.link.modes import Autopilot, decode_mode, mode_name
 from sim.render import VehiclePose
-from sim.sitl.bridge import MAV_SYS_STATUS_PREARM_CHECK, BridgeError, SitlBridge, Truth, pad_frame
+from sim.sitl.bridge import MAV_SYS_STATUS_PREARM_CHECK, BridgeError, SitlBridge, Truth, offset_latlon, pad_frame
 
 MSG_HIL_STATE_QUATERNION = 115
 MSG_HIGHRES_IMU = 105
@@ -292,11 +292,7 @@ class Px4Bridge(SitlBridge):
         self.gnss_spoof_ne_m = (float(north_m), float(east_m))
 
     def _send_spoofed_fix(self, msg) -> None:
-        from sim.sitl.bridge import EARTH_RADIUS_M
-
-        n, e = self.gnss_spoof_ne_m
-        lat = msg.lat * 1e-7 + math.degrees(n / EARTH_RADIUS_M)
-        lon = msg.lon * 1e-7 + math.degrees(e / (EARTH_RADIUS_M * math.cos(math.radians(msg.lat * 1e-7))))
+        lat, lon = offset_latlon(msg.lat * 1e-7, msg.lon * 1e-7, *self.gnss_spoof_ne_m)
         vn, ve, vd = msg.vx, msg.vy, msg.vz  # cm/s
         with self._tx_lock:
             mav = self._conn.mav
