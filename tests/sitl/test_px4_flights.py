@@ -30,6 +30,26 @@ SITE = (48.0803, 11.6380, 520.0)  # the sim pad's site (lat, lon, alt AMSL)
 PROBE_SPEED = 4.0
 
 
+FLIGHT_MODES = {"AUTO.LOITER", "AUTO.TAKEOFF", "OFFBOARD"}
+"""PX4's modes in a flight tland flies to touchdown (no failsafe mode)."""
+
+
+def _before_touchdown(r: dict, t_s: float) -> bool:
+    """Before the simulator's touchdown (the whole flight for one that never touched down)."""
+    return t_s < (r.get("touchdown_t_s") or math.inf)
+
+
+def failsafe_in_the_air(r: dict) -> bool:
+    """A PX4 failsafe before touchdown. Standing on the pad after it, blind with GNSS gone, EKF2 has
+    no position and PX4 raised its failsafe while refusing tland's disarm ("not landed") for 3 s
+    (fresh-clone CI: landed 1.3 cm off, then that): not a failsafe of the flight."""
+    return any("Failsafe" in s["text"] and _before_touchdown(r, s["t_s"]) for s in r["statustexts"])
+
+
+def modes_in_the_air(r: dict) -> set[str]:
+    return {m["mode"] for m in r["modes"] if _before_touchdown(r, m["t_s"])}
+
+
 def require_px4() -> None:
     try:
         px4_archive()
@@ -164,15 +184,11 @@ def test_px4_gnss_lost_at_13_m_the_position_stays_on_tlands_vision(flight):
     assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > 12.8, explain(r)
     assert r["sent"].get("VISION_POSITION_ESTIMATE", 0) > 100, explain(r)
     assert r["pad_session_released"], explain(r)
-    # a failsafe in the air, not one on the ground: standing on the pad after touchdown, with the
-    # plate too close to see and GNSS gone, EKF2 has no position, and PX4 raised its failsafe while
-    # refusing tland's disarm ("not landed") for 3 s (fresh-clone CI: landed 1.3 cm off, then that)
-    t_down = r.get("touchdown_t_s") or math.inf
-    if any("Failsafe" in s["text"] and s["t_s"] < t_down for s in r["statustexts"]):
+    if failsafe_in_the_air(r):
         # measured: of three such flights one landed 4.5 cm off with no failsafe, one aborted its
         # touchdown with no failsafe, and in one PX4 raised its failsafe (AUTO.LAND) after the loss
         pytest.xfail(f"{PRECISION_NOT_YET}: PX4's failsafe after the GNSS loss: {r['reason']}")
-    assert all(m["mode"] in ("AUTO.LOITER", "AUTO.TAKEOFF", "OFFBOARD") for m in r["modes"] if m["t_s"] < t_down), explain(r)
+    assert modes_in_the_air(r) <= FLIGHT_MODES, explain(r)
     # EKF2's change from GNSS and vision to vision alone moved the hovering vehicle 1.0 m in 2 s
     # (measured; ArduCopter's source switch, made before the loss: 8 cm); at 14 m the pad stays in view
     assert r["max_excursion_after_gnss_fault_m"] <= 2.0, explain(r)
@@ -197,9 +213,8 @@ def test_px4_gnss_20_m_wrong_from_13_m_the_landing_still_ends_on_the_pad(flight)
     assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > 12.8, explain(r)
     assert r["gnss_spoofed_fixes"] > 50, explain(r)  # the wrong receiver reported through the landing
     assert r["sent"].get("VISION_POSITION_ESTIMATE", 0) > 100, explain(r)
-    t_down = r.get("touchdown_t_s") or math.inf  # in the air, as in the GNSS-lost flight
-    assert not any("Failsafe" in s["text"] and s["t_s"] < t_down for s in r["statustexts"]), explain(r)
-    assert all(m["mode"] in ("AUTO.LOITER", "AUTO.TAKEOFF", "OFFBOARD") for m in r["modes"] if m["t_s"] < t_down), explain(r)
+    assert not failsafe_in_the_air(r), explain(r)  # in the air, as in the GNSS-lost flight
+    assert modes_in_the_air(r) <= FLIGHT_MODES, explain(r)
     assert r["max_excursion_after_gnss_fault_m"] <= 2.0, explain(r)
     assert r["pad_session_released"], explain(r)
     assert r["exit_code"] == 0 and r["landed"], explain(r)
