@@ -176,7 +176,10 @@ def test_landing_vehicle_is_drawn_where_its_state_puts_it_with_its_height(pad, p
             cx = float(pg.get_attribute("#pad-vehicle .vehicle-dot", "cx"))
             cy = float(pg.get_attribute("#pad-vehicle .vehicle-dot", "cy"))
             assert abs(cx - want_u) < SVG_TOLERANCE_M and abs(cy - want_v) < SVG_TOLERANCE_M, (cx, cy, want_u, want_v)
-            assert "refine" in pg.inner_text("#session-current")
+            # the phase hint reaches the card with the pad's next status, which may come after the
+            # vehicle's own state: waited for, not assumed
+            wait_until(lambda: "refine" in pg.inner_text("#session-current"), 5, f"the phase hint in the session card ({name})")
+            assert "vehicle says" in pg.inner_text("#session-current")
             assert_first_screen(pg, name)
         # the phone shows the drawing further down: scroll to it for a second picture
         shoot(pages, screenshot_dir, "22-session-landing")

@@ -543,9 +543,12 @@ function renderDrawing() {
   renderLegend($('pad-legend'), span);
 }
 
+// The holder's own state comes faster than the pad's status: it redraws the vehicle and the
+// session card's "vehicle says" row at once, not on the next status.
 function onVehicle(v) {
   state.vehicle = v;
   state.vehicleAt = performance.now();
+  renderSession();
   renderDrawing();
 }
 
