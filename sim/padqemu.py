@@ -27,7 +27,8 @@ Public API::
         The boot arguments go into the machine's memory with QEMU's generic loader before reset.
         icount: QEMU -icount value (e.g. "shift=0,sleep=off": one instruction per emulated ns,
         for counting instructions; the emulated clock then no longer follows real time).
-          .diag_path -> Path       what the firmware printed on UART1
+          .diag_path -> Path       UART1's file while it runs (removed, None, once it stopped)
+          .diagnostics() -> str    what the firmware printed on UART1, kept after it stopped
           .fault_report() -> str   the HARD FAULT / STACK OVERFLOW / panic lines, "" if none
 
     qemu_main(args) -> int         `tland firmware-sim --qemu`: print the pty path first, run
@@ -115,6 +116,7 @@ class PadfwQemu(PadfwSim):
         self._master: int | None = None
         self._pty_path = ""
         self.diag_path: Path | None = None
+        self._diag_text = ""
 
     def command(self) -> list[str]:
         image = self._image or build_padfw_qemu()
@@ -199,11 +201,17 @@ class PadfwQemu(PadfwSim):
     def _finish(self) -> int:
         code = super()._finish()
         self._close_pty()
+        # UART1's file goes with the run; what it said stays readable (fault_report after a crash)
+        self._diag_text = self.diagnostics()
+        if self.diag_path is not None:
+            self.diag_path.unlink(missing_ok=True)
+            self.diag_path = None
         return code
 
     def diagnostics(self) -> str:
+        """What the firmware wrote on UART1: live while it runs, kept in memory once it stopped."""
         if self.diag_path is None or not self.diag_path.exists():
-            return ""
+            return self._diag_text
         return self.diag_path.read_text(errors="replace")
 
     def fault_report(self) -> str:

@@ -21,7 +21,7 @@ from pymodbus.client import ModbusSerialClient
 
 from protocol.regmap import RegisterMap, Table, load_register_map
 from sim.padfw import PadfwBuildError, PadfwSim, build_padfw
-from sim.padqemu import QEMU, QEMU_IMAGE, PadfwQemu, build_padfw_qemu
+from sim.padqemu import QEMU, QEMU_IMAGE, UP_LINE, PadfwQemu, build_padfw_qemu
 
 BAUD = 115200
 UNIT = 1
@@ -130,12 +130,16 @@ def firmware_factory(target, request):
 
 def _stop_checked(sim, regmap: RegisterMap, stack_high_water: StackHighWater) -> None:
     qemu = isinstance(sim, PadfwQemu)
+    uart1 = sim.diag_path if qemu else None
     try:
         stack = read_stack_b(sim, regmap) if qemu and sim.running else None
     finally:
         code = sim.stop()
     assert code == 0, f"{sim!r} exited with {code}; log {sim.log_path}"
     if qemu:
+        # UART1's file goes with the run (none left in the temp directory), its words stay
+        assert uart1 is not None and not uart1.exists() and sim.diag_path is None, f"{uart1} left behind"
+        assert UP_LINE in sim.diagnostics(), f"UART1 kept: {sim.diagnostics()!r}"
         assert sim.fault_report() == "", f"the firmware reported on UART1: {sim.fault_report()}"
         peak_b, size_b = stack["sim_stack_peak_b"], stack["sim_stack_size_b"]
         stack_high_water.add(peak_b, size_b)
