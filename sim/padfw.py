@@ -25,7 +25,9 @@ Public API::
                                    registers at their defaults, faults cleared, plant back at
                                    ambient) on a NEW pty path, which it returns and stores in
                                    .port. Clients must reopen the new path; the old one is gone.
-          .log_path -> Path        padfw-sim's stderr (kept after stop, for test diagnostics)
+          .log_tail() -> str       the last 2000 characters padfw-sim wrote on stderr (into an
+                                   unlinked temporary file: nothing is left behind, even when
+                                   the supervisor is killed), kept after the run
         time_scale: simulated seconds per real second (0.1..1000); Modbus timing and the
         heartbeat watchdog (default 3 s) stay in real time. emulate_line: delay each reply by
         its and its request's time on a real 115200 baud line (a pty has no baud rate).
@@ -167,7 +169,7 @@ class PadfwSim:
         self._proc: subprocess.Popen[bytes] | None = None
         self._port: str | None = None
         self._log = None
-        self.log_path: Path | None = None
+        self._log_text = ""
 
     # ---- lifecycle ------------------------------------------------------------------------
     def command(self) -> list[str]:
@@ -186,11 +188,14 @@ class PadfwSim:
             raise PadfwSimError("already running")
         cmd = self.command()
         fd, name = tempfile.mkstemp(prefix="padfw-sim-", suffix=".log")
-        os.close(fd)
-        self.log_path = Path(name)
-        self._log = open(self.log_path, "wb")
-        self._proc = self._spawn(cmd)
-        self._port = self._await_port()
+        os.unlink(name)  # the child writes, we read, through the descriptor alone
+        self._log = os.fdopen(fd, "w+b")
+        try:
+            self._proc = self._spawn(cmd)
+            self._port = self._await_port()
+        except BaseException:
+            self.kill()  # a start that failed leaves no process and no file behind
+            raise
         return self
 
     def _spawn(self, cmd: list[str]) -> subprocess.Popen[bytes]:
@@ -212,7 +217,7 @@ class PadfwSim:
                 chunk = os.read(self._proc.stdout.fileno(), 256)
                 if not chunk:
                     code = self._proc.wait()
-                    raise PadfwSimError(f"padfw-sim exited with {code} before printing its device path: {self._tail()}")
+                    raise PadfwSimError(f"padfw-sim exited with {code} before printing its device path: {self.log_tail()}")
                 line += chunk
         return line.split(b"\n", 1)[0].decode().strip()
 
@@ -264,19 +269,21 @@ class PadfwSim:
         code = self._proc.wait() if self._proc else 0
         if self._proc is not None and self._proc.stdout is not None:
             self._proc.stdout.close()
+        self._log_text = self.log_tail()
         if self._log is not None:
             self._log.close()
             self._log = None
         return code
 
-    def _tail(self) -> str:
-        if self._log is not None:
-            self._log.flush()
-        if self.log_path is None:
-            return ""
+    def log_tail(self) -> str:
+        """The last 2000 characters padfw-sim wrote on stderr (kept in memory once it stopped)."""
+        if self._log is None:
+            return self._log_text
         with contextlib.suppress(OSError):
-            return self.log_path.read_text(errors="replace")[-2000:]
-        return ""
+            size = os.fstat(self._log.fileno()).st_size
+            start = max(0, size - 2000)
+            return os.pread(self._log.fileno(), size - start, start).decode(errors="replace")
+        return self._log_text
 
     def __enter__(self) -> PadfwSim:
         return self.start()

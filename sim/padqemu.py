@@ -23,7 +23,7 @@ Public API::
         UART1 into diag_path, a reset exits (-no-reboot). PadfwQemu adds its pty and boot args.
 
     PadfwQemu(*, time_scale=1.0, ambient_c=20.0, seed=1, image=None, icount=None, ...)
-        A PadfwSim (same lifecycle: start/stop/kill/restart/port/log_path) running QEMU.
+        A PadfwSim (same lifecycle: start/stop/kill/restart/port/log_tail) running QEMU.
         The boot arguments go into the machine's memory with QEMU's generic loader before reset.
         icount: QEMU -icount value (e.g. "shift=0,sleep=off": one instruction per emulated ns,
         for counting instructions; the emulated clock then no longer follows real time).
@@ -171,7 +171,7 @@ class PadfwQemu(PadfwSim):
             if time.monotonic() > deadline or not self.running:
                 self.kill()
                 raise PadfwSimError(f"padfw-qemu did not boot within {PROBE_TIMEOUT_S} s: "
-                                    f"{self.diagnostics() or self._tail()}")
+                                    f"{self.diagnostics() or self.log_tail()}")
             time.sleep(0.01)
         got = b""
         resend_at = 0.0
@@ -180,7 +180,7 @@ class PadfwQemu(PadfwSim):
             if now > deadline or not self.running:
                 self.kill()
                 raise PadfwSimError(f"padfw-qemu did not answer on {self._pty_path} within {PROBE_TIMEOUT_S} s: "
-                                    f"{self.fault_report() or self._tail()}")
+                                    f"{self.fault_report() or self.log_tail()}")
             if now >= resend_at:  # a pty QEMU has not seen opened yet is read a second later
                 os.write(fd, probe)
                 resend_at = now + PROBE_RESEND_S

@@ -8,6 +8,7 @@ import json
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -18,11 +19,12 @@ from onboard.mission.status import Reporter
 
 REPO = Path(__file__).resolve().parents[2]
 TLAND = [sys.executable, "-m", "tland.cli"]
-def _fleet_args() -> list[str]:
-    import tempfile
+_FLEET_DIR = tempfile.TemporaryDirectory(prefix="tland-test-fleet-")  # removed when the tests end
 
+
+def _fleet_args() -> list[str]:
     from sim.testing.fleet import make_fleet
-    return make_fleet(tempfile.mkdtemp(prefix="tland-test-fleet-"), vehicles=["uav-01"]).args("uav-01", "vehicle")
+    return make_fleet(_FLEET_DIR.name, vehicles=["uav-01"]).args("uav-01", "vehicle")
 
 
 GOOD = ["--camera", "sim:uav-01", "--radar", "mavlink", "--pad", "pad-01", "--zenoh-connect", "tcp/127.0.0.1:7447",

@@ -135,7 +135,9 @@ def _stop_checked(sim, regmap: RegisterMap, stack_high_water: StackHighWater) ->
         stack = read_stack_b(sim, regmap) if qemu and sim.running else None
     finally:
         code = sim.stop()
-    assert code == 0, f"{sim!r} exited with {code}; log {sim.log_path}"
+    assert code == 0, f"{sim!r} exited with {code}; its stderr: {sim.log_tail()}"
+    if not qemu:  # its stderr outlives the run, in memory (its file was unlinked at the start)
+        assert "padfw-sim: firmware" in sim.log_tail(), sim.log_tail()
     if qemu:
         # UART1's file goes with the run (none left in the temp directory), its words stay
         assert uart1 is not None and not uart1.exists() and sim.diag_path is None, f"{uart1} left behind"
