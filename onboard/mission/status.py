@@ -124,15 +124,19 @@ ESTIMATE_EVENT_PERIOD_S = 0.2
 
 
 def estimate_fields(est, t_ap_s: float | None = None) -> dict[str, object]:
-    """An ``ekf`` event's fields from an EkfOutput: the position in the pad frame P and its 1-sigma
-    per axis (the square roots of the covariance's diagonal), the yaw and its 1-sigma, and the
-    time on the autopilot's clock (``t_ap_s``) so a log can be laid over the simulator's truth."""
-    from onboard.estimate.ekf import IP, IYAW
+    """An ``ekf`` event's fields from an EkfOutput: the position and velocity in the pad frame P
+    with their 1-sigma per axis (the square roots of the covariance's diagonal), the yaw and its
+    1-sigma, the accelerometer bias (body axes), and the time on the autopilot's clock
+    (``t_ap_s``) so a log can be laid over the simulator's truth."""
+    from onboard.estimate.ekf import IP, IV, IYAW
 
     var = np.diag(est.cov)
     return {"t_ap_s": None if t_ap_s is None else round(float(t_ap_s), 3),
             "position_m": [round(float(v), 4) for v in est.position_m],  # x north, y right, z down (P)
             "sigma_m": [round(float(v), 4) for v in np.sqrt(np.clip(var[IP], 0.0, None))],
+            "velocity_mps": [round(float(v), 4) for v in est.velocity_mps],
+            "sigma_velocity_mps": [round(float(v), 4) for v in np.sqrt(np.clip(var[IV], 0.0, None))],
+            "accel_bias_mps2": [round(float(v), 4) for v in est.accel_bias_mps2],
             "yaw_rad": round(float(est.yaw_rad), 4),
             "sigma_yaw_rad": round(float(math.sqrt(max(float(var[IYAW]), 0.0))), 5),
             "healthy": bool(est.healthy), "blind_s": round(min(float(est.blind_s), 1e6), 3)}

@@ -17,9 +17,10 @@ SPEED = 200.0  # simulated seconds per wall second: 0.2 s periods take 1 ms
 
 def output(initialised: bool, t_s: float = 0.0) -> EkfOutput:
     cov = np.diag(np.arange(1, N_STATES + 1, dtype=float) ** 2 * 1e-4)  # sigma of state i: (i + 1) cm
-    return EkfOutput(t_s=t_s, position_m=np.array([0.1, -0.2, -3.0]), velocity_mps=np.zeros(3), yaw_rad=0.5,
-                     cov=cov, healthy=initialised, initialised=initialised, blind_s=0.1 if initialised else math.inf,
-                     innovations={}, counters={})
+    return EkfOutput(t_s=t_s, position_m=np.array([0.1, -0.2, -3.0]), velocity_mps=np.array([0.3, -0.4, 0.05]),
+                     yaw_rad=0.5, cov=cov, healthy=initialised, initialised=initialised,
+                     blind_s=0.1 if initialised else math.inf, innovations={}, counters={},
+                     accel_bias_mps2=np.array([0.01, -0.02, 0.0]))
 
 
 def test_estimate_fields_carry_the_one_sigma_of_each_axis():
@@ -27,6 +28,9 @@ def test_estimate_fields_carry_the_one_sigma_of_each_axis():
     assert f["position_m"] == [0.1, -0.2, -3.0]
     assert f["sigma_m"] == pytest.approx([0.01, 0.02, 0.03])
     assert f["sigma_yaw_rad"] == pytest.approx(0.07)  # the yaw is state 6
+    assert f["velocity_mps"] == [0.3, -0.4, 0.05]
+    assert f["sigma_velocity_mps"] == pytest.approx([0.04, 0.05, 0.06])  # states 3-5
+    assert f["accel_bias_mps2"] == [0.01, -0.02, 0.0]
     assert f["t_ap_s"] == 12.346 and f["healthy"] is True
 
 
