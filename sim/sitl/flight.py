@@ -52,6 +52,9 @@ from protocol import clikit
 NETNS_ENV = "TLAND_IN_NETNS"
 BACKENDS = ("arducopter-sitl", "px4-sitl", "sim-fc-ardupilot", "sim-fc-px4")
 GNSS_STATES = ("on", "denied", "offset")
+GNSS_FAULT_TAKEOFF_M = 14.0
+GNSS_FAULT_AT_M = 13.0
+"""The GNSS-fault flights: take-off to 14 m, the fault at 13 m on the climb (the issue's 12-15 m)."""
 COMPANION_PROXY_PORT = 15762
 SETTLE_AFTER_EXIT_S = 3.0
 
@@ -82,7 +85,7 @@ class FlightSpec:
     """SIGINT to tland this many simulated seconds after the pad was switched off."""
     gnss: str = "on"
     """``on``, ``denied`` (switched off) or ``offset`` (wrong by ``gnss_offset_north_east_m``)."""
-    gnss_fault_at_m: float = 13.0
+    gnss_fault_at_m: float = GNSS_FAULT_AT_M
     gnss_fault_in_descent: bool = False
     gnss_offset_north_east_m: tuple[float, float] = (20.0, 0.0)
     onboard_args: tuple[str, ...] = ()
@@ -576,7 +579,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulation speed-up (tland and the autopilot)")
     p.add_argument("--gnss", choices=GNSS_STATES, default="on",
                    help="GNSS from --gnss-fault-above on: on, denied (SIM_GPS_DISABLE) or offset (20 m north)")
-    p.add_argument("--gnss-fault-at", type=clikit.nonneg_float, default=13.0, metavar="M",
+    p.add_argument("--gnss-fault-at", type=clikit.nonneg_float, default=GNSS_FAULT_AT_M, metavar="M",
                    help="true height of the GNSS fault [m] (on the climb)")
     p.add_argument("--gnss-fault-in-descent", action="store_true",
                    help="the GNSS fault comes once the landing has begun, below --gnss-fault-at")
@@ -619,6 +622,24 @@ def _main_body(a: argparse.Namespace, out: clikit.JsonOutput) -> int:
     return 0 if report.get("landed") else 1
 
 
+def gnss_fault_fields(autopilot: str, gnss: str, *, external_nav: bool = True) -> dict[str, object]:
+    """A GNSS-fault flight's FlightSpec fields on a real autopilot (the paper's case): take-off on
+    GNSS to 14 m, the fault (``denied`` or ``offset``) at 13 m on the climb, and, with
+    ``external_nav``, the autopilot set up for tland's external navigation (onboard/README.md's
+    GNSS-denied table) and fed it by ``--vision-position``."""
+    if gnss not in ("denied", "offset"):
+        raise ValueError(f"gnss must be denied or offset for a GNSS-fault flight, got {gnss!r}")
+    if autopilot == "px4-sitl":
+        from sim.sitl.px4 import gnss_denied_params
+    elif autopilot == "arducopter-sitl":
+        from sim.sitl.arducopter import gnss_denied_params
+    else:
+        raise ValueError(f"GNSS faults are flown on arducopter-sitl and px4-sitl, not {autopilot!r}")
+    return {"autopilot": autopilot, "takeoff_height_m": GNSS_FAULT_TAKEOFF_M, "gnss": gnss,
+            "gnss_fault_at_m": GNSS_FAULT_AT_M, "params": gnss_denied_params() if external_nav else {},
+            "onboard_args": ("--vision-position",) if external_nav else ()}
+
+
 def matrix_specs(autopilots: list[str]) -> list[FlightSpec]:
     """The landing flights of tests/sitl/ (test_flights.py, test_px4_flights.py, test_gnss_denied.py),
     for one table: per autopilot and flying mode, calm from the pad, from 3.35 m off it (in 3 m/s
@@ -634,14 +655,9 @@ def matrix_specs(autopilots: list[str]) -> list[FlightSpec]:
                                   takeoff_height_m=12.0, onboard_args=("--search-height", "10")))
         if ap not in ("arducopter-sitl", "px4-sitl"):
             continue
-        if ap == "px4-sitl":
-            from sim.sitl.px4 import gnss_denied_params
-        else:
-            from sim.sitl.arducopter import gnss_denied_params
         for gnss in ("denied", "offset"):
             for mode in ("own", "autopilot"):
-                out.append(FlightSpec(autopilot=ap, mode=mode, takeoff_height_m=14.0, gnss=gnss, gnss_fault_at_m=13.0,
-                                      params=gnss_denied_params(), onboard_args=("--vision-position",)))
+                out.append(FlightSpec(mode=mode, **gnss_fault_fields(ap, gnss)))
     return out
 
 

@@ -14,25 +14,19 @@ from __future__ import annotations
 
 import pytest
 
-from sim.sitl.arducopter import gnss_denied_params
-from sim.sitl.flight import explain
+from sim.sitl.flight import GNSS_FAULT_AT_M, explain, gnss_fault_fields
 
 TOUCHDOWN_TOL_M = 0.10  # the bound for a GNSS-denied landing
 EXCURSION_TOL_M = 0.5   # largest distance from the pad centre (truth) after the GNSS fault
-TAKEOFF_M = 14.0
-FAULT_AT_M = 13.0
 SPEED = 1.0  # 2x: under load the first fixes after lift-off were refused (the frame paired with a stale height), and a takeoff with no fix in 10 s is a failsafe (5 of 5 in one fresh-clone run)
 
 
 def gnss_flight(flight, *, mode: str, gnss: str, external_nav: bool = True) -> dict:
-    return flight(autopilot="arducopter-sitl", mode=mode, takeoff_height_m=TAKEOFF_M, gnss=gnss,
-                  gnss_fault_at_m=FAULT_AT_M, speed=SPEED,
-                  params=gnss_denied_params() if external_nav else {},
-                  onboard_args=("--vision-position",) if external_nav else ())
+    return flight(mode=mode, speed=SPEED, **gnss_fault_fields("arducopter-sitl", gnss, external_nav=external_nav))
 
 
 def assert_landed_on_the_pad(r: dict) -> None:
-    assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > FAULT_AT_M - 0.2, explain(r)
+    assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > GNSS_FAULT_AT_M - 0.2, explain(r)
     assert r["exit_code"] == 0 and r["landed"], explain(r)
     assert r["touchdown_error_m"] is not None and r["touchdown_error_m"] <= TOUCHDOWN_TOL_M, explain(r)
     assert r["max_excursion_after_gnss_fault_m"] <= EXCURSION_TOL_M, explain(r)

@@ -20,7 +20,7 @@ import sys
 
 import pytest
 
-from sim.sitl.flight import explain
+from sim.sitl.flight import GNSS_FAULT_AT_M, explain, gnss_fault_fields
 from sim.sitl.paths import SitlMissing, in_ci, px4_archive
 
 PX4 = "px4-sitl"
@@ -177,11 +177,8 @@ def test_px4_gnss_lost_at_13_m_the_position_stays_on_tlands_vision(flight):
     # the paper's case on PX4: take-off on GNSS to 14 m, GNSS off at 13 m (SIM_GPS_USED 0: no fix),
     # EKF2 set up as onboard/README.md's GNSS-denied table and fed tland's --vision-position. EKF2 must
     # keep its horizontal position on tland's alone: no PX4 failsafe (it would land blind in AUTO.LAND)
-    from sim.sitl.px4 import gnss_denied_params
-
-    r = flight(autopilot=PX4, mode="own", takeoff_height_m=14.0, gnss="denied", gnss_fault_at_m=13.0,
-               params=gnss_denied_params(), onboard_args=("--vision-position",))
-    assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > 12.8, explain(r)
+    r = flight(mode="own", **gnss_fault_fields(PX4, "denied"))
+    assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > GNSS_FAULT_AT_M - 0.2, explain(r)
     assert r["sent"].get("VISION_POSITION_ESTIMATE", 0) > 100, explain(r)
     assert r["pad_session_released"], explain(r)
     if failsafe_in_the_air(r):
@@ -206,11 +203,8 @@ def test_px4_gnss_20_m_wrong_from_13_m_the_landing_still_ends_on_the_pad(flight)
     # the wrong receiver (measured, two flights: its local position did not jump towards the wrong
     # fixes, it stayed within 0.6 m of the truth; landed 4.3 cm off in --mode own, 18.4 cm in
     # --mode autopilot, which is not flown here for the run's time)
-    from sim.sitl.px4 import gnss_denied_params
-
-    r = flight(autopilot=PX4, mode="own", takeoff_height_m=14.0, gnss="offset", gnss_fault_at_m=13.0,
-               params=gnss_denied_params(), onboard_args=("--vision-position",))
-    assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > 12.8, explain(r)
+    r = flight(mode="own", **gnss_fault_fields(PX4, "offset"))
+    assert "gnss_fault" in r["marks"] and r["gnss_fault_height_m"] > GNSS_FAULT_AT_M - 0.2, explain(r)
     assert r["gnss_spoofed_fixes"] > 50, explain(r)  # the wrong receiver reported through the landing
     assert r["sent"].get("VISION_POSITION_ESTIMATE", 0) > 100, explain(r)
     assert not failsafe_in_the_air(r), explain(r)  # in the air, as in the GNSS-lost flight
