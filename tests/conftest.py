@@ -144,3 +144,21 @@ def no_leftover_processes(request):
 def pytest_sessionfinish(session, exitstatus):
     if SUBREAPER:
         kill_leftovers("end of the test session", spawned_too=True)
+
+
+# ---- logging a test's in-process main() set up ------------------------------------------------
+# A CLI main() run in-process adds a stderr handler to the root logger (protocol.clikit.setup_logging).
+# Left there, a thread that outlives its test (a registry's last pad-info record) writes into the
+# middle of pytest's progress line on the run's own stderr. Each test's handler goes with the test.
+
+@pytest.fixture(autouse=True)
+def _no_cli_log_handler_after_the_test():
+    import logging
+
+    root = logging.getLogger()
+    level = root.level
+    yield
+    for h in list(root.handlers):
+        if getattr(h, "tland_clikit", False):
+            root.removeHandler(h)
+    root.setLevel(level)
