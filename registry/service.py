@@ -149,7 +149,7 @@ class _Entry:
     _record: RegistryPadRecord | None = None  # cached view, made when asked for after a change
     _stale: bool = True
 
-    def rebuild(self) -> None:
+    def changed(self) -> None:
         """Called under the registry's lock on every change: the view is made again when next
         asked for (a pad's 1 Hz statuses would otherwise base64 each into a record no query read)."""
         self._stale = True
@@ -304,7 +304,7 @@ class Registry:
                            first_seen_s=rec.first_seen_s, last_seen_s=rec.last_seen_s)
                 if rec.last_status is not None:
                     e.last_sample = (rec.last_status.state, rec.last_status.ready, False)
-                e.rebuild()
+                e.changed()
                 self._entries[rec.pad_id] = e
 
     # -- store writes (one thread) -----------------------------------------------------------
@@ -398,7 +398,7 @@ class Registry:
                 e.info_wanted = True  # a pad that comes back may have new geometry
                 e.info_next_try_mono = 0.0
                 e.info_backoff_s = 0.0
-                e.rebuild()
+                e.changed()
                 # queued under the lock, as everywhere here: whoever sees the change in the
                 # table and then flushes the store finds it written
                 if e.info is not None:
@@ -415,7 +415,7 @@ class Registry:
                     return
                 e.online = False
                 e.last_seen_s = max(e.last_seen_s, now)
-                e.rebuild()
+                e.changed()
                 sample_ = self._history_sample(e, now, force=True)
 
                 def op(st: RecordStore) -> None:
@@ -552,7 +552,7 @@ class Registry:
             if e.first_seen_s is None:
                 e.first_seen_s = now
             e.last_seen_s = max(e.last_seen_s, now)
-            e.rebuild()
+            e.changed()
             online, status, rx, version = e.online, e.status, e.last_seen_s, _version(e.status_ver)
             # statuses that came before the info were kept but not sampled: the history starts now
             # (with a status received in this run; one loaded from the store is not news)
@@ -594,7 +594,7 @@ class Registry:
             e.status_ver = v
             e.status_rx_mono = mono
             e.last_seen_s = max(e.last_seen_s, now)
-            e.rebuild()
+            e.changed()
             if e.info is None:
                 # Status from a pad whose info we lack: the ticker sweeps for its geometry.
                 e.info_wanted = True
