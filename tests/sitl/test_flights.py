@@ -16,6 +16,9 @@ BACKENDS = ["arducopter-sitl", "sim-fc-ardupilot"]
 TOUCHDOWN_TOL_M = {"arducopter-sitl": 0.05, "sim-fc-ardupilot": 0.08}
 """The real autopilot must land within 5 cm; the stand-in's precision-landing model (its own
 estimator, not ArduCopter's) is allowed a little more (it measured 0.8-5.3 cm on a loaded machine)."""
+SPEED = {"arducopter-sitl": 1.0, "sim-fc-ardupilot": 2.0, "sim-fc-px4": 2.0}
+"""The real autopilot flies in real time; the stand-in, lighter on the machine, at twice it (its
+clock and tland's both scaled, as a real autopilot's simulator speed-up)."""
 OFFSET_START = (3.0, 1.5)  # 3.35 m from the pad centre
 WIND_MPS = 3.0
 
@@ -24,7 +27,7 @@ WIND_MPS = 3.0
 @pytest.mark.parametrize("autopilot", BACKENDS)
 @pytest.mark.parametrize("mode", ["own", "autopilot"])
 def test_takeoff_and_landing_in_calm_air_from_the_pad(flight, autopilot, mode):
-    r = flight(autopilot=autopilot, mode=mode)
+    r = flight(autopilot=autopilot, speed=SPEED[autopilot], mode=mode)
     assert r["exit_code"] == 0 and r["landed"], explain(r)
     assert r["touchdown_error_m"] is not None and r["touchdown_error_m"] <= TOUCHDOWN_TOL_M[autopilot], explain(r)
     assert r["max_height_m"] <= 5.0 + 5.0, explain(r)  # the default ceiling: takeoff height + 5 m
@@ -37,7 +40,7 @@ def test_takeoff_and_landing_in_calm_air_from_the_pad(flight, autopilot, mode):
 def test_takeoff_and_landing_in_wind_from_off_the_pad(flight, autopilot, mode):
     # from 3.4 m off, the pad comes into the 50 degree lens's view only above ~9 m: the guidance
     # climbs vertically to find it (--search-height), then centres on it as it climbs on
-    r = flight(autopilot=autopilot, mode=mode, wind_mps=WIND_MPS, wind_from_deg=60.0, start_north_east_m=OFFSET_START,
+    r = flight(autopilot=autopilot, speed=SPEED[autopilot], mode=mode, wind_mps=WIND_MPS, wind_from_deg=60.0, start_north_east_m=OFFSET_START,
                takeoff_height_m=12.0, onboard_args=("--search-height", "10"))
     assert r["exit_code"] == 0 and r["landed"], explain(r)
     assert r["touchdown_error_m"] <= TOUCHDOWN_TOL_M[autopilot], explain(r)
@@ -50,7 +53,7 @@ def test_link_loss_mid_approach_leaves_the_vehicle_holding_not_descending(flight
     # GUIDED timeout is 3 s. The last setpoint (a descent at <= 1 m/s) flies on until then.
     timeout_s = 1.0 if autopilot == "arducopter-sitl" else 3.0
     cut_m = 6.0
-    r = flight(autopilot=autopilot, takeoff_height_m=8.0, cut_link_below_m=cut_m, cut_link_for_s=60.0,
+    r = flight(autopilot=autopilot, speed=SPEED[autopilot], takeoff_height_m=8.0, cut_link_below_m=cut_m, cut_link_for_s=60.0,
                observe_after_exit_s=4.0, params={"GUID_TIMEOUT": timeout_s})
     assert r["exit_code"] == 1 and r["outcome"] == "link_lost", explain(r)
     assert any(e["event"] == "link" and e.get("state") == "lost" for e in r["events"]), explain(r)
@@ -64,7 +67,7 @@ def test_link_loss_mid_approach_leaves_the_vehicle_holding_not_descending(flight
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", BACKENDS)
 def test_pad_going_off_mid_approach_stops_the_descent_and_the_exit_holds(flight, autopilot):
-    r = flight(autopilot=autopilot, takeoff_height_m=8.0, pad_off_in_approach=True, stop_after_pad_off_s=8.0,
+    r = flight(autopilot=autopilot, speed=SPEED[autopilot], takeoff_height_m=8.0, pad_off_in_approach=True, stop_after_pad_off_s=8.0,
                observe_after_exit_s=3.0)
     assert "pad_off" in r["marks"], explain(r)
     holds = [e for e in r["events"] if e["event"] == "phase" and e["to"] == "hold"]
@@ -79,7 +82,7 @@ def test_pad_going_off_mid_approach_stops_the_descent_and_the_exit_holds(flight,
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", BACKENDS)
 def test_ctrl_c_mid_climb_commands_a_hold_and_releases_the_pad(flight, autopilot):
-    r = flight(autopilot=autopilot, takeoff_height_m=8.0, interrupt_above_m=3.0, observe_after_exit_s=4.0)
+    r = flight(autopilot=autopilot, speed=SPEED[autopilot], takeoff_height_m=8.0, interrupt_above_m=3.0, observe_after_exit_s=4.0)
     assert r["exit_code"] == 130 and r["outcome"] == "stopped", explain(r)
     acts = [e for e in r["events"] if e["event"] == "exit_action"]
     assert acts and acts[-1]["action"] == "hold" and acts[-1].get("result") != "failed", explain(r)
@@ -123,7 +126,7 @@ def test_landing_with_the_autopilots_estimate_off_by_what_px4_sih_showed(flight,
     # target and loses the plate low down, unless tland moves the LANDING_TARGET by the velocity
     # error it measures over PX4's position gain. The attitude offset costs h * tan(2.9 deg), ~1.5 cm
     # at 0.3 m.
-    r = flight(autopilot="sim-fc-px4", mode=mode, sim_fc_args=PX4_SIH_ESTIMATE_ERRORS)
+    r = flight(autopilot="sim-fc-px4", speed=SPEED["sim-fc-px4"], mode=mode, sim_fc_args=PX4_SIH_ESTIMATE_ERRORS)
     assert r["exit_code"] == 0 and r["landed"], explain(r)
     assert r["touchdown_error_m"] is not None and r["touchdown_error_m"] <= 0.08, explain(r)
     assert r["pad_session_released"], explain(r)
@@ -134,7 +137,7 @@ def test_no_takeoff_until_the_autopilots_estimate_of_the_standing_vehicle_has_se
     # PX4 SIH passed its pre-arm checks while its estimate of the vehicle standing on the pad still
     # moved at 0.2-0.5 m/s; a takeoff then drifted 0.4-0.7 m in the first metre. sim-fc's estimate
     # settles over 15 s after boot (pre-arm passes at 3 s): tland waits for it, then lands.
-    r = flight(autopilot="sim-fc-px4", sim_fc_args=("--estimate-settle-s=15",))
+    r = flight(autopilot="sim-fc-px4", speed=SPEED["sim-fc-px4"], sim_fc_args=("--estimate-settle-s=15",))
     still = [e for e in r["events"] if e["event"] == "estimate"]
     assert still and still[0]["still"] is True, explain(r)
     assert still[0]["waited_s"] >= 6.0 and still[0]["max_speed_mps"] > 0.1, explain(r)
