@@ -132,6 +132,13 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   and a failsafe after four touchdown aborts). A touchdown committed from 0.40 m instead of 0.25 m
 #   landed 12.1 and 10.6 cm off, with 0.9 m/s below it 12.7 and 7.1 cm; 0.9 m/s below 0.25 m, 24.9 cm
 #   (it had paused at 0.29 m, where the plate leaves the view 10 cm off centre) and a failsafe.
+#   Later (PX4's log against its ground truth, in the 0.8 m hover): SIH's GNSS velocity is 0.06 / 0.08
+#   m/s off (north / east) yet reported at 0.4 m/s, EKF2's 0.05 / 0.15; PX4's estimate follows tland's
+#   setpoint about 0.45 s late; its heading runs 6 deg off and the true roll jitters 1.4 deg (std).
+#   tland's own velocity is 0.03 / 0.06 m/s off and its position 1-2 cm, while the vehicle swings
+#   +-0.19 m. Tried and not kept: tland's accelerometer-bias walk 0.05 m/s^2/sqrt(s) (32.3 cm),
+#   MPC_XY_VEL_P_ACC 3.0 (7.1, 3.9, 10.6 cm), EKF2_ACC_NOISE 3.0 (12.0 cm and a failsafe; PX4's
+#   velocity error unchanged).
 #   So here what must hold is asserted (frames, a stated outcome, the ceiling, the session released,
 #   the commanded hold); the 5 cm target and a failsafe are expected failures.
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
