@@ -138,7 +138,7 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   tland's own velocity is 0.03 / 0.06 m/s off and its position 1-2 cm, while the vehicle swings
 #   +-0.19 m. Tried and not kept: tland's accelerometer-bias walk 0.05 m/s^2/sqrt(s) (32.3 cm),
 #   MPC_XY_VEL_P_ACC 3.0 (7.1, 3.9, 10.6 cm), EKF2_ACC_NOISE 3.0 (12.0 cm and a failsafe; PX4's
-#   velocity error unchanged).
+#   velocity error unchanged); in --mode autopilot PLD_HACC_RAD 0.05 (35.7, 36.5, 5.7 cm).
 #   So here what must hold is asserted (frames, a stated outcome, the ceiling, the session released,
 #   the commanded hold); the 5 cm target and a failsafe are expected failures.
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
