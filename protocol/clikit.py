@@ -7,7 +7,8 @@ Every layer builds its parsers with this module (it is in ``protocol`` so that `
   it already) and keeps descriptions and epilogs as written; every option has help with its unit.
 - logging: :func:`add_logging` adds ``-v/--verbose``, ``-q/--quiet`` and ``--log-level`` and
   :func:`setup_logging` applies them, with one rule for every command: INFO by default,
-  ``-v`` DEBUG, ``-q`` WARNING, ``--log-level LEVEL`` overrides both; logs go to stderr.
+  ``-v`` DEBUG, ``-q`` WARNING, ``--log-level LEVEL`` overrides both; logs go to stderr
+  (:func:`remove_logging` takes that handler off again).
 - ``--json``: :class:`JsonOutput` sends whatever the command prints to stderr while it runs, so
   stdout is exactly one JSON document (:func:`dumps`: non-finite numbers become ``null``).
 - files: a command that writes files takes ``--out DIR`` (or ``--data-dir DIR``) defaulting to
@@ -138,14 +139,20 @@ class _StderrHandler(logging.StreamHandler):
         pass
 
 
+def remove_logging() -> None:
+    """Take :func:`setup_logging`'s handler off the root logger (other handlers stay)."""
+    root = logging.getLogger()
+    for h in list(root.handlers):
+        if getattr(h, "tland_clikit", False):
+            root.removeHandler(h)
+
+
 def setup_logging(args: argparse.Namespace, *, noisy: tuple[str, ...] = ()) -> int:
     """Configure the root logger from :func:`add_logging`'s options; ``noisy`` libraries log
     WARNING and above unless DEBUG is asked for. Returns the level."""
     level = log_level(args)
     root = logging.getLogger()
-    for h in list(root.handlers):  # a second main() in one process (tests) replaces its own handler only
-        if getattr(h, "tland_clikit", False):
-            root.removeHandler(h)
+    remove_logging()  # a second main() in one process (tests) replaces its own handler only
     handler = _StderrHandler()
     handler.setFormatter(logging.Formatter(LOG_FORMAT))
     handler.tland_clikit = True  # type: ignore[attr-defined]

@@ -155,10 +155,10 @@ def pytest_sessionfinish(session, exitstatus):
 def _no_cli_log_handler_after_the_test():
     import logging
 
+    from protocol.clikit import remove_logging
+
     root = logging.getLogger()
     level = root.level
     yield
-    for h in list(root.handlers):
-        if getattr(h, "tland_clikit", False):
-            root.removeHandler(h)
+    remove_logging()
     root.setLevel(level)
