@@ -27,8 +27,9 @@ Public API::
         The boot arguments go into the machine's memory with QEMU's generic loader before reset.
         icount: QEMU -icount value (e.g. "shift=0,sleep=off": one instruction per emulated ns,
         for counting instructions; the emulated clock then no longer follows real time).
-          .diag_path -> Path       UART1's file while it runs (removed, None, once it stopped)
-          .diagnostics() -> str    what the firmware printed on UART1, kept after it stopped
+          .diagnostics() -> str    what the firmware printed on UART1 (into an unlinked temporary
+                                   file QEMU gets as an fdset, as padfw-sim's stderr: nothing
+                                   is left behind), kept after it stopped
           .fault_report() -> str   the HARD FAULT / STACK OVERFLOW / panic lines, "" if none
 
     qemu_main(args) -> int         `tland firmware-sim --qemu`: print the pty path first, run
@@ -70,6 +71,7 @@ CROSS_CONFIGURE_ARGS = (f"-DCMAKE_TOOLCHAIN_FILE={FIRMWARE_DIR / 'cross' / 'cort
 SIM_ARGS_ADDR = 0x21000000
 SIM_ARGS_MAGIC = 0x51454D55
 PTY_FDSET = 1
+DIAG_FDSET = 2
 UP_LINE = "padfw-qemu: firmware up"
 FAULT_LINE = re.compile(r"^padfw-qemu: (?!firmware up).*$", re.MULTILINE)
 PROBE_TIMEOUT_S = 10.0
@@ -115,25 +117,43 @@ class PadfwQemu(PadfwSim):
         self._holder: int | None = None
         self._master: int | None = None
         self._pty_path = ""
-        self.diag_path: Path | None = None
+        self._diag_w: int | None = None  # QEMU's end of UART1's file (closed here once QEMU has it)
+        self._diag_r: int | None = None  # ours
         self._diag_text = ""
 
     def command(self) -> list[str]:
         image = self._image or build_padfw_qemu()
-        fd, name = tempfile.mkstemp(prefix="padfw-qemu-", suffix=".uart1")
-        os.close(fd)
-        self.diag_path = Path(name)
+        self._open_diag()
         self._open_pty()
         words = (SIM_ARGS_MAGIC, round(self.time_scale * 10), round(self.ambient_c * 100) & 0xFFFFFFFF,
                  int(self.seed) & 0xFFFFFFFF)
-        modbus = ["-add-fd", f"fd={self._master},set={PTY_FDSET}", "-chardev",
+        modbus = ["-add-fd", f"fd={self._diag_w},set={DIAG_FDSET}",  # UART1's, for qemu_command below
+                  "-add-fd", f"fd={self._master},set={PTY_FDSET}", "-chardev",
                   f"serial,id=modbus,path=/dev/fdset/{PTY_FDSET}", "-serial", "chardev:modbus"]
-        cmd = qemu_command(image, self.diag_path, uart0=modbus)
+        cmd = qemu_command(image, f"/dev/fdset/{DIAG_FDSET}", uart0=modbus)
         for i, word in enumerate(words):
             cmd += ["-device", f"loader,addr={SIM_ARGS_ADDR + 4 * i:#x},data={word:#x},data-len=4"]
         if self.icount:
             cmd += ["-icount", self.icount]
         return cmd + list(self.extra_args)
+
+    def _open_diag(self) -> None:
+        """UART1's file, unlinked at once: QEMU writes it through an fdset (a file chardev opens it
+        write-only, so its descriptor is write-only too), we read it through our own."""
+        self._close_diag()
+        fd, name = tempfile.mkstemp(prefix="padfw-qemu-", suffix=".uart1")
+        try:
+            self._diag_w, self._diag_r = os.open(name, os.O_WRONLY), os.open(name, os.O_RDONLY)
+        finally:
+            os.close(fd)
+            os.unlink(name)
+        os.set_inheritable(self._diag_w, True)
+
+    def _close_diag(self) -> None:
+        for fd in (self._diag_w, self._diag_r):
+            if fd is not None:
+                os.close(fd)
+        self._diag_w = self._diag_r = None
 
     def _open_pty(self) -> None:
         """A pty of our own: QEMU gets the master (as a plain serial device: QEMU's `-serial pty`
@@ -154,9 +174,10 @@ class PadfwQemu(PadfwSim):
 
     def _spawn(self, cmd: list[str]) -> subprocess.Popen[bytes]:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._log, stdin=subprocess.DEVNULL,
-                                pass_fds=(self._master,), start_new_session=self.new_session)
-        os.close(self._master)  # QEMU has its copy
-        self._master = None
+                                pass_fds=(self._master, self._diag_w), start_new_session=self.new_session)
+        os.close(self._master)  # QEMU has its copies
+        os.close(self._diag_w)
+        self._master = self._diag_w = None
         return proc
 
     def _await_port(self) -> str:
@@ -201,18 +222,15 @@ class PadfwQemu(PadfwSim):
     def _finish(self) -> int:
         code = super()._finish()
         self._close_pty()
-        # UART1's file goes with the run; what it said stays readable (fault_report after a crash)
-        self._diag_text = self.diagnostics()
-        if self.diag_path is not None:
-            self.diag_path.unlink(missing_ok=True)
-            self.diag_path = None
+        self._diag_text = self.diagnostics()  # what it said stays readable (fault_report after a crash)
+        self._close_diag()
         return code
 
     def diagnostics(self) -> str:
         """What the firmware wrote on UART1: live while it runs, kept in memory once it stopped."""
-        if self.diag_path is None or not self.diag_path.exists():
+        if self._diag_r is None:
             return self._diag_text
-        return self.diag_path.read_text(errors="replace")
+        return os.pread(self._diag_r, os.fstat(self._diag_r).st_size, 0).decode(errors="replace")
 
     def fault_report(self) -> str:
         return "\n".join(FAULT_LINE.findall(self.diagnostics()))

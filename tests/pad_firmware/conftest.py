@@ -130,7 +130,6 @@ def firmware_factory(target, request):
 
 def _stop_checked(sim, regmap: RegisterMap, stack_high_water: StackHighWater) -> None:
     qemu = isinstance(sim, PadfwQemu)
-    uart1 = sim.diag_path if qemu else None
     try:
         stack = read_stack_b(sim, regmap) if qemu and sim.running else None
     finally:
@@ -139,8 +138,7 @@ def _stop_checked(sim, regmap: RegisterMap, stack_high_water: StackHighWater) ->
     if not qemu:  # its stderr outlives the run, in memory (its file was unlinked at the start)
         assert "padfw-sim: firmware" in sim.log_tail(), sim.log_tail()
     if qemu:
-        # UART1's file goes with the run (none left in the temp directory), its words stay
-        assert uart1 is not None and not uart1.exists() and sim.diag_path is None, f"{uart1} left behind"
+        # UART1's words outlive the run, in memory (its file was unlinked at the start)
         assert UP_LINE in sim.diagnostics(), f"UART1 kept: {sim.diagnostics()!r}"
         assert sim.fault_report() == "", f"the firmware reported on UART1: {sim.fault_report()}"
         peak_b, size_b = stack["sim_stack_peak_b"], stack["sim_stack_size_b"]
