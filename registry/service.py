@@ -471,14 +471,20 @@ class Registry:
                 log.exception("info sweep failed")
             self._fetch_statuses(found)
             mono = self._mono()
+            first_miss = False
             with self._lock:
                 for e in self._entries.values():
                     # ids that were due and did not answer back off (doubling, capped)
                     if e.info_wanted and e.pad_id not in found and e.info_next_try_mono <= started:
+                        first_miss = first_miss or e.info_backoff_s == 0.0
                         e.info_backoff_s = min(MAX_BACKOFF_S, max(self.config.info_retry_s, 2 * e.info_backoff_s))
                         e.info_next_try_mono = mono + e.info_backoff_s
                         self.stats.info_failed += 1
-                again = slot == "new" and self._sweep_again and not self._stop.is_set()
+                # a new token whose pad did not answer its first sweep gets one more at once: its
+                # queryable may not have been routed yet when the query went out, and the retry
+                # slot can be busy for a whole info timeout (a silent queryable holding it) before
+                # it asks again (measured under a token flood: discovered after 2.5 s, not 0.7 s)
+                again = slot == "new" and (self._sweep_again or first_miss) and not self._stop.is_set()
                 if not again:
                     self._sweeping[slot] = False
                     return
