@@ -259,9 +259,13 @@ def test_a_pad_restart_is_accepted_and_its_old_statuses_cannot_come_back(tmp_pat
         wait_for(lambda: len(captured) > 3, 10, "statuses before the restart")
         sub.undeclare()
         port = pad.zenoh_endpoint
+        wait_for(lambda: c._status_ver is not None, 10, "a status of the first boot in the client")
+        epoch_before = c._status_ver.epoch
         pad.stop()
     with start_sim_pad(tmp_path, pad_id="pad-rst", time_scale=50.0, zenoh_port=int(port.rsplit(":", 1)[1])):
-        wait_for(lambda: c.status()[0] is not None and c.status()[1] < 1.0, 20, "the restarted pad's status")
+        # a status of the new boot, not the first boot's last one (one under a second old passed
+        # for it in a fresh-clone run, and the replays below then met seqs seen, not an old epoch)
+        wait_for(lambda: c._status_ver.epoch != epoch_before, 20, "the restarted pad's status")
         epoch_after = c._status_ver.epoch
         accepted = 0
         for raw in captured:  # the old boot's statuses, replayed into the client
