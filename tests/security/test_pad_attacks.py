@@ -3,6 +3,7 @@ attacker's own Zenoh session against a real ``tland pad --sim`` process."""
 
 from __future__ import annotations
 
+import contextlib
 import secrets
 import time
 import uuid
@@ -251,30 +252,33 @@ def test_spoofed_high_seq_status_then_spoofed_ready_opens_no_gate(pad, z, foreig
 
 
 def test_a_pad_restart_is_accepted_and_its_old_statuses_cannot_come_back(tmp_path):
-    with start_sim_pad(tmp_path, pad_id="pad-rst", time_scale=50.0) as pad:
-        s = open_session(connect=[pad.zenoh_endpoint], listen=["tcp/127.0.0.1:0"])
-        c = PadClient(s, pad_id=pad.pad_id, vehicle_id="uav-rst", credentials=pad.vehicle("uav-rst")).start()
-        captured: list[bytes] = []
-        sub = s.declare_subscriber(keys.pad_status(pad.pad_id), lambda x: captured.append(x.payload.to_bytes()))
-        wait_for(lambda: len(captured) > 3, 10, "statuses before the restart")
-        sub.undeclare()
-        port = pad.zenoh_endpoint
-        wait_for(lambda: c._status_ver is not None, 10, "a status of the first boot in the client")
-        epoch_before = c._status_ver.epoch
-        pad.stop()
-    with start_sim_pad(tmp_path, pad_id="pad-rst", time_scale=50.0, zenoh_port=int(port.rsplit(":", 1)[1])):
-        # a status of the new boot, not the first boot's last one (one under a second old passed
-        # for it in a fresh-clone run, and the replays below then met seqs seen, not an old epoch)
-        wait_for(lambda: c._status_ver.epoch != epoch_before, 20, "the restarted pad's status")
-        epoch_after = c._status_ver.epoch
-        accepted = 0
-        for raw in captured:  # the old boot's statuses, replayed into the client
-            c._take_status(raw)
-            accepted += int(c._status_ver.epoch != epoch_after)
-        assert c.refusals.counts.get("old-epoch", 0) >= len(captured)
-        record("replayed status of a previous boot", len(captured), accepted)
-        c.close()
-        s.close()
+    # the client and its session are closed whatever happens: a Zenoh session left open kept a
+    # pytest run from exiting after this test had failed
+    with contextlib.ExitStack() as stack:
+        with start_sim_pad(tmp_path, pad_id="pad-rst", time_scale=50.0) as pad:
+            s = open_session(connect=[pad.zenoh_endpoint], listen=["tcp/127.0.0.1:0"])
+            stack.callback(s.close)
+            c = PadClient(s, pad_id=pad.pad_id, vehicle_id="uav-rst", credentials=pad.vehicle("uav-rst")).start()
+            stack.callback(c.close)
+            captured: list[bytes] = []
+            sub = s.declare_subscriber(keys.pad_status(pad.pad_id), lambda x: captured.append(x.payload.to_bytes()))
+            wait_for(lambda: len(captured) > 3, 10, "statuses before the restart")
+            sub.undeclare()
+            port = pad.zenoh_endpoint
+            wait_for(lambda: c._status_ver is not None, 10, "a status of the first boot in the client")
+            epoch_before = c._status_ver.epoch
+            pad.stop()
+        with start_sim_pad(tmp_path, pad_id="pad-rst", time_scale=50.0, zenoh_port=int(port.rsplit(":", 1)[1])):
+            # a status of the new boot, not the first boot's last one (one under a second old passed
+            # for it in a fresh-clone run, and the replays below then met seqs seen, not an old epoch)
+            wait_for(lambda: c._status_ver.epoch != epoch_before, 20, "the restarted pad's status")
+            epoch_after = c._status_ver.epoch
+            accepted = 0
+            for raw in captured:  # the old boot's statuses, replayed into the client
+                c._take_status(raw)
+                accepted += int(c._status_ver.epoch != epoch_after)
+            assert c.refusals.counts.get("old-epoch", 0) >= len(captured)
+            record("replayed status of a previous boot", len(captured), accepted)
 
 
 def test_unverifiable_puts_are_counters_and_at_most_one_event_per_cause_a_minute(pad, z):
