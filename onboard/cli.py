@@ -150,6 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--landing-yaw", default="auto", metavar="auto|keep|DEG",
                    help="yaw to land with: auto turns the camera above the ArUco plate so it stays in view to "
                         "touchdown; keep = the yaw the landing began with; or degrees from the pad's x axis")
+    p.add_argument("--horizontal-control", choices=("auto", "velocity", "acceleration"), default="auto",
+                   help="how tland flies the horizontal axes: velocity setpoints on the autopilot's own velocity "
+                        "estimate, or acceleration setpoints from tland's velocity on its own estimate (PX4 only: "
+                        "PX4 SIH's velocity estimate swung the vehicle +-0.2 m about the pad); auto: acceleration "
+                        "on PX4, velocity on ArduPilot (default: auto)")
     p.add_argument("--vision-position", action="store_true",
                    help="also send VISION_POSITION_ESTIMATE (for an autopilot set up GNSS-denied, see onboard/README.md)")
     p.add_argument("--log-fixes", action="store_true",
@@ -300,7 +305,7 @@ def config_from_args(a: argparse.Namespace) -> OnboardConfig:
         zenoh_connect=tuple(a.zenoh_connect), zenoh_listen=tuple(a.zenoh_listen or ([] if a.zenoh_config else ["tcp/127.0.0.1:0"])),
         zenoh_config_file=a.zenoh_config, fleet_key=key, speed=a.speed,
         takeoff_height_m=a.takeoff_height, search_height_m=a.search_height, hover_s=a.hover_s, max_height_m=a.max_height, on_exit=ExitAction(a.on_exit), ready_timeout_s=a.ready_timeout,
-        status_max_age_s=a.status_max_age, camera_file=a.camera_model, vision_position=a.vision_position, log_fixes=a.log_fixes,
+        status_max_age_s=a.status_max_age, camera_file=a.camera_model, vision_position=a.vision_position, horizontal_control=a.horizontal_control, log_fixes=a.log_fixes,
         status_line=not a.no_status_line, on_pad_lost=PadLostPolicy(a.on_pad_lost), divert_after_s=a.divert_after,
         divert_radius_m=a.divert_radius, landing_yaw=a.landing_yaw)
 

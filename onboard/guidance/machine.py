@@ -230,6 +230,10 @@ class GuidanceOutput:
     reason: str
     velocity_sp_pad_mps: np.ndarray
     disarm: bool = False
+    velocity_ff_pad_mps: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
+    """The part of ``velocity_sp_pad_mps`` (horizontal) that compensates the autopilot's
+    velocity-estimate error: for the autopilot's own velocity loop only
+    (:mod:`onboard.guidance.acceleration` leaves it out)."""
 
     @property
     def vehicle_phase(self) -> VehiclePhase:
@@ -266,6 +270,7 @@ class Guidance:
         self._i_xy = BoundedIntegral(c.ki_xy_max_mps / c.ki_xy_per_s2 if c.ki_xy_per_s2 > 0 else 0.0, 0.2)
         """Integral of the pad-relative horizontal error while centring on a healthy estimate, m s."""
         self._t_fade: float | None = None
+        self._ff_in_step = np.zeros(2)
         self._ap_err = AutopilotVelocityError(c.autopilot_velocity_tau_s, c.autopilot_velocity_max_mps,
                                               c.touchdown_blind_max_s)
         self._h = 0.0
@@ -400,11 +405,23 @@ class Guidance:
         short blind phases, so a hold without the target does not drift at that bias, and fading once
         blind beyond ``touchdown_blind_max_s``) and the autopilot's velocity error measured against
         tland's EKF (held ``touchdown_blind_max_s``)."""
+        ff = self._ff_xy()
+        self._ff_in_step = ff
+        return -self.config.ki_xy_per_s2 * self._i_xy.value + ff
+
+    def _ff_xy(self) -> np.ndarray:
+        """The autopilot-velocity-error compensation (zero while standing: the vehicle cannot follow it)."""
         c = self.config
-        bias = -c.ki_xy_per_s2 * self._i_xy.value
-        if self._h > c.ground_height_m + c.land_detect_margin_m:  # standing, the vehicle cannot follow it
-            bias = bias + c.autopilot_velocity_ff * self._ap_err.value(self._t)
-        return bias
+        if self._h > c.ground_height_m + c.land_detect_margin_m:
+            return c.autopilot_velocity_ff * self._ap_err.value(self._t)
+        return np.zeros(2)
+
+    def steers(self, est: EkfOutput) -> bool:
+        """Whether ``est`` is good enough to fly the horizontal axes on: initialised, healthy, not
+        blind beyond ``touchdown_blind_max_s`` and not too uncertain (where :meth:`_centre_xy`
+        steers on it; otherwise its command is the bias compensation alone)."""
+        return (est.initialised and est.healthy and est.blind_s <= self.config.touchdown_blind_max_s
+                and not self._too_uncertain(est))
 
     def autopilot_velocity_error(self, t_s: float) -> np.ndarray:
         """The autopilot's horizontal velocity estimate minus tland's (pad frame, m/s), low-passed;
@@ -413,7 +430,7 @@ class Guidance:
 
     def compensation_xy(self) -> np.ndarray:
         """What the horizontal command carries for the autopilot's velocity error now (pad frame, m/s)."""
-        return self._bias_xy()
+        return -self.config.ki_xy_per_s2 * self._i_xy.value + self._ff_xy()
 
     # -- the step ------------------------------------------------------------------------------
     def step(self, t_s: float, est: EkfOutput, height_m: float | None, pad_ready: bool, session_ok: bool,
@@ -429,6 +446,7 @@ class Guidance:
         """
         c = self.config
         self._t = t_s
+        self._ff_in_step = np.zeros(2)
         if self._pending is not None:
             phase, why, cause = self._pending
             self._pending = None
@@ -609,6 +627,7 @@ class Guidance:
             note = "estimate unhealthy: descent stopped"
         if self.phase in (GuidancePhase.LANDED, GuidancePhase.IDLE):
             vxy = np.zeros(2)
+            self._ff_in_step = np.zeros(2)
             vz = 0.0 if self.phase is GuidancePhase.IDLE else c.touchdown_speed_mps  # keep pressed until disarmed
 
         # pad frame -> local frame via the heading offset (autopilot yaw minus vision yaw)
@@ -624,5 +643,5 @@ class Guidance:
         return GuidanceOutput(
             t_s=t_s, velocity_sp_local_ned_mps=v_loc, yaw_sp_rad=yaw_sp, yaw_rate_sp_rps=None,
             phase=self.phase, reason=note or self.reason, velocity_sp_pad_mps=v_pad,
-            disarm=self.phase is GuidancePhase.LANDED,
+            disarm=self.phase is GuidancePhase.LANDED, velocity_ff_pad_mps=self._ff_in_step.copy(),
         )

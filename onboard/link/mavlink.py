@@ -621,6 +621,17 @@ class MavLink:
                                           target_component=self.target[1], velocity_ned_mps=velocity_ned_mps,
                                           yaw_rad=yaw_rad, yaw_rate_rps=yaw_rate_rps))
 
+    def send_acceleration_ne(self, accel_ne_mps2: Sequence[float], velocity_down_mps: float, *,
+                             yaw_rad: float | None = None) -> None:
+        """One SET_POSITION_TARGET_LOCAL_NED with a horizontal acceleration and a vertical velocity
+        (PX4 only: ArduCopter would read it as a zero horizontal velocity, see onboard.link.messages)."""
+        ap = self.autopilot or self._expected_ap
+        if ap is not Autopilot.PX4:
+            raise ValueError(f"horizontal acceleration setpoints are for PX4, not {ap.value if ap else 'an unknown autopilot'}")
+        self._send(msgs.acceleration_setpoint(time_boot_ms=self.time_boot_ms(), target_system=self.target[0],
+                                              target_component=self.target[1], accel_ne_mps2=accel_ne_mps2,
+                                              velocity_down_mps=velocity_down_mps, yaw_rad=yaw_rad))
+
     def send_landing_target(self, *, t_exposure_s: float, target_rel_body_frd_m: Sequence[float] | None = None,
                             target_local_ned_m: Sequence[float] | None = None,
                             vehicle_local_ned_m: Sequence[float] | None = None) -> None:

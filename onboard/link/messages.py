@@ -5,6 +5,13 @@ SET_POSITION_TARGET_LOCAL_NED (velocity control, own guidance):
     autopilot's local frame); yaw in rad or yaw_rate in rad/s; type_mask ignores position and
     acceleration (and whichever of yaw / yaw rate is unused). PX4 and ArduPilot both accept it.
 
+SET_POSITION_TARGET_LOCAL_NED (horizontal acceleration, PX4 only, :mod:`onboard.guidance.acceleration`):
+    afx, afy in m/s^2 and vz in m/s (local NED); type_mask ignores position, vx, vy, afz and the
+    yaw rate (and the yaw without one). PX4 takes each axis on its own (mavlink_receiver.cpp:
+    NaN where the bit is set). ArduCopter's GUIDED reads position, velocity and acceleration as
+    whole groups (GCS_Mavlink.cpp: a group is ignored only when all three of its bits are set), so
+    it would fly vx = vy = 0 with the acceleration as a feed-forward: never sent to ArduPilot.
+
 LANDING_TARGET (the autopilot's own precision landing), in the form each autopilot reads:
     ArduPilot (AC_PrecLand_Companion): frame = MAV_FRAME_BODY_FRD, position_valid = 1, x, y, z =
         target position relative to the vehicle in body FRD metres, distance = |(x, y, z)| > 0;
@@ -67,6 +74,24 @@ def velocity_setpoint(*, time_boot_ms: int, target_system: int, target_component
         int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, mavlink.MAV_FRAME_LOCAL_NED, mask,
         0.0, 0.0, 0.0, vx, vy, vz, 0.0, 0.0, 0.0,
         float(yaw_rad or 0.0), float(yaw_rate_rps or 0.0))
+
+
+def acceleration_setpoint(*, time_boot_ms: int, target_system: int, target_component: int,
+                          accel_ne_mps2: Sequence[float], velocity_down_mps: float, yaw_rad: float | None = None,
+                          ) -> mavlink.MAVLink_set_position_target_local_ned_message:
+    """A horizontal acceleration and a vertical velocity setpoint in the local NED frame, with a yaw
+    target or none (PX4 only: see the module's docstring)."""
+    ax, ay = (float(v) for v in accel_ne_mps2)
+    vz = float(velocity_down_mps)
+    if not all(math.isfinite(v) for v in (ax, ay, vz)):
+        raise ValueError(f"acceleration setpoint must be finite, got a = {(ax, ay)}, vz = {vz}")
+    mask = (TYPEMASK_POSITION | mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+            | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE)
+    if yaw_rad is None:
+        mask |= mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+    return _ENC.set_position_target_local_ned_encode(
+        int(time_boot_ms) & 0xFFFFFFFF, target_system, target_component, mavlink.MAV_FRAME_LOCAL_NED, mask,
+        0.0, 0.0, 0.0, 0.0, 0.0, vz, ax, ay, 0.0, float(yaw_rad or 0.0), 0.0)
 
 
 def landing_target(autopilot: Autopilot, *, time_usec: int, target_rel_body_frd_m: Sequence[float] | None = None,

@@ -139,7 +139,12 @@ class OnboardApp(MissionSequence, RealtimeLoops):
         self.link.add_listener(self._on_message)
         self.link.start()
         tel = self._wait_heartbeat(cfg.heartbeat_timeout_s)
-        self.emit("link", state="up", autopilot=tel.autopilot.value, mode=mode_name(tel.autopilot, tel.mode))
+        try:
+            self._accel_xy = cfg.accelerates_xy(tel.autopilot)
+        except ValueError as exc:
+            raise MissionAbort(Outcome.REFUSED, str(exc)) from None
+        self.emit("link", state="up", autopilot=tel.autopilot.value, mode=mode_name(tel.autopilot, tel.mode),
+                  horizontal="acceleration" if self._accel_xy else "velocity")
         self.link.request_streams(distance=self.radar is None)
         required = ["ATTITUDE", "IMU"] + (["DISTANCE_SENSOR"] if self.radar is None else [])
         if cfg.mission is not Mission.NONE:

@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from onboard.link.modes import Autopilot
+
 if TYPE_CHECKING:
     from onboard.camera import CameraModel
     from protocol.messages import PadInfo
@@ -19,6 +21,7 @@ DEFAULT_MAVLINK_URL = "udpin:0.0.0.0:14540"
 """PX4's offboard (companion) link: the autopilot sends to UDP 14540 on the companion computer."""
 CEILING_MARGIN_M = 5.0
 """The default ceiling is this far above the mission's own top height (takeoff or take-over)."""
+HORIZONTAL_CONTROLS = ("auto", "velocity", "acceleration")
 
 
 class Mission(enum.Enum):
@@ -129,6 +132,10 @@ class OnboardConfig:
     divert_after_s: float = 20.0
     """Simulated seconds the pad may stay unavailable during a landing before ``divert`` acts."""
     divert_radius_m: float = 5000.0
+    horizontal_control: str = "auto"
+    """How tland's guidance flies the horizontal axes: "velocity" setpoints on the autopilot's own
+    velocity loop; "acceleration" setpoints from tland's velocity loop on its own estimate (PX4 only,
+    :mod:`onboard.guidance.acceleration`); "auto" is acceleration on PX4, velocity on ArduPilot."""
     landing_yaw: str = "auto"
     """Yaw to land with: "auto" puts the camera above the plate (onboard.guidance.landing_yaw),
     "keep" keeps the yaw the landing began with, a number is degrees from the pad's x axis."""
@@ -146,8 +153,19 @@ class OnboardConfig:
             return None
         return math.radians(float(self.landing_yaw))
 
+    def accelerates_xy(self, autopilot: Autopilot) -> bool:
+        """Whether the horizontal axes are flown as acceleration setpoints on this autopilot."""
+        if self.horizontal_control == "acceleration" and autopilot is not Autopilot.PX4:
+            raise ValueError(f"onboard: horizontal_control acceleration is for PX4 only, the autopilot is "
+                             f"{autopilot.value} (ArduCopter's GUIDED would read it as a zero horizontal velocity)")
+        return self.horizontal_control == "acceleration" or (self.horizontal_control == "auto"
+                                                             and autopilot is Autopilot.PX4)
+
     def __post_init__(self) -> None:
         problems = []
+        if self.horizontal_control not in HORIZONTAL_CONTROLS:
+            problems.append(f"horizontal_control must be one of {', '.join(HORIZONTAL_CONTROLS)}, "
+                            f"got {self.horizontal_control!r}")
         if self.landing_yaw not in ("auto", "keep"):
             try:
                 if not math.isfinite(float(self.landing_yaw)):

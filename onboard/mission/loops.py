@@ -27,6 +27,7 @@ from collections import deque
 
 import numpy as np
 
+from onboard.guidance.acceleration import AccelerationConfig
 from onboard.link.errors import LinkError
 from onboard.link.mavlink import LinkState
 from onboard.link.modes import Autopilot
@@ -363,12 +364,49 @@ class RealtimeLoops:
                 self._safety_note = why
                 if why:
                     self.emit("safety", limit=why, phase=out.phase.value, height_m=height)
-            link.send_velocity_ned(v, yaw_rad=out.yaw_sp_rad, yaw_rate_rps=out.yaw_rate_sp_rps)
+            self._send_setpoint(v, out, est, yaw_local)
         t_sent = self.clock()
         self.latency.setpoint_times_s.append(t_sent)
         for t_cap in self._pending_fix_t:
             self.latency.frame_to_setpoint_s.append(t_sent - t_cap)
         self._pending_fix_t.clear()
+
+    def _send_setpoint(self, v_local: np.ndarray, out, est, yaw_local: float | None) -> None:
+        """The guidance's command to the autopilot: a velocity setpoint, or on PX4
+        (``OnboardConfig.horizontal_control``, below ``AccelerationConfig.max_height_m``) the
+        horizontal axes as an acceleration from tland's velocity loop
+        (:mod:`onboard.guidance.acceleration`) while the estimate is good enough to fly on
+        (:meth:`Guidance.steers`), or none at all for a short blind end of the touchdown
+        (``coast_after_s`` to ``coast_s``); otherwise, and on the ground, PX4's velocity loop flies it."""
+        from onboard.estimate.ekf_math import rot_2d, wrap_pi
+        from onboard.guidance import GuidancePhase
+        from onboard.guidance.acceleration import horizontal_acceleration
+
+        c = self._accel_cfg
+        how = "velocity"
+        if (self._accel_xy and yaw_local is not None and est.initialised and est.height_m < c.max_height_m
+                and out.phase not in (GuidancePhase.IDLE, GuidancePhase.LANDED)):
+            if out.phase is GuidancePhase.TOUCHDOWN and c.coast_after_s < est.blind_s <= c.coast_s:
+                how = "coast"
+            elif self.guidance.steers(est):
+                how = "acceleration"
+        if how != self._horizontal_sent:
+            if self._accel_xy:
+                self.emit("horizontal_control", setpoint=how, phase=out.phase.value,
+                          blind_s=round(float(est.blind_s), 2) if est.initialised else None)
+            self._horizontal_sent = how
+        if how == "velocity":
+            self.link.send_velocity_ned(v_local, yaw_rad=out.yaw_sp_rad, yaw_rate_rps=out.yaw_rate_sp_rps)
+            return
+        a_pad = (np.zeros(2) if how == "coast" else
+                 horizontal_acceleration(out.velocity_sp_pad_mps, out.velocity_ff_pad_mps, est.velocity_mps, c))
+        a_local = rot_2d(wrap_pi(yaw_local - est.yaw_rad)) @ a_pad
+        self.link.send_acceleration_ne(a_local, float(v_local[2]), yaw_rad=out.yaw_sp_rad)
+
+    _accel_xy = False
+    """The horizontal axes go as acceleration setpoints (decided once the autopilot is known)."""
+    _accel_cfg = AccelerationConfig()
+    _horizontal_sent = ""
 
     def _record_transitions(self) -> None:
         for tr in self.guidance.transitions[len(self.transitions):]:

@@ -171,6 +171,8 @@ class VehicleCommand:
 
     velocity_ned_mps: np.ndarray = field(default_factory=lambda: np.zeros(3))
     position_ned_m: np.ndarray | None = None
+    acceleration_ned_mps2: np.ndarray | None = None
+    """Per axis, NaN where not set: an axis with a number is flown on it, not on its velocity (PX4)."""
     yaw_rad: float | None = None
     yaw_rate_rps: float | None = None
     motors_off: bool = True
@@ -209,6 +211,9 @@ class AutopilotLogic:
         self.mode = FlightMode.POSITION  # PX4 POSCTL / ArduPilot LOITER at boot; the companion switches
         self._sp_times: deque[float] = deque(maxlen=200)
         self._sp: tuple[np.ndarray, float | None, float | None] | None = None
+        self._sp_accel: np.ndarray | None = None
+        self._accel_noted = False
+        """PX4: the setpoint's acceleration per axis (NaN where not set), None with none."""
         self._sp_t: float | None = None
         self._hold_pos: np.ndarray | None = None
         self._takeoff_alt_m: float | None = None
@@ -293,11 +298,30 @@ class AutopilotLogic:
             self._say(t_s, _WARNING, f"setpoint frame {msg.coordinate_frame} unsupported")
             return
         m = msg.type_mask
-        vel_ignored = m & (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
-                           | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
-        vel = np.zeros(3) if vel_ignored else np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        vel_bits = (mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE, mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE,
+                    mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
+        acc_bits = (mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE, mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE,
+                    mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
+        accel = None
+        if self.flavour is Autopilot.PX4:
+            # mavlink_receiver.cpp: each axis on its own, NaN where its bit is set; PositionControl
+            # flies an axis with an acceleration and no velocity on the acceleration alone
+            vel = np.array([0.0 if m & b else v for b, v in zip(vel_bits, (msg.vx, msg.vy, msg.vz))], dtype=float)
+            acc = np.array([math.nan if m & b else a for b, a in zip(acc_bits, (msg.afx, msg.afy, msg.afz))], dtype=float)
+            flown_on_accel = np.array([bool(m & vb) and math.isfinite(a) for vb, a in zip(vel_bits, acc)])
+            if flown_on_accel.any():
+                accel = np.where(flown_on_accel, acc, math.nan)
+        else:
+            # ArduCopter GUIDED: the velocity group is ignored only when all three bits are set
+            vel_ignored = all(m & b for b in vel_bits)
+            vel = np.zeros(3) if vel_ignored else np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+            if not all(m & b for b in acc_bits) and not self._accel_noted:
+                self._accel_noted = True
+                self._note(t_s, "GUIDED: acceleration in SET_POSITION_TARGET_LOCAL_NED not modelled "
+                                "(ArduCopter flies it as a feed-forward on the velocity group)")
         if not np.all(np.isfinite(vel)):
             return
+        self._sp_accel = accel
         yaw = None if m & mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE else float(msg.yaw)
         yaw_rate = None if m & mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE else float(msg.yaw_rate)
         self._sp = (vel, yaw, yaw_rate)
@@ -533,7 +557,9 @@ class AutopilotLogic:
             if self._sp is None:
                 return VehicleCommand(velocity_ned_mps=np.zeros(3), motors_off=False)
             vel, yaw, yaw_rate = self._sp
-            return VehicleCommand(velocity_ned_mps=self._flown(vel, view), yaw_rad=yaw, yaw_rate_rps=yaw_rate, motors_off=False)
+            accel = None if view.on_ground else self._sp_accel
+            return VehicleCommand(velocity_ned_mps=self._flown(vel, view, accel), yaw_rad=yaw, yaw_rate_rps=yaw_rate,
+                                  acceleration_ned_mps2=accel, motors_off=False)
         if mode is FlightMode.TAKEOFF:
             alt = self._takeoff_alt_m or cfg.default_takeoff_alt_m
             if -view.position_ned_m[2] >= alt - 0.05:
@@ -577,12 +603,16 @@ class AutopilotLogic:
         vel, yaw, yaw_rate = self._sp
         return VehicleCommand(velocity_ned_mps=self._flown(vel, view), yaw_rad=yaw, yaw_rate_rps=yaw_rate, motors_off=False)
 
-    def _flown(self, vel: np.ndarray, view: VehicleView) -> np.ndarray:
-        """The velocity a setpoint becomes in the truth: clipped, and in the air off by the estimate's bias."""
+    def _flown(self, vel: np.ndarray, view: VehicleView, accel: np.ndarray | None = None) -> np.ndarray:
+        """The velocity a setpoint becomes in the truth: clipped, and in the air off by the estimate's
+        bias, on the axes its velocity loop flies (not those flown on an acceleration)."""
         if view.on_ground:
             return self._clip(vel)
         b = self.cfg.velocity_estimate_bias_mps
-        return self._clip(vel) + np.array([b[0], b[1], 0.0])
+        bias = np.array([b[0], b[1], 0.0])
+        if accel is not None:
+            bias[np.isfinite(accel)] = 0.0
+        return self._clip(vel) + bias
 
     def _land(self, view: VehicleView, mode: FlightMode) -> VehicleCommand:
         cfg = self.cfg

@@ -393,7 +393,8 @@ class FcServer:
         if cmd.position_ned_m is not None:
             pos_sp = cmd.position_ned_m + self.C_L_P @ self.p_boot_P  # model's L shares P's origin
         self.truth = self.vehicle.step(dt, cmd.velocity_ned_mps, yaw_sp_rad=cmd.yaw_rad, yaw_rate_sp_rps=cmd.yaw_rate_rps,
-                                       position_sp_local_ned_m=pos_sp, motors_off=cmd.motors_off)
+                                       position_sp_local_ned_m=pos_sp, accel_sp_local_ned_mps2=cmd.acceleration_ned_mps2,
+                                       motors_off=cmd.motors_off)
         for i, model in enumerate((self.imu, self.imu2)):
             sample = model.sample(t, self.truth)
             if sample is not None:

@@ -418,7 +418,8 @@ class Flight:
         res = ob.find(lambda e: e.get("event") == "result") or {}
         rows = _truth_rows(self.truth_path)
         keep = ("command", "phase", "session", "exit_action", "safety", "warning", "error", "link", "hold",
-                "ground_contact", "takeover", "landing_start", "takeoff_done", "divert", "armable", "estimate")
+                "ground_contact", "takeover", "landing_start", "takeoff_done", "divert", "armable", "estimate",
+                "horizontal_control")
         events = [{k: v for k, v in e.items() if k != "_wall"} for e in ob.events if e.get("event") in keep]
         if self.bridge is not None:
             statustexts = [{"t_s": round(t, 2), "text": text} for t, _, text in self.bridge.statustexts]

@@ -186,9 +186,10 @@ class Multicopter:
     """Truth dynamics plus the autopilot's velocity controller, on the caller's clock.
 
     ``step(dt_s, velocity_sp_local_ned_mps, yaw_sp_rad=None, yaw_rate_sp_rps=None,
-    position_sp_local_ned_m=None)``: a position setpoint (local frame L, same origin as P) adds
-    the outer P loop and the velocity setpoint becomes its feed-forward. With neither yaw
-    setpoint the yaw is held.
+    position_sp_local_ned_m=None, accel_sp_local_ned_mps2=None)``: a position setpoint (local frame
+    L, same origin as P) adds the outer P loop and the velocity setpoint becomes its feed-forward.
+    An acceleration setpoint's axes that are numbers (NaN: not set) are flown on it, with no
+    velocity loop on them (PX4's PositionControl). With neither yaw setpoint the yaw is held.
     """
 
     def __init__(
@@ -257,7 +258,8 @@ class Multicopter:
         v = self._v + self._vel_bias + c.vel_noise_mps * self._rng.standard_normal(3)
         return self._C_L_P @ v
 
-    def _control(self, dt_s: float, v_sp_L: np.ndarray, p_sp_L: np.ndarray | None) -> np.ndarray:
+    def _control(self, dt_s: float, v_sp_L: np.ndarray, p_sp_L: np.ndarray | None,
+                 a_sp_L: np.ndarray | None = None) -> np.ndarray:
         c = self.params.controller
         v_sp_L = np.array(v_sp_L, dtype=float)
         if p_sp_L is not None:
@@ -277,6 +279,10 @@ class Multicopter:
             self._vel_int += ki * err * dt_s
             np.clip(self._vel_int, -c.max_accel_xy_mps2, c.max_accel_xy_mps2, out=self._vel_int)
         a_cmd_L = kp * err + self._vel_int
+        if a_sp_L is not None:
+            on_accel = np.isfinite(np.asarray(a_sp_L, dtype=float))
+            a_cmd_L[on_accel] = np.asarray(a_sp_L, dtype=float)[on_accel]
+            self._vel_int[on_accel] = 0.0
         ah = math.hypot(a_cmd_L[0], a_cmd_L[1])
         if ah > c.max_accel_xy_mps2:
             a_cmd_L[:2] *= c.max_accel_xy_mps2 / ah
@@ -305,6 +311,7 @@ class Multicopter:
         yaw_rate_sp_rps: float | None = None,
         position_sp_local_ned_m: np.ndarray | None = None,
         *,
+        accel_sp_local_ned_mps2: np.ndarray | None = None,
         motors_off: bool = False,
     ) -> VehicleTruth:
         p = self.params
@@ -320,7 +327,7 @@ class Multicopter:
             self._vel_int[:] = 0.0
             self._f = np.zeros(3)
         else:
-            f_cmd = self._limit_thrust(self._control(dt_s, v_sp_arr, position_sp_local_ned_m))
+            f_cmd = self._limit_thrust(self._control(dt_s, v_sp_arr, position_sp_local_ned_m, accel_sp_local_ned_mps2))
             alpha = 1.0 - math.exp(-dt_s / p.tau_thrust_s)
             self._f = self._f + alpha * (f_cmd - self._f)
         # yaw: rate command from the local-frame setpoint, first-order rate response

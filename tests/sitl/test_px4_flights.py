@@ -139,9 +139,17 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   +-0.19 m. Tried and not kept: tland's accelerometer-bias walk 0.05 m/s^2/sqrt(s) (32.3 cm),
 #   MPC_XY_VEL_P_ACC 3.0 (7.1, 3.9, 10.6 cm), EKF2_ACC_NOISE 3.0 (12.0 cm and a failsafe; PX4's
 #   velocity error unchanged); in --mode autopilot PLD_HACC_RAD 0.05 (35.7, 36.5, 5.7 cm).
-#   So here what must hold is asserted (frames, a stated outcome, the ceiling, the session released,
-#   the commanded hold); the 5 cm target and a failsafe are expected failures.
+# - What made --mode own land within 5 cm: below 2 m the horizontal axes go to PX4 as acceleration
+#   setpoints from tland's velocity loop on tland's estimate (onboard.guidance.acceleration), so
+#   EKF2's velocity error no longer moves the vehicle, and the blind end of the touchdown coasts
+#   with no horizontal acceleration instead of flying PX4's velocity loop. Calm, from the pad:
+#   3.2, 0.7, 0.0, 1.9 cm (acceleration only), then 1.9, 1.5 cm with the 2 m limit and the coast
+#   (without the coast: 11.9 cm, EKF2's 0.2 m/s error flown in the last 0.17 m).
+# So here, in --mode own, the landing within 5 cm is asserted; in --mode autopilot (PX4 flies on
+# its own estimate) what must hold is asserted (frames, a stated outcome, the ceiling, the session
+# released, the commanded hold) and the 5 cm target and a failsafe are expected failures.
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
+"""In --mode autopilot, and in the GNSS-fault flights (10 cm)."""
 
 
 @pytest.mark.slow
@@ -156,6 +164,11 @@ def test_px4_takeoff_and_landing_in_calm_air_from_the_pad(flight, mode):
     # by up to ~0.6 m (measured), which the truth sees
     assert r["max_height_m"] <= 5.0 + 5.0 + 1.0, explain(r)
     assert r["pad_session_released"], explain(r)
+    if mode == "own":  # tland flies it, near the pad on its own velocity (see the comment above)
+        assert r["exit_code"] == 0 and r["landed"], explain(r)
+        assert r["touchdown_error_m"] is not None and r["touchdown_error_m"] <= TOUCHDOWN_TOL_M, explain(r)
+        assert any(e["event"] == "horizontal_control" and e["setpoint"] == "acceleration" for e in r["events"]), explain(r)
+        return
     if r["outcome"] == "failsafe":
         acts = [e for e in r["events"] if e["event"] == "exit_action"]
         assert acts and acts[-1].get("result") != "failed", explain(r)  # the hold was commanded

@@ -132,6 +132,23 @@ def test_forward_rangefinder_is_not_taken_for_an_altimeter(link, scripted_autopi
     assert link.telemetry().distance is None
 
 
+def test_acceleration_setpoint_reaches_px4_and_is_refused_for_ardupilot(link, scripted_autopilot, autopilot_port):
+    link.send_acceleration_ne((0.5, -0.25), 0.3, yaw_rad=0.1)
+    sp = lambda: [m for m in scripted_autopilot.received if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]  # noqa: E731
+    assert wait_until(lambda: sp())
+    m = sp()[-1]
+    assert (m.target_system, m.target_component) == (1, 1)
+    assert (m.afx, m.afy, m.vz) == pytest.approx((0.5, -0.25, 0.3))
+    assert m.type_mask & mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE and not m.type_mask & mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    # ArduCopter's GUIDED would fly it as vx = vy = 0 with a feed-forward: refused before anything is sent
+    ap = MavLink(f"udpout:127.0.0.1:{autopilot_port}", clock=ScaledClock(1.0), autopilot=Autopilot.ARDUPILOT)
+    try:
+        with pytest.raises(ValueError, match="for PX4, not ardupilot"):
+            ap.send_acceleration_ne((0.5, 0.0), 0.0)
+    finally:
+        ap.close()
+
+
 def test_velocity_setpoint_arrives_addressed_to_the_autopilot(link, scripted_autopilot):
     link.send_velocity_ned(np.array([0.1, 0.2, -0.5]), yaw_rad=1.0)
     assert wait_until(lambda: any(m.get_type() == "SET_POSITION_TARGET_LOCAL_NED" for m in scripted_autopilot.received))

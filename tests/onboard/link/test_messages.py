@@ -100,6 +100,31 @@ def test_velocity_setpoint_refuses_nan():
         messages.velocity_setpoint(time_boot_ms=1, target_system=1, target_component=1, velocity_ned_mps=(math.nan, 0, 0))
 
 
+def test_acceleration_setpoint_flies_the_horizontal_on_acceleration_and_the_vertical_on_velocity(xml):
+    msg = roundtrip(messages.acceleration_setpoint(time_boot_ms=99, target_system=1, target_component=1,
+                                                   accel_ne_mps2=(0.8, -1.2), velocity_down_mps=0.4, yaw_rad=-0.5))
+    fields, _ = message_fields(xml, "SET_POSITION_TARGET_LOCAL_NED")
+    assert fields["afx"]["units"] == "m/s/s" and fields["vz"]["units"] == "m/s"
+    assert msg.coordinate_frame == enum_value(xml, "MAV_FRAME", "MAV_FRAME_LOCAL_NED")
+    bit = lambda n: enum_value(xml, "POSITION_TARGET_TYPEMASK", f"POSITION_TARGET_TYPEMASK_{n}_IGNORE")  # noqa: E731
+    for ignored in ("X", "Y", "Z", "VX", "VY", "AZ", "YAW_RATE"):
+        assert msg.type_mask & bit(ignored), f"{ignored} must be ignored"
+    for used in ("VZ", "AX", "AY", "YAW"):
+        assert not msg.type_mask & bit(used), f"{used} must be used"
+    assert not msg.type_mask & enum_value(xml, "POSITION_TARGET_TYPEMASK", "POSITION_TARGET_TYPEMASK_FORCE_SET")
+    assert (msg.afx, msg.afy, msg.vz) == pytest.approx((0.8, -1.2, 0.4))
+    assert msg.yaw == pytest.approx(-0.5)
+    no_yaw = messages.acceleration_setpoint(time_boot_ms=1, target_system=1, target_component=1,
+                                            accel_ne_mps2=(0, 0), velocity_down_mps=0.0)
+    assert no_yaw.type_mask & bit("YAW")
+
+
+def test_acceleration_setpoint_refuses_nan():
+    with pytest.raises(ValueError, match="finite"):
+        messages.acceleration_setpoint(time_boot_ms=1, target_system=1, target_component=1,
+                                       accel_ne_mps2=(0.0, math.inf), velocity_down_mps=0.0)
+
+
 def test_landing_target_ardupilot_body_frd_with_position_valid(xml):
     rel = (0.4, -0.3, 12.0)  # forward, right, down: the pad ahead-left below
     msg = roundtrip(messages.landing_target(Autopilot.ARDUPILOT, time_usec=5_000_000, target_rel_body_frd_m=rel))

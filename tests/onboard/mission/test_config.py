@@ -19,6 +19,19 @@ def test_a_mission_without_the_fleet_key_is_refused():
     OnboardConfig(mission=Mission.NONE)  # estimating only needs no key
 
 
+def test_horizontal_control_auto_is_acceleration_on_px4_only_and_acceleration_is_refused_for_ardupilot():
+    from onboard.link import Autopilot
+
+    auto = OnboardConfig()
+    assert auto.accelerates_xy(Autopilot.PX4) and not auto.accelerates_xy(Autopilot.ARDUPILOT)
+    assert not OnboardConfig(horizontal_control="velocity").accelerates_xy(Autopilot.PX4)
+    with pytest.raises(ValueError, match="acceleration is for PX4 only, the autopilot is ardupilot"):
+        OnboardConfig(horizontal_control="acceleration").accelerates_xy(Autopilot.ARDUPILOT)
+    with pytest.raises(ValueError, match="horizontal_control must be one of auto, velocity, acceleration"):
+        OnboardConfig(horizontal_control="thrust")
+    assert build_parser().parse_args(["--horizontal-control", "velocity"]).horizontal_control == "velocity"
+
+
 def test_cli_maps_onto_the_config(tmp_path):
     from sim.testing.fleet import make_fleet
     keys = make_fleet(tmp_path / "fleet", vehicles=["uav-01"]).args("uav-01", "vehicle")

@@ -50,6 +50,16 @@ def test_wind_pushes_the_vehicle_downwind_and_it_leans_into_the_wind() -> None:
     assert abs(t.velocity_mps[0]) < 0.2
 
 
+def test_an_acceleration_setpoint_axis_is_flown_on_it_and_the_others_on_their_velocity() -> None:
+    v = Multicopter(MulticopterParams(), seed=0, position_m=(0.0, 0.0, -5.0))
+    for _ in range(100):
+        v.step(DT_S, (0.0, 0.0, 0.0))
+    for _ in range(int(2.0 / DT_S)):  # 2 s at 0.5 m/s^2 north, the east and down axes on velocity 0
+        t = v.step(DT_S, (0.0, 0.0, 0.0), accel_sp_local_ned_mps2=np.array([0.5, math.nan, math.nan]))
+    assert 0.6 < t.velocity_mps[0] < 1.0  # 1 m/s, less the thrust's lag and the drag
+    assert abs(t.velocity_mps[1]) < 0.02 and abs(t.velocity_mps[2]) < 0.05
+
+
 def test_touchdown_is_recorded_once_with_position_and_speed() -> None:
     v = Multicopter(MulticopterParams(), seed=0, position_m=(0.3, -0.2, -2.0))
     for _ in range(800):

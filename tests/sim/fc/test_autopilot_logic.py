@@ -68,6 +68,25 @@ def test_px4_refuses_offboard_without_a_setpoint_stream_then_accepts():
     assert out.velocity_ned_mps[2] == pytest.approx(-1.0) and not out.motors_off
 
 
+def test_px4_flies_each_axis_on_its_own_setpoint_and_its_velocity_bias_only_on_velocity_axes():
+    # mavlink_receiver.cpp / PositionControl: horizontal acceleration with a vertical velocity; the
+    # velocity estimate's bias moves the vehicle only on the axes its velocity loop flies
+    lg = logic(Autopilot.PX4, velocity_estimate_bias_mps=(0.2, -0.1))
+    lg.step(view(0.0))
+    t = stream(lg, 0.0, 1.0)
+    lg.on_command(t, set_mode(Autopilot.PX4, FlightMode.OFFBOARD))
+    lg.on_command(t, cmd(*ARM))
+    lg.on_setpoint(t, messages.acceleration_setpoint(time_boot_ms=0, target_system=1, target_component=1,
+                                                     accel_ne_mps2=(0.5, -0.3), velocity_down_mps=0.4))
+    out = lg.step(view(t + 0.05, z=-2.0, on_ground=False))
+    assert out.acceleration_ned_mps2[:2] == pytest.approx((0.5, -0.3)) and math.isnan(out.acceleration_ned_mps2[2])
+    assert out.velocity_ned_mps == pytest.approx((0.0, 0.0, 0.4))  # no bias added on the acceleration axes
+    lg.on_setpoint(t + 0.1, sp((0.1, 0.0, 0.0)))
+    out = lg.step(view(t + 0.15, z=-2.0, on_ground=False))
+    assert out.acceleration_ned_mps2 is None
+    assert out.velocity_ned_mps == pytest.approx((0.3, -0.1, 0.0))  # a velocity setpoint: flown off by the bias
+
+
 @pytest.mark.parametrize("action, expected", [(LossAction.HOLD, FlightMode.HOLD), (LossAction.LAND, FlightMode.LAND)])
 def test_px4_offboard_stream_loss_falls_back_per_policy(action, expected):
     lg = logic(Autopilot.PX4, loss_action=action, offboard_loss_s=1.0)
