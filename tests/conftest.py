@@ -142,8 +142,64 @@ def no_leftover_processes(request):
 
 
 def pytest_sessionfinish(session, exitstatus):
+    close_zenoh_sessions("end of the test session")
     if SUBREAPER:
         kill_leftovers("end of the test session", spawned_too=True)
+
+
+# ---- Zenoh sessions a test left open ----------------------------------------------------------
+# A Zenoh session still open when the interpreter exits, with traffic reaching a Python callback,
+# keeps the process from exiting: a failed test's traceback holds its session, pytest prints its
+# summary and then hangs (seen in a fresh-clone run, 20 minutes after the summary;
+# tests/test_zenoh_exit_guard.py is the reproduction). Every session opened in this process is
+# tracked: one that nothing but the tracking holds any longer is closed after its test (what its
+# garbage collection would have done), and whatever is still open at the end of the session is
+# closed before the interpreter exits. A strong reference: zenoh.Session takes no weak reference.
+_ZENOH_SESSIONS: list = []
+
+
+def _track_zenoh_sessions() -> None:
+    try:
+        import zenoh
+    except ImportError:
+        return
+    zenoh_open = zenoh.open
+
+    def tracked_open(*args, **kwargs):
+        session = zenoh_open(*args, **kwargs)
+        _ZENOH_SESSIONS.append(session)
+        return session
+
+    zenoh.open = tracked_open
+
+
+def close_zenoh_sessions(who: str, *, unreferenced_only: bool = False) -> int:
+    """Close the tracked sessions still open (with ``unreferenced_only``, those nothing else holds);
+    forget the closed ones. Returns how many were closed here."""
+    closed, keep = 0, []
+    for session in _ZENOH_SESSIONS:
+        if session.is_closed():
+            continue
+        # this list, the loop variable and getrefcount's own argument
+        if unreferenced_only and sys.getrefcount(session) > 3:
+            keep.append(session)
+            continue
+        try:
+            session.close()
+            closed += 1
+        except Exception as exc:  # noqa: BLE001 - the next one must still be closed
+            sys.stderr.write(f"\n{who}: a Zenoh session left open did not close: {exc}\n")
+    _ZENOH_SESSIONS[:] = keep
+    return closed
+
+
+_track_zenoh_sessions()
+
+
+@pytest.fixture(autouse=True)
+def _no_forgotten_zenoh_session():
+    yield
+    close_zenoh_sessions("after the test", unreferenced_only=True)
 
 
 # ---- logging a test's in-process main() set up ------------------------------------------------
