@@ -302,6 +302,11 @@ RULES: tuple[ParamRule, ...] = (
                   "or the pilot flies. EKF2 cannot be told to drop a GNSS that is present but wrong"),
     ParamRule(_PX4, "EKF2_RNG_CTRL", Need(one_of=(2, 1)), 2, GNSS_DENIED, _RNG_CTRL,
               why="use the range sensor for height (enabled; conditional uses it only low and slow)"),
+    ParamRule(_PX4, "EKF2_NOAID_TOUT", Need(lo=8e6, hi=10e6), 10e6, GNSS_DENIED, unit="us",
+              why="how long EKF2 dead-reckons on its IMU, no position fused, before it calls its horizontal "
+                  "position and velocity invalid (PX4's maximum, 10 s; default 5 s). From 10-14 m the camera can "
+                  "lose the 4 cm markers for seconds; with GNSS gone, PX4 SIH declared its position invalid 4 s "
+                  "into such a gap and its position controller landed blind (\"Failsafe: blind land\")"),
 )
 
 

@@ -13,8 +13,8 @@ velocity loop on an axis with no velocity setpoint and uses the acceleration as 
 the horizontal axes as an acceleration from its own velocity error, and keeps the vertical axis a
 velocity setpoint on PX4's loop (the radar's height and the climb limits stay as they were). Only
 near the pad (``max_height_m``), where tland's velocity is the better one, and only while its
-estimate is good enough to fly on, or for a short blind end of the touchdown (``coast_s``, with no
-horizontal acceleration); otherwise PX4's own velocity loop flies the command.
+estimate is good enough to fly on, or for a short blind end of the touchdown (``coast_s``, holding
+the recent mean acceleration); otherwise PX4's own velocity loop flies the command.
 ArduCopter's GUIDED takes position, velocity and acceleration only as whole groups: it would read
 such a message as a velocity of 0 with an acceleration feed-forward, so it is never sent there.
 
@@ -51,17 +51,22 @@ class AccelerationConfig:
     0.07-0.11 / 0.11-0.19 at 1-2 m, 0.06-0.18 / 0.11-0.23 at 2-4 m, 0.13-0.38 / 0.12-0.47 at 4-7 m.
     Flown on tland's velocity from 14 m with GNSS denied, the vehicle swung 2.0 m off the pad at
     5-7 m (measured)."""
-    coast_after_s: float = 0.2
+    coast_after_s: float = 0.3
     coast_s: float = 1.5
-    """In the touchdown, blind (no fix fused) for more than ``coast_after_s`` and up to ``coast_s``
-    (below ~0.3 m the plate overfills the view): no horizontal acceleration at all, so the vehicle
-    keeps the velocity it had. PX4 SIH, measured: handed to PX4's velocity loop there, it flew EKF2's
+    """In the touchdown, blind (no fix fused) for more than ``coast_after_s`` (a fix is normally
+    0.1-0.15 s old when it is fused) and up to ``coast_s`` (below ~0.3 m the plate overfills the
+    view): the horizontal acceleration is held at its recent mean (``hold_tau_s``), the part that
+    kept the vehicle in place against the autopilot's attitude error, with nothing steered on the
+    estimate. PX4 SIH, measured: handed to PX4's velocity loop there, the vehicle flew EKF2's
     velocity error of 0.2 m/s, 6 cm of drift in the last 0.17 m; steered on tland's velocity
-    dead-reckoned on SIH's IMU (0.12 m/s off within 0.3 s), 3 cm. Blind for longer, or blind in
-    another phase, PX4's velocity loop flies."""
+    dead-reckoned on SIH's IMU (0.12 m/s off within 0.3 s), 3 cm; with no acceleration at all,
+    4.5 cm in 0.6 s (0.1 m/s^2 from PX4's attitude error). Blind for longer, or blind in another
+    phase, PX4's velocity loop flies."""
+    hold_tau_s: float = 1.0
+    """Time constant of the mean acceleration held in a coast."""
 
     def __post_init__(self) -> None:
-        for name in ("gain_per_s", "max_mps2", "max_height_m", "coast_after_s", "coast_s"):
+        for name in ("gain_per_s", "max_mps2", "max_height_m", "coast_after_s", "coast_s", "hold_tau_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise AccelerationConfigError(f"AccelerationConfig.{name} must be a finite number > 0, got {v!r}")

@@ -364,20 +364,21 @@ class RealtimeLoops:
                 self._safety_note = why
                 if why:
                     self.emit("safety", limit=why, phase=out.phase.value, height_m=height)
-            self._send_setpoint(v, out, est, yaw_local)
+            self._send_setpoint(t, v, out, est, yaw_local)
         t_sent = self.clock()
         self.latency.setpoint_times_s.append(t_sent)
         for t_cap in self._pending_fix_t:
             self.latency.frame_to_setpoint_s.append(t_sent - t_cap)
         self._pending_fix_t.clear()
 
-    def _send_setpoint(self, v_local: np.ndarray, out, est, yaw_local: float | None) -> None:
+    def _send_setpoint(self, t: float, v_local: np.ndarray, out, est, yaw_local: float | None) -> None:
         """The guidance's command to the autopilot: a velocity setpoint, or on PX4
         (``OnboardConfig.horizontal_control``, below ``AccelerationConfig.max_height_m``) the
         horizontal axes as an acceleration from tland's velocity loop
         (:mod:`onboard.guidance.acceleration`) while the estimate is good enough to fly on
-        (:meth:`Guidance.steers`), or none at all for a short blind end of the touchdown
-        (``coast_after_s`` to ``coast_s``); otherwise, and on the ground, PX4's velocity loop flies it."""
+        (:meth:`Guidance.steers`), or held at its recent mean for a short blind end of the
+        touchdown (``coast_after_s`` to ``coast_s``); otherwise, and on the ground, PX4's velocity
+        loop flies it."""
         from onboard.estimate.ekf_math import rot_2d, wrap_pi
         from onboard.guidance import GuidancePhase
         from onboard.guidance.acceleration import horizontal_acceleration
@@ -395,11 +396,16 @@ class RealtimeLoops:
                 self.emit("horizontal_control", setpoint=how, phase=out.phase.value,
                           blind_s=round(float(est.blind_s), 2) if est.initialised else None)
             self._horizontal_sent = how
+        dt, self._accel_t = (0.0 if self._accel_t is None else max(t - self._accel_t, 0.0)), t
         if how == "velocity":
+            self._accel_mean = np.zeros(2)
             self.link.send_velocity_ned(v_local, yaw_rad=out.yaw_sp_rad, yaw_rate_rps=out.yaw_rate_sp_rps)
             return
-        a_pad = (np.zeros(2) if how == "coast" else
-                 horizontal_acceleration(out.velocity_sp_pad_mps, out.velocity_ff_pad_mps, est.velocity_mps, c))
+        if how == "coast":
+            a_pad = self._accel_mean.copy()
+        else:
+            a_pad = horizontal_acceleration(out.velocity_sp_pad_mps, out.velocity_ff_pad_mps, est.velocity_mps, c)
+            self._accel_mean = self._accel_mean + (1.0 - math.exp(-dt / c.hold_tau_s)) * (a_pad - self._accel_mean)
         a_local = rot_2d(wrap_pi(yaw_local - est.yaw_rad)) @ a_pad
         self.link.send_acceleration_ne(a_local, float(v_local[2]), yaw_rad=out.yaw_sp_rad)
 
@@ -407,6 +413,9 @@ class RealtimeLoops:
     """The horizontal axes go as acceleration setpoints (decided once the autopilot is known)."""
     _accel_cfg = AccelerationConfig()
     _horizontal_sent = ""
+    _accel_t: float | None = None
+    _accel_mean = np.zeros(2)
+    """The acceleration setpoints' recent mean (pad frame), held in a coast."""
 
     def _record_transitions(self) -> None:
         for tr in self.guidance.transitions[len(self.transitions):]:
