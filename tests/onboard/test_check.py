@@ -19,9 +19,10 @@ from onboard.link.params import decode_value
 # what a vehicle set up for tland answers (own mode and autopilot mode, --radar mavlink)
 PX4_READY = {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5, "COM_RC_IN_MODE": 4, "MAV_1_MODE": 2, "PLD_BTOUT": 5.0,
              "PLD_HACC_RAD": 0.2, "PLD_SRCH_ALT": 10.0, "PLD_SRCH_TOUT": 10.0, "PLD_MAX_SRCH": 3,
-             "EKF2_EV_CTRL": 15, "EKF2_HGT_REF": 1, "EKF2_GPS_CTRL": 7, "EKF2_RNG_CTRL": 1}
+             "EKF2_EV_CTRL": 15, "EKF2_HGT_REF": 1, "EKF2_GPS_CTRL": 7, "EKF2_RNG_CTRL": 1,
+             "EKF2_NOAID_TOUT": 5000000}  # PX4's default dead-reckoning limit, 5 s
 PX4_INT = {"COM_OBL_RC_ACT", "COM_RC_IN_MODE", "MAV_1_MODE", "PLD_MAX_SRCH", "EKF2_EV_CTRL", "EKF2_HGT_REF",
-           "EKF2_GPS_CTRL", "EKF2_RNG_CTRL"}
+           "EKF2_GPS_CTRL", "EKF2_RNG_CTRL", "EKF2_NOAID_TOUT"}
 AP_READY = {"GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0, "RNGFND1_TYPE": 100, "RNGFND1_ORIENT": 25,
             "RNGFND1_MIN_CM": 20, "RNGFND1_MAX_CM": 4000, "PLND_ENABLED": 1, "PLND_TYPE": 1, "PLND_EST_TYPE": 1,
             "PLND_ORIENT": 25, "SERIAL2_PROTOCOL": 2}
@@ -161,7 +162,8 @@ def test_px4_gnss_denied_json_lists_what_to_set(fake, capsys):
     assert status["EKF2_EV_CTRL"] == "OK"           # 15 has bit 0 (horizontal position)
     assert status["EKF2_GPS_CTRL"] == "SET" and status["EKF2_HGT_REF"] == "SET"
     assert status["PLD_HACC_RAD"] == "OK" and "COM_OBL_RC_ACT" not in status  # own-mode only
-    assert rep["to_set"] == {"EKF2_HGT_REF": 2, "EKF2_GPS_CTRL": 7}
+    assert status["EKF2_NOAID_TOUT"] == "SET"  # 5 s: EKF2 gave up its position 4 s into a vision gap
+    assert rep["to_set"] == {"EKF2_HGT_REF": 2, "EKF2_GPS_CTRL": 7, "EKF2_NOAID_TOUT": 10000000}
 
 
 def test_ardupilot_autopilot_mode_with_precland_off_and_4_6_names_absent(fake, capsys):
