@@ -32,6 +32,9 @@ PX4-like (flavour PX4):
     * OFFBOARD is refused (MAV_RESULT_TEMPORARILY_REJECTED) unless setpoints have been streaming at
       >= ``offboard_min_rate_hz`` for the last ``offboard_warmup_s`` (PX4 needs the stream before
       the switch); arming in OFFBOARD needs the stream as well.
+    * SET_POSITION_TARGET_LOCAL_NED per axis (mavlink_receiver.cpp: NaN where a bit is set): an
+      axis with an acceleration and no velocity is flown on the acceleration, with no velocity loop
+      and so none of the velocity estimate's bias (PositionControl).
     * In OFFBOARD, a gap longer than ``offboard_loss_s`` (COM_OF_LOSS_T) is a failsafe: the
       vehicle switches to ``loss_action`` (AUTO.LOITER = hold, or AUTO.LAND; COM_OBL_RC_ACT) and says so
       in a STATUSTEXT. It does not go back to OFFBOARD on its own.
@@ -212,8 +215,8 @@ class AutopilotLogic:
         self._sp_times: deque[float] = deque(maxlen=200)
         self._sp: tuple[np.ndarray, float | None, float | None] | None = None
         self._sp_accel: np.ndarray | None = None
-        self._accel_noted = False
         """PX4: the setpoint's acceleration per axis (NaN where not set), None with none."""
+        self._accel_noted = False
         self._sp_t: float | None = None
         self._hold_pos: np.ndarray | None = None
         self._takeoff_alt_m: float | None = None
