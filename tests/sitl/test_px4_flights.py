@@ -144,14 +144,14 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   (onboard.guidance.acceleration), so EKF2's velocity error no longer moves the vehicle, and the
 #   blind end of the touchdown holds the recent mean acceleration instead of flying PX4's velocity
 #   loop. Calm, from the pad, truth: 3.2, 0.7, 0.0, 1.9 cm with acceleration at every height; with
-#   the 2 m limit and a coast 1.9, 1.5, 4.6, 2.5, 2.7, 11.3, 4.6, 2.7, 6.0, 2.2 cm (coast variants)
-#   and 5.0 cm in a fresh-clone run; without a coast 11.9 cm (EKF2's 0.2 m/s error flown in the last
-#   0.17 m). The misses: tland's own velocity 0.13 m/s off for a second at 0.3-0.4 m, where the
-#   plate overfills the view, during a touchdown pause.
+#   the 2 m limit and a coast 1.9, 1.5, 4.6, 2.5, 2.7, 11.3, 4.6, 2.7, 6.0, 2.2, 2.2, 10.6, 5.2 cm
+#   (coast variants) and 5.0 cm in a fresh-clone run; without a coast 11.9 cm (EKF2's 0.2 m/s error
+#   flown in the last 0.17 m). The misses: below ~0.4 m, where the plate overfills the view, tland's
+#   own velocity was 0.1-0.14 m/s off while fixes still came, and the acceleration loop flew that.
 # So here what must hold is asserted (frames, a stated outcome, the ceiling, the session released,
 # the commanded hold, and in --mode own the acceleration setpoints); the 5 cm target and a failsafe
-# are expected failures, in --mode own for the one flight in five that misses, in --mode autopilot
-# (PX4 flies on its own estimate) for most.
+# are expected failures, in --mode own for the one flight in three or four that misses, in
+# --mode autopilot (PX4 flies on its own estimate) for most.
 PRECISION_NOT_YET = "PX4 SIH: touchdown precision not yet within 5 cm (see the comment above)"
 """For a miss of 5 cm in the calm flights and of 10 cm in the GNSS-fault flights."""
 
