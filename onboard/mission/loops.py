@@ -27,7 +27,8 @@ from collections import deque
 
 import numpy as np
 
-from onboard.guidance.acceleration import AccelerationConfig
+from onboard.estimate.ekf_math import rot_2d, wrap_pi
+from onboard.guidance.acceleration import AccelerationConfig, horizontal_acceleration
 from onboard.link.errors import LinkError
 from onboard.link.mavlink import LinkState
 from onboard.link.modes import Autopilot
@@ -379,9 +380,7 @@ class RealtimeLoops:
         (:meth:`Guidance.steers`), or held at its recent mean for a short blind end of the
         touchdown (``coast_after_s`` to ``coast_s``); otherwise, and on the ground, PX4's velocity
         loop flies it."""
-        from onboard.estimate.ekf_math import rot_2d, wrap_pi
         from onboard.guidance import GuidancePhase
-        from onboard.guidance.acceleration import horizontal_acceleration
 
         c = self._accel_cfg
         how = "velocity"
