@@ -71,18 +71,24 @@ def roundtrip(msg):
     return dec.parse_char(buf)
 
 
+def assert_local_ned_mask(xml, msg, *, ignored: tuple[str, ...], used: tuple[str, ...]) -> None:
+    """SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED ignoring exactly ``ignored`` (of
+    ``ignored + used``), with no force bit (common.xml's POSITION_TARGET_TYPEMASK)."""
+    assert msg.coordinate_frame == enum_value(xml, "MAV_FRAME", "MAV_FRAME_LOCAL_NED")
+    bit = lambda n: enum_value(xml, "POSITION_TARGET_TYPEMASK", f"POSITION_TARGET_TYPEMASK_{n}_IGNORE")  # noqa: E731
+    for name in ignored:
+        assert msg.type_mask & bit(name), f"{name} must be ignored"
+    for name in used:
+        assert not msg.type_mask & bit(name), f"{name} must be used"
+    assert not msg.type_mask & enum_value(xml, "POSITION_TARGET_TYPEMASK", "POSITION_TARGET_TYPEMASK_FORCE_SET")
+
+
 def test_velocity_setpoint_frame_mask_and_units(xml):
     msg = roundtrip(messages.velocity_setpoint(time_boot_ms=1234, target_system=1, target_component=1,
                                                velocity_ned_mps=(0.5, -0.25, 1.0), yaw_rad=0.3))
     fields, _ = message_fields(xml, "SET_POSITION_TARGET_LOCAL_NED")
     assert fields["vx"]["units"] == "m/s" and fields["yaw"]["units"] == "rad"
-    assert msg.coordinate_frame == enum_value(xml, "MAV_FRAME", "MAV_FRAME_LOCAL_NED")
-    bit = lambda n: enum_value(xml, "POSITION_TARGET_TYPEMASK", f"POSITION_TARGET_TYPEMASK_{n}_IGNORE")  # noqa: E731
-    for ignored in ("X", "Y", "Z", "AX", "AY", "AZ", "YAW_RATE"):
-        assert msg.type_mask & bit(ignored), f"{ignored} must be ignored"
-    for used in ("VX", "VY", "VZ", "YAW"):
-        assert not msg.type_mask & bit(used), f"{used} must be used"
-    assert not msg.type_mask & enum_value(xml, "POSITION_TARGET_TYPEMASK", "POSITION_TARGET_TYPEMASK_FORCE_SET")
+    assert_local_ned_mask(xml, msg, ignored=("X", "Y", "Z", "AX", "AY", "AZ", "YAW_RATE"), used=("VX", "VY", "VZ", "YAW"))
     assert (msg.vx, msg.vy, msg.vz) == pytest.approx((0.5, -0.25, 1.0))
     assert msg.yaw == pytest.approx(0.3) and msg.time_boot_ms == 1234
 
@@ -105,18 +111,12 @@ def test_acceleration_setpoint_flies_the_horizontal_on_acceleration_and_the_vert
                                                    accel_ne_mps2=(0.8, -1.2), velocity_down_mps=0.4, yaw_rad=-0.5))
     fields, _ = message_fields(xml, "SET_POSITION_TARGET_LOCAL_NED")
     assert fields["afx"]["units"] == "m/s/s" and fields["vz"]["units"] == "m/s"
-    assert msg.coordinate_frame == enum_value(xml, "MAV_FRAME", "MAV_FRAME_LOCAL_NED")
-    bit = lambda n: enum_value(xml, "POSITION_TARGET_TYPEMASK", f"POSITION_TARGET_TYPEMASK_{n}_IGNORE")  # noqa: E731
-    for ignored in ("X", "Y", "Z", "VX", "VY", "AZ", "YAW_RATE"):
-        assert msg.type_mask & bit(ignored), f"{ignored} must be ignored"
-    for used in ("VZ", "AX", "AY", "YAW"):
-        assert not msg.type_mask & bit(used), f"{used} must be used"
-    assert not msg.type_mask & enum_value(xml, "POSITION_TARGET_TYPEMASK", "POSITION_TARGET_TYPEMASK_FORCE_SET")
+    assert_local_ned_mask(xml, msg, ignored=("X", "Y", "Z", "VX", "VY", "AZ", "YAW_RATE"), used=("VZ", "AX", "AY", "YAW"))
     assert (msg.afx, msg.afy, msg.vz) == pytest.approx((0.8, -1.2, 0.4))
     assert msg.yaw == pytest.approx(-0.5)
     no_yaw = messages.acceleration_setpoint(time_boot_ms=1, target_system=1, target_component=1,
                                             accel_ne_mps2=(0, 0), velocity_down_mps=0.0)
-    assert no_yaw.type_mask & bit("YAW")
+    assert_local_ned_mask(xml, no_yaw, ignored=("YAW", "YAW_RATE"), used=("VZ", "AX", "AY"))
 
 
 def test_acceleration_setpoint_refuses_nan():
