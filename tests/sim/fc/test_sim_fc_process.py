@@ -101,7 +101,9 @@ def test_ardupilot_like_guided_takeoff_then_velocity_control_and_land(start_sim_
         link.land()
         out = link.disarm_when_landed(timeout_s=30.0)  # LAND disarms by itself once its land detector agrees
         assert out.by_autopilot
-        assert link.telemetry().landed.name == "ON_GROUND"
+        # The heartbeat that says disarmed and the EXTENDED_SYS_STATE that says ON_GROUND are two
+        # streams; the disarmed one can arrive first, so wait for the next landed state.
+        assert wait_until(lambda: link.telemetry().landed.name == "ON_GROUND", 2.0), link.telemetry().landed
     td = [e for e in fc.events if e["event"] == "touchdown"]
     assert td and td[0]["error_m"] < 3.0
 
