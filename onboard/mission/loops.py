@@ -36,6 +36,9 @@ from onboard.mission.safety import limit_climb
 from onboard.mission.status import status_line
 
 RADAR_MAX_AGE_S = 0.5
+GROUND_CONTACT_ABOVE_M = 0.2
+"""The autopilot's ON_GROUND ends a landing within this of the guidance's ground height by the radar
+(0.35 m with the default 0.15 m), or when the radar's last return before it fell silent was."""
 BLIND_WARNING_S = 5.0
 AUTOPILOT_VELOCITY_MAX_AGE_S = 0.3  # LOCAL_POSITION_NED older than this is not compared with tland's velocity
 MAV_CMD_SET_EKF_SOURCE_SET = 42007  # ardupilotmega.xml (not in the common dialect); param1 = set 1..3
@@ -459,11 +462,15 @@ class RealtimeLoops:
         if not self._landing or self._ground_contact_t is not None:
             return
         h = self._height()
-        low = h is not None and h < self.guidance.config.ground_height_m + 0.2
+        low_m = self.guidance.config.ground_height_m + GROUND_CONTACT_ABOVE_M
+        # a radar with no return now whose last one was this low fell silent under its minimum range
+        # (at most 0.3 m: onboard/README.md's RNGFND1_MIN); one that fell silent higher up proves nothing
+        low = h < low_m if h is not None else self._radar_h is not None and self._radar_h < low_m
         if (tel.landed is LandedState.ON_GROUND and low and out.phase in (
                 GuidancePhase.TOUCHDOWN, GuidancePhase.HOLD, GuidancePhase.CLIMB, GuidancePhase.REFINE, GuidancePhase.LANDED)):
             self._ground_contact_t = self.clock()
-            self.emit("ground_contact", phase=out.phase.value, height_m=h, source="autopilot land detector")
+            self.emit("ground_contact", phase=out.phase.value, height_m=h, last_radar_height_m=self._radar_h,
+                      source="autopilot land detector")
 
     def _control_loop(self) -> None:
         period = 1.0 / self.cfg.control_hz
