@@ -55,6 +55,15 @@ GNSS_STATES = ("on", "denied", "offset")
 GNSS_FAULT_TAKEOFF_M = 14.0
 GNSS_FAULT_AT_M = 13.0
 """The GNSS-fault flights: take-off to 14 m, the fault at 13 m on the climb (the issue's 12-15 m)."""
+OFF_PAD_START_M = (3.0, 1.5)
+"""The flights from off the pad start 3.35 m from its centre, north-east of it."""
+
+
+def off_pad_search_height_m(autopilot: str) -> float:
+    """``--search-height`` of a flight from OFF_PAD_START_M: 10 m, 12 m on PX4 SIH, whose AUTO.TAKEOFF
+    and blind climb on EKF2's velocity carried the vehicle to 4.2 m off the pad, where at 10 m the
+    camera saw at most 2 of its 3 blobs (measured, 2 flights; from 12 m, 4 flights landed 0-3.9 cm off)."""
+    return 12.0 if autopilot == "px4-sitl" else 10.0
 COMPANION_PROXY_PORT = 15762
 SETTLE_AFTER_EXIT_S = 3.0
 
@@ -652,8 +661,9 @@ def matrix_specs(autopilots: list[str]) -> list[FlightSpec]:
         wind = 0.0 if ap == "px4-sitl" else 3.0
         for mode in ("own", "autopilot"):
             out.append(FlightSpec(autopilot=ap, mode=mode))
-            out.append(FlightSpec(autopilot=ap, mode=mode, wind_mps=wind, wind_from_deg=60.0, start_north_east_m=(3.0, 1.5),
-                                  takeoff_height_m=12.0, onboard_args=("--search-height", "10")))
+            out.append(FlightSpec(autopilot=ap, mode=mode, wind_mps=wind, wind_from_deg=60.0, start_north_east_m=OFF_PAD_START_M,
+                                  takeoff_height_m=12.0,
+                                  onboard_args=("--search-height", f"{off_pad_search_height_m(ap):g}")))
         if ap not in ("arducopter-sitl", "px4-sitl"):
             continue
         for gnss in ("denied", "offset"):

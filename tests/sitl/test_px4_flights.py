@@ -20,12 +20,11 @@ import sys
 
 import pytest
 
-from sim.sitl.flight import GNSS_FAULT_AT_M, explain, gnss_fault_fields
+from sim.sitl.flight import GNSS_FAULT_AT_M, OFF_PAD_START_M, explain, gnss_fault_fields, off_pad_search_height_m
 from sim.sitl.paths import SitlMissing, in_ci, px4_archive
 
 PX4 = "px4-sitl"
 TOUCHDOWN_TOL_M = 0.05
-OFFSET_START = (3.0, 1.5)  # 3.35 m from the pad centre
 SITE = (48.0803, 11.6380, 520.0)  # the sim pad's site (lat, lon, alt AMSL)
 PROBE_SPEED = 4.0
 
@@ -139,6 +138,15 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   +-0.19 m. Tried and not kept: tland's accelerometer-bias walk 0.05 m/s^2/sqrt(s) (32.3 cm),
 #   MPC_XY_VEL_P_ACC 3.0 (7.1, 3.9, 10.6 cm), EKF2_ACC_NOISE 3.0 (12.0 cm and a failsafe; PX4's
 #   velocity error unchanged); in --mode autopilot PLD_HACC_RAD 0.05 (35.7, 36.5, 5.7 cm).
+# - Why --mode autopilot misses (a fresh-clone run's 33.6 cm flight, PX4's log against SIH's truth):
+#   below 0.5 m EKF2's roll ran 0.5-1.4 deg off, its east velocity went 0.27-0.32 m/s off, and PX4,
+#   crawling down at MPC_LAND_CRWL 0.3 m/s below MPC_LAND_ALT3 1 m, flew the vehicle 0.35 m east in
+#   its last 2 s while its own estimate said it held the target. Tried and not kept: no crawl
+#   (MPC_LAND_ALT3 0, 0.7 m/s to the ground: 8.3, 8.8, 18.6, 11.2 cm; in the one read the swing
+#   came at 1.5-2.2 m, and less time was left to take it out); tland's --vision-position fused
+#   alongside GNSS with EKF2's floor on it lowered (EKF2_EV_CTRL 1, EKF2_GPS_P_NOISE 0.01,
+#   EKF2_EVP_NOISE 0.03: EKF2 fused it down to ~0.4 m, yet its east velocity was still 0.22-0.37
+#   m/s off below 0.9 m; 35.1, 9.5, 31.8 cm).
 # - What made --mode own land within 5 cm in most flights: below 2 m the horizontal axes go to PX4
 #   as acceleration setpoints from tland's velocity loop on tland's estimate
 #   (onboard.guidance.acceleration), so EKF2's velocity error no longer moves the vehicle, and the
@@ -181,16 +189,29 @@ def test_px4_takeoff_and_landing_in_calm_air_from_the_pad(flight, mode):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=PRECISION_NOT_YET, run=False)
-@pytest.mark.parametrize("mode", ["own", "autopilot"])
+@pytest.mark.parametrize("mode", ["own", pytest.param("autopilot", marks=pytest.mark.xfail(
+    reason=f"{PRECISION_NOT_YET}; not flown here for the run's time: PX4 lands on its own estimate as in the "
+           "calm --mode autopilot flight", run=False))])
 def test_px4_takeoff_and_landing_from_off_the_pad(flight, mode):
     # as on ArduCopter: from 3.4 m off the pad is in the 50 degree lens's view only above ~9 m, so
-    # the guidance climbs vertically to find it (--search-height), then centres on it
-    r = flight(autopilot=PX4, mode=mode, start_north_east_m=OFFSET_START, takeoff_height_m=12.0,
-               onboard_args=("--search-height", "10"))
-    assert r["exit_code"] == 0 and r["landed"], explain(r)
-    assert r["touchdown_error_m"] <= TOUCHDOWN_TOL_M, explain(r)
+    # the guidance climbs vertically to find it (--search-height), then centres on it. On PX4 to 12 m
+    # (off_pad_search_height_m): from 10 m both flights ended in the climb's failsafe, no fix within
+    # 20 s of lifting off; from 12 m four landed 3.9, 0.0, 1.5 and 2.2 cm off (--mode own)
+    r = flight(autopilot=PX4, mode=mode, start_north_east_m=OFF_PAD_START_M, takeoff_height_m=12.0,
+               onboard_args=("--search-height", f"{off_pad_search_height_m(PX4):g}"))
+    assert r["frames"], explain(r)
+    assert r["outcome"] in ("landed", "failsafe"), explain(r)  # a stated outcome, never a timeout
+    assert r["max_height_m"] <= 12.0 + 5.0 + 1.0, explain(r)  # the default ceiling, takeoff height + 5 m
     assert r["pad_session_released"], explain(r)
+    if r["outcome"] == "failsafe":
+        acts = [e for e in r["events"] if e["event"] == "exit_action"]
+        assert acts and acts[-1].get("result") != "failed", explain(r)  # the hold was commanded
+        pytest.xfail(f"{PRECISION_NOT_YET}: {r['reason']}")
+    assert r["exit_code"] == 0 and r["landed"], explain(r)
+    err = r["touchdown_error_m"]
+    assert err is not None and err <= 0.5, explain(r)  # on the 1 m pad
+    if err > TOUCHDOWN_TOL_M:
+        pytest.xfail(f"{PRECISION_NOT_YET}: {100 * err:.1f} cm")
 
 
 @pytest.mark.slow
