@@ -57,6 +57,8 @@ GNSS_FAULT_AT_M = 13.0
 """The GNSS-fault flights: take-off to 14 m, the fault at 13 m on the climb (the issue's 12-15 m)."""
 OFF_PAD_START_M = (3.0, 1.5)
 """The flights from off the pad start 3.35 m from its centre, north-east of it."""
+COMPANION_PROXY_PORT = 15762
+SETTLE_AFTER_EXIT_S = 3.0
 
 
 def off_pad_search_height_m(autopilot: str) -> float:
@@ -64,8 +66,6 @@ def off_pad_search_height_m(autopilot: str) -> float:
     and blind climb on EKF2's velocity carried the vehicle to 4.2 m off the pad, where at 10 m the
     camera saw at most 2 of its 3 blobs (measured, 2 flights; from 12 m, 4 flights landed 0-3.9 cm off)."""
     return 12.0 if autopilot == "px4-sitl" else 10.0
-COMPANION_PROXY_PORT = 15762
-SETTLE_AFTER_EXIT_S = 3.0
 
 
 @dataclass(frozen=True, kw_only=True)

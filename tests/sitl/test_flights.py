@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import pytest
 
-from sim.sitl.flight import explain
+from sim.sitl.flight import OFF_PAD_START_M, explain, off_pad_search_height_m
 
 BACKENDS = ["arducopter-sitl", "sim-fc-ardupilot"]
 TOUCHDOWN_TOL_M = {"arducopter-sitl": 0.05, "sim-fc-ardupilot": 0.08}
@@ -19,7 +19,6 @@ estimator, not ArduCopter's) is allowed a little more (it measured 0.8-5.3 cm on
 SPEED = {"arducopter-sitl": 1.0, "sim-fc-ardupilot": 2.0, "sim-fc-px4": 2.0}
 """The real autopilot flies in real time; the stand-in, lighter on the machine, at twice it (its
 clock and tland's both scaled, as a real autopilot's simulator speed-up)."""
-OFFSET_START = (3.0, 1.5)  # 3.35 m from the pad centre
 WIND_MPS = 3.0
 
 
@@ -40,8 +39,8 @@ def test_takeoff_and_landing_in_calm_air_from_the_pad(flight, autopilot, mode):
 def test_takeoff_and_landing_in_wind_from_off_the_pad(flight, autopilot, mode):
     # from 3.4 m off, the pad comes into the 50 degree lens's view only above ~9 m: the guidance
     # climbs vertically to find it (--search-height), then centres on it as it climbs on
-    r = flight(autopilot=autopilot, speed=SPEED[autopilot], mode=mode, wind_mps=WIND_MPS, wind_from_deg=60.0, start_north_east_m=OFFSET_START,
-               takeoff_height_m=12.0, onboard_args=("--search-height", "10"))
+    r = flight(autopilot=autopilot, speed=SPEED[autopilot], mode=mode, wind_mps=WIND_MPS, wind_from_deg=60.0, start_north_east_m=OFF_PAD_START_M,
+               takeoff_height_m=12.0, onboard_args=("--search-height", f"{off_pad_search_height_m(autopilot):g}"))
     assert r["exit_code"] == 0 and r["landed"], explain(r)
     assert r["touchdown_error_m"] <= TOUCHDOWN_TOL_M[autopilot], explain(r)
 

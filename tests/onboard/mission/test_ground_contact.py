@@ -11,39 +11,26 @@ disarmed it; the flight ended "handover" instead of landed."""
 
 from __future__ import annotations
 
-import math
 from types import SimpleNamespace
 
 from onboard.guidance import GuidanceConfig, GuidancePhase
 from onboard.link.mavlink import LandedState
-from onboard.mission.loops import RADAR_MAX_AGE_S, RealtimeLoops
+from onboard.mission.loops import RADAR_MAX_AGE_S
+from tests.onboard.mission.test_height_pairing import _Host as HeightHost
 
 
-class _Radar:
-    """Stands for a radar altimeter: only whether there is one matters to _height_sample."""
-
-
-class _Host(RealtimeLoops):
-    """Just the state RealtimeLoops' ground-contact check reads (set up by OnboardApp in the product)."""
+class _Host(HeightHost):
+    """The height-pairing host plus the state the ground-contact check reads."""
 
     def __init__(self) -> None:
-        self.now = 0.0
-        self.radar = _Radar()
-        self._radar_h: float | None = None
-        self._radar_t = -math.inf
+        super().__init__()
         self._landing = True
         self._ground_contact_t: float | None = None
         self.guidance = SimpleNamespace(config=GuidanceConfig())
         self.events: list[dict] = []
 
-    def clock(self) -> float:
-        return self.now
-
     def emit(self, event: str, **fields) -> None:
         self.events.append({"event": event, **fields})
-
-    def radar_reads(self, t: float, h: float) -> None:
-        self._radar_h, self._radar_t = h, t
 
     def step(self, t: float, landed: LandedState, phase: GuidancePhase = GuidancePhase.TOUCHDOWN) -> bool:
         self.now = t
@@ -54,7 +41,7 @@ class _Host(RealtimeLoops):
 def descend_to(host: _Host, last_return_m: float, t_end: float) -> None:
     """A descent at 0.4 m/s whose radar returns stop at ``last_return_m`` at ``t_end``."""
     for k in range(20):
-        host.radar_reads(t_end - 0.05 * (19 - k), last_return_m + 0.02 * (19 - k))
+        host.sample(t_end - 0.05 * (19 - k), last_return_m + 0.02 * (19 - k))
 
 
 def test_on_ground_with_a_fresh_low_radar_height_is_ground_contact():
