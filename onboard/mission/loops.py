@@ -49,6 +49,9 @@ PX4_MPC_XY_P = 0.95
 TARGET_LEAD_MAX_M = 0.6
 TARGET_LEAD_RANGE_M = 1.5
 TARGET_LEAD_MIN_HEIGHT_M = 0.4
+TARGET_GAIN = 1.6
+TARGET_GAIN_FULL_BELOW_M = 3.0
+TARGET_GAIN_NONE_ABOVE_M = 4.0
 EXTNAV_AFTER_FIXES = 10
 """Vision positions sent (~1 s at the camera rate) before tland asks for that source set."""
 VISION_TILT_VAR_RAD2 = 0.02 ** 2
@@ -68,6 +71,33 @@ def value_at(hist: deque, t: float):
     i = next(k for k in range(len(snap) - 1, 0, -1) if snap[k - 1][0] <= t)
     (t0, v0), (t1, v1) = snap[i - 1], snap[i]
     return v0 + (v1 - v0) * ((t - t0) / (t1 - t0)) if t1 > t0 else v1
+
+
+def target_gain(pad_from_vehicle_m: np.ndarray, height_m: float) -> float:
+    """PX4: how many times the pad's offset from the vehicle the LANDING_TARGET is placed at.
+
+    AUTO.PRECLAND flies to the target on PX4's own position loop, ``MPC_XY_P`` (0.95/s) through its
+    jerk-limited smoothing, on EKF2's velocity. On PX4 SIH that velocity ran 0.1 m/s off (rms) with
+    bursts of 0.25 m/s for about a second, faster than the loop takes them out: the vehicle was 10-16
+    cm off the pad when the plate left the view (0.45-0.55 m up at that offset), then descended
+    blind on EKF2 for the last half metre. A target TARGET_GAIN times as far gives PX4's loop that
+    gain times its own near the pad, and where PX4 settles does not change (it is over the pad when
+    the offset is zero, whatever the gain; the lead, :meth:`RealtimeLoops._target_lead`, still takes
+    out ``b / MPC_XY_P``). PX4 v1.15.4 SIH, calm, from the pad, touchdown against its ground truth:
+    gain 1 (before) 39.7 cm in a fresh-clone run, 12.4, 11.9 and 1.9 cm (with EKF2_GPS_DELAY 0,
+    which left EKF2's velocity error as it was), 4.6-61.5 cm (median ~10) in ten earlier flights;
+    gain 1.6: 3.2, 8.7, 7.4, 7.6, 18.8, 7.4, 32.9, 8.8 cm, and 4.5, 9.0, 5.8, 6.7 cm with the target
+    also carried on through the blind end (not kept) - ten of twelve within 9 cm, median 7.5, the
+    two misses EKF2's error swinging to 0.3 m/s in the last 0.4 m, blind; gain 2.0: 15.5, 3.2, 3.9,
+    42.0 cm, and 2.2, 1.3, 8.8, 26.9 cm with the crawl off (MPC_LAND_ALT3 0): it overshot when
+    EKF2's error reversed while the doubled target still pushed. Full gain below
+    TARGET_GAIN_FULL_BELOW_M, ramped to none at TARGET_GAIN_NONE_ABOVE_M, and only within
+    TARGET_LEAD_RANGE_M of the pad (the approach from afar stays PX4's own)."""
+    if not float(np.hypot(*np.asarray(pad_from_vehicle_m, dtype=float)[:2])) < TARGET_LEAD_RANGE_M:
+        return 1.0
+    span = TARGET_GAIN_NONE_ABOVE_M - TARGET_GAIN_FULL_BELOW_M
+    w = min(1.0, max(0.0, (TARGET_GAIN_NONE_ABOVE_M - float(height_m)) / span))
+    return 1.0 + (TARGET_GAIN - 1.0) * w
 
 
 def attitude_at(hist: deque, t: float) -> tuple[float, float, float] | None:
@@ -196,8 +226,11 @@ class RealtimeLoops:
                 off = att[2] - meas.yaw_rad
                 c, s = math.cos(off), math.sin(off)
                 C_L_P = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-                target = vehicle + C_L_P @ (-p)
-                target[:2] -= self._target_lead((C_L_P @ p)[:2], float(-p[2]), C_L_P[:2, :2])
+                rel = C_L_P @ (-p)  # the pad from the vehicle, in PX4's local frame
+                height = float(-p[2])
+                target = vehicle + rel
+                target[:2] = (vehicle[:2] + target_gain(rel[:2], height) * rel[:2]
+                              - self._target_lead(-rel[:2], height, C_L_P[:2, :2]))
                 link.send_landing_target(t_exposure_s=t_cap, target_local_ned_m=target,
                                          vehicle_local_ned_m=vehicle)
         except LinkError as exc:

@@ -147,6 +147,20 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   alongside GNSS with EKF2's floor on it lowered (EKF2_EV_CTRL 1, EKF2_GPS_P_NOISE 0.01,
 #   EKF2_EVP_NOISE 0.03: EKF2 fused it down to ~0.4 m, yet its east velocity was still 0.22-0.37
 #   m/s off below 0.9 m; 35.1, 9.5, 31.8 cm).
+#   Later (a fresh-clone run's 39.7 cm flight and the detector on rendered frames): the 10 cm plate
+#   stays in the 48 deg lens's view down to 0.15 m over the centre, but only to 0.45 m 10 cm off and
+#   0.7 m 20 cm off. PX4 was 16 cm off at 0.55 m, where the last fix came, then flew 0.55 m blind
+#   on EKF2 at the crawl and drifted 24 cm more. EKF2's velocity error over the descent: 0.09-0.11
+#   m/s rms (tilt 0.7-1.0 deg rms), with swings of +-0.3 m/s over ~3 s; tland's own 0.08 (it takes
+#   PX4's attitude). Kept: the target placed TARGET_GAIN (1.6) times the pad's offset near the pad
+#   (onboard.mission.loops.target_gain), which steepens PX4's loop where that matters: ten flights
+#   of twelve 3.2-9.0 cm, two 18.8 and 32.9 (median 7.5; before, median ~10, tails to 40-60). The
+#   misses stay: EKF2's error swung to 0.3 m/s in the blind last 0.4 m. Tried and not kept: gain
+#   2.0 (1.3-42.0 cm: it overshot when EKF2's error reversed); EKF2_GPS_DELAY 0, SIH's GNSS having
+#   no delay (12.4, 11.9, 1.9 cm, EKF2's velocity error unchanged: SIH reports its GNSS velocity at
+#   0.4 m/s, which floors what EKF2 takes); no crawl with gain 1.6 (6.9, 9.3, 6.9, 8.5 cm); carrying
+#   the target on through the blind end on PX4's velocity less the held error (4.5, 9.0, 5.8, 6.7 cm:
+#   its prediction was right, PX4's loop too slow to act on it).
 # - What made --mode own land within 5 cm in most flights: below 2 m the horizontal axes go to PX4
 #   as acceleration setpoints from tland's velocity loop on tland's estimate
 #   (onboard.guidance.acceleration), so EKF2's velocity error no longer moves the vehicle, and the
