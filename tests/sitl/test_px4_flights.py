@@ -149,7 +149,7 @@ def test_sih_starts_at_the_pad_site_armable_and_its_words_reach_the_bridge(tmp_p
 #   m/s off below 0.9 m; 35.1, 9.5, 31.8 cm).
 #   Later (a fresh-clone run's 39.7 cm flight and the detector on rendered frames): the 10 cm plate
 #   stays in the 48 deg lens's view down to 0.15 m over the centre, but only to 0.45 m 10 cm off and
-#   0.7 m 20 cm off. PX4 was 16 cm off at 0.55 m, where the last fix came, then flew 0.55 m blind
+#   0.8 m 20 cm off. PX4 was 16 cm off at 0.55 m, where the last fix came, then flew 0.55 m blind
 #   on EKF2 at the crawl and drifted 24 cm more. EKF2's velocity error over the descent: 0.09-0.11
 #   m/s rms (tilt 0.7-1.0 deg rms), with swings of +-0.3 m/s over ~3 s; tland's own 0.08 (it takes
 #   PX4's attitude). Kept: the target placed TARGET_GAIN (1.6) times the pad's offset near the pad
